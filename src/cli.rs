@@ -1,0 +1,114 @@
+//! The command line (DESIGN.md 8b): `naohrl <command> [--config FILE] [--set key=value]...
+//! [--run-dir DIR] [--seed N] [--threads N] [--json]`. Parsing happens here; validation
+//! builds the [`Ctx`] once, before any work starts.
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+use crate::commands::{self, Ctx};
+use crate::config::Config;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "naohrl",
+    version,
+    about = "Hybrid RL (hierarchical GP + DDPG) for a simulated NAO balancing on tilting platforms",
+    after_help = "Exit status: 0 success, 2 bad usage or bad config, 1 any other failure.\n\
+                  With --json, stdout carries only JSON objects, one per line, the last one the summary."
+)]
+pub struct Cli {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Options every command takes.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CommonArgs {
+    /// Experiment config (TOML); the embedded default when absent.
+    #[arg(long, global = true, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Override one config value, e.g. --set collect.episodes=20 (repeatable).
+    #[arg(long = "set", global = true, value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Run directory (default runs/<config name>/).
+    #[arg(long, global = true, value_name = "DIR")]
+    pub run_dir: Option<PathBuf>,
+    /// Root seed (overrides the config's `seed`).
+    #[arg(long, global = true)]
+    pub seed: Option<u64>,
+    /// Worker threads (default: all cores); results do not depend on it.
+    #[arg(long, global = true)]
+    pub threads: Option<usize>,
+    /// JSON lines on stdout instead of text.
+    #[arg(long, global = true)]
+    pub json: bool,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Random discrete actions on the walking robot -> dataset.mcap.
+    Collect(commands::collect::Args),
+    /// Hierarchical GP model and initial control inputs -> hgp/.
+    FitHgp(commands::fit_hgp::Args),
+    /// Actor fitted to the initial control inputs -> actor_pretrained.safetensors.
+    Pretrain(commands::pretrain::Args),
+    /// DDPG fine-tuning online (or a baseline) -> train/<stage>/<method>/.
+    Train(commands::train::Args),
+    /// Success rate and walking distance over slope and oscillation grids -> robustness/.
+    EvalRobustness(commands::eval_robustness::Args),
+    /// All stages in sequence, then report.md.
+    Run(commands::run::Args),
+    /// Run a controller on a platform and report each episode.
+    Rollout(commands::rollout::Args),
+    /// Performance figures.
+    Bench(commands::bench::Args),
+}
+
+impl CommonArgs {
+    /// Builds the validated context: config (with overrides), run directory, threads.
+    pub fn context(&self) -> anyhow::Result<Ctx> {
+        let mut config = Config::load(self.config.as_deref(), &self.sets)?;
+        if let Some(seed) = self.seed {
+            config.seed = seed;
+        }
+        let threads = match self.threads {
+            Some(0) => {
+                return Err(commands::UsageError::Invalid(
+                    "--threads must be at least 1".into(),
+                )
+                .into())
+            }
+            Some(n) => n,
+            None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        };
+        let run_dir = self
+            .run_dir
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("runs").join(&config.name));
+        Ok(Ctx {
+            config,
+            config_path: self.config.clone(),
+            run_dir,
+            threads,
+            json: self.json,
+        })
+    }
+}
+
+/// Runs the parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    let ctx = cli.common.context()?;
+    match &cli.command {
+        Command::Collect(a) => commands::collect::execute(&ctx, a),
+        Command::FitHgp(a) => commands::fit_hgp::execute(&ctx, a),
+        Command::Pretrain(a) => commands::pretrain::execute(&ctx, a),
+        Command::Train(a) => commands::train::execute(&ctx, a),
+        Command::EvalRobustness(a) => commands::eval_robustness::execute(&ctx, a),
+        Command::Run(a) => commands::run::execute(&ctx, a),
+        Command::Rollout(a) => commands::rollout::execute(&ctx, a),
+        Command::Bench(a) => commands::bench::execute(&ctx, a),
+    }
+}

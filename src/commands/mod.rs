@@ -1,0 +1,96 @@
+//! One file per subcommand; each wires library modules together. This file holds what they
+//! share: the run context (config, run directory, threads, output mode) and the errors that
+//! map to exit status 2.
+
+pub mod bench;
+pub mod collect;
+pub mod eval_robustness;
+pub mod fit_hgp;
+pub mod pretrain;
+pub mod rollout;
+pub mod run;
+pub mod train;
+
+use std::path::{Path, PathBuf};
+
+use crate::config::{Config, ConfigError};
+
+/// Errors that are the user's to fix (exit status 2).
+#[derive(Debug, thiserror::Error)]
+pub enum UsageError {
+    #[error("{0}")]
+    Invalid(String),
+    #[error("missing artifact {path}: run `{make_with}` first")]
+    MissingArtifact { path: PathBuf, make_with: String },
+}
+
+/// Exit status for an error chain: 2 for bad usage or config, 1 otherwise.
+pub fn exit_status(error: &anyhow::Error) -> i32 {
+    let is_usage = error.chain().any(|cause| {
+        cause.is::<UsageError>()
+            || cause.is::<ConfigError>()
+            || cause.is::<crate::sim::platform_spec::PlatformSpecError>()
+    });
+    if is_usage {
+        2
+    } else {
+        1
+    }
+}
+
+/// What every command runs with.
+pub struct Ctx {
+    pub config: Config,
+    /// Path of the config file, if one was given (recorded in outputs).
+    pub config_path: Option<PathBuf>,
+    pub run_dir: PathBuf,
+    /// Worker threads for parallel loops (results never depend on it).
+    pub threads: usize,
+    /// Machine-readable output: JSON lines on stdout, everything else on stderr.
+    pub json: bool,
+}
+
+impl Ctx {
+    /// Prints one result: a JSON line with `--json`, otherwise the readable text.
+    pub fn emit(&self, value: &serde_json::Value, text: impl FnOnce() -> String) {
+        if self.json {
+            println!("{value}");
+        } else {
+            println!("{}", text());
+        }
+    }
+
+    /// Progress and log lines always go to stderr.
+    pub fn log(&self, message: impl AsRef<str>) {
+        eprintln!("{}", message.as_ref());
+    }
+
+    /// A rayon pool with the requested number of threads.
+    pub fn pool(&self) -> anyhow::Result<rayon::ThreadPool> {
+        Ok(rayon::ThreadPoolBuilder::new()
+            .num_threads(self.threads)
+            .build()?)
+    }
+
+    pub fn path(&self, relative: impl AsRef<Path>) -> PathBuf {
+        self.run_dir.join(relative)
+    }
+
+    /// Fails with a message naming the command that makes `relative` if it is missing.
+    pub fn require(&self, relative: impl AsRef<Path>, make_with: &str) -> anyhow::Result<PathBuf> {
+        let path = self.path(relative);
+        if !path.exists() {
+            return Err(UsageError::MissingArtifact {
+                path,
+                make_with: make_with.to_string(),
+            }
+            .into());
+        }
+        Ok(path)
+    }
+}
+
+/// Error for a command that is not built yet.
+pub fn not_yet(command: &str) -> anyhow::Error {
+    anyhow::anyhow!("`naohrl {command}` is not implemented yet")
+}

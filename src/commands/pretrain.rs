@@ -1,0 +1,24 @@
+//! naohrl pretrain: the actor fitted to the initial control inputs.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::ConfigError;
+
+/// Config section (stub: the owner of this module fills it in).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PretrainConfig {}
+
+impl PretrainConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        Ok(())
+    }
+}
+
+/// Arguments of `naohrl pretrain` beyond the common ones.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {}
+
+pub fn execute(_ctx: &super::Ctx, _args: &Args) -> anyhow::Result<()> {
+    Err(super::not_yet("pretrain"))
+}

@@ -1,0 +1,1 @@
+//! The collected transitions as MCAP: writer and checked reader.

@@ -1,0 +1,4 @@
+//! The two-layer hierarchical GP model, the expected saturating cost, the initial control
+//! inputs and the model-based controller.
+
+pub mod config;

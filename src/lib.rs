@@ -1,0 +1,28 @@
+//! naohrl: hybrid reinforcement learning (Xi & Chen, IEEE Access 2020) for a simulated NAO
+//! biped that keeps its balance while walking on tilted and rotating platforms.
+//!
+//! Layout (each module owns one thing):
+//! - [`sim`]: the rapier world: robot, platform, servos, sensors, CoP, falls, nominal gait.
+//!   Knows nothing about learning.
+//! - [`task`]: turns the simulator into an [`rl::Env`] (state, action, reward, termination).
+//! - [`rl`]: the `Env` trait, replay buffer, exploration noise, DDPG.
+//! - [`nn`]: our own MLPs, Adam, safetensors I/O.
+//! - [`gp`]: exact and sparse GP regression on faer.
+//! - [`hgp`]: the two-layer hierarchical GP, expected cost, initial control inputs,
+//!   the model-based controller.
+//! - [`dataset`]: the collected transitions as MCAP.
+//! - [`commands`]: one file per subcommand, wiring the above together.
+//! - [`config`], [`artifact`], [`seeding`]: shared plumbing.
+
+pub mod artifact;
+pub mod cli;
+pub mod commands;
+pub mod config;
+pub mod dataset;
+pub mod gp;
+pub mod hgp;
+pub mod nn;
+pub mod rl;
+pub mod seeding;
+pub mod sim;
+pub mod task;

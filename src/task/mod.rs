@@ -1,0 +1,4 @@
+//! The balance task: turns the simulator into an [`crate::rl::Env`] (12-d state, 10-d
+//! action, reward, fall and limits).
+
+pub mod config;
