@@ -76,10 +76,9 @@ impl CommonArgs {
         }
         let threads = match self.threads {
             Some(0) => {
-                return Err(commands::UsageError::Invalid(
-                    "--threads must be at least 1".into(),
+                return Err(
+                    commands::UsageError::Invalid("--threads must be at least 1".into()).into(),
                 )
-                .into())
             }
             Some(n) => n,
             None => std::thread::available_parallelism().map_or(1, |n| n.get()),

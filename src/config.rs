@@ -57,8 +57,19 @@ impl Default for StagesConfig {
 }
 
 /// A stage of the paper's experiment.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[derive(clap::ValueEnum)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Hash,
+    PartialOrd,
+    Ord,
+    Serialize,
+    Deserialize,
+    clap::ValueEnum,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum Stage {
     Uphill,
@@ -153,7 +164,10 @@ impl Config {
                 })?,
                 p.display().to_string(),
             ),
-            None => (DEFAULT_CONFIG_TOML.to_string(), "<embedded default>".to_string()),
+            None => (
+                DEFAULT_CONFIG_TOML.to_string(),
+                "<embedded default>".to_string(),
+            ),
         };
         let config = Self::from_toml_str(&text, &origin)?;
         if sets.is_empty() {
@@ -187,7 +201,10 @@ impl Config {
         {
             return Err(ConfigError::invalid(
                 "name",
-                format!("{:?} must be non-empty ASCII letters, digits, '-' or '_'", self.name),
+                format!(
+                    "{:?} must be non-empty ASCII letters, digits, '-' or '_'",
+                    self.name
+                ),
             ));
         }
         self.sim.validate()?;
@@ -254,8 +271,11 @@ mod tests {
 
     #[test]
     fn set_overrides_and_validates() {
-        let config = Config::load(None, &["seed=42".into(), "stages.uphill=\"pitch:9\"".into()])
-            .unwrap();
+        let config = Config::load(
+            None,
+            &["seed=42".into(), "stages.uphill=\"pitch:9\"".into()],
+        )
+        .unwrap();
         assert_eq!(config.seed, 42);
         assert_eq!(config.stages.uphill, PlatformSpec::static_pitch_deg(9.0));
         assert!(Config::load(None, &["nonsense.key=1".into()]).is_err());
@@ -267,7 +287,9 @@ mod tests {
     #[test]
     fn unknown_keys_are_rejected_with_their_name() {
         let text = format!("{DEFAULT_CONFIG_TOML}\nbogus_key = 1\n");
-        let err = Config::from_toml_str(&text, "x.toml").unwrap_err().to_string();
+        let err = Config::from_toml_str(&text, "x.toml")
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("bogus_key"), "{err}");
     }
 }

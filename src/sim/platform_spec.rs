@@ -261,8 +261,15 @@ mod tests {
     #[test]
     fn rejects_malformed_specs() {
         for bad in [
-            "", "tilt:3", "pitch", "pitch:abc", "pitch:NaN", "sine-pitch:7", "sine-pitch:7@-1",
-            "sine-both:7@0.1", "pitch:95",
+            "",
+            "tilt:3",
+            "pitch",
+            "pitch:abc",
+            "pitch:NaN",
+            "sine-pitch:7",
+            "sine-pitch:7@-1",
+            "sine-both:7@0.1",
+            "pitch:95",
         ] {
             assert!(bad.parse::<PlatformSpec>().is_err(), "{bad:?} accepted");
         }

@@ -2,3 +2,6 @@
 //! action, reward, fall and limits).
 
 pub mod config;
+pub mod layout;
+
+pub use layout::{Foot, StepInfo, SupportPhase, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};

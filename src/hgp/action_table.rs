@@ -1,0 +1,156 @@
+//! The initial control inputs: per representative state, the Gaussian N(μ_A, σ_A) over the
+//! best actions and their expected cost. Written by `fit-hgp` as CSV
+//! (`hgp/action_table.csv`), read by `pretrain`.
+//!
+//! CSV columns: `s0..s11` (state), `mu0..mu9` (μ_A, rad), `sigma0..sigma9` (σ_A, rad),
+//! `expected_cost`.
+
+use std::path::Path;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ActionTableError {
+    #[error("cannot read action table {path}: {message}")]
+    Read { path: String, message: String },
+    #[error("action table {path} row {row}: {message}")]
+    Row {
+        path: String,
+        row: usize,
+        message: String,
+    },
+    #[error(transparent)]
+    Write(#[from] crate::artifact::ArtifactError),
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ActionTable {
+    pub state_dim: usize,
+    pub action_dim: usize,
+    /// One row per representative state.
+    pub rows: Vec<ActionTableRow>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ActionTableRow {
+    pub state: Vec<f64>,
+    pub mean_rad: Vec<f64>,
+    pub std_rad: Vec<f64>,
+    pub expected_cost: f64,
+}
+
+impl ActionTable {
+    fn header(&self) -> String {
+        let mut cols: Vec<String> = (0..self.state_dim).map(|i| format!("s{i}")).collect();
+        cols.extend((0..self.action_dim).map(|i| format!("mu{i}")));
+        cols.extend((0..self.action_dim).map(|i| format!("sigma{i}")));
+        cols.push("expected_cost".into());
+        cols.join(",")
+    }
+
+    /// Writes the table atomically as CSV.
+    pub fn write_csv(&self, path: &Path) -> Result<(), ActionTableError> {
+        use std::io::Write;
+        crate::artifact::write_atomic(path, |w| {
+            writeln!(w, "{}", self.header())?;
+            for row in &self.rows {
+                let fields: Vec<String> = row
+                    .state
+                    .iter()
+                    .chain(&row.mean_rad)
+                    .chain(&row.std_rad)
+                    .chain(std::iter::once(&row.expected_cost))
+                    .map(|v| format!("{v:e}"))
+                    .collect();
+                writeln!(w, "{}", fields.join(","))?;
+            }
+            Ok(())
+        })?;
+        Ok(())
+    }
+
+    /// Reads a table, checking its header against the expected dimensions.
+    pub fn read_csv(
+        path: &Path,
+        state_dim: usize,
+        action_dim: usize,
+    ) -> Result<ActionTable, ActionTableError> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ActionTableError::Read {
+            path: name.clone(),
+            message: e.to_string(),
+        })?;
+        let mut table = ActionTable {
+            state_dim,
+            action_dim,
+            rows: Vec::new(),
+        };
+        let mut lines = text.lines();
+        let header = lines.next().unwrap_or("");
+        if header != table.header() {
+            return Err(ActionTableError::Read {
+                path: name,
+                message: format!(
+                    "header does not match a {state_dim}-d state and {action_dim}-d action table"
+                ),
+            });
+        }
+        let width = state_dim + 2 * action_dim + 1;
+        for (i, line) in lines.enumerate() {
+            let row_err = |message: String| ActionTableError::Row {
+                path: name.clone(),
+                row: i + 1,
+                message,
+            };
+            let values: Vec<f64> = line
+                .split(',')
+                .map(|f| f.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|e| row_err(e.to_string()))?;
+            if values.len() != width {
+                return Err(row_err(format!(
+                    "{} fields, expected {width}",
+                    values.len()
+                )));
+            }
+            if values.iter().any(|v| !v.is_finite()) {
+                return Err(row_err("non-finite value".into()));
+            }
+            table.rows.push(ActionTableRow {
+                state: values[..state_dim].to_vec(),
+                mean_rad: values[state_dim..state_dim + action_dim].to_vec(),
+                std_rad: values[state_dim + action_dim..width - 1].to_vec(),
+                expected_cost: values[width - 1],
+            });
+        }
+        if table.rows.is_empty() {
+            return Err(ActionTableError::Read {
+                path: name,
+                message: "no rows".into(),
+            });
+        }
+        Ok(table)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_round_trips_exactly_and_rejects_wrong_dimensions() {
+        let table = ActionTable {
+            state_dim: 2,
+            action_dim: 1,
+            rows: vec![ActionTableRow {
+                state: vec![0.1, -1.0 / 3.0],
+                mean_rad: vec![0.05],
+                std_rad: vec![0.01],
+                expected_cost: 0.3,
+            }],
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.csv");
+        table.write_csv(&path).unwrap();
+        assert_eq!(ActionTable::read_csv(&path, 2, 1).unwrap(), table);
+        assert!(ActionTable::read_csv(&path, 3, 1).is_err());
+    }
+}

@@ -1,0 +1,77 @@
+//! The state and action layout shared by every stage (DESIGN.md section 2), and the per-step
+//! info the environment reports. Datasets and weight files record these names so that a
+//! mismatch is caught when an artifact is loaded.
+
+use serde::{Deserialize, Serialize};
+
+/// 12-d state: measured CoP x, y in the support-foot frame, then the ten joint angles.
+pub const STATE_DIM: usize = 12;
+/// 10-d action: a change of the ten joint targets.
+pub const ACTION_DIM: usize = 10;
+/// Each action component lies in [-ACTION_BOUND_RAD, ACTION_BOUND_RAD].
+pub const ACTION_BOUND_RAD: f64 = 0.1;
+
+/// The ten controlled joints, in state and action order.
+pub const JOINT_NAMES: [&str; ACTION_DIM] = [
+    "LHipRoll",
+    "LHipPitch",
+    "LKneePitch",
+    "LAnklePitch",
+    "LAnkleRoll",
+    "RHipRoll",
+    "RHipPitch",
+    "RKneePitch",
+    "RAnklePitch",
+    "RAnkleRoll",
+];
+
+/// State component names with units, in order.
+pub fn state_names() -> Vec<String> {
+    let mut names = vec!["cop_x_m".to_string(), "cop_y_m".to_string()];
+    names.extend(JOINT_NAMES.iter().map(|j| format!("{j}_rad")));
+    names
+}
+
+/// Action component names with units, in order.
+pub fn action_names() -> Vec<String> {
+    JOINT_NAMES.iter().map(|j| format!("d_{j}_rad")).collect()
+}
+
+/// Which foot carries the robot (the frame the CoP is measured in).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Foot {
+    Left,
+    Right,
+}
+
+/// The gait phase at a control step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SupportPhase {
+    Double,
+    Single,
+}
+
+/// Diagnostics of one control step of the balance task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepInfo {
+    /// Simulated time since reset (s).
+    pub time_s: f64,
+    pub phase: SupportPhase,
+    /// The support foot (in double support, the foot that landed last).
+    pub support_foot: Foot,
+    /// Measured CoP in the support-foot frame (m).
+    pub measured_cop_m: [f64; 2],
+    /// Desired CoP in the support-foot frame (m).
+    pub desired_cop_m: [f64; 2],
+    /// Euclidean distance between measured and desired CoP (m).
+    pub cop_error_m: f64,
+    /// Distance walked along the platform's x axis since reset (m).
+    pub distance_m: f64,
+    /// Platform pitch (about y) and roll (about x) at this step (rad).
+    pub platform_pitch_rad: f64,
+    pub platform_roll_rad: f64,
+    /// The robot fell at this step.
+    pub fell: bool,
+}
