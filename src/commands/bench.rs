@@ -15,10 +15,10 @@ pub struct Args {
     pub target: BenchTarget,
 }
 
-pub fn execute(_ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
+pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
     match args.target {
-        BenchTarget::Sim => Err(super::not_yet("bench sim")),
-        BenchTarget::Gp => Err(super::not_yet("bench gp")),
-        BenchTarget::Nn => Err(super::not_yet("bench nn")),
+        BenchTarget::Sim => super::bench_sim::execute(ctx),
+        BenchTarget::Gp => super::bench_gp::execute(ctx),
+        BenchTarget::Nn => super::bench_nn::execute(ctx),
     }
 }

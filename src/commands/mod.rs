@@ -3,6 +3,9 @@
 //! map to exit status 2.
 
 pub mod bench;
+pub mod bench_gp;
+pub mod bench_nn;
+pub mod bench_sim;
 pub mod collect;
 pub mod eval_robustness;
 pub mod fit_hgp;

@@ -1,5 +1,9 @@
 //! The collected transitions as MCAP: writer and checked reader.
 
+pub mod reader;
+
+pub use reader::{read_transitions, DatasetError};
+
 use crate::task::layout::Foot;
 
 /// A dataset loaded into arrays, one row per transition (the reader's output and the input

@@ -2,6 +2,8 @@
 //! action, reward, fall and limits).
 
 pub mod config;
+pub mod env;
 pub mod layout;
 
+pub use env::{BalanceEnv, TaskError};
 pub use layout::{Foot, StepInfo, SupportPhase, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};

@@ -1,0 +1,5 @@
+//! naohrl bench gp (stub).
+
+pub fn execute(_ctx: &super::Ctx) -> anyhow::Result<()> {
+    Err(super::not_yet("bench gp"))
+}

@@ -1,0 +1,4 @@
+//! Integration tests: run the real binary in a fresh temporary directory. One `mod` per area.
+
+mod cli;
+mod util;
