@@ -1,27 +1,235 @@
-//! Simulator config: rates, servos, sensor noise, platform size, fall thresholds.
+//! Simulator and nominal-gait config sections (`[sim]`, `[gait]`): rates, solver, servos,
+//! sensor noise, platform size, start position, fall thresholds; gait step length, period,
+//! foot lift and sway. Every field documents its unit and default.
 
 use serde::{Deserialize, Serialize};
 
 use crate::config::ConfigError;
 
-/// Config section (stub: the owner of this module fills it in).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+/// `[sim]`: the physics world.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub struct SimConfig {}
+pub struct SimConfig {
+    /// URDF of the robot; empty = the embedded `assets/nao.urdf` (default "").
+    pub urdf: String,
+    /// Physics rate (Hz, default 200): what keeps contacts stable.
+    pub physics_hz: f64,
+    /// Control rate (Hz, default 50): one `step(action)` per control period.
+    pub control_hz: f64,
+    /// Velocity-solver iterations per physics step (default 4).
+    pub solver_iterations: usize,
+    /// Stabilization iterations (default 0: with more, the feet creep, friction is not
+    /// applied in that pass).
+    pub stabilization_iterations: usize,
+    /// Position-servo stiffness (N·m/rad, default 100).
+    pub servo_kp: f64,
+    /// Position-servo damping (N·m·s/rad, default 1).
+    pub servo_kd: f64,
+    /// Servo torque limit as a fraction of the URDF effort (default 1.0).
+    pub torque_limit_scale: f64,
+    /// Reflected rotor inertia per joint (kg·m², default 0.005): removes jitter.
+    pub armature: f64,
+    /// Sole/platform friction coefficient (default 0.8).
+    pub friction: f64,
+    /// Platform size along x (length), y (width) and thickness (m; default 2.0, 1.0, 0.04).
+    pub platform_length_m: f64,
+    pub platform_width_m: f64,
+    pub platform_thickness_m: f64,
+    /// Start position of the robot (midpoint of the ankles) along the platform, measured
+    /// from its rear edge (m): drawn uniformly in [min, max] at each reset (default 0.12,
+    /// 0.20).
+    pub start_x_min_m: f64,
+    pub start_x_max_m: f64,
+    /// Standard deviation of the FSR noise (N, default 0.1), added to every reading.
+    pub fsr_noise_n: f64,
+    /// Standard deviation of the joint-encoder noise (rad, default 0.0017 ≈ 0.1°).
+    pub encoder_noise_rad: f64,
+    /// A fall: the torso tilts more than this from the platform normal (deg, default 45).
+    pub fall_tilt_deg: f64,
+    /// A fall: the torso origin drops below this height above the platform surface (m,
+    /// default 0.2; standing is about 0.31).
+    pub fall_height_m: f64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            urdf: String::new(),
+            physics_hz: 200.0,
+            control_hz: 50.0,
+            solver_iterations: 4,
+            stabilization_iterations: 0,
+            servo_kp: 100.0,
+            servo_kd: 1.0,
+            torque_limit_scale: 1.0,
+            armature: 0.005,
+            friction: 0.8,
+            platform_length_m: 2.0,
+            platform_width_m: 1.0,
+            platform_thickness_m: 0.04,
+            start_x_min_m: 0.12,
+            start_x_max_m: 0.20,
+            fsr_noise_n: 0.1,
+            encoder_noise_rad: 0.0017,
+            fall_tilt_deg: 45.0,
+            fall_height_m: 0.2,
+        }
+    }
+}
+
+fn positive(key: &str, value: f64) -> Result<(), ConfigError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(
+            key,
+            format!("{value} must be a positive finite number"),
+        ))
+    }
+}
+
+fn non_negative(key: &str, value: f64) -> Result<(), ConfigError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(
+            key,
+            format!("{value} must be a finite number >= 0"),
+        ))
+    }
+}
 
 impl SimConfig {
+    /// Physics substeps per control step.
+    pub fn substeps(&self) -> usize {
+        (self.physics_hz / self.control_hz).round() as usize
+    }
+
+    pub fn physics_dt_s(&self) -> f64 {
+        1.0 / self.physics_hz
+    }
+
+    pub fn control_dt_s(&self) -> f64 {
+        self.substeps() as f64 / self.physics_hz
+    }
+
     pub fn validate(&self) -> Result<(), ConfigError> {
+        positive("sim.physics_hz", self.physics_hz)?;
+        positive("sim.control_hz", self.control_hz)?;
+        if self.control_hz > self.physics_hz {
+            return Err(ConfigError::invalid(
+                "sim.control_hz",
+                format!(
+                    "{} Hz is above sim.physics_hz = {} Hz",
+                    self.control_hz, self.physics_hz
+                ),
+            ));
+        }
+        let ratio = self.physics_hz / self.control_hz;
+        if (ratio - ratio.round()).abs() > 1e-9 {
+            return Err(ConfigError::invalid(
+                "sim.control_hz",
+                format!(
+                    "sim.physics_hz / sim.control_hz = {ratio} must be a whole number of substeps"
+                ),
+            ));
+        }
+        if self.solver_iterations == 0 {
+            return Err(ConfigError::invalid(
+                "sim.solver_iterations",
+                "must be at least 1",
+            ));
+        }
+        positive("sim.servo_kp", self.servo_kp)?;
+        non_negative("sim.servo_kd", self.servo_kd)?;
+        positive("sim.torque_limit_scale", self.torque_limit_scale)?;
+        non_negative("sim.armature", self.armature)?;
+        non_negative("sim.friction", self.friction)?;
+        positive("sim.platform_length_m", self.platform_length_m)?;
+        positive("sim.platform_width_m", self.platform_width_m)?;
+        positive("sim.platform_thickness_m", self.platform_thickness_m)?;
+        non_negative("sim.start_x_min_m", self.start_x_min_m)?;
+        non_negative("sim.start_x_max_m", self.start_x_max_m)?;
+        if self.start_x_min_m > self.start_x_max_m || self.start_x_max_m >= self.platform_length_m {
+            return Err(ConfigError::invalid(
+                "sim.start_x_max_m",
+                format!(
+                    "start range [{}, {}] m must be ordered and lie on the {} m platform",
+                    self.start_x_min_m, self.start_x_max_m, self.platform_length_m
+                ),
+            ));
+        }
+        non_negative("sim.fsr_noise_n", self.fsr_noise_n)?;
+        non_negative("sim.encoder_noise_rad", self.encoder_noise_rad)?;
+        positive("sim.fall_tilt_deg", self.fall_tilt_deg)?;
+        positive("sim.fall_height_m", self.fall_height_m)?;
         Ok(())
     }
 }
 
-/// Nominal gait config (stub).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+/// `[gait]`: the nominal walk (a statically stable, periodic gait, see `sim::gait`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub struct GaitConfig {}
+pub struct GaitConfig {
+    /// Forward distance per step (m, default 0.06): each swing lands this far ahead of
+    /// the support foot.
+    pub step_length_m: f64,
+    /// Duration of one step: double support plus single support (s, default 0.8).
+    pub step_period_s: f64,
+    /// Fraction of the step spent in double support, shifting the weight (default 0.4).
+    pub double_support_fraction: f64,
+    /// Peak height of the swing foot above the platform (m, default 0.02).
+    pub foot_lift_m: f64,
+    /// Amplitude of the hips' sideways sway toward the support foot (m, default 0.04).
+    pub sway_m: f64,
+    /// Height of the hip joints above the sole plane (m, default 0.225; straight legs
+    /// are 0.248).
+    pub hip_height_m: f64,
+    /// Hips ahead of the ankles in standing (m, default 0.015): puts the CoM over the
+    /// sensors' middle.
+    pub hip_forward_m: f64,
+    /// Standing still before the first step (s, default 0.4).
+    pub start_delay_s: f64,
+}
+
+impl Default for GaitConfig {
+    fn default() -> Self {
+        GaitConfig {
+            step_length_m: 0.06,
+            step_period_s: 0.8,
+            double_support_fraction: 0.4,
+            foot_lift_m: 0.02,
+            sway_m: 0.04,
+            hip_height_m: 0.225,
+            hip_forward_m: 0.015,
+            start_delay_s: 0.4,
+        }
+    }
+}
 
 impl GaitConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
+        non_negative("gait.step_length_m", self.step_length_m)?;
+        positive("gait.step_period_s", self.step_period_s)?;
+        if !(self.double_support_fraction > 0.0 && self.double_support_fraction < 1.0) {
+            return Err(ConfigError::invalid(
+                "gait.double_support_fraction",
+                format!("{} must lie in (0, 1)", self.double_support_fraction),
+            ));
+        }
+        non_negative("gait.foot_lift_m", self.foot_lift_m)?;
+        non_negative("gait.sway_m", self.sway_m)?;
+        positive("gait.hip_height_m", self.hip_height_m)?;
+        if !self.hip_forward_m.is_finite() {
+            return Err(ConfigError::invalid("gait.hip_forward_m", "must be finite"));
+        }
+        non_negative("gait.start_delay_s", self.start_delay_s)?;
+        if self.step_length_m > 0.1 || self.hip_height_m > 0.245 || self.sway_m > 0.08 {
+            return Err(ConfigError::invalid(
+                "gait",
+                "the leg cannot reach: keep step_length_m <= 0.1, hip_height_m <= 0.245, sway_m <= 0.08",
+            ));
+        }
         Ok(())
     }
 }

@@ -1,0 +1,205 @@
+//! The nominal gait: a slow periodic walk along +x in the platform's frame, as in the
+//! paper's Figure 2: double support while the weight shifts, single support while the
+//! other foot lifts, swings past the support foot and lands, double support again.
+//!
+//! The hips sway sideways as a half sine per step toward the support foot (amplitude
+//! `sway_m`, peak in mid single support); a sine is the smoothest shift, and at this pace
+//! the CoP swings a bit further than the hips (by about 1 + h·ω²/g ≈ 1.5), which is why the
+//! amplitude is smaller than the half distance between the feet. The hips move forward at
+//! constant speed, over the support foot's middle at mid single support (within
+//! ±L(1-d)/2 of it over the whole single support; L step length, d double-support
+//! fraction), so the walk is statically stable in the sagittal plane. The torso stays
+//! parallel to the platform. Joint targets come from the analytic leg inverse kinematics.
+//!
+//! Frame: origin at the ankles' midpoint in the starting stance, x forward along the
+//! platform, z along its normal. Step 0 only shifts the weight onto the left foot (the
+//! sway ramps up from rest). Step n >= 1: support foot (left for even n) at (n-1)L, the
+//! swing foot goes from max(n-2, 0)L to nL. Double support is the first and last d/2 of
+//! each step.
+
+use crate::sim::config::GaitConfig;
+use crate::sim::kinematics::{leg_ik, HIP_Y_M};
+use crate::sim::SimError;
+use crate::task::{Foot, SupportPhase};
+
+/// The gait's output at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GaitSample {
+    /// Joint targets (rad), `JOINT_NAMES` order.
+    pub q: [f64; 10],
+    pub phase: SupportPhase,
+    /// Support foot: the standing foot in single support, the foot that landed last in
+    /// double support (the left one before the first landing).
+    pub support: Foot,
+    /// Index of the current step (0 before and during the first step).
+    pub step_index: usize,
+}
+
+/// The nominal gait generator.
+#[derive(Debug, Clone)]
+pub struct NominalGait {
+    cfg: GaitConfig,
+}
+
+fn smooth(u: f64) -> f64 {
+    0.5 * (1.0 - (std::f64::consts::PI * u.clamp(0.0, 1.0)).cos())
+}
+
+impl NominalGait {
+    /// Checks that the whole cycle is reachable by the legs.
+    pub fn new(cfg: &GaitConfig) -> Result<NominalGait, SimError> {
+        let gait = NominalGait { cfg: cfg.clone() };
+        let t0 = cfg.start_delay_s;
+        let n = 40;
+        for i in 0..=(3 * n) {
+            let t = t0 + cfg.step_period_s * i as f64 / n as f64;
+            gait.sample(t)?;
+        }
+        gait.sample(0.0)?;
+        Ok(gait)
+    }
+
+    pub fn config(&self) -> &GaitConfig {
+        &self.cfg
+    }
+
+    /// Positions at time `t_s`: (hip centre, left sole, right sole) in the gait frame,
+    /// phase, support foot and step index.
+    pub fn positions(&self, t_s: f64) -> ([f64; 3], [f64; 3], [f64; 3], SupportPhase, Foot, usize) {
+        let c = &self.cfg;
+        let l = c.step_length_m;
+        let d = c.double_support_fraction;
+        let mut left = [0.0, HIP_Y_M, 0.0];
+        let mut right = [0.0, -HIP_Y_M, 0.0];
+        let tau = t_s - c.start_delay_s;
+        if tau < 0.0 {
+            return (
+                [c.hip_forward_m, 0.0, c.hip_height_m],
+                left,
+                right,
+                SupportPhase::Double,
+                Foot::Left,
+                0,
+            );
+        }
+        let n = (tau / c.step_period_s).floor() as usize;
+        let s = tau / c.step_period_s - n as f64;
+        let support_of = |k: usize| if k % 2 == 0 { Foot::Left } else { Foot::Right };
+        let support = support_of(n);
+        let side = if support == Foot::Left { 1.0 } else { -1.0 };
+        // Sway: a half sine per step toward the support foot, its amplitude ramped up over
+        // step 0 (a weight-shift step without swing) so the walk starts from rest.
+        let envelope = if n == 0 { smooth(s) } else { 1.0 };
+        let hip_y = side * c.sway_m * envelope * (std::f64::consts::PI * s).sin();
+        let nf = n as f64;
+        let hip_x = c.hip_forward_m + l * (nf - 1.5 + s).max(0.0);
+        let single = s >= 0.5 * d && s < 1.0 - 0.5 * d;
+        let phase = if single && n > 0 {
+            SupportPhase::Single
+        } else {
+            SupportPhase::Double
+        };
+        // The foot that landed last: after this step's landing it is the next support.
+        let label = if s >= 1.0 - 0.5 * d && n > 0 {
+            support_of(n + 1)
+        } else {
+            support
+        };
+        if n > 0 {
+            let support_x = (nf - 1.0) * l;
+            let swing_start = (nf - 2.0).max(0.0) * l;
+            let swing_end = nf * l;
+            let u = ((s - 0.5 * d) / (1.0 - d)).clamp(0.0, 1.0);
+            let swing_x = swing_start + (swing_end - swing_start) * smooth(u);
+            let swing_z = c.foot_lift_m * 0.5 * (1.0 - (std::f64::consts::TAU * u).cos());
+            let (sup, swing) = match support {
+                Foot::Left => (&mut left, &mut right),
+                Foot::Right => (&mut right, &mut left),
+            };
+            sup[0] = support_x;
+            swing[0] = swing_x;
+            swing[2] = swing_z;
+        }
+        ([hip_x, hip_y, c.hip_height_m], left, right, phase, label, n)
+    }
+
+    /// Joint targets and phase at time `t_s` since the episode start.
+    pub fn sample(&self, t_s: f64) -> Result<GaitSample, SimError> {
+        let (hip, left, right, phase, support, step_index) = self.positions(t_s);
+        let leg = |sole: [f64; 3], side: f64| {
+            leg_ik([
+                sole[0] - hip[0],
+                sole[1] - (hip[1] + side * HIP_Y_M),
+                sole[2] - hip[2],
+            ])
+            .map_err(|e| SimError::Gait(e.to_string()))
+        };
+        let ql = leg(left, 1.0)?;
+        let qr = leg(right, -1.0)?;
+        let mut q = [0.0; 10];
+        q[..5].copy_from_slice(&ql);
+        q[5..].copy_from_slice(&qr);
+        Ok(GaitSample {
+            q,
+            phase,
+            support,
+            step_index,
+        })
+    }
+
+    /// Mean forward speed of the hips once walking (m/s).
+    pub fn speed_m_s(&self) -> f64 {
+        self.cfg.step_length_m / self.cfg.step_period_s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn feet_alternate_and_advance_one_step_length_per_step() {
+        let cfg = GaitConfig::default();
+        let gait = NominalGait::new(&cfg).unwrap();
+        let l = cfg.step_length_m;
+        let t_end = |n: f64| cfg.start_delay_s + n * cfg.step_period_s - 1e-9;
+        let (_, left, right, _, _, _) = gait.positions(t_end(1.0));
+        assert!(left[0] == 0.0 && right[0] == 0.0);
+        let (_, left, right, _, _, _) = gait.positions(t_end(2.0));
+        assert!(
+            (left[0] - l).abs() < 1e-6 && right[0] == 0.0,
+            "{left:?} {right:?}"
+        );
+        let (_, left, right, _, _, _) = gait.positions(t_end(5.0));
+        // After step 4 (support left at 3L, the right foot swung from 2L to 4L).
+        assert!((left[0] - 3.0 * l).abs() < 1e-6, "{left:?}");
+        assert!((right[0] - 4.0 * l).abs() < 1e-6, "{right:?}");
+        // Mid single support of step 2: left supports at L, the right foot is at its
+        // highest, the hips are over the left foot, swayed fully toward it.
+        let mid = cfg.start_delay_s + 2.5 * cfg.step_period_s;
+        let (hip, left, right, phase, support, _) = gait.positions(mid);
+        assert_eq!((phase, support), (SupportPhase::Single, Foot::Left));
+        assert!((right[2] - cfg.foot_lift_m).abs() < 1e-9 && left[2] == 0.0);
+        assert!((hip[0] - cfg.hip_forward_m - left[0]).abs() < 1e-9);
+        assert!((hip[1] - cfg.sway_m).abs() < 1e-9);
+        // Just after the right foot lands, it is the support foot (landed last).
+        let late =
+            cfg.start_delay_s + (3.0 - 0.25 * cfg.double_support_fraction) * cfg.step_period_s;
+        let (_, _, _, phase, support, _) = gait.positions(late);
+        assert_eq!((phase, support), (SupportPhase::Double, Foot::Right));
+    }
+
+    #[test]
+    fn standing_pose_is_symmetric() {
+        let gait = NominalGait::new(&GaitConfig::default()).unwrap();
+        let q = gait.sample(0.0).unwrap().q;
+        for k in 0..5 {
+            let mirrored = if k == 0 || k == 4 {
+                -q[5 + k]
+            } else {
+                q[5 + k]
+            };
+            assert!((q[k] - mirrored).abs() < 1e-12, "{q:?}");
+        }
+    }
+}

@@ -1,0 +1,149 @@
+//! The simulator: model, statics, sensors, falls, gait, platform motion, determinism, and
+//! the `rollout` / `bench sim` commands' handling of bad input.
+
+use naohrl::sim::config::{GaitConfig, SimConfig};
+use naohrl::sim::gait::NominalGait;
+use naohrl::sim::model::RobotModel;
+use naohrl::sim::world::World;
+use naohrl::sim::PlatformSpec;
+use naohrl::task::Foot;
+
+fn standing_world(spec: &str) -> (World, [f64; 10]) {
+    let sim = SimConfig::default();
+    let model = RobotModel::load("").unwrap();
+    let gait = NominalGait::new(&GaitConfig::default()).unwrap();
+    let q = gait.sample(0.0).unwrap().q;
+    let spec: PlatformSpec = spec.parse().unwrap();
+    (World::new(&model, &sim, spec, 0.5, &q).unwrap(), q)
+}
+
+#[test]
+fn the_model_has_the_nao_mass_and_the_ten_published_joint_limits() {
+    let model = RobotModel::load("").unwrap();
+    assert!(
+        (5.2..=5.4).contains(&model.total_mass_kg),
+        "{}",
+        model.total_mass_kg
+    );
+    // nao-model.md, in JOINT_NAMES order.
+    let limits = [
+        (-0.379435, 0.79046),
+        (-1.53589, 0.48398),
+        (-0.0923279, 2.11255),
+        (-1.18944, 0.922581),
+        (-0.397761, 0.768992),
+        (-0.79046, 0.379435),
+        (-1.53589, 0.48398),
+        (-0.0923279, 2.11255),
+        (-1.1863, 0.932006),
+        (-0.768992, 0.397761),
+    ];
+    assert_eq!(model.joints.len(), 10);
+    for (j, (lo, hi)) in model.joints.iter().zip(limits) {
+        assert_eq!((j.lower_rad, j.upper_rad), (lo, hi), "{}", j.name);
+        assert!(j.effort_nm > 3.0 && j.effort_nm < 3.4, "{}", j.name);
+    }
+}
+
+#[test]
+fn standing_on_flat_the_fsrs_carry_the_weight_and_the_cop_is_under_the_feet() {
+    let (mut world, q) = standing_world("flat");
+    let weight = world.total_mass_kg() * 9.81;
+    let mut worst = 0.0f64;
+    for i in 0..1000 {
+        world.step(&q);
+        if i >= 100 {
+            let f = world.total_normal_force_n();
+            worst = worst.max((f - weight).abs() / weight);
+            let r = world.fsr_readings();
+            let [x, y] = naohrl::sim::cop::measured_cop(
+                Foot::Left,
+                &r[0],
+                &r[1],
+                world.foot_offset(Foot::Left, Foot::Right),
+            )
+            .unwrap();
+            // Support polygon of the two soles, in the left ankle frame: soles reach from
+            // 0.055 m behind to 0.105 m ahead of the ankles; the outer edges are 0.049 m
+            // outside each ankle, the right ankle 0.1 m to the right.
+            assert!((-0.055..0.105).contains(&x), "CoP x {x}");
+            assert!((-0.149..0.049).contains(&y), "CoP y {y}");
+        }
+    }
+    assert!(worst < 0.03, "FSR sum off by {:.2}%", 100.0 * worst);
+    assert!(world.fall().is_none());
+}
+
+#[test]
+fn standing_on_a_7_degree_slope_the_normal_force_is_mg_cos7_and_the_feet_do_not_slide() {
+    let (mut world, q) = standing_world("pitch:7");
+    let normal = world.total_mass_kg() * 9.81 * 7f64.to_radians().cos();
+    for _ in 0..100 {
+        world.step(&q);
+    }
+    let start = [
+        world.foot_in_platform(Foot::Left),
+        world.foot_in_platform(Foot::Right),
+    ];
+    let mut worst = 0.0f64;
+    for _ in 0..1000 {
+        world.step(&q);
+        worst = worst.max((world.total_normal_force_n() - normal).abs() / normal);
+    }
+    assert!(worst < 0.03, "normal force off by {:.2}%", 100.0 * worst);
+    for (f, foot) in [Foot::Left, Foot::Right].into_iter().enumerate() {
+        let now = world.foot_in_platform(foot);
+        let slide = ((now[0] - start[f][0]).powi(2) + (now[1] - start[f][1]).powi(2)).sqrt();
+        assert!(slide < 0.005, "{foot:?} slid {slide} m");
+    }
+    assert!(world.fall().is_none());
+}
+
+#[test]
+fn with_the_servos_off_the_robot_collapses_and_the_fall_is_reported_within_2_s() {
+    let (mut world, q) = standing_world("flat");
+    world.set_servos(false);
+    let mut fell_at = None;
+    for _ in 0..400 {
+        world.step(&q);
+        if world.fall().is_some() {
+            fell_at = Some(world.time_s());
+            break;
+        }
+    }
+    assert!(fell_at.is_some(), "no fall reported in 2 s");
+    // With the servos on, the same 2 s are no fall.
+    let (mut world, q) = standing_world("flat");
+    for _ in 0..400 {
+        world.step(&q);
+    }
+    assert!(world.fall().is_none());
+}
+
+#[test]
+fn the_platform_follows_the_commanded_sinusoid_within_a_tenth_of_a_degree() {
+    for spec in [
+        "sine-pitch:7@0.25",
+        "sine-roll:5@0.1",
+        "sine-both:7@0.25,5@0.1",
+    ] {
+        let (mut world, q) = standing_world(spec);
+        let mut worst = 0.0f64;
+        let mut peak = 0.0f64;
+        for _ in 0..800 {
+            world.step(&q);
+            let (pitch, roll) = world.platform_angles_rad();
+            let (want_pitch, want_roll) = world.commanded_platform_angles_rad();
+            worst = worst
+                .max((pitch - want_pitch).abs())
+                .max((roll - want_roll).abs());
+            peak = peak.max(pitch.abs()).max(roll.abs());
+        }
+        assert!(
+            worst.to_degrees() < 0.1,
+            "{spec}: {} deg",
+            worst.to_degrees()
+        );
+        assert!(peak.to_degrees() > 4.9, "{spec}: the platform did not move");
+    }
+}
