@@ -147,3 +147,75 @@ fn the_platform_follows_the_commanded_sinusoid_within_a_tenth_of_a_degree() {
         assert!(peak.to_degrees() > 4.9, "{spec}: the platform did not move");
     }
 }
+
+use naohrl::rl::Env;
+use naohrl::sim::config::SimConfig as Sim;
+use naohrl::task::config::TaskConfig;
+use naohrl::task::BalanceEnv;
+
+fn env(spec: &str) -> BalanceEnv {
+    BalanceEnv::new(
+        &Sim::default(),
+        &GaitConfig::default(),
+        &TaskConfig::default(),
+        spec.parse().unwrap(),
+    )
+    .unwrap()
+}
+
+/// Runs the nominal gait (zero action) for one episode: (distance, fell, steps).
+fn nominal_episode(env: &mut BalanceEnv, seed: u64) -> (f64, bool, usize) {
+    env.reset(seed);
+    let zero = [0.0; 10];
+    let mut steps = 0;
+    loop {
+        let step = env.step(&zero).unwrap();
+        steps += 1;
+        assert!(step.observation.iter().all(|v| v.is_finite()));
+        if step.done() {
+            return (step.info.distance_m, step.terminated, steps);
+        }
+    }
+}
+
+#[test]
+fn the_nominal_gait_walks_1_5_m_on_flat_with_noise_for_3_seeds() {
+    let mut env = env("flat");
+    for seed in [1, 2, 3] {
+        let (distance, fell, _) = nominal_episode(&mut env, seed);
+        assert!(!fell, "seed {seed}: fell after {distance:.3} m");
+        assert!(distance >= 1.5, "seed {seed}: only {distance:.3} m");
+    }
+}
+
+#[test]
+fn the_nominal_gait_fails_on_a_20_degree_slope() {
+    let mut env = env("pitch:20");
+    let (distance, fell, _) = nominal_episode(&mut env, 1);
+    assert!(fell || distance < 0.5, "walked {distance:.3} m");
+}
+
+#[test]
+fn the_same_seed_gives_bit_identical_trajectories() {
+    let run = |seed: u64| {
+        let mut env = env("sine-pitch:7@0.25");
+        let mut trace: Vec<u64> = env.reset(seed).iter().map(|v| v.to_bits()).collect();
+        for i in 0..150 {
+            let a: Vec<f64> = (0..10).map(|k| 0.05 * ((i * 7 + k) as f64).sin()).collect();
+            let step = env.step(&a).unwrap();
+            trace.extend(step.observation.iter().map(|v| v.to_bits()));
+            trace.push(step.reward.to_bits());
+            if step.done() {
+                break;
+            }
+        }
+        trace
+    };
+    let a = run(7);
+    assert_eq!(a, run(7));
+    assert_ne!(
+        a,
+        run(8),
+        "a different seed changes the noise and the start"
+    );
+}

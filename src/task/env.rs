@@ -1,33 +1,250 @@
-//! The balance environment over the simulator (stub: the simulator work replaces it).
+//! The balance environment (DESIGN.md section 2): NAO walking its nominal gait on the
+//! platform, corrected by the action. One `step` is one control period (physics substeps
+//! at `sim.physics_hz`, the gait's targets re-evaluated at every substep).
+//!
+//! - Observation (12): measured CoP x, y (m) in the support foot's ankle frame (noisy
+//!   FSRs, equations (1)–(4); held at its last value while no foot is loaded), then the
+//!   ten noisy encoder angles in `JOINT_NAMES` order.
+//! - Action (10): Δq, clipped to ±0.1 rad, combined with the gait per
+//!   [`ActionMode`](crate::task::config::ActionMode).
+//! - Reward: `task.fall_reward` on a fall; `task.stable_reward` inside the stable radius;
+//!   otherwise exp(-½ Σ (e_i/ℓ)²/ψ) over the CoP error e (ℓ = `task.reward_length_m`).
+//! - `terminated` on a fall; `truncated` at the platform's end or the time limit.
+//! - Desired CoP: the centre of the support foot's sensors (`sim::cop::desired_cop`).
 
 use crate::config::ConfigError;
+use crate::rl::env::check_action;
 use crate::rl::{Env, EnvError, Step};
+use crate::seeding::rng_for;
 use crate::sim::config::{GaitConfig, SimConfig};
-use crate::sim::PlatformSpec;
-use crate::task::config::TaskConfig;
-use crate::task::StepInfo;
+use crate::sim::cop;
+use crate::sim::gait::{GaitSample, NominalGait};
+use crate::sim::model::RobotModel;
+use crate::sim::sensors::Sensors;
+use crate::sim::world::{FallReason, World};
+use crate::sim::{PlatformSpec, SimError};
+use crate::task::config::{ActionMode, TaskConfig};
+use crate::task::layout::{ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
+use crate::task::{Foot, StepInfo, SupportPhase};
+use rand::RngExt;
 
 #[derive(Debug, thiserror::Error)]
 pub enum TaskError {
-    #[error("the balance environment is not implemented yet")]
-    NotImplemented,
     #[error(transparent)]
     Config(#[from] ConfigError),
+    #[error(transparent)]
+    Sim(#[from] SimError),
 }
+
+/// Streams under an episode's seed.
+const STREAM_START: u64 = 0;
+const STREAM_NOISE: u64 = 1;
 
 /// NAO walking its nominal gait on the platform, corrected by the action.
 pub struct BalanceEnv {
-    never: std::convert::Infallible,
+    sim: SimConfig,
+    task: TaskConfig,
+    model: RobotModel,
+    gait: NominalGait,
+    platform: PlatformSpec,
+    world: World,
+    sensors: Sensors,
+    substeps: usize,
+    offset: [f64; ACTION_DIM],
+    observation: [f64; STATE_DIM],
+    measured_cop: [f64; 2],
+    fsr: [[f64; 4]; 2],
+    gait_now: GaitSample,
+    start_position_m: f64,
+    info: StepInfo,
+    fall: Option<FallReason>,
+    done: bool,
+}
+
+fn other(foot: Foot) -> Foot {
+    match foot {
+        Foot::Left => Foot::Right,
+        Foot::Right => Foot::Left,
+    }
 }
 
 impl BalanceEnv {
     pub fn new(
-        _sim: &SimConfig,
-        _gait: &GaitConfig,
-        _task: &TaskConfig,
-        _platform: PlatformSpec,
+        sim: &SimConfig,
+        gait: &GaitConfig,
+        task: &TaskConfig,
+        platform: PlatformSpec,
     ) -> Result<BalanceEnv, TaskError> {
-        Err(TaskError::NotImplemented)
+        sim.validate()?;
+        gait.validate()?;
+        task.validate()?;
+        let model = RobotModel::load(&sim.urdf)?;
+        let gait = NominalGait::new(gait)?;
+        let first = gait.sample(0.0)?;
+        let world = World::new(&model, sim, platform, sim.start_x_min_m, &first.q)?;
+        let mut env = BalanceEnv {
+            sim: sim.clone(),
+            task: task.clone(),
+            model,
+            gait,
+            platform,
+            world,
+            sensors: Sensors::new(rng_for(0, &[STREAM_NOISE]), 0.0, 0.0),
+            substeps: sim.substeps(),
+            offset: [0.0; ACTION_DIM],
+            observation: [0.0; STATE_DIM],
+            measured_cop: [0.0; 2],
+            fsr: [[0.0; 4]; 2],
+            gait_now: first,
+            start_position_m: 0.0,
+            info: StepInfo {
+                time_s: 0.0,
+                phase: SupportPhase::Double,
+                support_foot: Foot::Left,
+                measured_cop_m: [0.0; 2],
+                desired_cop_m: [0.0; 2],
+                cop_error_m: 0.0,
+                distance_m: 0.0,
+                platform_pitch_rad: 0.0,
+                platform_roll_rad: 0.0,
+                fell: false,
+            },
+            fall: None,
+            done: false,
+        };
+        env.reset(0);
+        Ok(env)
+    }
+
+    /// The platform of the next episodes (takes effect at the next `reset`).
+    pub fn set_platform(&mut self, platform: PlatformSpec) {
+        self.platform = platform;
+    }
+
+    pub fn platform(&self) -> PlatformSpec {
+        self.platform
+    }
+
+    /// The simulated world (for recordings and diagnostics).
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The robot model.
+    pub fn model(&self) -> &RobotModel {
+        &self.model
+    }
+
+    /// The info of the last step (or of the reset).
+    pub fn info(&self) -> &StepInfo {
+        &self.info
+    }
+
+    /// The noisy FSR readings of the last step (N), left then right, sensors in
+    /// `sim::cop::FSR_LEFT` order.
+    pub fn fsr_readings(&self) -> &[[f64; 4]; 2] {
+        &self.fsr
+    }
+
+    /// Why the episode ended in a fall, if it did.
+    pub fn fall_reason(&self) -> Option<FallReason> {
+        self.fall
+    }
+
+    /// The nominal gait's current joint targets (without the action).
+    pub fn gait_targets(&self) -> &[f64; 10] {
+        &self.gait_now.q
+    }
+
+    /// Control period (s).
+    pub fn control_dt_s(&self) -> f64 {
+        self.sim.control_dt_s()
+    }
+
+    fn targets_at(&self, t_s: f64) -> Result<[f64; 10], EnvError> {
+        let g = self
+            .gait
+            .sample(t_s)
+            .map_err(|e| EnvError::Simulation(e.to_string()))?;
+        let mut q = g.q;
+        for k in 0..10 {
+            q[k] += self.offset[k];
+        }
+        self.model.clamp_to_limits(&mut q);
+        Ok(q)
+    }
+
+    /// Advances one control period with the current offset; then senses.
+    fn advance(&mut self) -> Result<(), EnvError> {
+        for _ in 0..self.substeps {
+            let q = self.targets_at(self.world.time_s())?;
+            self.world.step(&q);
+        }
+        if !self.world.is_finite() {
+            return Err(EnvError::Simulation(
+                "a body pose became non-finite".to_string(),
+            ));
+        }
+        let t = self.world.time_s();
+        self.gait_now = self
+            .gait
+            .sample(t)
+            .map_err(|e| EnvError::Simulation(e.to_string()))?;
+        self.sense();
+        Ok(())
+    }
+
+    fn sense(&mut self) {
+        let support = self.gait_now.support;
+        let raw = self.world.fsr_readings();
+        self.fsr = self.sensors.fsr(&raw);
+        let [left, right] = self.fsr;
+        let (a, b) = match support {
+            Foot::Left => (left, right),
+            Foot::Right => (right, left),
+        };
+        let offset = self.world.foot_offset(support, other(support));
+        if let Some(c) = cop::measured_cop(support, &a, &b, offset) {
+            self.measured_cop = c;
+        }
+        let q = self.sensors.encoders(&self.world.joint_angles());
+        self.observation[0] = self.measured_cop[0];
+        self.observation[1] = self.measured_cop[1];
+        self.observation[2..].copy_from_slice(&q);
+        let desired = cop::desired_cop(support);
+        let e = [
+            self.measured_cop[0] - desired[0],
+            self.measured_cop[1] - desired[1],
+        ];
+        self.fall = self.world.fall();
+        let (pitch, roll) = self.world.platform_angles_rad();
+        self.info = StepInfo {
+            time_s: self.world.time_s(),
+            phase: self.gait_now.phase,
+            support_foot: support,
+            measured_cop_m: self.measured_cop,
+            desired_cop_m: desired,
+            cop_error_m: (e[0] * e[0] + e[1] * e[1]).sqrt(),
+            distance_m: self.world.position_along_platform_m() - self.start_position_m,
+            platform_pitch_rad: pitch,
+            platform_roll_rad: roll,
+            fell: self.fall.is_some(),
+        };
+    }
+
+    fn reward(&self) -> f64 {
+        if self.info.fell {
+            return self.task.fall_reward;
+        }
+        let e = self.info.cop_error_m;
+        if e <= self.task.stable_radius_m {
+            return self.task.stable_reward;
+        }
+        let d = [
+            (self.info.measured_cop_m[0] - self.info.desired_cop_m[0]) / self.task.reward_length_m,
+            (self.info.measured_cop_m[1] - self.info.desired_cop_m[1]) / self.task.reward_length_m,
+        ];
+        (-0.5 * (d[0] * d[0] + d[1] * d[1]) / self.task.reward_psi).exp()
     }
 }
 
@@ -35,21 +252,156 @@ impl Env for BalanceEnv {
     type Info = StepInfo;
 
     fn observation_dim(&self) -> usize {
-        match self.never {}
+        STATE_DIM
     }
+
     fn action_dim(&self) -> usize {
-        match self.never {}
+        ACTION_DIM
     }
+
     fn action_bound(&self) -> f64 {
-        match self.never {}
+        ACTION_BOUND_RAD
     }
-    fn reset(&mut self, _seed: u64) -> Vec<f64> {
-        match self.never {}
+
+    /// New episode: platform at its initial pose, robot standing at a start position drawn
+    /// from `seed` (uniform in [sim.start_x_min_m, sim.start_x_max_m]), sensor noise from
+    /// `seed`. Returns the observation after one control period of standing.
+    fn reset(&mut self, seed: u64) -> Vec<f64> {
+        let mut start_rng = rng_for(seed, &[STREAM_START]);
+        let start_x = if self.sim.start_x_max_m > self.sim.start_x_min_m {
+            start_rng.random_range(self.sim.start_x_min_m..self.sim.start_x_max_m)
+        } else {
+            self.sim.start_x_min_m
+        };
+        self.sensors = Sensors::new(
+            rng_for(seed, &[STREAM_NOISE]),
+            self.sim.fsr_noise_n,
+            self.sim.encoder_noise_rad,
+        );
+        self.offset = [0.0; ACTION_DIM];
+        self.gait_now = self
+            .gait
+            .sample(0.0)
+            .expect("checked when the gait was built");
+        self.world = World::new(
+            &self.model,
+            &self.sim,
+            self.platform,
+            start_x,
+            &self.gait_now.q,
+        )
+        .expect("the model was checked when the environment was built");
+        self.start_position_m = self.world.position_along_platform_m();
+        self.measured_cop = cop::desired_cop(Foot::Left);
+        self.done = false;
+        if self.advance().is_err() {
+            // A world that blows up while standing still is a broken model: report it at
+            // the first step.
+            self.done = true;
+        }
+        self.start_position_m = self.world.position_along_platform_m();
+        self.info.distance_m = 0.0;
+        self.observation.to_vec()
     }
+
     fn observation(&self) -> Vec<f64> {
-        match self.never {}
+        self.observation.to_vec()
     }
-    fn step(&mut self, _action: &[f64]) -> Result<Step<StepInfo>, EnvError> {
-        match self.never {}
+
+    fn step(&mut self, action: &[f64]) -> Result<Step<StepInfo>, EnvError> {
+        check_action(action, ACTION_DIM)?;
+        if self.done {
+            return Err(EnvError::EpisodeOver);
+        }
+        let clipped: Vec<f64> = action
+            .iter()
+            .map(|a| a.clamp(-ACTION_BOUND_RAD, ACTION_BOUND_RAD))
+            .collect();
+        match self.task.action_mode {
+            ActionMode::PerStep => self.offset.copy_from_slice(&clipped),
+            ActionMode::Accumulated => {
+                let lim = self.task.offset_limit_rad;
+                for k in 0..ACTION_DIM {
+                    self.offset[k] = (self.offset[k] + clipped[k]).clamp(-lim, lim);
+                }
+            }
+        }
+        if let Err(e) = self.advance() {
+            self.done = true;
+            return Err(e);
+        }
+        let terminated = self.info.fell;
+        let truncated = !terminated
+            && (self.world.front_toe_along_platform_m()
+                >= self.world.platform_length_m() - self.task.end_margin_m
+                || self.world.time_s() >= self.task.max_episode_s - 1e-9);
+        self.done = terminated || truncated;
+        Ok(Step {
+            observation: self.observation.to_vec(),
+            reward: self.reward(),
+            terminated,
+            truncated,
+            info: self.info.clone(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn assert_send<T: Send>() {}
+
+    #[test]
+    fn the_environment_can_move_to_another_thread() {
+        assert_send::<BalanceEnv>();
+    }
+
+    #[test]
+    fn reward_has_the_documented_values() {
+        let mut env = BalanceEnv::new(
+            &SimConfig::default(),
+            &GaitConfig::default(),
+            &TaskConfig::default(),
+            PlatformSpec::FLAT,
+        )
+        .unwrap();
+        env.info.desired_cop_m = [0.02, 0.0];
+        env.info.measured_cop_m = [0.04, 0.0];
+        env.info.cop_error_m = 0.02;
+        env.info.fell = false;
+        // e = 0.02 m / 0.02 m = 1: exp(-0.5 · 1 / 0.5) = exp(-1).
+        assert!((env.reward() - (-1f64).exp()).abs() < 1e-12);
+        env.info.measured_cop_m = [0.022, 0.0];
+        env.info.cop_error_m = 0.002;
+        assert_eq!(env.reward(), 10.0);
+        env.info.fell = true;
+        assert_eq!(env.reward(), -10.0);
+    }
+
+    #[test]
+    fn bad_actions_are_errors_and_large_ones_are_clipped() {
+        let mut env = BalanceEnv::new(
+            &SimConfig::default(),
+            &GaitConfig::default(),
+            &TaskConfig::default(),
+            PlatformSpec::FLAT,
+        )
+        .unwrap();
+        let mut a = vec![0.0; 10];
+        a[3] = f64::NAN;
+        assert!(matches!(
+            env.step(&a),
+            Err(EnvError::NonFiniteAction { index: 3, .. })
+        ));
+        a[3] = f64::INFINITY;
+        assert!(env.step(&a).is_err());
+        assert!(matches!(
+            env.step(&[0.0; 9]),
+            Err(EnvError::ActionDimension { .. })
+        ));
+        let step = env.step(&[5.0; 10]).unwrap();
+        assert!(step.observation.iter().all(|v| v.is_finite()));
+        assert!(env.offset.iter().all(|&o| o == ACTION_BOUND_RAD));
     }
 }
