@@ -8,7 +8,7 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use safetensors::tensor::{SafeTensors, TensorView};
+use safetensors::tensor::SafeTensors;
 
 use super::real::Real;
 use super::NnError;
@@ -40,17 +40,57 @@ impl TensorWriter {
         self.metadata.insert(key.to_string(), value.into());
     }
 
+    /// The safetensors bytes. Written here rather than by `safetensors::serialize`, whose
+    /// metadata map is a `HashMap`: its order changes from run to run, and a checkpoint must
+    /// be the same bytes for the same state. Layout as the crate writes it: tensors sorted by
+    /// descending dtype size then name, header JSON (keys sorted) padded with spaces to a
+    /// multiple of 8 bytes.
     pub fn to_bytes(&self) -> Result<Vec<u8>, NnError> {
-        let views = self
-            .tensors
-            .iter()
-            .map(|(name, dtype, shape, bytes)| {
-                TensorView::new(*dtype, shape.clone(), bytes).map(|v| (name.clone(), v))
-            })
-            .collect::<Result<Vec<_>, _>>()
+        let mut order: Vec<usize> = (0..self.tensors.len()).collect();
+        order.sort_by(|&a, &b| {
+            let (ta, tb) = (&self.tensors[a], &self.tensors[b]);
+            tb.1.bitsize().cmp(&ta.1.bitsize()).then(ta.0.cmp(&tb.0))
+        });
+        let mut names = std::collections::BTreeSet::new();
+        let mut header = std::collections::BTreeMap::<String, serde_json::Value>::new();
+        let mut offset = 0usize;
+        for &i in &order {
+            let (name, dtype, shape, bytes) = &self.tensors[i];
+            if name == "__metadata__" || !names.insert(name.as_str()) {
+                return Err(NnError::format(
+                    "<in memory>",
+                    format!("duplicate tensor {name:?}"),
+                ));
+            }
+            let dtype = match dtype {
+                safetensors::Dtype::F32 => "F32",
+                safetensors::Dtype::F64 => "F64",
+                other => {
+                    return Err(NnError::format("<in memory>", format!("dtype {other:?}")));
+                }
+            };
+            header.insert(
+                name.clone(),
+                serde_json::json!({
+                    "dtype": dtype,
+                    "shape": shape,
+                    "data_offsets": [offset, offset + bytes.len()],
+                }),
+            );
+            offset += bytes.len();
+        }
+        let metadata: std::collections::BTreeMap<&String, &String> = self.metadata.iter().collect();
+        header.insert("__metadata__".into(), serde_json::json!(metadata));
+        let mut header_bytes = serde_json::to_vec(&header)
             .map_err(|e| NnError::format("<in memory>", e.to_string()))?;
-        safetensors::serialize(views, Some(self.metadata.clone()))
-            .map_err(|e| NnError::format("<in memory>", e.to_string()))
+        header_bytes.resize(header_bytes.len().next_multiple_of(8), b' ');
+        let mut out = Vec::with_capacity(8 + header_bytes.len() + offset);
+        out.extend_from_slice(&(header_bytes.len() as u64).to_le_bytes());
+        out.extend_from_slice(&header_bytes);
+        for &i in &order {
+            out.extend_from_slice(&self.tensors[i].3);
+        }
+        Ok(out)
     }
 
     /// Writes the file atomically.

@@ -1,16 +1,206 @@
-//! DDPG hyperparameters.
+//! DDPG hyperparameters (`[ddpg]` in the config). Defaults are those of the DDPG paper
+//! (Lillicrap et al. 2016, section 7) where it gives them; Xi & Chen give none.
+//!
+//! | key | meaning | default | range |
+//! |---|---|---|---|
+//! | `gamma` | discount factor γ | 0.99 | [0, 1) |
+//! | `tau` | Polyak rate of the target networks, θ' ← τθ + (1−τ)θ' | 0.001 | (0, 1] |
+//! | `actor_lr` | Adam step size of the actor | 1e-4 | (0, 1) |
+//! | `critic_lr` | Adam step size of the critic | 1e-3 | (0, 1) |
+//! | `actor_hidden` | hidden widths of μ(s) (ReLU), output tanh × bound | [400, 300] | ≥ 1 layer, each ≥ 1 |
+//! | `critic_hidden` | hidden widths of Q(s, a) (ReLU), output linear | [400, 300] | ≥ 1 layer, each ≥ 1 |
+//! | `batch_size` | minibatch size N | 64 | ≥ 1 |
+//! | `replay_capacity` | transitions kept (oldest overwritten), preallocated | 200000 | ≥ batch_size |
+//! | `random_steps` | first steps with uniform random actions instead of μ(s) + noise | 1000 | ≥ 0 |
+//! | `learning_starts` | stored transitions before the first update | 1000 | ≥ batch_size |
+//! | `updates_per_step` | gradient updates per environment step | 1 | ≥ 1 |
+//! | `noise_std` | Gaussian exploration noise σ, as a fraction of the action bound | 0.1 | ≥ 0 |
+//! | `noise_std_final` | σ after `noise_decay_steps` (linear decay) | 0.1 | ≥ 0 |
+//! | `noise_decay_steps` | environment steps over which σ decays; 0 = constant σ | 0 | ≥ 0 |
+//! | `max_grad_norm` | clip each network's global gradient norm to this; 0 = off | 0 | ≥ 0 |
+//!
+//! The paper's L2 weight decay on the critic (1e-2) and Ornstein-Uhlenbeck noise are left
+//! out, as in the Stable-Baselines3 and cleanrl implementations.
 
 use serde::{Deserialize, Serialize};
 
 use crate::config::ConfigError;
 
-/// Config section (stub: the owner of this module fills it in).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+/// DDPG hyperparameters; see the module doc for the table of meanings and ranges.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub struct DdpgConfig {}
+pub struct DdpgConfig {
+    /// Discount factor γ (default 0.99).
+    pub gamma: f64,
+    /// Polyak rate τ of the target networks (default 0.001).
+    pub tau: f64,
+    /// Adam step size of the actor (default 1e-4).
+    pub actor_lr: f64,
+    /// Adam step size of the critic (default 1e-3).
+    pub critic_lr: f64,
+    /// Hidden layer widths of the actor (default [400, 300]).
+    pub actor_hidden: Vec<usize>,
+    /// Hidden layer widths of the critic (default [400, 300]).
+    pub critic_hidden: Vec<usize>,
+    /// Minibatch size (default 64).
+    pub batch_size: usize,
+    /// Replay buffer capacity in transitions (default 200000).
+    pub replay_capacity: usize,
+    /// Environment steps with uniform random actions at the start (default 1000).
+    pub random_steps: usize,
+    /// Stored transitions before updates start (default 1000).
+    pub learning_starts: usize,
+    /// Gradient updates per environment step (default 1).
+    pub updates_per_step: usize,
+    /// Exploration noise σ as a fraction of the action bound (default 0.1).
+    pub noise_std: f64,
+    /// Noise σ at the end of the decay, fraction of the bound (default 0.1).
+    pub noise_std_final: f64,
+    /// Steps of linear noise decay; 0 keeps σ = noise_std (default 0).
+    pub noise_decay_steps: u64,
+    /// Global gradient-norm clip for both networks; 0 = off (default 0).
+    pub max_grad_norm: f64,
+}
+
+impl Default for DdpgConfig {
+    fn default() -> Self {
+        DdpgConfig {
+            gamma: 0.99,
+            tau: 0.001,
+            actor_lr: 1e-4,
+            critic_lr: 1e-3,
+            actor_hidden: vec![400, 300],
+            critic_hidden: vec![400, 300],
+            batch_size: 64,
+            replay_capacity: 200_000,
+            random_steps: 1000,
+            learning_starts: 1000,
+            updates_per_step: 1,
+            noise_std: 0.1,
+            noise_std_final: 0.1,
+            noise_decay_steps: 0,
+            max_grad_norm: 0.0,
+        }
+    }
+}
 
 impl DdpgConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
+        let key = |k: &str| format!("ddpg.{k}");
+        let check = |ok: bool, k: &str, msg: &str| {
+            if ok {
+                Ok(())
+            } else {
+                Err(ConfigError::invalid(key(k), msg.to_string()))
+            }
+        };
+        check(
+            (0.0..1.0).contains(&self.gamma),
+            "gamma",
+            &format!("{} must lie in [0, 1)", self.gamma),
+        )?;
+        check(
+            self.tau > 0.0 && self.tau <= 1.0,
+            "tau",
+            &format!("{} must lie in (0, 1]", self.tau),
+        )?;
+        for (k, lr) in [("actor_lr", self.actor_lr), ("critic_lr", self.critic_lr)] {
+            check(lr > 0.0 && lr < 1.0, k, &format!("{lr} must lie in (0, 1)"))?;
+        }
+        for (k, hidden) in [
+            ("actor_hidden", &self.actor_hidden),
+            ("critic_hidden", &self.critic_hidden),
+        ] {
+            check(
+                !hidden.is_empty() && !hidden.contains(&0) && hidden.iter().all(|&h| h <= 65536),
+                k,
+                &format!("{hidden:?}: need at least one hidden layer, widths 1..=65536"),
+            )?;
+        }
+        check(self.batch_size >= 1, "batch_size", "must be at least 1")?;
+        check(
+            self.replay_capacity >= self.batch_size,
+            "replay_capacity",
+            &format!(
+                "{} must be at least batch_size ({})",
+                self.replay_capacity, self.batch_size
+            ),
+        )?;
+        check(
+            self.learning_starts >= self.batch_size,
+            "learning_starts",
+            &format!(
+                "{} must be at least batch_size ({})",
+                self.learning_starts, self.batch_size
+            ),
+        )?;
+        check(
+            self.updates_per_step >= 1,
+            "updates_per_step",
+            "must be at least 1",
+        )?;
+        for (k, s) in [
+            ("noise_std", self.noise_std),
+            ("noise_std_final", self.noise_std_final),
+            ("max_grad_norm", self.max_grad_norm),
+        ] {
+            check(
+                s >= 0.0 && s.is_finite(),
+                k,
+                &format!("{s} must be a finite number >= 0"),
+            )?;
+        }
         Ok(())
+    }
+
+    /// Exploration σ (fraction of the bound) after `step` environment steps.
+    pub fn noise_std_at(&self, step: u64) -> f64 {
+        if self.noise_decay_steps == 0 {
+            return self.noise_std;
+        }
+        let f = (step as f64 / self.noise_decay_steps as f64).min(1.0);
+        self.noise_std + f * (self.noise_std_final - self.noise_std)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_bad_values_name_their_key() {
+        DdpgConfig::default().validate().unwrap();
+        let bad = DdpgConfig {
+            gamma: 1.0,
+            ..Default::default()
+        };
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("ddpg.gamma"));
+        let bad = DdpgConfig {
+            actor_hidden: vec![],
+            ..Default::default()
+        };
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("actor_hidden"));
+        let bad = DdpgConfig {
+            learning_starts: 10,
+            ..Default::default()
+        };
+        assert!(bad.validate().is_err());
+        let decaying = DdpgConfig {
+            noise_std: 0.3,
+            noise_std_final: 0.1,
+            noise_decay_steps: 100,
+            ..Default::default()
+        };
+        assert_eq!(decaying.noise_std_at(0), 0.3);
+        assert!((decaying.noise_std_at(50) - 0.2).abs() < 1e-12);
+        assert_eq!(decaying.noise_std_at(1000), 0.1);
     }
 }

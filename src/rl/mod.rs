@@ -1,7 +1,15 @@
 //! Reinforcement learning that sees the world only through [`Env`]: the environment trait,
-//! and (owned by the DDPG work) replay buffer, exploration noise and the agent.
+//! a replay buffer, Gaussian exploration noise and the DDPG agent, plus the classic
+//! pendulum as an environment no one here designed (the check that DDPG works).
 
+pub mod ddpg;
 pub mod ddpg_config;
 pub mod env;
+pub mod pendulum;
+pub mod replay;
 
+#[cfg(test)]
+mod tests;
+
+pub use ddpg::{Ddpg, RlError, UpdateStats};
 pub use env::{Env, EnvError, Step};

@@ -1,0 +1,435 @@
+//! DDPG (Lillicrap et al. 2016; Algorithm 2 of Xi & Chen): actor μ(s), critic Q(s, a),
+//! target copies of both updated by Polyak averaging, a replay buffer, Gaussian
+//! exploration noise and uniform random actions until learning starts.
+//!
+//! One update on a minibatch of N transitions:
+//! 1. y = r + γ (1 − terminated) Q'(s', μ'(s')) (a time-limit cut bootstraps);
+//! 2. critic: one Adam step on (1/N) Σ (Q(s, a) − y)²;
+//! 3. actor: one Adam step on −(1/N) Σ Q(s, μ(s)), the gradient reaching μ through
+//!    ∂Q/∂a of the just-updated critic;
+//! 4. θ' ← τ θ + (1 − τ) θ' for both targets.
+//!
+//! The agent's whole state (four networks, two Adam states, replay buffer, its random
+//! generator and counters) is written to one safetensors checkpoint and restored bit for
+//! bit: see [`Ddpg::write_into`].
+
+use rand::RngExt;
+use rand_distr::StandardNormal;
+
+use super::ddpg_config::DdpgConfig;
+use super::replay::{Batch, ReplayBuffer};
+use crate::nn::io::{TensorReader, TensorWriter};
+use crate::nn::{Actor, Adam, AdamConfig, Critic, NnError, Normalizer};
+use crate::seeding::Rng;
+
+#[derive(Debug, thiserror::Error)]
+pub enum RlError {
+    #[error(transparent)]
+    Nn(#[from] NnError),
+    #[error(transparent)]
+    Env(#[from] super::env::EnvError),
+    #[error("invalid DDPG setup: {0}")]
+    Setup(String),
+    #[error("{what} is not finite (entry {index})")]
+    NonFinite { what: &'static str, index: usize },
+    #[error("{what}: expected {expected} values, got {got}")]
+    Dimension {
+        what: &'static str,
+        expected: usize,
+        got: usize,
+    },
+}
+
+/// Losses of one update (means over the minibatch).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UpdateStats {
+    /// (1/N) Σ (Q − y)².
+    pub critic_loss: f64,
+    /// −(1/N) Σ Q(s, μ(s)).
+    pub actor_loss: f64,
+    /// Mean Q(s, a) over the minibatch.
+    pub mean_q: f64,
+}
+
+/// The checkpoint's `format` metadata.
+pub const CHECKPOINT_FORMAT: &str = "naohrl-ddpg-v1";
+
+/// A DDPG agent with everything it needs to continue training.
+#[derive(Debug, Clone)]
+pub struct Ddpg {
+    config: DdpgConfig,
+    obs_dim: usize,
+    action_dim: usize,
+    action_bound: f64,
+    actor: Actor<f32>,
+    actor_target: Actor<f32>,
+    critic: Critic<f32>,
+    critic_target: Critic<f32>,
+    actor_opt: Adam<f32>,
+    critic_opt: Adam<f32>,
+    replay: ReplayBuffer,
+    rng: Rng,
+    /// Environment steps observed.
+    env_steps: u64,
+    /// Gradient updates done.
+    updates: u64,
+    // Scratch (not part of the state).
+    batch: Batch,
+    target: Vec<f32>,
+    grad: Vec<f32>,
+}
+
+fn check_finite(what: &'static str, values: &[f64]) -> Result<(), RlError> {
+    match values.iter().position(|v| !v.is_finite()) {
+        Some(index) => Err(RlError::NonFinite { what, index }),
+        None => Ok(()),
+    }
+}
+
+fn check_len(what: &'static str, values: &[f64], expected: usize) -> Result<(), RlError> {
+    if values.len() != expected {
+        return Err(RlError::Dimension {
+            what,
+            expected,
+            got: values.len(),
+        });
+    }
+    Ok(())
+}
+
+impl Ddpg {
+    /// A fresh agent with random networks; `norm` normalises observations for both
+    /// networks; `rng` drives initialisation, exploration and minibatch sampling.
+    pub fn new(
+        config: DdpgConfig,
+        norm: Normalizer<f32>,
+        action_dim: usize,
+        action_bound: f64,
+        mut rng: Rng,
+    ) -> Result<Self, RlError> {
+        config
+            .validate()
+            .map_err(|e| RlError::Setup(e.to_string()))?;
+        let actor = Actor::new(
+            norm,
+            &config.actor_hidden,
+            action_dim,
+            action_bound,
+            &mut rng,
+        )?;
+        Self::with_actor(config, actor, rng)
+    }
+
+    /// An agent whose actor (and target actor) start from `actor` (e.g. the pretrained
+    /// one); its normalisation is shared with the critic. The actor's hidden widths must
+    /// match `config.actor_hidden`.
+    pub fn with_actor(
+        config: DdpgConfig,
+        actor: Actor<f32>,
+        mut rng: Rng,
+    ) -> Result<Self, RlError> {
+        config
+            .validate()
+            .map_err(|e| RlError::Setup(e.to_string()))?;
+        let sizes = &actor.net.spec().sizes;
+        if sizes[1..sizes.len() - 1] != config.actor_hidden[..] {
+            return Err(RlError::Setup(format!(
+                "actor hidden layers {:?} differ from ddpg.actor_hidden {:?}",
+                &sizes[1..sizes.len() - 1],
+                config.actor_hidden
+            )));
+        }
+        let (obs_dim, action_dim, bound) =
+            (actor.obs_dim(), actor.action_dim(), actor.action_bound());
+        let critic = Critic::new(
+            actor.norm.clone(),
+            &config.critic_hidden,
+            action_dim,
+            bound,
+            &mut rng,
+        )?;
+        let adam = |lr: f64| AdamConfig {
+            max_grad_norm: config.max_grad_norm,
+            ..AdamConfig::with_lr(lr)
+        };
+        let actor_opt = Adam::new(adam(config.actor_lr), actor.net.num_params())?;
+        let critic_opt = Adam::new(adam(config.critic_lr), critic.net.num_params())?;
+        let replay = ReplayBuffer::new(config.replay_capacity, obs_dim, action_dim);
+        Ok(Ddpg {
+            actor_target: actor.clone(),
+            critic_target: critic.clone(),
+            actor,
+            critic,
+            actor_opt,
+            critic_opt,
+            replay,
+            rng,
+            obs_dim,
+            action_dim,
+            action_bound: bound,
+            config,
+            env_steps: 0,
+            updates: 0,
+            batch: Batch::default(),
+            target: Vec::new(),
+            grad: Vec::new(),
+        })
+    }
+
+    pub fn config(&self) -> &DdpgConfig {
+        &self.config
+    }
+
+    pub fn actor(&self) -> &Actor<f32> {
+        &self.actor
+    }
+
+    pub fn critic(&self) -> &Critic<f32> {
+        &self.critic
+    }
+
+    pub fn env_steps(&self) -> u64 {
+        self.env_steps
+    }
+
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    pub fn replay_len(&self) -> usize {
+        self.replay.len()
+    }
+
+    /// The exploratory action for training: uniform in ±bound for the first
+    /// `random_steps` steps, then clip(μ(s) + σ·bound·N(0, I), ±bound).
+    pub fn act(&mut self, obs: &[f64]) -> Result<Vec<f64>, RlError> {
+        check_len("observation", obs, self.obs_dim)?;
+        check_finite("observation", obs)?;
+        let b = self.action_bound;
+        if (self.env_steps as usize) < self.config.random_steps {
+            return Ok((0..self.action_dim)
+                .map(|_| self.rng.random_range(-b..b))
+                .collect());
+        }
+        let sigma = self.config.noise_std_at(self.env_steps) * b;
+        let mut action = self.actor.act(obs)?;
+        for a in &mut action {
+            let z: f64 = self.rng.sample(StandardNormal);
+            *a = (*a + sigma * z).clamp(-b, b);
+        }
+        Ok(action)
+    }
+
+    /// The deterministic action μ(s) (evaluation).
+    pub fn act_greedy(&mut self, obs: &[f64]) -> Result<Vec<f64>, RlError> {
+        check_len("observation", obs, self.obs_dim)?;
+        Ok(self.actor.act(obs)?)
+    }
+
+    /// Stores a transition and runs `updates_per_step` updates once `learning_starts`
+    /// transitions are stored. Returns the last update's losses, if any ran.
+    pub fn observe(
+        &mut self,
+        obs: &[f64],
+        action: &[f64],
+        reward: f64,
+        next_obs: &[f64],
+        terminated: bool,
+    ) -> Result<Option<UpdateStats>, RlError> {
+        check_len("observation", obs, self.obs_dim)?;
+        check_len("next observation", next_obs, self.obs_dim)?;
+        check_len("action", action, self.action_dim)?;
+        check_finite("observation", obs)?;
+        check_finite("next observation", next_obs)?;
+        check_finite("action", action)?;
+        check_finite("reward", &[reward])?;
+        self.replay.push(obs, action, reward, next_obs, terminated);
+        self.env_steps += 1;
+        if self.replay.len() < self.config.learning_starts {
+            return Ok(None);
+        }
+        let mut stats = None;
+        for _ in 0..self.config.updates_per_step {
+            stats = Some(self.update()?);
+        }
+        Ok(stats)
+    }
+
+    /// One DDPG update on a fresh minibatch (see the module doc).
+    pub fn update(&mut self) -> Result<UpdateStats, RlError> {
+        if self.replay.is_empty() {
+            return Err(RlError::Setup("update with an empty replay buffer".into()));
+        }
+        let n = self.config.batch_size;
+        let inv_n = 1.0 / n as f32;
+        self.replay.sample(n, &mut self.rng, &mut self.batch);
+        let batch = &self.batch;
+        let gamma = self.config.gamma as f32;
+
+        // 1. Targets from the target networks.
+        let next_action = self.actor_target.forward(&batch.next_obs, n)?;
+        let next_q = self
+            .critic_target
+            .forward(&batch.next_obs, next_action, n)?;
+        self.target.clear();
+        self.target.extend(
+            (0..n).map(|k| batch.reward[k] + gamma * (1.0 - batch.terminated[k]) * next_q[k]),
+        );
+
+        // 2. Critic step.
+        let q = self.critic.forward(&batch.obs, &batch.action, n)?;
+        let mut critic_loss = 0.0f64;
+        let mut mean_q = 0.0f64;
+        self.grad.clear();
+        for k in 0..n {
+            let e = q[k] - self.target[k];
+            critic_loss += (e * e) as f64;
+            mean_q += q[k] as f64;
+            self.grad.push(2.0 * e * inv_n);
+        }
+        self.critic.backward(&self.grad)?;
+        let (p, g) = self.critic.net.params_and_grads_mut();
+        self.critic_opt.step(p, g)?;
+
+        // 3. Actor step through ∂Q/∂a of the updated critic.
+        let action = self.actor.forward(&batch.obs, n)?;
+        let q_pi = self.critic.forward(&batch.obs, action, n)?;
+        let actor_loss = -q_pi.iter().map(|&v| v as f64).sum::<f64>() / n as f64;
+        self.grad.clear();
+        self.grad.resize(n, -inv_n);
+        self.critic.backward(&self.grad)?;
+        self.actor.backward(self.critic.action_grad())?;
+        let (p, g) = self.actor.net.params_and_grads_mut();
+        self.actor_opt.step(p, g)?;
+
+        // 4. Targets follow.
+        let tau = self.config.tau as f32;
+        self.actor_target.soft_update_from(&self.actor, tau)?;
+        self.critic_target.soft_update_from(&self.critic, tau)?;
+        self.updates += 1;
+        Ok(UpdateStats {
+            critic_loss: critic_loss / n as f64,
+            actor_loss,
+            mean_q: mean_q / n as f64,
+        })
+    }
+
+    /// Writes the whole state. Tensors: `actor.*`, `actor_target.*`, `critic.*`,
+    /// `critic_target.*` (each network as in [`crate::nn::Mlp::write_into`] plus
+    /// `obs_mean`, `obs_std`), `actor_opt.m/v`, `critic_opt.m/v`, `replay.*`. Metadata:
+    /// `format`, `ddpg.config` (JSON), `env_steps`, `updates`, `rng.seed` (hex),
+    /// `rng.stream`, `rng.word_pos`, and the optimiser and replay counters. The caller may
+    /// add its own entries (episode counters, ...) to the same writer.
+    pub fn write_into(&self, w: &mut TensorWriter) {
+        w.put_meta("format", CHECKPOINT_FORMAT);
+        w.put_meta(
+            "ddpg.config",
+            serde_json::to_string(&self.config).expect("config serialises"),
+        );
+        self.actor.write_into(w, "actor.");
+        self.actor_target.write_into(w, "actor_target.");
+        self.critic.write_into(w, "critic.");
+        self.critic_target.write_into(w, "critic_target.");
+        self.actor_opt.write_into(w, "actor_opt.");
+        self.critic_opt.write_into(w, "critic_opt.");
+        self.replay.write_into(w);
+        w.put_meta("env_steps", self.env_steps.to_string());
+        w.put_meta("updates", self.updates.to_string());
+        let seed: String = self
+            .rng
+            .get_seed()
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        w.put_meta("rng.seed", seed);
+        w.put_meta("rng.stream", self.rng.get_stream().to_string());
+        w.put_meta("rng.word_pos", self.rng.get_word_pos().to_string());
+    }
+
+    /// Restores an agent written by [`Ddpg::write_into`], bit for bit.
+    pub fn read_from(r: &TensorReader) -> Result<Self, RlError> {
+        if r.meta_opt("format") != Some(CHECKPOINT_FORMAT) {
+            return Err(NnError::format(r.source(), "not a DDPG checkpoint").into());
+        }
+        let config: DdpgConfig = r.meta_json("ddpg.config")?;
+        config
+            .validate()
+            .map_err(|e| RlError::Setup(format!("{}: {e}", r.source())))?;
+        let actor = Actor::read_from(r, "actor.")?;
+        let actor_target = Actor::read_from(r, "actor_target.")?;
+        let (obs_dim, action_dim) = (actor.obs_dim(), actor.action_dim());
+        let critic = Critic::read_from(r, "critic.", obs_dim)?;
+        let critic_target = Critic::read_from(r, "critic_target.", obs_dim)?;
+        let shapes_ok = actor_target.net.spec() == actor.net.spec()
+            && critic_target.net.spec() == critic.net.spec()
+            && critic.action_dim() == action_dim;
+        if !shapes_ok {
+            return Err(NnError::format(r.source(), "networks and targets differ in shape").into());
+        }
+        let actor_opt = Adam::read_from(r, "actor_opt.", actor.net.num_params())?;
+        let critic_opt = Adam::read_from(r, "critic_opt.", critic.net.num_params())?;
+        let replay = ReplayBuffer::read_from(r, obs_dim, action_dim)?;
+        let bad = |what: &str| NnError::format(r.source(), format!("metadata {what} is malformed"));
+        let seed_hex = r.meta("rng.seed")?;
+        if seed_hex.len() != 64 {
+            return Err(bad("rng.seed").into());
+        }
+        let mut seed = [0u8; 32];
+        for (i, b) in seed.iter_mut().enumerate() {
+            *b =
+                u8::from_str_radix(&seed_hex[2 * i..2 * i + 2], 16).map_err(|_| bad("rng.seed"))?;
+        }
+        let mut rng = <Rng as rand::SeedableRng>::from_seed(seed);
+        rng.set_stream(r.meta_parse("rng.stream")?);
+        rng.set_word_pos(r.meta_parse("rng.word_pos")?);
+        let action_bound = actor.action_bound();
+        Ok(Ddpg {
+            config,
+            obs_dim,
+            action_dim,
+            action_bound,
+            actor,
+            actor_target,
+            critic,
+            critic_target,
+            actor_opt,
+            critic_opt,
+            replay,
+            rng,
+            env_steps: r.meta_parse("env_steps")?,
+            updates: r.meta_parse("updates")?,
+            batch: Batch::default(),
+            target: Vec::new(),
+            grad: Vec::new(),
+        })
+    }
+
+    /// The checkpoint as bytes (write it with `artifact::write_bytes_atomic`).
+    pub fn to_checkpoint_bytes(&self) -> Result<Vec<u8>, RlError> {
+        let mut w = TensorWriter::new();
+        self.write_into(&mut w);
+        Ok(w.to_bytes()?)
+    }
+
+    pub fn from_checkpoint_bytes(bytes: &[u8], source: &str) -> Result<Self, RlError> {
+        let r = TensorReader::parse(bytes, source)?;
+        Self::read_from(&r)
+    }
+
+    /// True if every network, optimiser, buffer, counter and the random generator are
+    /// identical (bitwise for floats).
+    pub fn same_state_as(&self, other: &Ddpg) -> bool {
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        bits(self.actor.net.params()) == bits(other.actor.net.params())
+            && bits(self.actor_target.net.params()) == bits(other.actor_target.net.params())
+            && bits(self.critic.net.params()) == bits(other.critic.net.params())
+            && bits(self.critic_target.net.params()) == bits(other.critic_target.net.params())
+            && self.actor_opt == other.actor_opt
+            && self.critic_opt == other.critic_opt
+            && self.replay == other.replay
+            && self.rng == other.rng
+            && self.env_steps == other.env_steps
+            && self.updates == other.updates
+            && self.config == other.config
+    }
+}

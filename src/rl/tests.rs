@@ -1,0 +1,237 @@
+//! Tests of the RL core: the pendulum's dynamics, bootstrapping with (1 − terminated),
+//! bit-exact checkpoint and resume, and the pendulum swing-up check of DDPG.
+
+use super::ddpg::Ddpg;
+use super::ddpg_config::DdpgConfig;
+use super::env::Env;
+use super::pendulum::{Pendulum, EPISODE_STEPS};
+use crate::nn::Normalizer;
+use crate::seeding::rng_for;
+
+#[test]
+fn pendulum_step_matches_the_closed_form_and_ends_by_truncation() {
+    let mut env = Pendulum::new();
+    env.set_state(0.3, 0.5);
+    let step = env.step(&[1.0]).unwrap();
+    let omega = 0.5 + (15.0 * 0.3f64.sin() + 3.0) * 0.05;
+    let theta = 0.3 + omega * 0.05;
+    assert!((step.observation[0] - theta.cos()).abs() < 1e-15);
+    assert!((step.observation[1] - theta.sin()).abs() < 1e-15);
+    assert!((step.observation[2] - omega).abs() < 1e-15);
+    assert!((step.reward + (0.09 + 0.1 * 0.25 + 0.001)).abs() < 1e-15);
+    // Torque is clipped to 2; the angle in the cost is wrapped (θ = 2π + 0.1 costs 0.01).
+    env.set_state(2.0 * std::f64::consts::PI + 0.1, 0.0);
+    let step = env.step(&[50.0]).unwrap();
+    assert!((step.reward + (0.01 + 0.004)).abs() < 1e-12);
+    // Hanging straight down at rest stays there.
+    env.set_state(std::f64::consts::PI, 0.0);
+    for _ in 1..EPISODE_STEPS {
+        let s = env.step(&[0.0]).unwrap();
+        assert!(!s.done());
+    }
+    let last = env.step(&[0.0]).unwrap();
+    assert!(last.truncated && !last.terminated);
+    assert!((last.observation[0] + 1.0).abs() < 1e-9);
+    assert!(env.step(&[0.0]).is_err(), "step after the episode ended");
+    env.reset(3);
+    assert!(env.step(&[0.0, 1.0]).is_err());
+    assert!(env.step(&[f64::NAN]).is_err());
+}
+
+fn tiny_config() -> DdpgConfig {
+    DdpgConfig {
+        actor_hidden: vec![16],
+        critic_hidden: vec![16],
+        batch_size: 16,
+        learning_starts: 32,
+        random_steps: 32,
+        replay_capacity: 500,
+        tau: 0.05,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn critic_bootstraps_through_truncation_but_not_through_termination() {
+    // A one-state task with reward 1 per step: Q = 1 if every step is terminal,
+    // Q = 1/(1 − γ) = 5 if the episode only gets cut (γ = 0.8).
+    for (terminated, expected) in [(true, 1.0), (false, 5.0)] {
+        let config = DdpgConfig {
+            gamma: 0.8,
+            critic_lr: 3e-3,
+            ..tiny_config()
+        };
+        let mut agent =
+            Ddpg::new(config, Normalizer::identity(1), 1, 1.0, rng_for(5, &[])).unwrap();
+        let obs = [0.5];
+        for _ in 0..3000 {
+            let a = agent.act(&obs).unwrap();
+            agent.observe(&obs, &a, 1.0, &obs, terminated).unwrap();
+        }
+        let stats = agent.update().unwrap();
+        assert!(
+            (stats.mean_q - expected).abs() < 0.1 * expected,
+            "terminated={terminated}: mean Q {} vs {expected}",
+            stats.mean_q
+        );
+    }
+}
+
+/// Runs `steps` environment steps of training, episodes seeded by their index.
+fn run(
+    agent: &mut Ddpg,
+    env: &mut Pendulum,
+    steps: usize,
+    start_step: usize,
+    env_seed: u64,
+) -> Vec<f64> {
+    let mut returns = Vec::new();
+    let mut episode_return = 0.0;
+    let mut obs = env.observation();
+    for t in start_step..start_step + steps {
+        if t % EPISODE_STEPS == 0 {
+            obs = env.reset(crate::seeding::derive_seed(
+                env_seed,
+                &[(t / EPISODE_STEPS) as u64],
+            ));
+            episode_return = 0.0;
+        }
+        let action = agent.act(&obs).unwrap();
+        let step = env.step(&action).unwrap();
+        agent
+            .observe(
+                &obs,
+                &action,
+                step.reward,
+                &step.observation,
+                step.terminated,
+            )
+            .unwrap();
+        episode_return += step.reward;
+        if step.done() {
+            returns.push(episode_return);
+        }
+        obs = step.observation;
+    }
+    returns
+}
+
+#[test]
+fn checkpoint_and_resume_continue_bit_identically() {
+    let make = || {
+        Ddpg::new(
+            tiny_config(),
+            Normalizer::identity(3),
+            1,
+            2.0,
+            rng_for(9, &[1]),
+        )
+        .unwrap()
+    };
+    let (mut straight, mut env_a) = (make(), Pendulum::new());
+    run(&mut straight, &mut env_a, 400, 0, 7);
+
+    let (mut first, mut env_b) = (make(), Pendulum::new());
+    run(&mut first, &mut env_b, 200, 0, 7);
+    let bytes = first.to_checkpoint_bytes().unwrap();
+    let mut resumed = Ddpg::from_checkpoint_bytes(&bytes, "mem").unwrap();
+    assert!(resumed.same_state_as(&first));
+    assert_eq!(resumed.to_checkpoint_bytes().unwrap(), bytes);
+    drop(first);
+    // Episodes are 200 steps and reseeded from their index, so the environment needs no state.
+    run(&mut resumed, &mut env_b, 200, 200, 7);
+    assert!(resumed.same_state_as(&straight));
+    assert_eq!(
+        resumed.to_checkpoint_bytes().unwrap(),
+        straight.to_checkpoint_bytes().unwrap()
+    );
+
+    // A truncated or foreign checkpoint is an error, not a panic.
+    assert!(Ddpg::from_checkpoint_bytes(&bytes[..bytes.len() / 3], "cut").is_err());
+    let actor_file = straight.actor().to_bytes(&[]).unwrap();
+    assert!(Ddpg::from_checkpoint_bytes(&actor_file, "actor").is_err());
+}
+
+#[test]
+fn agent_rejects_bad_transitions() {
+    let mut agent = Ddpg::new(
+        tiny_config(),
+        Normalizer::identity(3),
+        1,
+        2.0,
+        rng_for(1, &[]),
+    )
+    .unwrap();
+    assert!(agent.act(&[0.0, 1.0]).is_err());
+    assert!(agent.act(&[0.0, f64::NAN, 1.0]).is_err());
+    assert!(agent
+        .observe(&[0.0; 3], &[0.0], f64::NAN, &[0.0; 3], false)
+        .is_err());
+    assert!(agent
+        .observe(&[0.0; 3], &[0.0, 0.0], 1.0, &[0.0; 3], false)
+        .is_err());
+    assert!(agent.update().is_err(), "update with an empty buffer");
+    let bad = DdpgConfig {
+        tau: 0.0,
+        ..tiny_config()
+    };
+    assert!(Ddpg::new(bad, Normalizer::identity(3), 1, 2.0, rng_for(1, &[])).is_err());
+}
+
+/// The pendulum settings of the swing-up check.
+pub fn pendulum_config() -> DdpgConfig {
+    DdpgConfig {
+        gamma: 0.98,
+        tau: 0.005,
+        actor_lr: 1e-3,
+        critic_lr: 1e-3,
+        actor_hidden: vec![64, 64],
+        critic_hidden: vec![64, 64],
+        batch_size: 128,
+        replay_capacity: 20_000,
+        random_steps: 1000,
+        learning_starts: 1000,
+        updates_per_step: 1,
+        noise_std: 0.1,
+        noise_std_final: 0.1,
+        noise_decay_steps: 0,
+        max_grad_norm: 0.0,
+    }
+}
+
+/// Issue 6's check: mean return over the last 10 episodes ≥ −200 within 20,000 steps,
+/// 3 of 3 seeds (Stable-Baselines3's DDPG: about −152 ± 94). Seeds run in parallel threads.
+#[test]
+fn ddpg_swings_up_the_pendulum_for_three_of_three_seeds() {
+    let results: Vec<(u64, f64)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..3u64)
+            .map(|seed| {
+                scope.spawn(move || {
+                    let mut agent = Ddpg::new(
+                        pendulum_config(),
+                        Normalizer::identity(3),
+                        1,
+                        2.0,
+                        rng_for(seed, &[100]),
+                    )
+                    .unwrap();
+                    let mut env = Pendulum::new();
+                    let returns = run(&mut agent, &mut env, 20_000, 0, 1000 + seed);
+                    assert_eq!(returns.len(), 100);
+                    let last10 = returns[90..].iter().sum::<f64>() / 10.0;
+                    (seed, last10)
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for (seed, last10) in &results {
+        eprintln!("pendulum seed {seed}: mean return of the last 10 episodes {last10:.1}");
+    }
+    for (seed, last10) in results {
+        assert!(
+            last10 >= -200.0,
+            "seed {seed}: mean return {last10:.1} < -200"
+        );
+    }
+}
