@@ -1,8 +1,15 @@
-//! The collected transitions as MCAP: writer and checked reader.
+//! The collected transitions as MCAP: the file layout ([`format`]), the atomic writer
+//! ([`writer`]), the checked reader ([`reader`]) and the random-action collection loop
+//! ([`collect`]).
 
+pub mod collect;
+pub mod format;
 pub mod reader;
+pub mod writer;
 
-pub use reader::{read_transitions, DatasetError};
+pub use format::{DatasetMeta, TransitionRecord, FORMAT_VERSION};
+pub use reader::{read_dataset, read_transitions, Dataset, DatasetError};
+pub use writer::DatasetWriter;
 
 use crate::task::layout::Foot;
 
