@@ -22,6 +22,8 @@ pub mod dataset;
 pub mod gp;
 pub mod hgp;
 pub mod nn;
+pub mod plot;
+pub mod progress;
 pub mod rl;
 pub mod seeding;
 pub mod sim;

@@ -1,1 +1,372 @@
-//! placeholder
+//! The off-line random-action collection (DESIGN.md section 3): each episode resets the
+//! environment, then applies random discrete actions (every component uniform over
+//! `action_levels` evenly spaced levels in [-bound, bound]) until a fall, a cut, or the step
+//! limit; the next episode starts with a fresh reset.
+//!
+//! Determinism: episode `i` resets with `derive_seed(root, [COLLECT, i])` and draws its
+//! actions from a stream under that seed, and results are written in episode order, so
+//! the file does not depend on the thread count. Environments are built once per rayon
+//! work item and reused across episodes, which relies on [`Env::reset`]'s contract that an
+//! episode depends only on its seed.
+
+use std::path::Path;
+
+use rand::RngExt;
+use rayon::prelude::*;
+
+use super::format::{DatasetMeta, TransitionRecord, SUMMARY_METADATA_NAME};
+use super::writer::DatasetWriter;
+use super::DatasetError;
+use crate::rl::{Env, EnvError};
+use crate::seeding::{self, stream};
+use crate::task::layout::StepInfo;
+
+/// Stream under an episode's seed that its actions are drawn from.
+const ACTION_STREAM: u64 = 0;
+
+/// What to collect.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CollectPlan {
+    /// Root seed of the run.
+    pub root_seed: u64,
+    /// Number of episodes (at least 1).
+    pub episodes: usize,
+    /// Step limit per episode (at least 1); an episode that reaches it is truncated.
+    pub steps_per_episode: usize,
+    /// Discrete levels per action component (at least 2), evenly spaced in the bound.
+    pub action_levels: usize,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CollectError {
+    #[error("collect needs at least one episode (collect.episodes is 0)")]
+    NoEpisodes,
+    #[error("collect.episodes is {0}: at most {max} episodes", max = u32::MAX)]
+    TooManyEpisodes(usize),
+    #[error("collect needs at least one step per episode (collect.steps_per_episode is 0)")]
+    NoSteps,
+    #[error("collect.action_levels is {0}: need at least 2 levels (-bound and +bound)")]
+    TooFewLevels(usize),
+    #[error("cannot build the environment: {0}")]
+    MakeEnv(String),
+    #[error("the environment has {got}-d {what}s, the dataset layout has {expected}")]
+    Dimension {
+        what: &'static str,
+        got: usize,
+        expected: usize,
+    },
+    #[error("the environment's action bound is {got} rad, the dataset layout says {expected}")]
+    Bound { got: f64, expected: f64 },
+    #[error("episode {episode}, step {step}: {source}")]
+    Step {
+        episode: u32,
+        step: u32,
+        source: EnvError,
+    },
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
+}
+
+/// One finished episode, as reported to the progress callback.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeReport {
+    pub episode: u32,
+    /// Transitions (control steps) in the episode.
+    pub steps: u32,
+    /// Ended by a fall.
+    pub fell: bool,
+}
+
+/// What a collect produced.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CollectSummary {
+    pub episodes: usize,
+    pub transitions: u64,
+    /// Episodes that ended in a fall.
+    pub falls: usize,
+    /// Episodes cut by the step limit or the environment.
+    pub truncations: usize,
+    /// Mean transitions per episode.
+    pub mean_episode_length: f64,
+    /// Transitions of each episode, in episode order.
+    pub episode_lengths: Vec<u32>,
+    /// Per-component minimum and maximum over every state (s and s') and action.
+    pub state_min: Vec<f64>,
+    pub state_max: Vec<f64>,
+    pub action_min: Vec<f64>,
+    pub action_max: Vec<f64>,
+    /// Size of the dataset file (bytes).
+    pub bytes: u64,
+}
+
+impl CollectSummary {
+    fn new(state_dim: usize, action_dim: usize) -> Self {
+        CollectSummary {
+            episodes: 0,
+            transitions: 0,
+            falls: 0,
+            truncations: 0,
+            mean_episode_length: 0.0,
+            episode_lengths: Vec::new(),
+            state_min: vec![f64::INFINITY; state_dim],
+            state_max: vec![f64::NEG_INFINITY; state_dim],
+            action_min: vec![f64::INFINITY; action_dim],
+            action_max: vec![f64::NEG_INFINITY; action_dim],
+            bytes: 0,
+        }
+    }
+
+    fn add(&mut self, r: &TransitionRecord) {
+        self.transitions += 1;
+        for s in [&r.state, &r.next_state] {
+            for (j, &x) in s.iter().enumerate() {
+                self.state_min[j] = self.state_min[j].min(x);
+                self.state_max[j] = self.state_max[j].max(x);
+            }
+        }
+        for (j, &x) in r.action.iter().enumerate() {
+            self.action_min[j] = self.action_min[j].min(x);
+            self.action_max[j] = self.action_max[j].max(x);
+        }
+    }
+
+    /// Episode-length histogram: `(lower, upper, count)` over `bins` equal bins from 0 to
+    /// the step limit (the figure "how quickly random actions make the robot fall").
+    pub fn length_histogram(
+        &self,
+        steps_per_episode: usize,
+        bins: usize,
+    ) -> Vec<(u32, u32, usize)> {
+        let bins = bins.max(1);
+        let width = steps_per_episode.div_ceil(bins).max(1);
+        let mut counts = vec![0; steps_per_episode.div_ceil(width).max(1)];
+        for &len in &self.episode_lengths {
+            let bin = ((len as usize).saturating_sub(1) / width).min(counts.len() - 1);
+            counts[bin] += 1;
+        }
+        counts
+            .iter()
+            .enumerate()
+            .map(|(b, &c)| ((b * width + 1) as u32, ((b + 1) * width) as u32, c))
+            .collect()
+    }
+
+    fn to_metadata(&self) -> std::collections::BTreeMap<String, String> {
+        let json = |v: &Vec<f64>| serde_json::to_string(v).expect("finite floats serialise");
+        std::collections::BTreeMap::from([
+            ("episodes".into(), self.episodes.to_string()),
+            ("transitions".into(), self.transitions.to_string()),
+            ("falls".into(), self.falls.to_string()),
+            ("truncations".into(), self.truncations.to_string()),
+            (
+                "mean_episode_length".into(),
+                self.mean_episode_length.to_string(),
+            ),
+            (
+                "episode_lengths".into(),
+                serde_json::to_string(&self.episode_lengths).expect("serialises"),
+            ),
+            ("state_min".into(), json(&self.state_min)),
+            ("state_max".into(), json(&self.state_max)),
+            ("action_min".into(), json(&self.action_min)),
+            ("action_max".into(), json(&self.action_max)),
+        ])
+    }
+}
+
+/// The `levels` evenly spaced action levels in [-bound, bound] (exactly 0 in the middle for
+/// an odd count, exactly ±bound at the ends).
+pub fn action_levels(levels: usize, bound: f64) -> Vec<f64> {
+    let last = (levels - 1) as f64;
+    (0..levels)
+        .map(|k| {
+            let (a, b) = (k as f64, last - k as f64);
+            // Symmetric in k <-> last - k, so level k is exactly -level(last - k).
+            bound * (a - b) / last
+        })
+        .collect()
+}
+
+impl CollectPlan {
+    pub fn validate(&self) -> Result<(), CollectError> {
+        if self.episodes == 0 {
+            return Err(CollectError::NoEpisodes);
+        }
+        if u32::try_from(self.episodes).is_err() {
+            return Err(CollectError::TooManyEpisodes(self.episodes));
+        }
+        if self.steps_per_episode == 0 {
+            return Err(CollectError::NoSteps);
+        }
+        if self.action_levels < 2 {
+            return Err(CollectError::TooFewLevels(self.action_levels));
+        }
+        Ok(())
+    }
+}
+
+fn error_chain(error: &dyn std::error::Error) -> String {
+    let mut text = error.to_string();
+    let mut source = error.source();
+    while let Some(s) = source {
+        text.push_str(": ");
+        text.push_str(&s.to_string());
+        source = s.source();
+    }
+    text
+}
+
+/// Runs `plan` with environments from `make_env` (in the current rayon pool) and writes the
+/// dataset to `path` atomically. `on_episode` is called from the workers as episodes finish
+/// (in no particular order): it is for progress only.
+pub fn collect_dataset<E, F, ME>(
+    make_env: F,
+    plan: &CollectPlan,
+    meta: &DatasetMeta,
+    path: &Path,
+    on_episode: &(dyn Fn(&EpisodeReport) + Sync),
+) -> Result<CollectSummary, CollectError>
+where
+    E: Env<Info = StepInfo> + Send,
+    F: Fn() -> Result<E, ME> + Sync,
+    ME: std::error::Error,
+{
+    plan.validate()?;
+    // Bad paths fail before any simulation runs.
+    let mut writer = DatasetWriter::create(path, meta)?;
+    let probe = make_env().map_err(|e| CollectError::MakeEnv(error_chain(&e)))?;
+    for (what, got, expected) in [
+        ("observation", probe.observation_dim(), meta.state_dim()),
+        ("action", probe.action_dim(), meta.action_dim()),
+    ] {
+        if got != expected {
+            return Err(CollectError::Dimension {
+                what,
+                got,
+                expected,
+            });
+        }
+    }
+    let bound = probe.action_bound();
+    if bound != meta.action_bound_rad {
+        return Err(CollectError::Bound {
+            got: bound,
+            expected: meta.action_bound_rad,
+        });
+    }
+    drop(probe);
+    let levels = action_levels(plan.action_levels, bound);
+
+    let mut summary = CollectSummary::new(meta.state_dim(), meta.action_dim());
+    // Batches bound the memory held before writing; their size changes nothing in the file.
+    let batch = (rayon::current_num_threads() * 8).max(8);
+    for start in (0..plan.episodes).step_by(batch) {
+        let end = (start + batch).min(plan.episodes);
+        let episodes: Vec<Result<Vec<TransitionRecord>, CollectError>> = (start..end)
+            .into_par_iter()
+            .map_init(
+                || make_env().map_err(|e| error_chain(&e)),
+                |env, i| {
+                    let env = env.as_mut().map_err(|e| CollectError::MakeEnv(e.clone()))?;
+                    let records = run_episode(env, plan, &levels, i as u32)?;
+                    on_episode(&EpisodeReport {
+                        episode: i as u32,
+                        steps: records.len() as u32,
+                        fell: records.last().is_some_and(|r| r.terminated),
+                    });
+                    Ok(records)
+                },
+            )
+            .collect();
+        for records in episodes {
+            let records = records?;
+            for r in &records {
+                writer.write(r)?;
+                summary.add(r);
+            }
+            summary.episodes += 1;
+            summary.episode_lengths.push(records.len() as u32);
+            match records.last() {
+                Some(r) if r.terminated => summary.falls += 1,
+                Some(r) if r.truncated => summary.truncations += 1,
+                _ => {}
+            }
+        }
+    }
+    summary.mean_episode_length = summary.transitions as f64 / summary.episodes as f64;
+    writer.write_metadata(SUMMARY_METADATA_NAME, summary.to_metadata())?;
+    summary.bytes = writer.finish()?;
+    Ok(summary)
+}
+
+/// One episode: reset with the episode's seed, random actions until it ends.
+fn run_episode<E: Env<Info = StepInfo>>(
+    env: &mut E,
+    plan: &CollectPlan,
+    levels: &[f64],
+    episode: u32,
+) -> Result<Vec<TransitionRecord>, CollectError> {
+    let seed = seeding::derive_seed(plan.root_seed, &[stream::COLLECT, u64::from(episode)]);
+    let mut rng = seeding::rng_for(seed, &[ACTION_STREAM]);
+    let action_dim = env.action_dim();
+    let mut state = env.reset(seed);
+    let mut records = Vec::with_capacity(plan.steps_per_episode.min(4096));
+    for step in 0..plan.steps_per_episode as u32 {
+        let action: Vec<f64> = (0..action_dim)
+            .map(|_| levels[rng.random_range(0..levels.len())])
+            .collect();
+        let out = env.step(&action).map_err(|source| CollectError::Step {
+            episode,
+            step,
+            source,
+        })?;
+        let at_limit = step as usize + 1 == plan.steps_per_episode;
+        let terminated = out.terminated;
+        let truncated = !terminated && (out.truncated || at_limit);
+        let info = out.info;
+        records.push(TransitionRecord {
+            episode,
+            step,
+            time_s: info.time_s,
+            state: std::mem::replace(&mut state, out.observation.clone()),
+            action,
+            reward: out.reward,
+            next_state: out.observation,
+            terminated,
+            truncated,
+            platform_pitch_rad: info.platform_pitch_rad,
+            platform_roll_rad: info.platform_roll_rad,
+            support_foot: info.support_foot,
+            phase: info.phase,
+        });
+        if terminated || truncated {
+            break;
+        }
+    }
+    Ok(records)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn levels_are_evenly_spaced_symmetric_and_hit_the_bounds() {
+        let l = action_levels(11, 0.1);
+        assert_eq!(l.len(), 11);
+        assert_eq!((l[0], l[5], l[10]), (-0.1, 0.0, 0.1));
+        for k in 0..11 {
+            assert_eq!(l[k], -l[10 - k]);
+            assert!((l[k] - (-0.1 + 0.02 * k as f64)).abs() < 1e-15);
+        }
+        assert_eq!(action_levels(2, 0.1), vec![-0.1, 0.1]);
+    }
+
+    #[test]
+    fn histogram_counts_every_episode_once() {
+        let mut s = CollectSummary::new(1, 1);
+        s.episode_lengths = vec![1, 5, 10, 10, 3];
+        let h = s.length_histogram(10, 2);
+        assert_eq!(h, vec![(1, 5, 3), (6, 10, 2)]);
+    }
+}
