@@ -18,6 +18,7 @@ pub mod artifact;
 pub mod cli;
 pub mod commands;
 pub mod config;
+pub mod control;
 pub mod dataset;
 pub mod gp;
 pub mod hgp;

@@ -1,0 +1,224 @@
+//! Controllers that produce the balance task's action from its observation, and the
+//! episode loop shared by `rollout`, `train` and `eval-robustness`.
+//!
+//! `--controller` specs: `nominal` (the gait alone: zero action), `policy:FILE` (an actor
+//! file from `pretrain` or `train`), `hgp:DIR` (the model-based controller of `fit-hgp`).
+
+use std::path::PathBuf;
+use std::str::FromStr;
+
+use serde::Serialize;
+
+use crate::nn::policy::Actor;
+use crate::rl::{Env, EnvError};
+use crate::task::{StepInfo, SupportPhase};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ControlError {
+    #[error("malformed controller spec {0:?}: expected nominal, policy:FILE or hgp:DIR")]
+    Spec(String),
+    #[error("controller {name}: {message}")]
+    Load { name: String, message: String },
+    #[error("controller {name} produced an invalid action: {message}")]
+    Act { name: String, message: String },
+    #[error(transparent)]
+    Env(#[from] EnvError),
+}
+
+/// Which controller to run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ControllerSpec {
+    Nominal,
+    Policy(PathBuf),
+    Hgp(PathBuf),
+}
+
+impl FromStr for ControllerSpec {
+    type Err = ControlError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let s = s.trim();
+        if s == "nominal" {
+            return Ok(ControllerSpec::Nominal);
+        }
+        match s.split_once(':') {
+            Some(("policy", path)) if !path.is_empty() => Ok(ControllerSpec::Policy(path.into())),
+            Some(("hgp", dir)) if !dir.is_empty() => Ok(ControllerSpec::Hgp(dir.into())),
+            _ => Err(ControlError::Spec(s.to_string())),
+        }
+    }
+}
+
+impl std::fmt::Display for ControllerSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ControllerSpec::Nominal => write!(f, "nominal"),
+            ControllerSpec::Policy(p) => write!(f, "policy:{}", p.display()),
+            ControllerSpec::Hgp(p) => write!(f, "hgp:{}", p.display()),
+        }
+    }
+}
+
+/// Maps an observation to an action; may learn from the transitions it sees.
+pub trait Controller: Send {
+    fn name(&self) -> String;
+    /// The action for `observation` (exploitation: no exploration noise).
+    fn act(&mut self, observation: &[f64]) -> Result<Vec<f64>, ControlError>;
+    /// Called after every step with the transition; online learners update here.
+    fn observe(
+        &mut self,
+        _observation: &[f64],
+        _action: &[f64],
+        _next_observation: &[f64],
+    ) -> Result<(), ControlError> {
+        Ok(())
+    }
+}
+
+/// The gait with no correction: the floor every method must beat.
+pub struct NominalController {
+    pub action_dim: usize,
+}
+
+impl Controller for NominalController {
+    fn name(&self) -> String {
+        "nominal".into()
+    }
+
+    fn act(&mut self, _observation: &[f64]) -> Result<Vec<f64>, ControlError> {
+        Ok(vec![0.0; self.action_dim])
+    }
+}
+
+/// A trained actor, run greedily.
+pub struct PolicyController {
+    pub name: String,
+    pub actor: Actor<f32>,
+}
+
+impl PolicyController {
+    /// Loads an actor file, checking it against the environment's dimensions.
+    pub fn load(
+        path: &std::path::Path,
+        obs_dim: usize,
+        action_dim: usize,
+        action_bound: f64,
+    ) -> Result<Self, ControlError> {
+        let name = format!("policy:{}", path.display());
+        let actor = Actor::load(path, obs_dim, action_dim, action_bound).map_err(|e| {
+            ControlError::Load {
+                name: name.clone(),
+                message: e.to_string(),
+            }
+        })?;
+        Ok(PolicyController { name, actor })
+    }
+}
+
+impl Controller for PolicyController {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    fn act(&mut self, observation: &[f64]) -> Result<Vec<f64>, ControlError> {
+        self.actor.act(observation).map_err(|e| ControlError::Act {
+            name: self.name.clone(),
+            message: e.to_string(),
+        })
+    }
+}
+
+/// What one episode of the balance task measured.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct EpisodeStats {
+    pub steps: usize,
+    pub total_reward: f64,
+    /// The episode ended in a fall.
+    pub fell: bool,
+    /// Distance walked along the platform (m).
+    pub distance_m: f64,
+    /// Simulated duration (s).
+    pub time_s: f64,
+    /// Mean CoP error over the single-support control steps (m); `None` if there were none.
+    pub mean_ss_cop_error_m: Option<f64>,
+    /// distance / time (m/s).
+    pub velocity_m_s: f64,
+}
+
+/// Per-step observer of an episode (recording, CoP samples, ...).
+pub trait StepObserver {
+    fn on_step(&mut self, info: &StepInfo);
+}
+
+impl StepObserver for () {
+    fn on_step(&mut self, _info: &StepInfo) {}
+}
+
+/// Runs one episode from `reset(seed)` until it terminates or is truncated (or
+/// `max_steps` is reached), letting the controller observe every transition.
+pub fn run_episode<E, C, O>(
+    env: &mut E,
+    controller: &mut C,
+    seed: u64,
+    max_steps: usize,
+    observer: &mut O,
+) -> Result<EpisodeStats, ControlError>
+where
+    E: Env<Info = StepInfo> + ?Sized,
+    C: Controller + ?Sized,
+    O: StepObserver + ?Sized,
+{
+    let mut observation = env.reset(seed);
+    let mut stats = EpisodeStats {
+        steps: 0,
+        total_reward: 0.0,
+        fell: false,
+        distance_m: 0.0,
+        time_s: 0.0,
+        mean_ss_cop_error_m: None,
+        velocity_m_s: 0.0,
+    };
+    let (mut ss_error_sum, mut ss_steps) = (0.0, 0usize);
+    while stats.steps < max_steps {
+        let action = controller.act(&observation)?;
+        let step = env.step(&action)?;
+        controller.observe(&observation, &action, &step.observation)?;
+        observer.on_step(&step.info);
+        stats.steps += 1;
+        stats.total_reward += step.reward;
+        if step.info.phase == SupportPhase::Single {
+            ss_error_sum += step.info.cop_error_m;
+            ss_steps += 1;
+        }
+        stats.distance_m = step.info.distance_m;
+        stats.time_s = step.info.time_s;
+        stats.fell = step.terminated;
+        let done = step.done();
+        observation = step.observation;
+        if done {
+            break;
+        }
+    }
+    if ss_steps > 0 {
+        stats.mean_ss_cop_error_m = Some(ss_error_sum / ss_steps as f64);
+    }
+    if stats.time_s > 0.0 {
+        stats.velocity_m_s = stats.distance_m / stats.time_s;
+    }
+    Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn controller_specs_parse_and_print_back() {
+        for s in ["nominal", "policy:runs/a.safetensors", "hgp:runs/x/hgp"] {
+            assert_eq!(s.parse::<ControllerSpec>().unwrap().to_string(), s);
+        }
+        for bad in ["", "policy:", "hgp", "random", "policy"] {
+            assert!(bad.parse::<ControllerSpec>().is_err(), "{bad:?}");
+        }
+    }
+}
