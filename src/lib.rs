@@ -22,6 +22,7 @@ pub mod dataset;
 pub mod gp;
 pub mod hgp;
 pub mod nn;
+pub mod recording;
 pub mod rl;
 pub mod seeding;
 pub mod sim;

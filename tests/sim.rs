@@ -219,3 +219,87 @@ fn the_same_seed_gives_bit_identical_trajectories() {
         "a different seed changes the noise and the start"
     );
 }
+
+use crate::util::TestDir;
+
+#[test]
+fn rollout_reports_json_episodes_and_records_a_readable_mcap() {
+    let t = TestDir::new();
+    // A short time limit keeps this quick; the gait itself is tested above.
+    let out = t.naohrl(&[
+        "--json",
+        "--set",
+        "task.max_episode_s=2",
+        "rollout",
+        "--platform",
+        "sine-pitch:7@0.25",
+        "--episodes",
+        "2",
+        "--record",
+        "ep.mcap",
+    ]);
+    assert_eq!(out.status, 0, "{}", out.stderr);
+    let lines: Vec<serde_json::Value> = out
+        .stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3, "{}", out.stdout);
+    for episode in &lines[..2] {
+        assert!(episode["distance_m"].as_f64().unwrap().is_finite());
+        assert!(episode["end"].is_string());
+    }
+    assert_eq!(lines[2]["summary"], true);
+    assert_eq!(lines[2]["episodes"], 2);
+    let bytes = std::fs::read(t.join("ep.mcap")).unwrap();
+    let topics: std::collections::BTreeSet<String> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap().channel.topic.clone())
+        .collect();
+    assert!(
+        topics.contains("/tf") && topics.contains("/fsr"),
+        "{topics:?}"
+    );
+}
+
+#[test]
+fn bad_simulator_inputs_exit_2_with_a_message_naming_the_problem() {
+    let t = TestDir::new();
+    let broken = t.write("broken.urdf", "<robot name=\"x\"><link name=\"torso\">");
+    let no_joints = t.write(
+        "nojoints.urdf",
+        "<robot name=\"x\"><link name=\"torso\"/></robot>",
+    );
+    let broken_arg = format!("sim.urdf={}", broken.display());
+    let no_joints_arg = format!("sim.urdf={}", no_joints.display());
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["--set", "sim.bogus=1", "rollout"], "bogus"),
+        (
+            vec!["--set", "sim.physics_hz=\"fast\"", "rollout"],
+            "physics_hz",
+        ),
+        (
+            vec!["--set", "sim.physics_hz=-5", "rollout"],
+            "sim.physics_hz",
+        ),
+        (vec!["--set", "gait.step_length_m=0.5", "rollout"], "gait"),
+        (vec!["rollout", "--platform", "pitch:abc"], "pitch:abc"),
+        (
+            vec!["rollout", "--platform", "sine-pitch:7"],
+            "sine-pitch:7",
+        ),
+        (
+            vec!["--set", "sim.urdf=missing.urdf", "rollout"],
+            "missing.urdf",
+        ),
+        (vec!["--set", broken_arg.as_str(), "rollout"], "broken.urdf"),
+        (vec!["--set", no_joints_arg.as_str(), "rollout"], "LFoot"),
+        (vec!["rollout", "--controller", "magic"], "magic"),
+    ];
+    for (args, needle) in cases {
+        let out = t.naohrl(&args);
+        assert_eq!(out.status, 2, "{args:?}: {}", out.stderr);
+        assert!(out.stderr.contains(needle), "{args:?}: {}", out.stderr);
+        assert!(!out.stderr.contains("panicked"), "{args:?}: {}", out.stderr);
+    }
+}

@@ -1,7 +1,20 @@
-//! naohrl rollout: runs a controller on a platform and reports each episode; optionally
-//! records it as MCAP for Foxglove.
+//! naohrl rollout: runs a controller on a platform and reports each episode (distance
+//! walked, fell, mean single-support CoP error, walking velocity); optionally records the
+//! first episode as MCAP for Foxglove. Episodes run in parallel, each with its own seed
+//! derived from the run seed, so results do not depend on `--threads`.
 
 use std::path::PathBuf;
+
+use anyhow::Context;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::commands::{Ctx, UsageError};
+use crate::recording::EpisodeRecorder;
+use crate::rl::Env;
+use crate::seeding::{derive_seed, stream};
+use crate::sim::PlatformSpec;
+use crate::task::{BalanceEnv, EpisodeEnd, SupportPhase};
 
 /// Arguments of `naohrl rollout`.
 #[derive(Debug, Clone, clap::Args)]
@@ -19,6 +32,170 @@ pub struct Args {
     pub record: Option<PathBuf>,
 }
 
-pub fn execute(_ctx: &super::Ctx, _args: &Args) -> anyhow::Result<()> {
-    Err(super::not_yet("rollout"))
+/// One episode's result.
+#[derive(Debug, Clone, Serialize)]
+pub struct EpisodeReport {
+    pub episode: usize,
+    pub seed: u64,
+    pub platform: String,
+    pub controller: String,
+    pub distance_m: f64,
+    pub fell: bool,
+    /// Why the episode ended: fall, end-of-platform or time-limit.
+    pub end: EpisodeEnd,
+    /// Mean CoP error over the single-support control steps (m).
+    pub mean_ss_cop_error_m: f64,
+    /// Distance over simulated time (m/s).
+    pub velocity_m_s: f64,
+    pub time_s: f64,
+    pub steps: usize,
+    pub total_reward: f64,
+}
+
+/// Builds the environment for `platform`; its errors are the config's (exit 2).
+pub fn make_env(ctx: &Ctx, platform: PlatformSpec) -> anyhow::Result<BalanceEnv> {
+    let c = &ctx.config;
+    BalanceEnv::new(&c.sim, &c.gait, &c.task, platform)
+        .map_err(|e| UsageError::Invalid(e.to_string()).into())
+}
+
+/// Runs one nominal-gait episode (zero action), recording it if asked.
+pub fn nominal_episode(
+    env: &mut BalanceEnv,
+    seed: u64,
+    mut recorder: Option<&mut EpisodeRecorder>,
+) -> anyhow::Result<EpisodeReport> {
+    env.reset(seed);
+    if let Some(r) = recorder.as_deref_mut() {
+        r.record(env, &env.info().clone())?;
+    }
+    let zero = [0.0; 10];
+    let (mut ss_error, mut ss_steps, mut steps, mut total_reward) = (0.0, 0usize, 0usize, 0.0);
+    loop {
+        let step = env.step(&zero)?;
+        steps += 1;
+        total_reward += step.reward;
+        if step.info.phase == SupportPhase::Single {
+            ss_error += step.info.cop_error_m;
+            ss_steps += 1;
+        }
+        if let Some(r) = recorder.as_deref_mut() {
+            r.record(env, &step.info)?;
+        }
+        if step.done() {
+            let time_s = step.info.time_s;
+            return Ok(EpisodeReport {
+                episode: 0,
+                seed,
+                platform: env.platform().to_string(),
+                controller: "nominal".into(),
+                distance_m: step.info.distance_m,
+                fell: step.terminated,
+                end: env.end().unwrap_or(EpisodeEnd::TimeLimit),
+                mean_ss_cop_error_m: if ss_steps > 0 {
+                    ss_error / ss_steps as f64
+                } else {
+                    f64::NAN
+                },
+                velocity_m_s: step.info.distance_m / time_s,
+                time_s,
+                steps,
+                total_reward,
+            });
+        }
+    }
+}
+
+pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
+    let platform: PlatformSpec = args.platform.parse()?;
+    if args.episodes == 0 {
+        return Err(UsageError::Invalid("--episodes must be at least 1".into()).into());
+    }
+    match args.controller.as_str() {
+        "nominal" => {}
+        other if other.starts_with("policy:") || other.starts_with("hgp:") => {
+            return Err(crate::commands::not_yet(&format!(
+                "rollout --controller {other}"
+            )))
+        }
+        other => {
+            return Err(UsageError::Invalid(format!(
+                "unknown --controller {other:?} (expected nominal, policy:FILE or hgp:DIR)"
+            ))
+            .into())
+        }
+    }
+    // Build one env first so that config and model errors surface before any work.
+    let mut first_env = make_env(ctx, platform)?;
+    let seed_of = |episode: usize| derive_seed(ctx.config.seed, &[stream::ROLLOUT, episode as u64]);
+    let mut recorder = match &args.record {
+        Some(_) => Some(EpisodeRecorder::new()?),
+        None => None,
+    };
+    let first = nominal_episode(&mut first_env, seed_of(0), recorder.as_mut())?;
+    if let (Some(rec), Some(path)) = (recorder, &args.record) {
+        rec.finish(path)
+            .with_context(|| format!("writing the recording {}", path.display()))?;
+        ctx.log(format!("recorded episode 0 to {}", path.display()));
+    }
+    let pool = ctx.pool()?;
+    let rest: Vec<anyhow::Result<EpisodeReport>> = pool.install(|| {
+        (1..args.episodes)
+            .into_par_iter()
+            .map(|episode| {
+                let mut env = make_env(ctx, platform)?;
+                nominal_episode(&mut env, seed_of(episode), None)
+            })
+            .collect()
+    });
+    let mut reports = vec![first];
+    for r in rest {
+        reports.push(r?);
+    }
+    for (i, r) in reports.iter_mut().enumerate() {
+        r.episode = i;
+        r.controller = args.controller.clone();
+        ctx.emit(&serde_json::to_value(&*r)?, || {
+            format!(
+                "episode {:>3}  {}  distance {:.3} m  {}  mean SS CoP error {:.2} cm  velocity {:.4} m/s  ({:.1} s)",
+                r.episode,
+                r.platform,
+                r.distance_m,
+                match r.end {
+                    EpisodeEnd::Fall => "FELL",
+                    EpisodeEnd::EndOfPlatform => "end of platform",
+                    EpisodeEnd::TimeLimit => "time limit",
+                },
+                100.0 * r.mean_ss_cop_error_m,
+                r.velocity_m_s,
+                r.time_s
+            )
+        });
+    }
+    let n = reports.len() as f64;
+    let mean = |f: &dyn Fn(&EpisodeReport) -> f64| reports.iter().map(f).sum::<f64>() / n;
+    let falls = reports.iter().filter(|r| r.fell).count();
+    let summary = serde_json::json!({
+        "summary": true,
+        "controller": args.controller,
+        "platform": platform.to_string(),
+        "episodes": reports.len(),
+        "falls": falls,
+        "mean_distance_m": mean(&|r| r.distance_m),
+        "mean_ss_cop_error_m": mean(&|r| r.mean_ss_cop_error_m),
+        "mean_velocity_m_s": mean(&|r| r.velocity_m_s),
+    });
+    ctx.emit(&summary, || {
+        format!(
+            "{} on {}: {} episodes, {} falls, mean distance {:.3} m, mean SS CoP error {:.2} cm, mean velocity {:.4} m/s",
+            args.controller,
+            platform,
+            reports.len(),
+            falls,
+            mean(&|r| r.distance_m),
+            100.0 * mean(&|r| r.mean_ss_cop_error_m),
+            mean(&|r| r.velocity_m_s)
+        )
+    });
+    Ok(())
 }

@@ -36,6 +36,18 @@ pub enum TaskError {
     Sim(#[from] SimError),
 }
 
+/// How an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EpisodeEnd {
+    /// The robot fell (`terminated`).
+    Fall,
+    /// The front toe reached the platform's end (`truncated`).
+    EndOfPlatform,
+    /// The time limit (`truncated`).
+    TimeLimit,
+}
+
 /// Streams under an episode's seed.
 const STREAM_START: u64 = 0;
 const STREAM_NOISE: u64 = 1;
@@ -58,6 +70,7 @@ pub struct BalanceEnv {
     start_position_m: f64,
     info: StepInfo,
     fall: Option<FallReason>,
+    end: Option<EpisodeEnd>,
     done: bool,
 }
 
@@ -110,6 +123,7 @@ impl BalanceEnv {
                 fell: false,
             },
             fall: None,
+            end: None,
             done: false,
         };
         env.reset(0);
@@ -149,6 +163,11 @@ impl BalanceEnv {
     /// Why the episode ended in a fall, if it did.
     pub fn fall_reason(&self) -> Option<FallReason> {
         self.fall
+    }
+
+    /// How the episode ended (`None` while it runs).
+    pub fn end(&self) -> Option<EpisodeEnd> {
+        self.end
     }
 
     /// The nominal gait's current joint targets (without the action).
@@ -294,6 +313,7 @@ impl Env for BalanceEnv {
         self.start_position_m = self.world.position_along_platform_m();
         self.measured_cop = cop::desired_cop(Foot::Left);
         self.done = false;
+        self.end = None;
         if self.advance().is_err() {
             // A world that blows up while standing still is a broken model: report it at
             // the first step.
@@ -330,11 +350,19 @@ impl Env for BalanceEnv {
             self.done = true;
             return Err(e);
         }
-        let terminated = self.info.fell;
-        let truncated = !terminated
-            && (self.world.front_toe_along_platform_m()
-                >= self.world.platform_length_m() - self.task.end_margin_m
-                || self.world.time_s() >= self.task.max_episode_s - 1e-9);
+        self.end = if self.info.fell {
+            Some(EpisodeEnd::Fall)
+        } else if self.world.front_toe_along_platform_m()
+            >= self.world.platform_length_m() - self.task.end_margin_m
+        {
+            Some(EpisodeEnd::EndOfPlatform)
+        } else if self.world.time_s() >= self.task.max_episode_s - 1e-9 {
+            Some(EpisodeEnd::TimeLimit)
+        } else {
+            None
+        };
+        let terminated = self.end == Some(EpisodeEnd::Fall);
+        let truncated = self.end.is_some() && !terminated;
         self.done = terminated || truncated;
         Ok(Step {
             observation: self.observation.to_vec(),

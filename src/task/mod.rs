@@ -5,5 +5,5 @@ pub mod config;
 pub mod env;
 pub mod layout;
 
-pub use env::{BalanceEnv, TaskError};
+pub use env::{BalanceEnv, EpisodeEnd, TaskError};
 pub use layout::{Foot, StepInfo, SupportPhase, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
