@@ -11,6 +11,7 @@
 //! - [`hgp`]: the two-layer hierarchical GP, expected cost, initial control inputs,
 //!   the model-based controller.
 //! - [`dataset`]: the collected transitions as MCAP.
+//! - [`recording`]: episode recordings as MCAP for Foxglove (frames, joints, FSRs, CoP).
 //! - [`commands`]: one file per subcommand, wiring the above together.
 //! - [`config`], [`artifact`], [`seeding`]: shared plumbing.
 

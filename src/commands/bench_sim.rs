@@ -13,6 +13,19 @@ use crate::sim::PlatformSpec;
 /// Control steps timed per platform.
 const STEPS: usize = 3000;
 
+/// CPU time of the calling thread (s), from /proc (Linux); `None` elsewhere. On a shared
+/// machine the wall clock includes time spent waiting for a core; CPU time does not.
+fn thread_cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    // Fields after the command name (which is in parentheses): utime is the 12th, stime
+    // the 13th, in clock ticks (100 per second on Linux).
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = fields.get(11)?.parse().ok()?;
+    let stime: f64 = fields.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
+}
+
 pub fn execute(ctx: &Ctx) -> anyhow::Result<()> {
     let mut parts = Vec::new();
     let mut results = Vec::new();
@@ -24,6 +37,7 @@ pub fn execute(ctx: &Ctx) -> anyhow::Result<()> {
         let mut episode = 0u64;
         env.reset(derive_seed(ctx.config.seed, &[stream::BENCH, episode]));
         let start = Instant::now();
+        let cpu_start = thread_cpu_s();
         let mut resets = 0.0;
         for _ in 0..STEPS {
             let step = env.step(&zero)?;
@@ -35,8 +49,13 @@ pub fn execute(ctx: &Ctx) -> anyhow::Result<()> {
             }
         }
         let wall = start.elapsed().as_secs_f64();
+        let cpu = match (cpu_start, thread_cpu_s()) {
+            (Some(a), Some(b)) if b > a => Some(b - a),
+            _ => None,
+        };
         let steps_per_s = STEPS as f64 / wall;
         let real_time = STEPS as f64 * dt / wall;
+        let steps_per_cpu_s = cpu.map(|c| STEPS as f64 / c);
         let value = serde_json::json!({
             "platform": spec,
             "control_steps": STEPS,
@@ -47,14 +66,23 @@ pub fn execute(ctx: &Ctx) -> anyhow::Result<()> {
             "episodes": episode + 1,
             "control_steps_per_s": steps_per_s,
             "real_time_factor": real_time,
+            "cpu_s": cpu,
+            "control_steps_per_cpu_s": steps_per_cpu_s,
+            "real_time_factor_cpu": steps_per_cpu_s.map(|r| r * dt),
         });
         ctx.emit(&value, || {
             format!(
-                "{spec}: {STEPS} control steps in {wall:.2} s ({} episodes): {steps_per_s:.0} control steps/s, {real_time:.1}x real time",
-                episode + 1
+                "{spec}: {STEPS} control steps in {wall:.2} s wall, {} s CPU ({} episodes): {steps_per_s:.0} control steps/s wall ({real_time:.1}x real time), {} per CPU second",
+                cpu.map_or("?".into(), |c| format!("{c:.2}")),
+                episode + 1,
+                steps_per_cpu_s.map_or("?".into(), |r| format!("{r:.0}"))
             )
         });
-        parts.push(format!("{spec} {steps_per_s:.0} steps/s ({real_time:.1}x)"));
+        parts.push(format!(
+            "{spec} {steps_per_s:.0} steps/s wall ({real_time:.1}x), {} steps/CPU-s ({}x)",
+            steps_per_cpu_s.map_or("?".into(), |r| format!("{r:.0}")),
+            steps_per_cpu_s.map_or("?".into(), |r| format!("{:.1}", r * dt))
+        ));
         results.push(value);
     }
     let summary =

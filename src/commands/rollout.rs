@@ -43,8 +43,8 @@ pub struct EpisodeReport {
     pub fell: bool,
     /// Why the episode ended: fall, end-of-platform or time-limit.
     pub end: EpisodeEnd,
-    /// Mean CoP error over the single-support control steps (m).
-    pub mean_ss_cop_error_m: f64,
+    /// Mean CoP error over the single-support control steps (m); null without any.
+    pub mean_ss_cop_error_m: Option<f64>,
     /// Distance over simulated time (m/s).
     pub velocity_m_s: f64,
     pub time_s: f64,
@@ -92,11 +92,7 @@ pub fn nominal_episode(
                 distance_m: step.info.distance_m,
                 fell: step.terminated,
                 end: env.end().unwrap_or(EpisodeEnd::TimeLimit),
-                mean_ss_cop_error_m: if ss_steps > 0 {
-                    ss_error / ss_steps as f64
-                } else {
-                    f64::NAN
-                },
+                mean_ss_cop_error_m: (ss_steps > 0).then(|| ss_error / ss_steps as f64),
                 velocity_m_s: step.info.distance_m / time_s,
                 time_s,
                 steps,
@@ -157,7 +153,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         r.controller = args.controller.clone();
         ctx.emit(&serde_json::to_value(&*r)?, || {
             format!(
-                "episode {:>3}  {}  distance {:.3} m  {}  mean SS CoP error {:.2} cm  velocity {:.4} m/s  ({:.1} s)",
+                "episode {:>3}  {}  distance {:.3} m  {}  mean SS CoP error {}  velocity {:.4} m/s  ({:.1} s)",
                 r.episode,
                 r.platform,
                 r.distance_m,
@@ -166,7 +162,8 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
                     EpisodeEnd::EndOfPlatform => "end of platform",
                     EpisodeEnd::TimeLimit => "time limit",
                 },
-                100.0 * r.mean_ss_cop_error_m,
+                r.mean_ss_cop_error_m
+                    .map_or("n/a (no single support)".into(), |e| format!("{:.2} cm", 100.0 * e)),
                 r.velocity_m_s,
                 r.time_s
             )
@@ -175,6 +172,12 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     let n = reports.len() as f64;
     let mean = |f: &dyn Fn(&EpisodeReport) -> f64| reports.iter().map(f).sum::<f64>() / n;
     let falls = reports.iter().filter(|r| r.fell).count();
+    let ss_errors: Vec<f64> = reports
+        .iter()
+        .filter_map(|r| r.mean_ss_cop_error_m)
+        .collect();
+    let mean_ss_error =
+        (!ss_errors.is_empty()).then(|| ss_errors.iter().sum::<f64>() / ss_errors.len() as f64);
     let summary = serde_json::json!({
         "summary": true,
         "controller": args.controller,
@@ -182,18 +185,18 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         "episodes": reports.len(),
         "falls": falls,
         "mean_distance_m": mean(&|r| r.distance_m),
-        "mean_ss_cop_error_m": mean(&|r| r.mean_ss_cop_error_m),
+        "mean_ss_cop_error_m": mean_ss_error,
         "mean_velocity_m_s": mean(&|r| r.velocity_m_s),
     });
     ctx.emit(&summary, || {
         format!(
-            "{} on {}: {} episodes, {} falls, mean distance {:.3} m, mean SS CoP error {:.2} cm, mean velocity {:.4} m/s",
+            "{} on {}: {} episodes, {} falls, mean distance {:.3} m, mean SS CoP error {}, mean velocity {:.4} m/s",
             args.controller,
             platform,
             reports.len(),
             falls,
             mean(&|r| r.distance_m),
-            100.0 * mean(&|r| r.mean_ss_cop_error_m),
+            mean_ss_error.map_or("n/a".into(), |e| format!("{:.2} cm", 100.0 * e)),
             mean(&|r| r.velocity_m_s)
         )
     });

@@ -16,8 +16,13 @@ pub struct SimConfig {
     pub physics_hz: f64,
     /// Control rate (Hz, default 50): one `step(action)` per control period.
     pub control_hz: f64,
-    /// Velocity-solver iterations per physics step (default 4).
+    /// Solver iterations (substeps) per physics step (default 1). Each one rebuilds and
+    /// factors the multibody's mass matrix, most of the step's cost: 1 substep with 4
+    /// Gauss-Seidel iterations walks as well as 4 substeps (measured with `naohrl
+    /// rollout`) at about three times the speed (`naohrl bench sim`).
     pub solver_iterations: usize,
+    /// Projected Gauss-Seidel iterations inside each solver iteration (default 1).
+    pub pgs_iterations: usize,
     /// Stabilization iterations (default 0: with more, the feet creep, friction is not
     /// applied in that pass).
     pub stabilization_iterations: usize,
@@ -57,7 +62,8 @@ impl Default for SimConfig {
             urdf: String::new(),
             physics_hz: 200.0,
             control_hz: 50.0,
-            solver_iterations: 4,
+            solver_iterations: 1,
+            pgs_iterations: 4,
             stabilization_iterations: 0,
             servo_kp: 100.0,
             servo_kd: 1.0,
@@ -137,6 +143,12 @@ impl SimConfig {
         if self.solver_iterations == 0 {
             return Err(ConfigError::invalid(
                 "sim.solver_iterations",
+                "must be at least 1",
+            ));
+        }
+        if self.pgs_iterations == 0 {
+            return Err(ConfigError::invalid(
+                "sim.pgs_iterations",
                 "must be at least 1",
             ));
         }

@@ -97,6 +97,7 @@ impl World {
         let params = &mut phys.integration_parameters;
         params.dt = sim.physics_dt_s() as f32;
         params.num_solver_iterations = sim.solver_iterations;
+        params.num_internal_pgs_iterations = sim.pgs_iterations;
         params.num_internal_stabilization_iterations = sim.stabilization_iterations;
 
         let rotation = platform_rotation(&spec, 0.0);
