@@ -11,6 +11,7 @@
 //! - [`hgp`]: the two-layer hierarchical GP, expected cost, initial control inputs,
 //!   the model-based controller.
 //! - [`dataset`]: the collected transitions as MCAP.
+//! - [`recording`]: episode recordings as MCAP for Foxglove (frames, joints, FSRs, CoP).
 //! - [`commands`]: one file per subcommand, wiring the above together.
 //! - [`config`], [`artifact`], [`seeding`]: shared plumbing.
 
@@ -25,6 +26,7 @@ pub mod hgp;
 pub mod nn;
 pub mod plot;
 pub mod progress;
+pub mod recording;
 pub mod rl;
 pub mod seeding;
 pub mod sim;
