@@ -88,7 +88,9 @@ impl SeArd {
         for j in 0..k.ncols() {
             for i in 0..k.nrows() {
                 let r2 = (sq_a[i] + sq_b[j] - 2.0 * k[(i, j)]).max(0.0);
-                k[(i, j)] = sf2 * (-0.5 * r2).exp();
+                // libm, not std: on this machine glibc's exp runs ~30x slower right after
+                // faer's AVX-512 kernels (measured: 1.4 s against 0.08 s per 1e6 calls).
+                k[(i, j)] = sf2 * libm::exp(-0.5 * r2);
             }
         }
         k

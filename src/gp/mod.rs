@@ -17,10 +17,14 @@ pub mod exact;
 pub mod fit;
 pub mod kernel;
 pub mod linalg;
+pub mod model;
+pub mod sparse;
 
 pub use exact::ExactGp;
 pub use fit::{fit_hyperparameters, FitOptions, FitReport};
 pub use kernel::SeArd;
+pub use model::{GpModel, ModelKind, ModelSettings, OutputGp};
+pub use sparse::SparseGp;
 
 /// Errors of GP fitting and prediction (bad input gives one of these, never a NaN).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -1,0 +1,392 @@
+//! One independent GP per output dimension (the diagonal predictive covariance of the
+//! paper's equation (6)), with input and target normalisation, exact or sparse per size:
+//!
+//! - N ≤ `max_exact_points`: exact GP, hyperparameters fitted on all N points.
+//! - N > `max_exact_points`: hyperparameters fitted by the exact marginal likelihood on a
+//!   random subset of `inducing_points` rows (subset of data); that subset then serves as
+//!   the inducing inputs of the VFE posterior over all N points ([`super::sparse`]).
+//!
+//! Normalisation: inputs and targets are shifted to zero mean and scaled to unit standard
+//! deviation with the training statistics (a constant column is only shifted, scale 1).
+//! Outputs are fitted in parallel (rayon), each with sequential faer calls.
+
+use faer::{Mat, MatRef};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::exact::{ExactGp, Prediction};
+use super::fit::{fit_hyperparameters, FitOptions, FitReport};
+use super::kernel::SeArd;
+use super::sparse::{random_subset, select_rows, SparseGp};
+use super::GpError;
+
+/// How a [`GpModel`] is fitted.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelSettings {
+    /// Largest N fitted exactly; above it, the sparse approximation.
+    pub max_exact_points: usize,
+    /// Inducing inputs (and hyperparameter subset size) of the sparse approximation.
+    pub inducing_points: usize,
+    pub fit: FitOptions,
+}
+
+impl Default for ModelSettings {
+    fn default() -> Self {
+        ModelSettings {
+            max_exact_points: 2000,
+            inducing_points: 500,
+            fit: FitOptions::default(),
+        }
+    }
+}
+
+/// Which approximation a model or output uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ModelKind {
+    Exact,
+    Sparse,
+}
+
+/// Shift and scale of each column: normalised = (raw - mean) / std.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Normalisation {
+    pub mean: Vec<f64>,
+    pub std: Vec<f64>,
+}
+
+impl Normalisation {
+    /// Column statistics of `x`; a (near-)constant column gets scale 1.
+    pub fn of_columns(x: MatRef<'_, f64>) -> Normalisation {
+        let n = x.nrows().max(1) as f64;
+        let mut mean = vec![0.0; x.ncols()];
+        let mut std = vec![1.0; x.ncols()];
+        for j in 0..x.ncols() {
+            let m = (0..x.nrows()).map(|i| x[(i, j)]).sum::<f64>() / n;
+            let v = (0..x.nrows()).map(|i| (x[(i, j)] - m).powi(2)).sum::<f64>() / n;
+            mean[j] = m;
+            let s = v.sqrt();
+            std[j] = if s > 1e-12 * (1.0 + m.abs()) { s } else { 1.0 };
+        }
+        Normalisation { mean, std }
+    }
+
+    pub fn apply(&self, x: MatRef<'_, f64>) -> Mat<f64> {
+        Mat::from_fn(x.nrows(), x.ncols(), |i, j| {
+            (x[(i, j)] - self.mean[j]) / self.std[j]
+        })
+    }
+}
+
+/// One output's fitted GP.
+#[derive(Debug, Clone)]
+pub enum OutputGp {
+    Exact(ExactGp),
+    Sparse(SparseGp),
+}
+
+impl OutputGp {
+    pub fn hyper(&self) -> &SeArd {
+        match self {
+            OutputGp::Exact(g) => &g.hyper,
+            OutputGp::Sparse(g) => &g.hyper,
+        }
+    }
+
+    pub fn kind(&self) -> ModelKind {
+        match self {
+            OutputGp::Exact(_) => ModelKind::Exact,
+            OutputGp::Sparse(_) => ModelKind::Sparse,
+        }
+    }
+
+    pub fn jitter(&self) -> f64 {
+        match self {
+            OutputGp::Exact(g) => g.jitter,
+            OutputGp::Sparse(g) => g.jitter,
+        }
+    }
+
+    fn predict(&self, xs: MatRef<'_, f64>) -> Prediction {
+        match self {
+            OutputGp::Exact(g) => g.predict(xs),
+            OutputGp::Sparse(g) => g.predict(xs),
+        }
+    }
+}
+
+/// Independent GPs for the p outputs of one input space.
+#[derive(Debug, Clone)]
+pub struct GpModel {
+    pub input: Normalisation,
+    pub target: Normalisation,
+    pub outputs: Vec<OutputGp>,
+}
+
+/// Checks shapes and finiteness of a raw training set.
+fn check_raw(
+    x: MatRef<'_, f64>,
+    y: MatRef<'_, f64>,
+    extra_noise: Option<MatRef<'_, f64>>,
+) -> Result<(), GpError> {
+    if x.nrows() == 0 {
+        return Err(GpError::Empty);
+    }
+    let shape_err = |what: &str, expected: usize, got: usize| GpError::Dimension {
+        what: what.into(),
+        expected,
+        got,
+    };
+    if y.nrows() != x.nrows() {
+        return Err(shape_err("target rows", x.nrows(), y.nrows()));
+    }
+    if let Some(v) = extra_noise {
+        if v.nrows() != y.nrows() || v.ncols() != y.ncols() {
+            return Err(shape_err("per-point noise", y.nrows(), v.nrows()));
+        }
+    }
+    for (what, m) in [
+        ("inputs", Some(x)),
+        ("targets", Some(y)),
+        ("per-point noise", extra_noise),
+    ] {
+        if let Some(m) = m {
+            for i in 0..m.nrows() {
+                for j in 0..m.ncols() {
+                    if !m[(i, j)].is_finite() {
+                        return Err(GpError::NonFinite {
+                            what: what.into(),
+                            row: i,
+                        });
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+impl GpModel {
+    /// Fits one GP per column of `y` (raw units) on inputs `x` (raw units), with optional
+    /// per-point noise variances (raw units of each output). Returns a report per output.
+    pub fn fit(
+        x: MatRef<'_, f64>,
+        y: MatRef<'_, f64>,
+        extra_noise: Option<MatRef<'_, f64>>,
+        settings: &ModelSettings,
+        rng: &mut crate::seeding::Rng,
+    ) -> Result<(GpModel, Vec<FitReport>), GpError> {
+        check_raw(x, y, extra_noise)?;
+        let input = Normalisation::of_columns(x);
+        let target = Normalisation::of_columns(y);
+        let xn = input.apply(x);
+        let yn = target.apply(y);
+        let n = x.nrows();
+        let sparse = n > settings.max_exact_points;
+        let subset = if sparse {
+            random_subset(n, settings.inducing_points.max(1), rng)
+        } else {
+            Vec::new()
+        };
+        let x_sub = select_rows(xn.as_ref(), &subset);
+        let fitted: Vec<Result<(OutputGp, FitReport), GpError>> = (0..y.ncols())
+            .into_par_iter()
+            .map(|k| {
+                let yk: Vec<f64> = (0..n).map(|i| yn[(i, k)]).collect();
+                let vk: Option<Vec<f64>> = extra_noise.map(|v| {
+                    (0..n)
+                        .map(|i| v[(i, k)] / (target.std[k] * target.std[k]))
+                        .collect()
+                });
+                if !sparse {
+                    let (gp, report) =
+                        fit_hyperparameters(xn.as_ref(), &yk, vk.as_deref(), &settings.fit)?;
+                    return Ok((OutputGp::Exact(gp), report));
+                }
+                let y_sub: Vec<f64> = subset.iter().map(|&i| yk[i]).collect();
+                let v_sub: Option<Vec<f64>> =
+                    vk.as_ref().map(|v| subset.iter().map(|&i| v[i]).collect());
+                let (sub_gp, report) =
+                    fit_hyperparameters(x_sub.as_ref(), &y_sub, v_sub.as_deref(), &settings.fit)?;
+                let gp = SparseGp::fit(
+                    xn.as_ref(),
+                    &yk,
+                    vk.as_deref(),
+                    sub_gp.hyper,
+                    x_sub.as_ref(),
+                )?;
+                Ok((OutputGp::Sparse(gp), report))
+            })
+            .collect();
+        let mut outputs = Vec::new();
+        let mut reports = Vec::new();
+        for r in fitted {
+            let (gp, report) = r?;
+            outputs.push(gp);
+            reports.push(report);
+        }
+        Ok((
+            GpModel {
+                input,
+                target,
+                outputs,
+            },
+            reports,
+        ))
+    }
+
+    /// Refits every output as an exact GP on new data (raw units), keeping the
+    /// normalisation and the hyperparameters (the online update of Algorithm 1).
+    pub fn refit_exact(
+        &self,
+        x: MatRef<'_, f64>,
+        y: MatRef<'_, f64>,
+        extra_noise: Option<MatRef<'_, f64>>,
+    ) -> Result<GpModel, GpError> {
+        check_raw(x, y, extra_noise)?;
+        if x.ncols() != self.input_dim() || y.ncols() != self.output_dim() {
+            return Err(GpError::Dimension {
+                what: "refit data columns".into(),
+                expected: self.input_dim() + self.output_dim(),
+                got: x.ncols() + y.ncols(),
+            });
+        }
+        let xn = self.input.apply(x);
+        let yn = self.target.apply(y);
+        let n = x.nrows();
+        let outputs: Result<Vec<OutputGp>, GpError> = (0..y.ncols())
+            .into_par_iter()
+            .map(|k| {
+                let yk: Vec<f64> = (0..n).map(|i| yn[(i, k)]).collect();
+                let s2 = self.target.std[k] * self.target.std[k];
+                let vk: Option<Vec<f64>> =
+                    extra_noise.map(|v| (0..n).map(|i| v[(i, k)] / s2).collect());
+                let hyper = self.outputs[k].hyper().clone();
+                Ok(OutputGp::Exact(ExactGp::fit(
+                    xn.as_ref(),
+                    &yk,
+                    vk.as_deref(),
+                    hyper,
+                )?))
+            })
+            .collect();
+        Ok(GpModel {
+            input: self.input.clone(),
+            target: self.target.clone(),
+            outputs: outputs?,
+        })
+    }
+
+    pub fn input_dim(&self) -> usize {
+        self.input.mean.len()
+    }
+
+    pub fn output_dim(&self) -> usize {
+        self.outputs.len()
+    }
+
+    /// Predictive mean and latent variance (raw units) of the listed outputs at the rows of
+    /// `xs` (raw units). Add [`GpModel::noise_var`] for the variance of an observation.
+    pub fn predict(&self, xs: MatRef<'_, f64>, outputs: &[usize]) -> Vec<Prediction> {
+        let xn = self.input.apply(xs);
+        outputs
+            .iter()
+            .map(|&k| {
+                let mut p = self.outputs[k].predict(xn.as_ref());
+                let (m, s) = (self.target.mean[k], self.target.std[k]);
+                for v in p.mean.iter_mut() {
+                    *v = *v * s + m;
+                }
+                for v in p.var.iter_mut() {
+                    *v *= s * s;
+                }
+                p
+            })
+            .collect()
+    }
+
+    /// All outputs.
+    pub fn predict_all(&self, xs: MatRef<'_, f64>) -> Vec<Prediction> {
+        let all: Vec<usize> = (0..self.output_dim()).collect();
+        self.predict(xs, &all)
+    }
+
+    /// Homoscedastic noise variance of output `k` (raw units).
+    pub fn noise_var(&self, k: usize) -> f64 {
+        self.outputs[k].hyper().noise_var() * self.target.std[k] * self.target.std[k]
+    }
+
+    /// Length scales of output `k` in raw input units.
+    pub fn raw_lengthscales(&self, k: usize) -> Vec<f64> {
+        self.outputs[k]
+            .hyper()
+            .lengthscales()
+            .iter()
+            .zip(&self.input.std)
+            .map(|(l, s)| l * s)
+            .collect()
+    }
+}
+
+/// Row-major copy of a matrix (the layout of stored arrays).
+pub fn to_row_major(m: MatRef<'_, f64>) -> Vec<f64> {
+    let mut v = Vec::with_capacity(m.nrows() * m.ncols());
+    for i in 0..m.nrows() {
+        for j in 0..m.ncols() {
+            v.push(m[(i, j)]);
+        }
+    }
+    v
+}
+
+/// A matrix from row-major values.
+pub fn from_row_major(rows: usize, cols: usize, v: &[f64]) -> Mat<f64> {
+    Mat::from_fn(rows, cols, |i, j| v[i * cols + j])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::seeding::rng_for;
+    use rand::RngExt;
+
+    #[test]
+    fn normalised_model_predicts_raw_units_and_switches_to_sparse() {
+        let mut rng = rng_for(3, &[4]);
+        let n = 400;
+        // Raw units far from unit scale: inputs ~ 1e-2, targets ~ 1e3 + 10 sin.
+        let x = Mat::from_fn(n, 2, |_, _| rng.random_range(-0.02..0.02_f64));
+        let f = |a: f64, b: f64| 1000.0 + 10.0 * (100.0 * a).sin() + 500.0 * b;
+        let y = Mat::from_fn(n, 2, |i, k| {
+            if k == 0 {
+                f(x[(i, 0)], x[(i, 1)])
+            } else {
+                -3.0
+            }
+        });
+        let test = Mat::from_fn(50, 2, |_, _| rng.random_range(-0.015..0.015_f64));
+        for max_exact in [1000, 100] {
+            let settings = ModelSettings {
+                max_exact_points: max_exact,
+                inducing_points: 150,
+                ..Default::default()
+            };
+            let (model, _) =
+                GpModel::fit(x.as_ref(), y.as_ref(), None, &settings, &mut rng).unwrap();
+            let kind = model.outputs[0].kind();
+            assert_eq!(kind == ModelKind::Sparse, max_exact == 100);
+            let p = model.predict_all(test.as_ref());
+            for i in 0..50 {
+                let want = f(test[(i, 0)], test[(i, 1)]);
+                assert!(
+                    (p[0].mean[i] - want).abs() < 0.5,
+                    "{kind:?}: {} vs {want}",
+                    p[0].mean[i]
+                );
+                // The constant output is predicted exactly.
+                assert!((p[1].mean[i] + 3.0).abs() < 1e-9);
+                assert!(p[1].var[i].is_finite());
+            }
+        }
+    }
+}
