@@ -1,16 +1,141 @@
-//! Hierarchical GP config: layer sizes, sparse approximation, action search.
+//! Hierarchical GP config (`[hgp]`): the cost, layer sizes, the sparse approximation, the
+//! action search and the online updates of the model-based controller.
 
 use serde::{Deserialize, Serialize};
 
 use crate::config::ConfigError;
 
-/// Config section (stub: the owner of this module fills it in).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+/// `[hgp]`: every key has a default; units in the names.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub struct HgpConfig {}
+pub struct HgpConfig {
+    /// Desired CoP (m) in the support-foot frame. The simulator puts that frame's origin
+    /// at the centre of the foot's FSR rectangle, so the default (0, 0) is that centre.
+    pub desired_cop_m: [f64; 2],
+    /// Width σ_e (m) of the saturating cost c = 1 - exp(-d²/(2σ_e²)), d the CoP error.
+    /// Default 0.01 m: the cost then varies across the errors that occur (0–3 cm).
+    pub cost_sigma_m: f64,
+    /// Transitions used by layer 1 at most (a seeded random subset above it). Default 20000.
+    pub max_transitions: usize,
+    /// Fraction of transitions held out of fitting for the accuracy report. Default 0.1.
+    pub holdout_fraction: f64,
+    /// Largest training set fitted by an exact GP; above it the sparse approximation.
+    /// Default 2000.
+    pub max_exact_points: usize,
+    /// Inducing points of the sparse approximation (also the size of the subset its
+    /// hyperparameters are fitted on). Default 500.
+    pub inducing_points: usize,
+    /// L-BFGS iterations per hyperparameter fit. Default 60.
+    pub max_iters: u64,
+    /// Representative states M (k-means over the visited states). Default 40.
+    pub representative_states: usize,
+    /// Candidate actions per representative state for layer 2 (random discrete actions,
+    /// plus the zero action). Default 24.
+    pub candidate_actions: usize,
+    /// Levels per action dimension of the discrete action space (odd, so that 0 is one).
+    /// Default 11.
+    pub action_levels: usize,
+    /// Coordinate-descent sweeps of the action search. Default 3.
+    pub search_sweeps: usize,
+    /// Cross-entropy iterations after coordinate descent. Default 8.
+    pub cem_iterations: usize,
+    /// Cross-entropy population per iteration. Default 64.
+    pub cem_population: usize,
+    /// Elite actions kept per cross-entropy iteration; the last elites give N(μ_A, σ_A).
+    /// Default 8.
+    pub cem_elites: usize,
+    /// Model-based controller: refit layer 2 after this many new transitions. Default 50.
+    pub refit_every: usize,
+    /// Model-based controller: newest transitions kept in D2 (oldest dropped). Default 500.
+    pub max_online_points: usize,
+    /// Model-based controller: coordinate-descent sweeps per control step (warm-started at
+    /// the action table). Default 1.
+    pub online_sweeps: usize,
+}
+
+impl Default for HgpConfig {
+    fn default() -> Self {
+        HgpConfig {
+            desired_cop_m: [0.0, 0.0],
+            cost_sigma_m: 0.01,
+            max_transitions: 20_000,
+            holdout_fraction: 0.1,
+            max_exact_points: 2000,
+            inducing_points: 500,
+            max_iters: 60,
+            representative_states: 40,
+            candidate_actions: 24,
+            action_levels: 11,
+            search_sweeps: 3,
+            cem_iterations: 8,
+            cem_population: 64,
+            cem_elites: 8,
+            refit_every: 50,
+            max_online_points: 500,
+            online_sweeps: 1,
+        }
+    }
+}
 
 impl HgpConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |key: &str, msg: &str| Err(ConfigError::invalid(format!("hgp.{key}"), msg));
+        if !self
+            .desired_cop_m
+            .iter()
+            .all(|v| v.is_finite() && v.abs() < 0.5)
+        {
+            return bad(
+                "desired_cop_m",
+                "must be finite and within 0.5 m of the foot",
+            );
+        }
+        if !(self.cost_sigma_m.is_finite() && self.cost_sigma_m > 0.0 && self.cost_sigma_m < 1.0) {
+            return bad("cost_sigma_m", "must be in (0, 1) m");
+        }
+        if self.max_transitions < 10 {
+            return bad("max_transitions", "must be at least 10");
+        }
+        if !(self.holdout_fraction >= 0.0 && self.holdout_fraction < 0.9) {
+            return bad("holdout_fraction", "must be in [0, 0.9)");
+        }
+        if self.max_exact_points < 10 {
+            return bad("max_exact_points", "must be at least 10");
+        }
+        if self.inducing_points < 10 || self.inducing_points > self.max_exact_points {
+            return bad("inducing_points", "must be in [10, max_exact_points]");
+        }
+        if self.max_iters == 0 {
+            return bad("max_iters", "must be at least 1");
+        }
+        if self.representative_states == 0 {
+            return bad("representative_states", "must be at least 1");
+        }
+        if self.candidate_actions == 0 {
+            return bad("candidate_actions", "must be at least 1");
+        }
+        if self.action_levels < 3 || self.action_levels % 2 == 0 {
+            return bad("action_levels", "must be odd and at least 3");
+        }
+        if self.cem_population == 0 || self.cem_elites == 0 || self.cem_elites > self.cem_population
+        {
+            return bad("cem_elites", "need 1 <= cem_elites <= cem_population");
+        }
+        if self.refit_every == 0 {
+            return bad("refit_every", "must be at least 1");
+        }
         Ok(())
+    }
+
+    /// The settings of the per-output GP fits.
+    pub fn model_settings(&self) -> crate::gp::ModelSettings {
+        crate::gp::ModelSettings {
+            max_exact_points: self.max_exact_points,
+            inducing_points: self.inducing_points,
+            fit: crate::gp::FitOptions {
+                max_iters: self.max_iters,
+                ..Default::default()
+            },
+        }
     }
 }

@@ -3,3 +3,5 @@
 
 pub mod action_table;
 pub mod config;
+pub mod cost;
+pub mod search;

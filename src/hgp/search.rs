@@ -1,0 +1,247 @@
+//! The search for the action of least expected cost over the discrete action space
+//! (L levels per dimension, L^10 combinations: 11^10 by default), for one state:
+//!
+//! 1. the zero action, the warm start (if any) and every single-joint move;
+//! 2. coordinate descent over levels from the best of those (each sweep tries every level
+//!    of every dimension with the others fixed; stops when a sweep changes nothing);
+//! 3. a cross-entropy refinement: per-dimension categorical distributions over levels,
+//!    started peaked at the coordinate-descent optimum, updated towards the elites.
+//!
+//! The last iteration's elites give the Gaussian N(μ_A, σ_A) of the action table (the
+//! reduced action range); the best action seen is returned too. All candidates of a step
+//! are evaluated in one batch (one GP prediction call).
+
+use rand::RngExt;
+
+use crate::task::layout::ACTION_BOUND_RAD;
+
+/// Search effort.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SearchSettings {
+    /// Levels per dimension (odd).
+    pub levels: usize,
+    pub sweeps: usize,
+    pub cem_iterations: usize,
+    pub cem_population: usize,
+    pub cem_elites: usize,
+}
+
+impl SearchSettings {
+    pub fn from_config(c: &super::config::HgpConfig) -> SearchSettings {
+        SearchSettings {
+            levels: c.action_levels,
+            sweeps: c.search_sweeps,
+            cem_iterations: c.cem_iterations,
+            cem_population: c.cem_population,
+            cem_elites: c.cem_elites,
+        }
+    }
+}
+
+/// What the search found for one state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SearchResult {
+    /// Least expected cost action seen (rad).
+    pub best_rad: Vec<f64>,
+    pub best_cost: f64,
+    /// Mean and standard deviation of the final elites (rad).
+    pub mean_rad: Vec<f64>,
+    pub std_rad: Vec<f64>,
+    /// Expected cost at `mean_rad`.
+    pub mean_cost: f64,
+    pub evaluations: usize,
+}
+
+/// The value (rad) of level `k` of `levels` evenly spaced in [-bound, bound].
+pub fn level_value(k: usize, levels: usize) -> f64 {
+    -ACTION_BOUND_RAD + 2.0 * ACTION_BOUND_RAD * k as f64 / (levels - 1) as f64
+}
+
+/// The nearest level to a value (rad), clamped into range.
+pub fn nearest_level(value: f64, levels: usize) -> usize {
+    let t = (value + ACTION_BOUND_RAD) / (2.0 * ACTION_BOUND_RAD) * (levels - 1) as f64;
+    if t.is_finite() {
+        (t.round().max(0.0) as usize).min(levels - 1)
+    } else {
+        levels / 2
+    }
+}
+
+fn values(levels_idx: &[usize], levels: usize) -> Vec<f64> {
+    levels_idx.iter().map(|&k| level_value(k, levels)).collect()
+}
+
+/// Searches for the least-cost action. `evaluate` maps a batch of actions (rad) to their
+/// expected costs.
+pub fn search_action<F>(
+    evaluate: F,
+    action_dim: usize,
+    settings: &SearchSettings,
+    warm_start_rad: Option<&[f64]>,
+    rng: &mut crate::seeding::Rng,
+) -> SearchResult
+where
+    F: Fn(&[Vec<f64>]) -> Vec<f64>,
+{
+    let levels = settings.levels;
+    let mid = levels / 2;
+    let mut evaluations = 0;
+    let mut eval = |cands: &[Vec<usize>]| -> Vec<f64> {
+        evaluations += cands.len();
+        let acts: Vec<Vec<f64>> = cands.iter().map(|c| values(c, levels)).collect();
+        evaluate(&acts)
+            .into_iter()
+            .map(|c| if c.is_finite() { c } else { f64::INFINITY })
+            .collect()
+    };
+    let mut best: (f64, Vec<usize>) = (f64::INFINITY, vec![mid; action_dim]);
+    let consider = |best: &mut (f64, Vec<usize>), cands: &[Vec<usize>], costs: &[f64]| {
+        for (c, &cost) in cands.iter().zip(costs) {
+            if cost < best.0 {
+                *best = (cost, c.clone());
+            }
+        }
+    };
+
+    // 1. Zero action, warm start, single-joint moves.
+    let mut cands = vec![vec![mid; action_dim]];
+    if let Some(w) = warm_start_rad {
+        cands.push(w.iter().map(|&v| nearest_level(v, levels)).collect());
+    }
+    for d in 0..action_dim {
+        for k in (0..levels).filter(|&k| k != mid) {
+            let mut c = vec![mid; action_dim];
+            c[d] = k;
+            cands.push(c);
+        }
+    }
+    let costs = eval(&cands);
+    consider(&mut best, &cands, &costs);
+
+    // 2. Coordinate descent.
+    for _ in 0..settings.sweeps {
+        let before = best.1.clone();
+        for d in 0..action_dim {
+            let cands: Vec<Vec<usize>> = (0..levels)
+                .map(|k| {
+                    let mut c = best.1.clone();
+                    c[d] = k;
+                    c
+                })
+                .collect();
+            let costs = eval(&cands);
+            consider(&mut best, &cands, &costs);
+        }
+        if best.1 == before {
+            break;
+        }
+    }
+
+    // 3. Cross-entropy refinement (its elites define N(μ_A, σ_A)).
+    let mut probs: Vec<Vec<f64>> = (0..action_dim)
+        .map(|d| {
+            let mut p = vec![0.4 / (levels - 1) as f64; levels];
+            p[best.1[d]] = 0.6;
+            p
+        })
+        .collect();
+    let mut elites: Vec<Vec<usize>> = vec![best.1.clone()];
+    for _ in 0..settings.cem_iterations {
+        let mut pop: Vec<Vec<usize>> = vec![best.1.clone()];
+        while pop.len() < settings.cem_population {
+            pop.push(probs.iter().map(|p| sample_categorical(p, rng)).collect());
+        }
+        let costs = eval(&pop);
+        consider(&mut best, &pop, &costs);
+        let mut order: Vec<usize> = (0..pop.len()).collect();
+        order.sort_by(|&a, &b| costs[a].total_cmp(&costs[b]).then(a.cmp(&b)));
+        elites = order
+            .iter()
+            .take(settings.cem_elites)
+            .map(|&i| pop[i].clone())
+            .collect();
+        for d in 0..action_dim {
+            let mut freq = vec![0.0; levels];
+            for e in &elites {
+                freq[e[d]] += 1.0 / elites.len() as f64;
+            }
+            for k in 0..levels {
+                probs[d][k] = 0.3 * probs[d][k] + 0.7 * freq[k] + 1e-3;
+            }
+            let total: f64 = probs[d].iter().sum();
+            probs[d].iter_mut().for_each(|p| *p /= total);
+        }
+    }
+    let elite_vals: Vec<Vec<f64>> = elites.iter().map(|e| values(e, levels)).collect();
+    let n_el = elite_vals.len() as f64;
+    let mean_rad: Vec<f64> = (0..action_dim)
+        .map(|d| elite_vals.iter().map(|e| e[d]).sum::<f64>() / n_el)
+        .collect();
+    let std_rad: Vec<f64> = (0..action_dim)
+        .map(|d| {
+            (elite_vals
+                .iter()
+                .map(|e| (e[d] - mean_rad[d]).powi(2))
+                .sum::<f64>()
+                / n_el)
+                .sqrt()
+        })
+        .collect();
+    let mean_cost = evaluate(std::slice::from_ref(&mean_rad))[0];
+    SearchResult {
+        best_rad: values(&best.1, levels),
+        best_cost: best.0,
+        mean_rad,
+        std_rad,
+        mean_cost,
+        evaluations: evaluations + 1,
+    }
+}
+
+fn sample_categorical(p: &[f64], rng: &mut crate::seeding::Rng) -> usize {
+    let u: f64 = rng.random_range(0.0..1.0);
+    let mut acc = 0.0;
+    for (k, &pk) in p.iter().enumerate() {
+        acc += pk;
+        if u < acc {
+            return k;
+        }
+    }
+    p.len() - 1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::seeding::rng_for;
+
+    #[test]
+    fn finds_the_minimum_of_a_separable_quadratic_on_the_grid() {
+        let target = [0.06, -0.02, 0.0, 0.1, -0.1, 0.04, -0.08, 0.02, 0.0, -0.04];
+        let f = |acts: &[Vec<f64>]| -> Vec<f64> {
+            acts.iter()
+                .map(|a| a.iter().zip(&target).map(|(x, t)| (x - t).powi(2)).sum())
+                .collect()
+        };
+        let settings = SearchSettings {
+            levels: 11,
+            sweeps: 3,
+            cem_iterations: 4,
+            cem_population: 32,
+            cem_elites: 4,
+        };
+        let r = search_action(f, 10, &settings, None, &mut rng_for(1, &[0]));
+        for d in 0..10 {
+            assert!(
+                (r.best_rad[d] - target[d]).abs() < 1e-12,
+                "dim {d}: {:?}",
+                r.best_rad
+            );
+            assert!((r.mean_rad[d] - target[d]).abs() <= 0.02 + 1e-12);
+        }
+        assert!(r.best_cost < 1e-20);
+        assert_eq!(nearest_level(0.0, 11), 5);
+        assert_eq!(nearest_level(0.5, 11), 10);
+        assert_eq!(nearest_level(f64::NAN, 11), 5);
+    }
+}
