@@ -114,6 +114,13 @@ impl HgpConfig {
         if self.candidate_actions == 0 {
             return bad("candidate_actions", "must be at least 1");
         }
+        if self.representative_states * (self.candidate_actions + 1) > 4000 {
+            return bad(
+                "candidate_actions",
+                "representative_states × (candidate_actions + 1) must be at most 4000 \
+                 (layer 2 is an exact GP)",
+            );
+        }
         if self.action_levels < 3 || self.action_levels % 2 == 0 {
             return bad("action_levels", "must be odd and at least 3");
         }

@@ -1,7 +1,33 @@
 //! The two-layer hierarchical GP model, the expected saturating cost, the initial control
 //! inputs and the model-based controller.
+//!
+//! - [`model`]: the fitted layers and the transition model they give.
+//! - [`fit`]: the `fit-hgp` pipeline on [`crate::dataset::Transitions`].
+//! - [`cost`]: the saturating cost and its closed-form expectation.
+//! - [`search`]: the discrete action search.
+//! - [`action_table`]: the action table CSV (read by `pretrain`).
 
 pub mod action_table;
 pub mod config;
 pub mod cost;
+pub mod fit;
+pub mod model;
 pub mod search;
+
+pub use fit::{fit_hgp, HgpFit, OutputAccuracy};
+pub use model::HierarchicalGp;
+
+/// Errors of the hierarchical GP.
+#[derive(Debug, thiserror::Error)]
+pub enum HgpError {
+    #[error("bad dataset: {0}")]
+    Data(String),
+    #[error(transparent)]
+    Gp(#[from] crate::gp::GpError),
+    #[error("hgp artifact {path}: {message}")]
+    Artifact { path: String, message: String },
+    #[error(transparent)]
+    Write(#[from] crate::artifact::ArtifactError),
+    #[error(transparent)]
+    Table(#[from] action_table::ActionTableError),
+}

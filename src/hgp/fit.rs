@@ -1,0 +1,380 @@
+//! The fitting pipeline of `naohrl fit-hgp` as a library function on [`Transitions`]:
+//! hold-out split, layer 1, hold-out accuracy, representative states (k-means), layer 2,
+//! and the initial control inputs (the action table).
+
+use faer::Mat;
+use rand::RngExt;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::action_table::{ActionTable, ActionTableRow};
+use super::config::HgpConfig;
+use super::cost::SaturatingCost;
+use super::model::{HierarchicalGp, COP_DIMS};
+use super::search::{level_value, search_action, SearchSettings};
+use super::HgpError;
+use crate::dataset::Transitions;
+use crate::gp::model::Normalisation;
+use crate::gp::sparse::random_subset;
+use crate::gp::{FitReport, GpModel};
+use crate::seeding::{rng_for, stream};
+
+/// Hold-out accuracy of layer 1 for one state dimension, beside the "no change" predictor
+/// (s_{t+1} = s_t). MSLL: mean standardised log loss (Rasmussen & Williams 2.5), the mean
+/// negative log predictive density minus that of a Gaussian with the training targets'
+/// mean and variance; for "no change" the predictive is N(s_t, mean squared training
+/// change). Lower is better; 0 is the trivial Gaussian.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OutputAccuracy {
+    pub name: String,
+    pub rmse: f64,
+    pub rmse_no_change: f64,
+    pub msll: f64,
+    pub msll_no_change: f64,
+}
+
+/// Everything `fit_hgp` produced.
+#[derive(Debug, Clone)]
+pub struct HgpFit {
+    pub model: HierarchicalGp,
+    pub table: ActionTable,
+    /// Per state dimension (empty if nothing was held out).
+    pub holdout: Vec<OutputAccuracy>,
+    pub layer1_reports: Vec<FitReport>,
+    pub layer2_reports: Vec<FitReport>,
+    pub train_points: usize,
+    pub holdout_points: usize,
+    /// Action-search evaluations over all representative states.
+    pub search_evaluations: usize,
+}
+
+fn check_transitions(t: &Transitions) -> Result<(), HgpError> {
+    if t.is_empty() {
+        return Err(HgpError::Data("the dataset has no transitions".into()));
+    }
+    let n = t.len();
+    let (sd, ad) = (t.state_dim, t.action_dim);
+    if sd < 2 || ad == 0 {
+        return Err(HgpError::Data(format!(
+            "state dimension {sd} (needs the CoP first) / action dimension {ad}"
+        )));
+    }
+    if t.states.len() != n * sd || t.next_states.len() != n * sd || t.actions.len() != n * ad {
+        return Err(HgpError::Data(
+            "array lengths do not match the dimensions".into(),
+        ));
+    }
+    for i in 0..n {
+        let row = t.state(i).iter().chain(t.action(i)).chain(t.next_state(i));
+        if row.into_iter().any(|v| !v.is_finite()) {
+            return Err(HgpError::Data(format!(
+                "transition {i} has a non-finite value"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Layer 1 inputs [s, a] and targets s' - s for the listed transitions.
+fn layer1_data(t: &Transitions, rows: &[usize]) -> (Mat<f64>, Mat<f64>) {
+    let (sd, ad) = (t.state_dim, t.action_dim);
+    let x = Mat::from_fn(rows.len(), sd + ad, |i, j| {
+        let r = rows[i];
+        if j < sd {
+            t.state(r)[j]
+        } else {
+            t.action(r)[j - sd]
+        }
+    });
+    let y = Mat::from_fn(rows.len(), sd, |i, j| {
+        let r = rows[i];
+        t.next_state(r)[j] - t.state(r)[j]
+    });
+    (x, y)
+}
+
+fn nlpd(y: f64, mean: f64, var: f64) -> f64 {
+    let v = var.max(1e-300);
+    0.5 * (2.0 * std::f64::consts::PI * v).ln() + 0.5 * (y - mean).powi(2) / v
+}
+
+fn holdout_accuracy(
+    layer1: &GpModel,
+    train_y: &Mat<f64>,
+    x: &Mat<f64>,
+    y: &Mat<f64>,
+    names: &[String],
+) -> Vec<OutputAccuracy> {
+    let n = y.nrows();
+    let preds = layer1.predict_all(x.as_ref());
+    (0..y.ncols())
+        .map(|k| {
+            let nt = train_y.nrows() as f64;
+            let m_tr = (0..train_y.nrows()).map(|i| train_y[(i, k)]).sum::<f64>() / nt;
+            let v_tr = ((0..train_y.nrows())
+                .map(|i| (train_y[(i, k)] - m_tr).powi(2))
+                .sum::<f64>()
+                / nt)
+                .max(1e-300);
+            let ms_tr = ((0..train_y.nrows())
+                .map(|i| train_y[(i, k)].powi(2))
+                .sum::<f64>()
+                / nt)
+                .max(1e-300);
+            let noise = layer1.noise_var(k);
+            let (mut se, mut se0, mut ll, mut ll0) = (0.0, 0.0, 0.0, 0.0);
+            for i in 0..n {
+                let yi = y[(i, k)];
+                let (mu, var) = (preds[k].mean[i], preds[k].var[i] + noise);
+                se += (yi - mu).powi(2);
+                se0 += yi * yi;
+                let trivial = nlpd(yi, m_tr, v_tr);
+                ll += nlpd(yi, mu, var) - trivial;
+                ll0 += nlpd(yi, 0.0, ms_tr) - trivial;
+            }
+            let nf = n as f64;
+            OutputAccuracy {
+                name: names.get(k).cloned().unwrap_or_else(|| format!("s{k}")),
+                rmse: (se / nf).sqrt(),
+                rmse_no_change: (se0 / nf).sqrt(),
+                msll: ll / nf,
+                msll_no_change: ll0 / nf,
+            }
+        })
+        .collect()
+}
+
+/// k-means (k-means++ seeding, Lloyd iterations) on the normalised states; returns the
+/// visited state nearest to each centre (distinct), in raw units.
+fn representative_states(
+    t: &Transitions,
+    rows: &[usize],
+    norm: &Normalisation,
+    k: usize,
+    rng: &mut crate::seeding::Rng,
+) -> Vec<Vec<f64>> {
+    let sd = t.state_dim;
+    let sample: Vec<usize> = if rows.len() > 5000 {
+        random_subset(rows.len(), 5000, rng)
+            .into_iter()
+            .map(|i| rows[i])
+            .collect()
+    } else {
+        rows.to_vec()
+    };
+    let pts: Vec<Vec<f64>> = sample
+        .iter()
+        .map(|&r| {
+            (0..sd)
+                .map(|j| (t.state(r)[j] - norm.mean[j]) / norm.std[j])
+                .collect()
+        })
+        .collect();
+    let dist2 = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>();
+    let k = k.min(pts.len());
+    // k-means++ seeding.
+    let mut centres: Vec<Vec<f64>> = vec![pts[rng.random_range(0..pts.len())].clone()];
+    let mut d2: Vec<f64> = pts.iter().map(|p| dist2(p, &centres[0])).collect();
+    while centres.len() < k {
+        let total: f64 = d2.iter().sum();
+        if total <= 0.0 {
+            break;
+        }
+        let mut u = rng.random_range(0.0..total);
+        let mut pick = pts.len() - 1;
+        for (i, &w) in d2.iter().enumerate() {
+            if u < w {
+                pick = i;
+                break;
+            }
+            u -= w;
+        }
+        centres.push(pts[pick].clone());
+        for (i, p) in pts.iter().enumerate() {
+            d2[i] = d2[i].min(dist2(p, &centres[centres.len() - 1]));
+        }
+    }
+    let nearest = |p: &[f64], centres: &[Vec<f64>]| -> usize {
+        (0..centres.len())
+            .min_by(|&a, &b| dist2(p, &centres[a]).total_cmp(&dist2(p, &centres[b])))
+            .expect("at least one centre")
+    };
+    for _ in 0..25 {
+        let assign: Vec<usize> = pts.iter().map(|p| nearest(p, &centres)).collect();
+        let mut sums = vec![vec![0.0; sd]; centres.len()];
+        let mut counts = vec![0usize; centres.len()];
+        for (p, &c) in pts.iter().zip(&assign) {
+            counts[c] += 1;
+            for j in 0..sd {
+                sums[c][j] += p[j];
+            }
+        }
+        for c in 0..centres.len() {
+            if counts[c] > 0 {
+                centres[c] = sums[c].iter().map(|s| s / counts[c] as f64).collect();
+            }
+        }
+    }
+    let mut chosen: Vec<usize> = Vec::new();
+    for c in &centres {
+        let i = (0..pts.len())
+            .min_by(|&a, &b| dist2(&pts[a], c).total_cmp(&dist2(&pts[b], c)))
+            .expect("points");
+        if !chosen.contains(&i) {
+            chosen.push(i);
+        }
+    }
+    chosen
+        .iter()
+        .map(|&i| t.state(sample[i]).to_vec())
+        .collect()
+}
+
+/// Fits the hierarchical GP and the action table on a dataset.
+pub fn fit_hgp(t: &Transitions, config: &HgpConfig, seed: u64) -> Result<HgpFit, HgpError> {
+    config
+        .validate()
+        .map_err(|e| HgpError::Data(e.to_string()))?;
+    check_transitions(t)?;
+    let (sd, ad) = (t.state_dim, t.action_dim);
+    let n = t.len();
+    let settings = config.model_settings();
+
+    // Hold-out split and the cap on layer 1's data.
+    let mut rng = rng_for(seed, &[stream::FIT_HGP, 0]);
+    let mut order: Vec<usize> = (0..n).collect();
+    for i in (1..n).rev() {
+        order.swap(i, rng.random_range(0..=i));
+    }
+    let n_hold = if n >= 20 {
+        (config.holdout_fraction * n as f64).floor() as usize
+    } else {
+        0
+    };
+    let hold_rows: Vec<usize> = order[..n_hold].to_vec();
+    let mut train_rows: Vec<usize> = order[n_hold..].to_vec();
+    train_rows.truncate(config.max_transitions);
+    train_rows.sort_unstable();
+
+    // Layer 1.
+    let (x1, y1) = layer1_data(t, &train_rows);
+    let mut rng1 = rng_for(seed, &[stream::FIT_HGP, 1]);
+    let (layer1, layer1_reports) =
+        GpModel::fit(x1.as_ref(), y1.as_ref(), None, &settings, &mut rng1)?;
+    let names = if sd == crate::task::layout::STATE_DIM {
+        crate::task::layout::state_names()
+    } else {
+        (0..sd).map(|i| format!("s{i}")).collect()
+    };
+    let holdout = if hold_rows.is_empty() {
+        Vec::new()
+    } else {
+        let (xh, yh) = layer1_data(t, &hold_rows);
+        holdout_accuracy(&layer1, &y1, &xh, &yh, &names)
+    };
+
+    // Representative states and candidate actions -> D2.
+    let state_norm = Normalisation {
+        mean: layer1.input.mean[..sd].to_vec(),
+        std: layer1.input.std[..sd].to_vec(),
+    };
+    let mut rng2 = rng_for(seed, &[stream::FIT_HGP, 2]);
+    let reps = representative_states(
+        t,
+        &train_rows,
+        &state_norm,
+        config.representative_states,
+        &mut rng2,
+    );
+    let levels = config.action_levels;
+    let mut x2_rows: Vec<Vec<f64>> = Vec::new();
+    for (i, s) in reps.iter().enumerate() {
+        let mut r = rng_for(seed, &[stream::FIT_HGP, 3, i as u64]);
+        for j in 0..=config.candidate_actions {
+            let a: Vec<f64> = (0..ad)
+                .map(|_| {
+                    if j == 0 {
+                        0.0
+                    } else {
+                        level_value(r.random_range(0..levels), levels)
+                    }
+                })
+                .collect();
+            x2_rows.push(s.iter().chain(&a).copied().collect());
+        }
+    }
+    let x2 = Mat::from_fn(x2_rows.len(), sd + ad, |i, j| x2_rows[i][j]);
+    let p1 = layer1.predict(x2.as_ref(), &COP_DIMS);
+    let y2 = Mat::from_fn(x2.nrows(), 2, |i, c| p1[c].mean[i]);
+    let v2 = Mat::from_fn(x2.nrows(), 2, |i, c| p1[c].var[i]);
+    let mut layer2_settings = settings.clone();
+    // Layer 2 stays exact: the controller refits it online.
+    layer2_settings.max_exact_points = usize::MAX;
+    let mut rng3 = rng_for(seed, &[stream::FIT_HGP, 4]);
+    let (layer2, layer2_reports) = GpModel::fit(
+        x2.as_ref(),
+        y2.as_ref(),
+        Some(v2.as_ref()),
+        &layer2_settings,
+        &mut rng3,
+    )?;
+    let model = HierarchicalGp {
+        state_dim: sd,
+        action_dim: ad,
+        obs_noise_var: [layer1.noise_var(COP_DIMS[0]), layer1.noise_var(COP_DIMS[1])],
+        layer1,
+        layer2,
+        layer2_x: x2,
+        layer2_y: y2,
+        layer2_noise: v2,
+        representative_states: reps,
+        cost: SaturatingCost {
+            target_m: config.desired_cop_m,
+            sigma_m: config.cost_sigma_m,
+        },
+    };
+
+    // Initial control inputs: one search per representative state, in parallel.
+    let search = SearchSettings::from_config(config);
+    let results: Vec<_> = model
+        .representative_states
+        .par_iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let mut r = rng_for(seed, &[stream::FIT_HGP, 5, i as u64]);
+            search_action(
+                |acts| model.expected_costs(s, acts),
+                ad,
+                &search,
+                None,
+                &mut r,
+            )
+        })
+        .collect();
+    let search_evaluations = results.iter().map(|r| r.evaluations).sum();
+    let table = ActionTable {
+        state_dim: sd,
+        action_dim: ad,
+        rows: model
+            .representative_states
+            .iter()
+            .zip(&results)
+            .map(|(s, r)| ActionTableRow {
+                state: s.clone(),
+                mean_rad: r.mean_rad.clone(),
+                std_rad: r.std_rad.clone(),
+                expected_cost: r.mean_cost,
+            })
+            .collect(),
+    };
+    Ok(HgpFit {
+        model,
+        table,
+        holdout,
+        layer1_reports,
+        layer2_reports,
+        train_points: train_rows.len(),
+        holdout_points: hold_rows.len(),
+        search_evaluations,
+    })
+}

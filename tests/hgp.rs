@@ -1,0 +1,119 @@
+//! The hierarchical GP pipeline on synthetic transitions (no simulator needed): a linear
+//! system whose best action is known, and bad datasets.
+
+use naohrl::dataset::Transitions;
+use naohrl::hgp::config::HgpConfig;
+use naohrl::hgp::fit_hgp;
+use naohrl::hgp::search::level_value;
+use naohrl::seeding::rng_for;
+use naohrl::task::layout::{Foot, ACTION_DIM, STATE_DIM};
+use rand::RngExt;
+use rand_distr::{Distribution, StandardNormal};
+
+/// CoP change per rad of action 0 (x) and action 5 (y), in m/rad.
+const GAIN: f64 = 0.1;
+
+/// s' = s + B a + noise: the CoP moves by GAIN·a0 in x and GAIN·a5 in y, each joint angle
+/// by its action; the other actions leave the CoP alone.
+fn linear_system(n: usize, seed: u64) -> Transitions {
+    let mut rng = rng_for(seed, &[99]);
+    let mut t = Transitions {
+        state_dim: STATE_DIM,
+        action_dim: ACTION_DIM,
+        ..Default::default()
+    };
+    for i in 0..n {
+        let mut s = vec![0.0; STATE_DIM];
+        s[0] = rng.random_range(-0.012..0.012);
+        s[1] = rng.random_range(-0.012..0.012);
+        for v in s.iter_mut().skip(2) {
+            *v = rng.random_range(-0.3..0.3);
+        }
+        let a: Vec<f64> = (0..ACTION_DIM)
+            .map(|_| level_value(rng.random_range(0..11), 11))
+            .collect();
+        let mut next = s.clone();
+        let e0: f64 = StandardNormal.sample(&mut rng);
+        let e1: f64 = StandardNormal.sample(&mut rng);
+        next[0] += GAIN * a[0] + 3e-4 * e0;
+        next[1] += GAIN * a[5] + 3e-4 * e1;
+        for j in 0..ACTION_DIM {
+            next[2 + j] += a[j];
+        }
+        t.states.extend(&s);
+        t.actions.extend(&a);
+        t.next_states.extend(&next);
+        t.rewards.push(0.0);
+        t.terminated.push(false);
+        t.truncated.push(false);
+        t.episode.push(0);
+        t.step.push(i as u32);
+        t.time_s.push(0.02 * i as f64);
+        t.platform_pitch_rad.push(0.0);
+        t.support_foot.push(Foot::Left);
+    }
+    t
+}
+
+fn small_config() -> HgpConfig {
+    HgpConfig {
+        max_transitions: 300,
+        max_iters: 30,
+        representative_states: 5,
+        candidate_actions: 40,
+        search_sweeps: 2,
+        cem_iterations: 3,
+        cem_population: 32,
+        cem_elites: 4,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn initial_control_input_of_a_linear_system_is_its_best_action() {
+    let t = linear_system(340, 1);
+    let config = small_config();
+    let fit = fit_hgp(&t, &config, 7).expect("fit");
+    assert_eq!(fit.holdout_points, 34);
+    // Layer 1 beats "no change" on the CoP, whose change the actions drive.
+    for acc in &fit.holdout[..2] {
+        assert!(acc.rmse < 0.3 * acc.rmse_no_change, "{acc:?}");
+        assert!(acc.msll < acc.msll_no_change, "{acc:?}");
+    }
+    let level = 0.02;
+    for row in &fit.table.rows {
+        // Best action: a0 = -cop_x / GAIN, a5 = -cop_y / GAIN, clamped to the range.
+        let want0 = (-row.state[0] / GAIN).clamp(-0.1, 0.1);
+        let want5 = (-row.state[1] / GAIN).clamp(-0.1, 0.1);
+        assert!(
+            (row.mean_rad[0] - want0).abs() <= level + 1e-9,
+            "a0 {} vs {want0} at {:?}",
+            row.mean_rad[0],
+            &row.state[..2]
+        );
+        assert!(
+            (row.mean_rad[5] - want5).abs() <= level + 1e-9,
+            "a5 {} vs {want5} at {:?}",
+            row.mean_rad[5],
+            &row.state[..2]
+        );
+        assert!(row.expected_cost.is_finite() && row.expected_cost < 0.5);
+        assert!(row.std_rad.iter().all(|s| s.is_finite() && *s >= 0.0));
+    }
+}
+
+#[test]
+fn bad_datasets_give_clear_errors() {
+    let config = small_config();
+    let empty = Transitions {
+        state_dim: STATE_DIM,
+        action_dim: ACTION_DIM,
+        ..Default::default()
+    };
+    let err = fit_hgp(&empty, &config, 1).unwrap_err().to_string();
+    assert!(err.contains("no transitions"), "{err}");
+    let mut t = linear_system(30, 2);
+    t.next_states[5 * STATE_DIM + 3] = f64::NAN;
+    let err = fit_hgp(&t, &config, 1).unwrap_err().to_string();
+    assert!(err.contains("transition 5"), "{err}");
+}
