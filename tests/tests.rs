@@ -1,4 +1,5 @@
 //! Integration tests: run the real binary in a fresh temporary directory. One `mod` per area.
 
 mod cli;
+mod nn;
 mod util;

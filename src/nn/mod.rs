@@ -8,7 +8,7 @@
 pub mod activation;
 pub mod adam;
 pub mod dense;
-// pub mod fit;
+pub mod fit;
 pub mod io;
 pub mod mlp;
 pub mod policy;
