@@ -4,4 +4,5 @@ mod cli;
 mod collect;
 mod sim;
 mod hgp;
+mod nn;
 mod util;
