@@ -23,8 +23,8 @@ struct FakeEnv {
     steps: u32,
     cut_at: u32,
     over: bool,
-    /// Fail with a simulation error at this (episode seed, step), to test interruptions.
-    fail_at: Option<(u64, u32)>,
+    /// Fail with a simulation error at these (episode seed, step), to test interruptions.
+    fail_at: Vec<(u64, u32)>,
     seed: u64,
 }
 
@@ -37,7 +37,7 @@ impl FakeEnv {
             steps: 0,
             cut_at: u32::MAX,
             over: true,
-            fail_at: None,
+            fail_at: Vec::new(),
             seed: 0,
         }
     }
@@ -79,7 +79,7 @@ impl Env for FakeEnv {
         if self.over {
             return Err(EnvError::EpisodeOver);
         }
-        if self.fail_at == Some((self.seed, self.steps)) {
+        if self.fail_at.contains(&(self.seed, self.steps)) {
             return Err(EnvError::Simulation("fake blow-up".into()));
         }
         for (j, a) in action.iter().enumerate() {
@@ -241,6 +241,12 @@ fn one_and_two_threads_write_byte_identical_datasets() {
     assert_eq!(s1, s2);
     let (b1, b2) = (std::fs::read(&one).unwrap(), std::fs::read(&two).unwrap());
     assert!(b1 == b2, "datasets differ between 1 and 2 threads");
+    let three = dir.path().join("three.mcap");
+    collect(3, &p, &three);
+    assert!(
+        std::fs::read(&three).unwrap() == b1,
+        "datasets differ between 1 and 3 threads"
+    );
     collect(2, &plan(6, 40), &other);
     assert!(
         std::fs::read(&other).unwrap() != b1,
@@ -271,18 +277,25 @@ fn bad_collect_inputs_fail_clearly_and_leave_no_file() {
     .unwrap_err();
     assert!(err.to_string().contains("no robot"), "{err}");
 
-    // A simulation error in episode 3 stops the collect: no dataset, no temporary file.
-    let seed3 = derive_seed(1, &[stream::COLLECT, 3]);
-    let err = collect_with(2, &plan(1, 6), &path, || {
-        let mut env = FakeEnv::new();
-        env.fail_at = Some((seed3, 2));
-        Ok(env)
-    })
-    .unwrap_err();
-    assert!(
-        err.to_string().contains("episode 3, step 2") && err.to_string().contains("fake blow-up"),
-        "{err}"
-    );
+    // Simulation errors in episodes 3 and 5 stop the collect, whatever the thread count
+    // the error reported is episode 3's, and no dataset or temporary file is left.
+    let fail_at = vec![
+        (derive_seed(1, &[stream::COLLECT, 5]), 0),
+        (derive_seed(1, &[stream::COLLECT, 3]), 2),
+    ];
+    for threads in [1, 2] {
+        let err = collect_with(threads, &plan(1, 8), &path, || {
+            let mut env = FakeEnv::new();
+            env.fail_at = fail_at.clone();
+            Ok(env)
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("episode 3, step 2") && err.contains("fake blow-up"),
+            "{threads} threads: {err}"
+        );
+    }
     assert_eq!(
         std::fs::read_dir(dir.path()).unwrap().count(),
         1,

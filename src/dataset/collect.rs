@@ -5,11 +5,16 @@
 //!
 //! Determinism: episode `i` resets with `derive_seed(root, [COLLECT, i])` and draws its
 //! actions from a stream under that seed, and results are written in episode order, so
-//! the file does not depend on the thread count. Environments are built once per rayon
-//! work item and reused across episodes, which relies on [`Env::reset`]'s contract that an
-//! episode depends only on its seed.
+//! the file does not depend on the thread count. Each pool thread builds one environment
+//! and reuses it across episodes, which relies on [`Env::reset`]'s contract that an episode
+//! depends only on its seed. A writer thread puts finished episodes back in order and
+//! streams them into the file while the pool simulates, so memory holds only the episodes
+//! that finished ahead of an earlier one.
 
+use std::collections::BTreeMap;
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc;
 
 use rand::RngExt;
 use rayon::prelude::*;
@@ -233,7 +238,7 @@ where
 {
     plan.validate()?;
     // Bad paths fail before any simulation runs.
-    let mut writer = DatasetWriter::create(path, meta)?;
+    let writer = DatasetWriter::create(path, meta)?;
     let probe = make_env().map_err(|e| CollectError::MakeEnv(error_chain(&e)))?;
     for (what, got, expected) in [
         ("observation", probe.observation_dim(), meta.state_dim()),
@@ -257,46 +262,133 @@ where
     drop(probe);
     let levels = action_levels(plan.action_levels, bound);
 
-    let mut summary = CollectSummary::new(meta.state_dim(), meta.action_dim());
-    // Batches bound the memory held before writing; their size changes nothing in the file.
-    let batch = (rayon::current_num_threads() * 8).max(8);
-    for start in (0..plan.episodes).step_by(batch) {
-        let end = (start + batch).min(plan.episodes);
-        let episodes: Vec<Result<Vec<TransitionRecord>, CollectError>> = (start..end)
+    let summary = CollectSummary::new(meta.state_dim(), meta.action_dim());
+    let next_episode = AtomicUsize::new(0);
+    let abort = AtomicBool::new(false);
+    let (sender, receiver) = mpsc::channel::<(usize, EpisodeResult)>();
+    let workers = rayon::current_num_threads().clamp(1, plan.episodes);
+    let (writer, mut summary) = std::thread::scope(|scope| {
+        let abort = &abort;
+        // The writer thread puts episodes back in order while the pool simulates.
+        let writing = scope.spawn(move || write_in_order(receiver, writer, summary, abort));
+        (0..workers)
             .into_par_iter()
-            .map_init(
-                || make_env().map_err(|e| error_chain(&e)),
-                |env, i| {
-                    let env = env.as_mut().map_err(|e| CollectError::MakeEnv(e.clone()))?;
-                    let records = run_episode(env, plan, &levels, i as u32)?;
-                    on_episode(&EpisodeReport {
-                        episode: i as u32,
-                        steps: records.len() as u32,
-                        fell: records.last().is_some_and(|r| r.terminated),
-                    });
-                    Ok(records)
-                },
-            )
-            .collect();
-        for records in episodes {
-            let records = records?;
-            for r in &records {
-                writer.write(r)?;
-                summary.add(r);
-            }
-            summary.episodes += 1;
-            summary.episode_lengths.push(records.len() as u32);
-            match records.last() {
-                Some(r) if r.terminated => summary.falls += 1,
-                Some(r) if r.truncated => summary.truncations += 1,
-                _ => {}
-            }
-        }
-    }
+            .for_each_with(sender, |sender, _| {
+                // Each worker takes the next episode index until none is left, so
+                // episodes finish roughly in order and the reorder buffer stays small.
+                let mut env: Option<E> = None;
+                loop {
+                    if abort.load(Ordering::Relaxed) {
+                        break;
+                    }
+                    let i = next_episode.fetch_add(1, Ordering::Relaxed);
+                    if i >= plan.episodes {
+                        break;
+                    }
+                    let result = run_with(&mut env, &make_env, plan, &levels, i as u32);
+                    if let Ok(records) = &result {
+                        on_episode(&EpisodeReport {
+                            episode: i as u32,
+                            steps: records.len() as u32,
+                            fell: records.last().is_some_and(|r| r.terminated),
+                        });
+                    }
+                    if sender.send((i, result)).is_err() {
+                        break; // the writer stopped on an error
+                    }
+                }
+            });
+        writing
+            .join()
+            .expect("the dataset writer thread does not panic")
+    })?;
     summary.mean_episode_length = summary.transitions as f64 / summary.episodes as f64;
+    let mut writer = writer;
     writer.write_metadata(SUMMARY_METADATA_NAME, summary.to_metadata())?;
     summary.bytes = writer.finish()?;
     Ok(summary)
+}
+
+type EpisodeResult = Result<Vec<TransitionRecord>, CollectError>;
+
+/// Builds the worker's environment on first use, then runs episode `i` on it.
+fn run_with<E, F, ME>(
+    env: &mut Option<E>,
+    make_env: &F,
+    plan: &CollectPlan,
+    levels: &[f64],
+    episode: u32,
+) -> EpisodeResult
+where
+    E: Env<Info = StepInfo>,
+    F: Fn() -> Result<E, ME>,
+    ME: std::error::Error,
+{
+    if env.is_none() {
+        *env = Some(make_env().map_err(|e| CollectError::MakeEnv(error_chain(&e)))?);
+    }
+    run_episode(env.as_mut().expect("built above"), plan, levels, episode)
+}
+
+/// Receives finished episodes in any order and writes them in episode order. On the first
+/// failure it raises `abort`; the error returned is the failed episode with the lowest
+/// index (indices are handed out in order, so every lower one has run): deterministic.
+fn write_in_order(
+    receiver: mpsc::Receiver<(usize, EpisodeResult)>,
+    mut writer: DatasetWriter,
+    mut summary: CollectSummary,
+    abort: &AtomicBool,
+) -> Result<(DatasetWriter, CollectSummary), CollectError> {
+    let mut pending: BTreeMap<usize, Vec<TransitionRecord>> = BTreeMap::new();
+    let mut next = 0;
+    let mut failed: Option<(usize, CollectError)> = None;
+    for (i, result) in receiver {
+        match result {
+            Ok(records) => {
+                pending.insert(i, records);
+            }
+            Err(e) => {
+                abort.store(true, Ordering::Relaxed);
+                if failed.as_ref().is_none_or(|(j, _)| i < *j) {
+                    failed = Some((i, e));
+                }
+            }
+        }
+        if failed.is_some() {
+            continue;
+        }
+        while let Some(records) = pending.remove(&next) {
+            if let Err(e) = write_episode(&mut writer, &mut summary, &records) {
+                abort.store(true, Ordering::Relaxed);
+                failed = Some((usize::MAX, e));
+                break;
+            }
+            next += 1;
+        }
+    }
+    match failed {
+        Some((_, e)) => Err(e),
+        None => Ok((writer, summary)),
+    }
+}
+
+fn write_episode(
+    writer: &mut DatasetWriter,
+    summary: &mut CollectSummary,
+    records: &[TransitionRecord],
+) -> Result<(), CollectError> {
+    for r in records {
+        writer.write(r)?;
+        summary.add(r);
+    }
+    summary.episodes += 1;
+    summary.episode_lengths.push(records.len() as u32);
+    match records.last() {
+        Some(r) if r.terminated => summary.falls += 1,
+        Some(r) if r.truncated => summary.truncations += 1,
+        _ => {}
+    }
+    Ok(())
 }
 
 /// One episode: reset with the episode's seed, random actions until it ends.
