@@ -169,53 +169,86 @@ fn report(
     wall_s: f64,
     path: &std::path::Path,
 ) {
-    let histogram = s.length_histogram(steps_per_episode, 10);
-    let transitions_per_s = s.transitions as f64 / wall_s.max(1e-9);
-    let value = serde_json::json!({
-        "summary": "collect",
-        "dataset": path.display().to_string(),
-        "episodes": s.episodes,
-        "transitions": s.transitions,
-        "falls": s.falls,
-        "truncations": s.truncations,
-        "mean_episode_length": s.mean_episode_length,
-        "episode_length_histogram": histogram
-            .iter()
-            .map(|(lo, hi, n)| serde_json::json!({"from": lo, "to": hi, "episodes": n}))
-            .collect::<Vec<_>>(),
-        "state_names": crate::task::layout::state_names(),
-        "state_min": s.state_min,
-        "state_max": s.state_max,
-        "action_names": crate::task::layout::action_names(),
-        "action_min": s.action_min,
-        "action_max": s.action_max,
-        "bytes": s.bytes,
-        "bytes_per_100k_transitions": s.bytes as f64 * 1e5 / s.transitions.max(1) as f64,
-        "wall_s": wall_s,
-        "transitions_per_s": transitions_per_s,
-        "threads": ctx.threads,
-    });
-    ctx.emit(&value, || {
+    let figures = Figures {
+        summary: s,
+        steps_per_episode,
+        wall_s,
+        path,
+        threads: ctx.threads,
+    };
+    ctx.emit(&figures.json(), || figures.text());
+}
+
+/// The end-of-collect summary, as JSON and as text.
+struct Figures<'a> {
+    summary: &'a CollectSummary,
+    steps_per_episode: usize,
+    wall_s: f64,
+    path: &'a std::path::Path,
+    threads: usize,
+}
+
+impl Figures<'_> {
+    fn transitions_per_s(&self) -> f64 {
+        self.summary.transitions as f64 / self.wall_s.max(1e-9)
+    }
+
+    fn bytes_per_100k(&self) -> f64 {
+        self.summary.bytes as f64 * 1e5 / self.summary.transitions.max(1) as f64
+    }
+
+    fn json(&self) -> serde_json::Value {
+        let s = self.summary;
+        serde_json::json!({
+            "summary": "collect",
+            "dataset": self.path.display().to_string(),
+            "episodes": s.episodes,
+            "transitions": s.transitions,
+            "falls": s.falls,
+            "truncations": s.truncations,
+            "mean_episode_length": s.mean_episode_length,
+            "episode_length_histogram": s
+                .length_histogram(self.steps_per_episode, 10)
+                .iter()
+                .map(|(lo, hi, n)| serde_json::json!({"from": lo, "to": hi, "episodes": n}))
+                .collect::<Vec<_>>(),
+            "state_names": crate::task::layout::state_names(),
+            "state_min": s.state_min,
+            "state_max": s.state_max,
+            "action_names": crate::task::layout::action_names(),
+            "action_min": s.action_min,
+            "action_max": s.action_max,
+            "bytes": s.bytes,
+            "bytes_per_100k_transitions": self.bytes_per_100k(),
+            "wall_s": self.wall_s,
+            "transitions_per_s": self.transitions_per_s(),
+            "threads": self.threads,
+        })
+    }
+
+    fn text(&self) -> String {
+        let s = self.summary;
         let mut text = format!(
             "collected {} episodes, {} transitions, {} falls, {} cut at the limit; mean \
              episode length {:.1} steps\n{} ({} bytes, {:.0} bytes per 100k transitions); \
-             {wall_s:.1} s wall, {transitions_per_s:.0} transitions/s on {} threads\n\
-             episode lengths (steps: episodes):",
+             {:.1} s wall, {:.0} transitions/s on {} threads\nepisode lengths (steps: episodes):",
             s.episodes,
             s.transitions,
             s.falls,
             s.truncations,
             s.mean_episode_length,
-            path.display(),
+            self.path.display(),
             s.bytes,
-            s.bytes as f64 * 1e5 / s.transitions.max(1) as f64,
-            ctx.threads,
+            self.bytes_per_100k(),
+            self.wall_s,
+            self.transitions_per_s(),
+            self.threads,
         );
-        for (lo, hi, n) in &histogram {
+        for (lo, hi, n) in s.length_histogram(self.steps_per_episode, 10) {
             text.push_str(&format!("\n  {lo:>5}-{hi:<5} {n}"));
         }
         text.push_str("\nranges (min .. max):");
-        let names = crate::task::layout::state_names()
+        let ranges = crate::task::layout::state_names()
             .into_iter()
             .zip(s.state_min.iter().zip(&s.state_max))
             .chain(
@@ -223,9 +256,92 @@ fn report(
                     .into_iter()
                     .zip(s.action_min.iter().zip(&s.action_max)),
             );
-        for (name, (lo, hi)) in names {
+        for (name, (lo, hi)) in ranges {
             text.push_str(&format!("\n  {name:<18} {lo:>10.4} .. {hi:<10.4}"));
         }
         text
-    });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::task::layout::{ACTION_DIM, STATE_DIM};
+
+    #[test]
+    fn default_config_section_is_valid_and_bad_values_name_their_key() {
+        CollectConfig::default().validate().unwrap();
+        for (c, key) in [
+            (
+                CollectConfig {
+                    episodes: 0,
+                    ..Default::default()
+                },
+                "collect.episodes",
+            ),
+            (
+                CollectConfig {
+                    steps_per_episode: 0,
+                    ..Default::default()
+                },
+                "collect.steps_per_episode",
+            ),
+            (
+                CollectConfig {
+                    action_levels: 1,
+                    ..Default::default()
+                },
+                "collect.action_levels",
+            ),
+        ] {
+            let err = c.validate().unwrap_err().to_string();
+            assert!(err.contains(key), "{err}");
+        }
+    }
+
+    #[test]
+    fn the_summary_reports_every_figure_in_json_and_text() {
+        let summary = CollectSummary {
+            episodes: 4,
+            transitions: 200,
+            falls: 3,
+            truncations: 1,
+            mean_episode_length: 50.0,
+            episode_lengths: vec![10, 20, 70, 100],
+            state_min: vec![-1.0; STATE_DIM],
+            state_max: vec![2.0; STATE_DIM],
+            action_min: vec![-0.1; ACTION_DIM],
+            action_max: vec![0.1; ACTION_DIM],
+            bytes: 50_000,
+        };
+        let path = std::path::Path::new("runs/x/dataset.mcap");
+        let f = Figures {
+            summary: &summary,
+            steps_per_episode: 100,
+            wall_s: 2.0,
+            path,
+            threads: 2,
+        };
+        let json = f.json();
+        assert_eq!(json["transitions_per_s"], 100.0);
+        assert_eq!(json["bytes_per_100k_transitions"], 25_000_000.0);
+        let histogram = json["episode_length_histogram"].as_array().unwrap();
+        assert_eq!(histogram.len(), 10);
+        let counted: u64 = histogram
+            .iter()
+            .map(|b| b["episodes"].as_u64().unwrap())
+            .sum();
+        assert_eq!(counted, 4);
+        let text = f.text();
+        for needle in [
+            "4 episodes, 200 transitions, 3 falls, 1 cut",
+            "mean episode length 50.0",
+            "100 transitions/s on 2 threads",
+            "cop_x_m",
+            "d_RAnkleRoll_rad",
+            "91-100   1",
+        ] {
+            assert!(text.contains(needle), "{needle:?} missing:\n{text}");
+        }
+    }
 }
