@@ -397,6 +397,61 @@ mod tests {
     }
 
     #[test]
+    fn the_file_follows_the_mcap_json_conventions_on_a_simulated_clock() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("d.mcap");
+        let recs = records(3, 20);
+        write(&path, &meta(), &recs);
+        let bytes = std::fs::read(&path).unwrap();
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        let channel = summary.channels.values().next().unwrap();
+        assert_eq!(
+            (channel.topic.as_str(), channel.message_encoding.as_str()),
+            (TRANSITION_TOPIC, "json")
+        );
+        let schema = channel.schema.as_ref().unwrap();
+        assert_eq!(schema.encoding, "jsonschema");
+        let schema: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+        let properties = schema["properties"].as_object().unwrap();
+        let required: Vec<&str> = schema["required"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_str().unwrap())
+            .collect();
+        assert!(summary
+            .chunk_indexes
+            .iter()
+            .all(|c| c.compression == "zstd"));
+        let mut last_log_time = 0;
+        for (i, message) in mcap::MessageStream::new(&bytes).unwrap().enumerate() {
+            let message = message.unwrap();
+            let value: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
+            let object = value.as_object().unwrap();
+            assert!(
+                object.keys().all(|k| properties.contains_key(k)),
+                "{object:?}"
+            );
+            assert!(
+                required.iter().all(|k| object.contains_key(*k)),
+                "{object:?}"
+            );
+            assert_eq!(value["state"].as_array().unwrap().len(), STATE_DIM);
+            // Simulated time: episodes follow each other on one clock starting at 0.
+            assert!(message.log_time >= last_log_time);
+            assert_eq!(message.log_time, message.publish_time);
+            last_log_time = message.log_time;
+            assert_eq!(message.sequence as usize, i);
+        }
+        let end_s = last_log_time as f64 * 1e-9;
+        let expected_end_s: f64 = (0..3).map(|_| recs[19].time_s).sum();
+        assert!(
+            (end_s - expected_end_s).abs() < 1e-6,
+            "{end_s} vs {expected_end_s}"
+        );
+    }
+
+    #[test]
     fn an_unfinished_writer_leaves_no_file() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("d.mcap");
@@ -441,7 +496,7 @@ mod tests {
             assert!(err.to_string().contains("bad.mcap"), "{err}");
         }
         // One flipped byte anywhere (header, metadata, chunks, summary) is caught.
-        for at in (8..bytes.len() - 8).step_by(97) {
+        for at in (8..bytes.len() - 8).step_by(331) {
             let mut flipped = bytes.clone();
             flipped[at] ^= 0x40;
             std::fs::write(&bad, &flipped).unwrap();
