@@ -25,6 +25,7 @@ pub mod hgp;
 pub mod nn;
 pub mod plot;
 pub mod progress;
+pub mod robustness;
 pub mod rl;
 pub mod seeding;
 pub mod sim;

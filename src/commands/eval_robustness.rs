@@ -1,24 +1,454 @@
-//! naohrl eval-robustness: slope and oscillation grids.
+//! naohrl eval-robustness (DESIGN.md section 7; Figures 11 and 12 of the paper): each
+//! configured controller on the slope grids (uphill, downhill) and the oscillation grids
+//! (pitch; pitch and roll), `robustness.rounds` rounds per cell, written to
+//! `<run dir>/robustness/` (see [`crate::robustness::output`] for the files and
+//! [`crate::robustness::runner`] for the walking distance and the success rate).
+//!
+//! Controllers are named in `robustness.controllers`. `nominal` is the gait alone; any
+//! other name is looked up in `robustness.controller_specs`, a controller spec
+//! (`policy:FILE`, `hgp:DIR`, `nominal`) in which `{stage}` becomes the grid's training
+//! stage (uphill grid: uphill, downhill grid: downhill, both oscillation grids: rotating)
+//! and a relative path is taken from the run directory. The defaults point at what
+//! `naohrl train --stage S --method M` writes: `train/S/M/policy.safetensors`. Every
+//! controller of every selected grid is resolved and loaded before any round runs.
 
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
 use serde::{Deserialize, Serialize};
+use serde_json::json;
 
-use crate::config::ConfigError;
+use crate::config::{ConfigError, Stage};
+use crate::control::{ControlError, Controller, ControllerSpec, NominalController, PolicyController};
+use crate::progress::{Progress, ProgressMode};
+use crate::robustness::{
+    self, course_length_m, output, run_grid, ControllerEntry, Grid, GridKind, GridResult,
+    GridValues, RunPlan,
+};
+use crate::task::{BalanceEnv, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
 
-/// Config section (stub: the owner of this module fills it in).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+use super::{Ctx, UsageError};
+
+/// The output directory inside the run directory.
+pub const ROBUSTNESS_DIR: &str = "robustness";
+
+/// Methods of `naohrl train` (a controller of that name is made by `train --method`).
+const TRAIN_METHODS: [&str; 4] = ["hrl", "model-based", "ddpg", "nominal"];
+
+/// `[robustness]`: the grids, rounds and controllers of `eval-robustness`. The struct's
+/// defaults are the paper's protocol (100 rounds per cell); `configs/default.toml` runs
+/// fewer rounds.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub struct RobustnessConfig {}
+pub struct RobustnessConfig {
+    /// Grids to run: `uphill`, `downhill`, `rotating`, `rotating-both` (default all four).
+    pub grids: Vec<GridKind>,
+    /// Controllers to evaluate, by name (default `nominal`, `hrl`, `model-based`).
+    pub controllers: Vec<String>,
+    /// Controller spec per name, `{stage}` replaced by the grid's training stage, relative
+    /// paths from the run directory (defaults: `hrl` and `ddpg` =
+    /// `policy:train/{stage}/<name>/policy.safetensors`, `model-based` =
+    /// `hgp:train/{stage}/model-based`).
+    pub controller_specs: BTreeMap<String, String>,
+    /// Rounds per cell (the paper: 100; default 100). Every round has its own seed.
+    pub rounds: usize,
+    /// Control steps after which a round is cut (default 2500 = 50 s at 50 Hz; the
+    /// environment's own time limit `task.max_episode_s` also applies).
+    pub max_steps_per_round: usize,
+    /// Static uphill angles (degrees, the paper's: 0, 4, 6, 10, 12, 15, 17, 20, 22.5, 25, 28).
+    pub uphill_angles_deg: Vec<f64>,
+    /// Static downhill angles as magnitudes (degrees ≥ 0; the platform is pitched by
+    /// −angle; the paper's: 0, 4, 6, 10, 12, 15, 17, 22.5, 25, 28, 33).
+    pub downhill_angles_deg: Vec<f64>,
+    /// Oscillation magnitudes (degrees, the paper's: 1, 2, 4, 6, 8, 10, 12, 14, 15, 18).
+    pub magnitudes_deg: Vec<f64>,
+    /// Oscillation frequencies (Hz ≥ 0, the paper's: 0.025, 0.031, 0.0417, 0.0625,
+    /// 0.0833, 0.125, 0.25).
+    pub frequencies_hz: Vec<f64>,
+    /// On `rotating-both`, roll amplitude = this × the pitch magnitude (default 1).
+    pub both_roll_amplitude_ratio: f64,
+    /// On `rotating-both`, roll frequency = this × the pitch frequency (default 1: pitch and
+    /// roll in phase, the platform tilts about its diagonal).
+    pub both_roll_frequency_ratio: f64,
+    /// The largest platform angle (degrees, about either axis) a grid may ask for; larger
+    /// angles are rejected (default 35, above the paper's 33° downhill; must be < 90).
+    pub max_platform_angle_deg: f64,
+    /// The course length L (m) the success rate divides by; 0 (default) = derived from the
+    /// platform, start range, end margin and step length (see
+    /// [`crate::robustness::course_length_m`]: 1.645 m by default).
+    pub course_length_m: f64,
+}
+
+impl Default for RobustnessConfig {
+    fn default() -> Self {
+        let specs = [
+            ("hrl", "policy:train/{stage}/hrl/policy.safetensors"),
+            ("ddpg", "policy:train/{stage}/ddpg/policy.safetensors"),
+            ("model-based", "hgp:train/{stage}/model-based"),
+        ];
+        RobustnessConfig {
+            grids: GridKind::ALL.to_vec(),
+            controllers: vec!["nominal".into(), "hrl".into(), "model-based".into()],
+            controller_specs: specs
+                .iter()
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+                .collect(),
+            rounds: 100,
+            max_steps_per_round: 2500,
+            uphill_angles_deg: vec![0.0, 4.0, 6.0, 10.0, 12.0, 15.0, 17.0, 20.0, 22.5, 25.0, 28.0],
+            downhill_angles_deg: vec![0.0, 4.0, 6.0, 10.0, 12.0, 15.0, 17.0, 22.5, 25.0, 28.0, 33.0],
+            magnitudes_deg: vec![1.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 15.0, 18.0],
+            frequencies_hz: vec![0.025, 0.031, 0.0417, 0.0625, 0.0833, 0.125, 0.25],
+            both_roll_amplitude_ratio: 1.0,
+            both_roll_frequency_ratio: 1.0,
+            max_platform_angle_deg: 35.0,
+            course_length_m: 0.0,
+        }
+    }
+}
+
+fn valid_name(name: &str) -> bool {
+    !name.is_empty()
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+}
 
 impl RobustnessConfig {
+    /// The grid values, as the library takes them.
+    pub fn grid_values(&self) -> GridValues {
+        GridValues {
+            uphill_angles_deg: self.uphill_angles_deg.clone(),
+            downhill_angles_deg: self.downhill_angles_deg.clone(),
+            magnitudes_deg: self.magnitudes_deg.clone(),
+            frequencies_hz: self.frequencies_hz.clone(),
+            both_roll_amplitude_ratio: self.both_roll_amplitude_ratio,
+            both_roll_frequency_ratio: self.both_roll_frequency_ratio,
+            max_platform_angle_deg: self.max_platform_angle_deg,
+        }
+    }
+
+    /// The selected grids, built and checked.
+    pub fn build_grids(&self) -> Result<Vec<Grid>, ConfigError> {
+        let values = self.grid_values();
+        self.grids
+            .iter()
+            .map(|&kind| {
+                Grid::build(kind, &values)
+                    .map_err(|e| ConfigError::invalid("robustness", e.to_string()))
+            })
+            .collect()
+    }
+
     pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.grids.is_empty() {
+            return Err(ConfigError::invalid(
+                "robustness.grids",
+                "is empty: name at least one of uphill, downhill, rotating, rotating-both",
+            ));
+        }
+        if self.rounds == 0 {
+            return Err(ConfigError::invalid(
+                "robustness.rounds",
+                "must be at least 1 (the paper runs 100)",
+            ));
+        }
+        if self.max_steps_per_round == 0 {
+            return Err(ConfigError::invalid(
+                "robustness.max_steps_per_round",
+                "must be at least 1",
+            ));
+        }
+        if !(self.course_length_m.is_finite() && self.course_length_m >= 0.0) {
+            return Err(ConfigError::invalid(
+                "robustness.course_length_m",
+                format!(
+                    "{} must be a finite length >= 0 (0: derived from the platform)",
+                    self.course_length_m
+                ),
+            ));
+        }
+        if self.controllers.is_empty() {
+            return Err(ConfigError::invalid(
+                "robustness.controllers",
+                "is empty: name at least one controller (e.g. nominal)",
+            ));
+        }
+        for (i, name) in self.controllers.iter().enumerate() {
+            if !valid_name(name) {
+                return Err(ConfigError::invalid(
+                    "robustness.controllers",
+                    format!("{name:?} must be non-empty ASCII letters, digits, '-' or '_'"),
+                ));
+            }
+            if self.controllers[..i].contains(name) {
+                return Err(ConfigError::invalid(
+                    "robustness.controllers",
+                    format!("{name:?} is listed twice"),
+                ));
+            }
+            if name != "nominal" && !self.controller_specs.contains_key(name) {
+                return Err(ConfigError::invalid(
+                    "robustness.controllers",
+                    format!(
+                        "{name:?} has no entry in robustness.controller_specs (known: nominal, {})",
+                        self.controller_specs.keys().cloned().collect::<Vec<_>>().join(", ")
+                    ),
+                ));
+            }
+        }
+        for (name, template) in &self.controller_specs {
+            if let Err(e) = template.replace("{stage}", "uphill").parse::<ControllerSpec>() {
+                return Err(ConfigError::invalid(
+                    format!("robustness.controller_specs.{name}"),
+                    e.to_string(),
+                ));
+            }
+        }
+        self.build_grids()?;
         Ok(())
     }
 }
 
 /// Arguments of `naohrl eval-robustness` beyond the common ones.
 #[derive(Debug, Clone, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Run only this grid (repeatable; overrides robustness.grids).
+    #[arg(long = "grid", value_enum)]
+    pub grids: Vec<GridKind>,
+    /// Evaluate only this controller (repeatable; overrides robustness.controllers).
+    #[arg(long = "controller")]
+    pub controllers: Vec<String>,
+    /// Rounds per cell (overrides robustness.rounds).
+    #[arg(long)]
+    pub rounds: Option<usize>,
+}
 
-pub fn execute(_ctx: &super::Ctx, _args: &Args) -> anyhow::Result<()> {
-    Err(super::not_yet("eval-robustness"))
+/// A resolved controller: what to instantiate for every round.
+enum Source {
+    Nominal,
+    Policy(PolicyController),
+}
+
+fn entry(name: &str, source: Source) -> ControllerEntry {
+    let name_owned = name.to_string();
+    ControllerEntry {
+        name: name.to_string(),
+        make: match source {
+            Source::Nominal => Box::new(|| {
+                Ok(Box::new(NominalController {
+                    action_dim: ACTION_DIM,
+                }) as Box<dyn Controller>)
+            }),
+            Source::Policy(policy) => Box::new(move || {
+                Ok(Box::new(PolicyController {
+                    name: name_owned.clone(),
+                    actor: policy.actor.clone(),
+                }) as Box<dyn Controller>)
+            }),
+        },
+    }
+}
+
+/// Resolves controller `name` for `stage`: its spec, artifact check and loading.
+fn resolve(ctx: &Ctx, cfg: &RobustnessConfig, name: &str, stage: Stage) -> anyhow::Result<ControllerEntry> {
+    if name == "nominal" {
+        return Ok(entry(name, Source::Nominal));
+    }
+    let template = cfg.controller_specs.get(name).ok_or_else(|| {
+        UsageError::Invalid(format!(
+            "controller {name:?} has no entry in robustness.controller_specs"
+        ))
+    })?;
+    let text = template.replace("{stage}", stage.name());
+    let spec: ControllerSpec = text
+        .parse()
+        .map_err(|e: ControlError| UsageError::Invalid(e.to_string()))?;
+    let make_with = if TRAIN_METHODS.contains(&name) {
+        format!("naohrl train --stage {stage} --method {name}")
+    } else {
+        format!(
+            "naohrl train --stage {stage} (or point robustness.controller_specs.{name} at an artifact)"
+        )
+    };
+    let absolute = |p: &PathBuf| if p.is_absolute() { p.clone() } else { ctx.path(p) };
+    match spec {
+        ControllerSpec::Nominal => Ok(entry(name, Source::Nominal)),
+        ControllerSpec::Hgp(dir) => Err(anyhow::anyhow!(
+            "controller {name:?} (hgp:{}): the model-based controller (ControllerSpec::Hgp) is \
+             not available yet in this build; leave {name:?} out of robustness.controllers \
+             (e.g. --controller nominal --controller hrl)",
+            absolute(&dir).display()
+        )),
+        ControllerSpec::Policy(path) => {
+            let path = absolute(&path);
+            if !path.exists() {
+                return Err(UsageError::MissingArtifact { path, make_with }.into());
+            }
+            let policy = PolicyController::load(&path, STATE_DIM, ACTION_DIM, ACTION_BOUND_RAD)
+                .map_err(|e| UsageError::Invalid(format!("{e} (remake it with `{make_with}`)")))?;
+            Ok(entry(name, Source::Policy(policy)))
+        }
+    }
+}
+
+fn cell_json(grid: GridKind, result: &robustness::runner::CellResult) -> serde_json::Value {
+    let s = &result.summary;
+    json!({
+        "grid": grid.name(),
+        "controller": result.controller,
+        "cell": result.cell.params,
+        "platform": result.cell.platform.to_string(),
+        "rounds": s.rounds,
+        "success_rate": s.success_rate,
+        "ci_low": s.ci_low,
+        "ci_high": s.ci_high,
+        "max_distance_m": s.max_distance_m,
+        "mean_distance_m": s.mean_distance_m,
+        "falls": s.falls,
+        "completed": s.completed,
+    })
+}
+
+fn cell_text(result: &robustness::runner::CellResult) -> String {
+    let s = &result.summary;
+    format!(
+        "  {:<12} {:<22} success {:.3} [{:.3}, {:.3}]  max {:.3} m  mean {:.3} m  ({} falls, {} reached the end, {} rounds)",
+        result.controller,
+        result.cell.label(),
+        s.success_rate,
+        s.ci_low,
+        s.ci_high,
+        s.max_distance_m,
+        s.mean_distance_m,
+        s.falls,
+        s.completed,
+        s.rounds
+    )
+}
+
+pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
+    let mut cfg = ctx.config.robustness.clone();
+    if !args.grids.is_empty() {
+        cfg.grids = args.grids.clone();
+    }
+    if !args.controllers.is_empty() {
+        cfg.controllers = args.controllers.clone();
+    }
+    if let Some(rounds) = args.rounds {
+        cfg.rounds = rounds;
+    }
+    cfg.validate()?;
+    let grids = cfg.build_grids()?;
+    let config = &ctx.config;
+    let course = if cfg.course_length_m > 0.0 {
+        cfg.course_length_m
+    } else {
+        course_length_m(&config.sim, &config.gait, &config.task)
+    };
+    if !(course > 0.0) {
+        return Err(UsageError::Invalid(format!(
+            "the course length {course} m is not positive: sim.platform_length_m is too short \
+             for sim.start_x_max_m, task.end_margin_m and the foot"
+        ))
+        .into());
+    }
+    // Everything the user can get wrong fails here, before any round runs.
+    let mut resolved: Vec<Vec<ControllerEntry>> = Vec::new();
+    for grid in &grids {
+        let entries = cfg
+            .controllers
+            .iter()
+            .map(|name| resolve(ctx, &cfg, name, grid.kind.stage()))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        resolved.push(entries);
+    }
+    BalanceEnv::new(&config.sim, &config.gait, &config.task, grids[0].cells[0].platform)
+        .map_err(|e| UsageError::Invalid(e.to_string()))?;
+    let dir = ctx.path(ROBUSTNESS_DIR);
+    crate::artifact::ensure_dir(&dir)?;
+    ctx.log(format!(
+        "eval-robustness: grids {}, controllers {}, {} rounds per cell, at most {} steps per \
+         round, course length {course:.3} m, seed {}, {} threads -> {}",
+        grids.iter().map(|g| g.kind.name()).collect::<Vec<_>>().join(", "),
+        cfg.controllers.join(", "),
+        cfg.rounds,
+        cfg.max_steps_per_round,
+        config.seed,
+        ctx.threads,
+        dir.display()
+    ));
+    let plan = RunPlan {
+        root_seed: config.seed,
+        rounds: cfg.rounds,
+        max_steps_per_round: cfg.max_steps_per_round,
+        course_length_m: course,
+        end_margin_m: config.task.end_margin_m,
+    };
+    let make_env = || {
+        BalanceEnv::new(&config.sim, &config.gait, &config.task, grids[0].cells[0].platform)
+            .map_err(|e| e.to_string())
+    };
+    let pool = ctx.pool()?;
+    let mut grid_summaries = Vec::new();
+    for (grid, controllers) in grids.iter().zip(&resolved) {
+        let total = (grid.cells.len() * controllers.len()) as u64;
+        let progress = Progress::new(
+            &format!("eval-robustness {}", grid.kind),
+            "cells",
+            total,
+            ProgressMode::Auto,
+        );
+        let start = Instant::now();
+        let on_cell = || progress.advance(1, String::new);
+        let result: GridResult = pool
+            .install(|| run_grid(grid, controllers, &plan, &make_env, &on_cell))
+            .with_context(|| format!("running the {} grid", grid.kind))?;
+        let wall_time_s = start.elapsed().as_secs_f64();
+        progress.finish(&format!("{:.1} s", wall_time_s));
+        let names: Vec<String> = controllers.iter().map(|c| c.name.clone()).collect();
+        let mut files = output::write_csvs(&dir, &result, &names)?;
+        files.extend(output::write_plots(&dir, &result, &names)?);
+        if !ctx.json {
+            println!(
+                "{} grid ({} cells × {} controllers × {} rounds, {:.1} s):",
+                grid.kind,
+                grid.cells.len(),
+                names.len(),
+                cfg.rounds,
+                wall_time_s
+            );
+        }
+        for cell in &result.cells {
+            ctx.emit(&cell_json(grid.kind, cell), || cell_text(cell));
+        }
+        grid_summaries.push(json!({
+            "grid": grid.kind.name(),
+            "stage": grid.kind.stage().name(),
+            "cells": grid.cells.len(),
+            "controllers": names,
+            "wall_time_s": wall_time_s,
+            "files": files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+        }));
+    }
+    let summary = json!({
+        "summary": true,
+        "command": "eval-robustness",
+        "rounds": cfg.rounds,
+        "max_steps_per_round": cfg.max_steps_per_round,
+        "course_length_m": course,
+        "seed": config.seed,
+        "output_dir": dir.display().to_string(),
+        "grids": grid_summaries,
+    });
+    ctx.emit(&summary, || {
+        format!(
+            "eval-robustness: {} grids written to {}",
+            grids.len(),
+            dir.display()
+        )
+    });
+    Ok(())
 }
