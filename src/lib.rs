@@ -27,6 +27,7 @@ pub mod nn;
 pub mod plot;
 pub mod progress;
 pub mod recording;
+pub mod robustness;
 pub mod rl;
 pub mod seeding;
 pub mod sim;
