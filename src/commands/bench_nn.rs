@@ -5,7 +5,9 @@
 //! so are the element-wise optimiser and target updates; the rest (sampling, gathering,
 //! activations, bias adds) is the difference.
 //!
-//! Each figure is thread CPU time (so other processes on a shared machine do not count),
+//! The three parts are timed separately, so their shares can add up to slightly more than
+//! the whole (the products run a little faster inside the update, where their weights are
+//! already in cache). Each figure is thread CPU time (so other processes on a shared machine do not count),
 //! the best of several rounds of at least `ROUND_S` each, with the median beside it.
 
 use std::time::Instant;
@@ -113,6 +115,9 @@ fn update_products(batch: usize) -> Vec<Product> {
     p
 }
 
+/// A network, its target copy, its optimiser and a gradient to apply.
+type OptimisedNet = (Mlp<f32>, Mlp<f32>, Adam<f32>, Vec<f32>);
+
 struct Figures {
     batch: usize,
     update_us: (f64, f64),
@@ -200,7 +205,7 @@ fn measure(batch: usize) -> anyhow::Result<Figures> {
         crate::nn::Activation::Relu,
         crate::nn::Activation::Identity,
     );
-    let mut nets: Vec<(Mlp<f32>, Mlp<f32>, Adam<f32>, Vec<f32>)> = [spec_a, spec_c]
+    let mut nets: Vec<OptimisedNet> = [spec_a, spec_c]
         .into_iter()
         .map(|spec| {
             let net = Mlp::<f32>::init_ddpg(spec, 3e-3, &mut rng).expect("valid spec");

@@ -37,10 +37,9 @@ impl Activation {
     pub fn apply<T: Real>(self, values: &mut [T]) {
         match self {
             Activation::Identity => {}
+            // Written as a select (no branch, no conditional store) so it vectorises.
             Activation::Relu => values.iter_mut().for_each(|v| {
-                if *v < T::ZERO {
-                    *v = T::ZERO
-                }
+                *v = if *v < T::ZERO { T::ZERO } else { *v };
             }),
             Activation::Tanh => values.iter_mut().for_each(|v| *v = v.tanh()),
         }
@@ -53,9 +52,7 @@ impl Activation {
             Activation::Identity => {}
             Activation::Relu => {
                 for (g, &y) in grad.iter_mut().zip(outputs) {
-                    if y <= T::ZERO {
-                        *g = T::ZERO
-                    }
+                    *g = if y > T::ZERO { *g } else { T::ZERO };
                 }
             }
             Activation::Tanh => {

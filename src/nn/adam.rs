@@ -101,14 +101,21 @@ impl<T: Real> Adam<T> {
                 got: params.len().min(grads.len()),
             });
         }
-        let norm = grads
+        // Eight independent partial sums (a fixed order, so still deterministic) let the
+        // compiler vectorise the reduction.
+        let mut partial = [0.0f64; 8];
+        let chunks = grads.chunks_exact(8);
+        let tail: f64 = chunks
+            .remainder()
             .iter()
-            .map(|g| {
-                let g = g.to_f64();
-                g * g
-            })
-            .sum::<f64>()
-            .sqrt();
+            .map(|g| g.to_f64() * g.to_f64())
+            .sum();
+        for chunk in chunks {
+            for (p, g) in partial.iter_mut().zip(chunk) {
+                *p += g.to_f64() * g.to_f64();
+            }
+        }
+        let norm = (partial.iter().sum::<f64>() + tail).sqrt();
         if !norm.is_finite() {
             let index = grads.iter().position(|g| !g.is_finite()).unwrap_or(0);
             return Err(NnError::NonFinite {
