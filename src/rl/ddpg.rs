@@ -122,7 +122,9 @@ impl Ddpg {
 
     /// An agent whose actor (and target actor) start from `actor` (e.g. the pretrained
     /// one); its normalisation is shared with the critic. The actor's hidden widths must
-    /// match `config.actor_hidden`.
+    /// match `config.actor_hidden`. With a pretrained actor, set `random_steps = 0` so that
+    /// it acts (plus noise) from the first step; `learning_starts` still delays updates
+    /// until the critic has data.
     pub fn with_actor(
         config: DdpgConfig,
         actor: Actor<f32>,
