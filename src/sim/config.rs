@@ -192,7 +192,7 @@ pub struct GaitConfig {
     pub double_support_fraction: f64,
     /// Peak height of the swing foot above the platform (m, default 0.02).
     pub foot_lift_m: f64,
-    /// Amplitude of the hips' sideways sway toward the support foot (m, default 0.04).
+    /// Amplitude of the hips' sideways sway toward the support foot (m, default 0.055).
     pub sway_m: f64,
     /// Height of the hip joints above the sole plane (m, default 0.225; straight legs
     /// are 0.248).
@@ -211,7 +211,7 @@ impl Default for GaitConfig {
             step_period_s: 0.8,
             double_support_fraction: 0.4,
             foot_lift_m: 0.02,
-            sway_m: 0.04,
+            sway_m: 0.055,
             hip_height_m: 0.225,
             hip_forward_m: 0.015,
             start_delay_s: 0.4,

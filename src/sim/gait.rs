@@ -3,9 +3,10 @@
 //! other foot lifts, swings past the support foot and lands, double support again.
 //!
 //! The hips sway sideways as a half sine per step toward the support foot (amplitude
-//! `sway_m`, peak in mid single support); a sine is the smoothest shift, and at this pace
-//! the CoP swings a bit further than the hips (by about 1 + h·ω²/g ≈ 1.5), which is why the
-//! amplitude is smaller than the half distance between the feet. The hips move forward at
+//! `sway_m`, peak in mid single support); a sine is the smoothest shift. The amplitude
+//! (0.055 m, a bit more than the 0.05 m from the hips' middle to each ankle, because the
+//! swing leg's mass stays on the other side) was chosen with `naohrl rollout`: it gave the
+//! lowest single-support CoP error on `flat` of 0.04–0.06 m. The hips move forward at
 //! constant speed, over the support foot's middle at mid single support (within
 //! ±L(1-d)/2 of it over the whole single support; L step length, d double-support
 //! fraction), so the walk is statically stable in the sagittal plane. The torso stays
