@@ -8,6 +8,11 @@ use naohrl::sim::world::World;
 use naohrl::sim::PlatformSpec;
 use naohrl::task::Foot;
 
+/// Physics steps in `seconds` at the default rate.
+fn steps_in(seconds: f64) -> usize {
+    (seconds * SimConfig::default().physics_hz).round() as usize
+}
+
 fn standing_world(spec: &str) -> (World, [f64; 10]) {
     let sim = SimConfig::default();
     let model = RobotModel::load("").unwrap();
@@ -50,9 +55,9 @@ fn standing_on_flat_the_fsrs_carry_the_weight_and_the_cop_is_under_the_feet() {
     let (mut world, q) = standing_world("flat");
     let weight = world.total_mass_kg() * 9.81;
     let mut worst = 0.0f64;
-    for i in 0..1000 {
+    for i in 0..steps_in(5.5) {
         world.step(&q);
-        if i >= 100 {
+        if i >= steps_in(0.5) {
             let f = world.total_normal_force_n();
             worst = worst.max((f - weight).abs() / weight);
             let r = world.fsr_readings();
@@ -78,7 +83,7 @@ fn standing_on_flat_the_fsrs_carry_the_weight_and_the_cop_is_under_the_feet() {
 fn standing_on_a_7_degree_slope_the_normal_force_is_mg_cos7_and_the_feet_do_not_slide() {
     let (mut world, q) = standing_world("pitch:7");
     let normal = world.total_mass_kg() * 9.81 * 7f64.to_radians().cos();
-    for _ in 0..100 {
+    for _ in 0..steps_in(0.5) {
         world.step(&q);
     }
     let start = [
@@ -86,7 +91,7 @@ fn standing_on_a_7_degree_slope_the_normal_force_is_mg_cos7_and_the_feet_do_not_
         world.foot_in_platform(Foot::Right),
     ];
     let mut worst = 0.0f64;
-    for _ in 0..1000 {
+    for _ in 0..steps_in(5.0) {
         world.step(&q);
         worst = worst.max((world.total_normal_force_n() - normal).abs() / normal);
     }
@@ -104,7 +109,7 @@ fn with_the_servos_off_the_robot_collapses_and_the_fall_is_reported_within_2_s()
     let (mut world, q) = standing_world("flat");
     world.set_servos(false);
     let mut fell_at = None;
-    for _ in 0..400 {
+    for _ in 0..steps_in(2.0) {
         world.step(&q);
         if world.fall().is_some() {
             fell_at = Some(world.time_s());
@@ -114,7 +119,7 @@ fn with_the_servos_off_the_robot_collapses_and_the_fall_is_reported_within_2_s()
     assert!(fell_at.is_some(), "no fall reported in 2 s");
     // With the servos on, the same 2 s are no fall.
     let (mut world, q) = standing_world("flat");
-    for _ in 0..400 {
+    for _ in 0..steps_in(2.0) {
         world.step(&q);
     }
     assert!(world.fall().is_none());
@@ -130,7 +135,7 @@ fn the_platform_follows_the_commanded_sinusoid_within_a_tenth_of_a_degree() {
         let (mut world, q) = standing_world(spec);
         let mut worst = 0.0f64;
         let mut peak = 0.0f64;
-        for _ in 0..800 {
+        for _ in 0..steps_in(4.0) {
             world.step(&q);
             let (pitch, roll) = world.platform_angles_rad();
             let (want_pitch, want_roll) = world.commanded_platform_angles_rad();

@@ -12,16 +12,19 @@ use crate::config::ConfigError;
 pub struct SimConfig {
     /// URDF of the robot; empty = the embedded `assets/nao.urdf` (default "").
     pub urdf: String,
-    /// Physics rate (Hz, default 200): what keeps contacts stable.
+    /// Physics rate (Hz, default 100). With 8 Gauss-Seidel iterations, 100 Hz stands,
+    /// walks and fails like 200 Hz with 4 (same falls and distances, CoP errors within
+    /// 0.15 cm over the six platforms of `naohrl rollout`, 5–10 episodes each) at half
+    /// the cost; 100 Hz with 4 iterations falls on flat.
     pub physics_hz: f64,
     /// Control rate (Hz, default 50): one `step(action)` per control period.
     pub control_hz: f64,
     /// Solver iterations (substeps) per physics step (default 1). Each one rebuilds and
-    /// factors the multibody's mass matrix, most of the step's cost: 1 substep with 4
-    /// Gauss-Seidel iterations walks as well as 4 substeps (measured with `naohrl
-    /// rollout`) at about three times the speed (`naohrl bench sim`).
+    /// factors the multibody's mass matrix, most of the step's cost: at 200 Hz, 1 substep
+    /// with 4 Gauss-Seidel iterations walked as well as 4 substeps (`naohrl rollout`) at
+    /// about three times the speed (`naohrl bench sim`).
     pub solver_iterations: usize,
-    /// Projected Gauss-Seidel iterations inside each solver iteration (default 1).
+    /// Projected Gauss-Seidel iterations inside each solver iteration (default 8).
     pub pgs_iterations: usize,
     /// Stabilization iterations (default 0: with more, the feet creep, friction is not
     /// applied in that pass).
@@ -60,10 +63,10 @@ impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {
             urdf: String::new(),
-            physics_hz: 200.0,
+            physics_hz: 100.0,
             control_hz: 50.0,
             solver_iterations: 1,
-            pgs_iterations: 4,
+            pgs_iterations: 8,
             stabilization_iterations: 0,
             servo_kp: 100.0,
             servo_kd: 1.0,
