@@ -432,4 +432,36 @@ mod tests {
         assert!(step.observation.iter().all(|v| v.is_finite()));
         assert!(env.offset.iter().all(|&o| o == ACTION_BOUND_RAD));
     }
+
+    #[test]
+    fn accumulated_actions_add_up_and_are_clamped() {
+        let task = TaskConfig {
+            action_mode: ActionMode::Accumulated,
+            offset_limit_rad: 0.25,
+            ..TaskConfig::default()
+        };
+        let mut env = BalanceEnv::new(
+            &SimConfig::default(),
+            &GaitConfig::default(),
+            &task,
+            PlatformSpec::FLAT,
+        )
+        .unwrap();
+        let mut a = [0.0; 10];
+        a[2] = 0.1;
+        a[7] = -0.05;
+        env.step(&a).unwrap();
+        env.step(&a).unwrap();
+        assert!((env.offset[2] - 0.2).abs() < 1e-12 && (env.offset[7] + 0.1).abs() < 1e-12);
+        env.step(&a).unwrap();
+        assert_eq!(env.offset[2], 0.25);
+        // The servo target carries the offset on top of the gait (knee, within limits).
+        let target = env.world().targets()[2];
+        let gait = env
+            .gait
+            .sample(env.world().time_s() - env.sim.physics_dt_s())
+            .unwrap()
+            .q[2];
+        assert!((target - gait - 0.25).abs() < 1e-9, "{target} {gait}");
+    }
 }
