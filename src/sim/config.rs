@@ -12,16 +12,19 @@ use crate::config::ConfigError;
 pub struct SimConfig {
     /// URDF of the robot; empty = the embedded `assets/nao.urdf` (default "").
     pub urdf: String,
-    /// Physics rate (Hz, default 200): what keeps contacts stable.
+    /// Physics rate (Hz, default 100). With 8 Gauss-Seidel iterations, 100 Hz stands,
+    /// walks and fails like 200 Hz with 4 (same falls and distances, CoP errors within
+    /// 0.15 cm over the six platforms of `naohrl rollout`, 5–10 episodes each) at half
+    /// the cost; 100 Hz with 4 iterations falls on flat.
     pub physics_hz: f64,
     /// Control rate (Hz, default 50): one `step(action)` per control period.
     pub control_hz: f64,
     /// Solver iterations (substeps) per physics step (default 1). Each one rebuilds and
-    /// factors the multibody's mass matrix, most of the step's cost: 1 substep with 4
-    /// Gauss-Seidel iterations walks as well as 4 substeps (measured with `naohrl
-    /// rollout`) at about three times the speed (`naohrl bench sim`).
+    /// factors the multibody's mass matrix, most of the step's cost: at 200 Hz, 1 substep
+    /// with 4 Gauss-Seidel iterations walked as well as 4 substeps (`naohrl rollout`) at
+    /// about three times the speed (`naohrl bench sim`).
     pub solver_iterations: usize,
-    /// Projected Gauss-Seidel iterations inside each solver iteration (default 1).
+    /// Projected Gauss-Seidel iterations inside each solver iteration (default 8).
     pub pgs_iterations: usize,
     /// Stabilization iterations (default 0: with more, the feet creep, friction is not
     /// applied in that pass).
@@ -60,10 +63,10 @@ impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {
             urdf: String::new(),
-            physics_hz: 200.0,
+            physics_hz: 100.0,
             control_hz: 50.0,
             solver_iterations: 1,
-            pgs_iterations: 4,
+            pgs_iterations: 8,
             stabilization_iterations: 0,
             servo_kp: 100.0,
             servo_kd: 1.0,
@@ -192,7 +195,7 @@ pub struct GaitConfig {
     pub double_support_fraction: f64,
     /// Peak height of the swing foot above the platform (m, default 0.02).
     pub foot_lift_m: f64,
-    /// Amplitude of the hips' sideways sway toward the support foot (m, default 0.04).
+    /// Amplitude of the hips' sideways sway toward the support foot (m, default 0.055).
     pub sway_m: f64,
     /// Height of the hip joints above the sole plane (m, default 0.225; straight legs
     /// are 0.248).
@@ -211,7 +214,7 @@ impl Default for GaitConfig {
             step_period_s: 0.8,
             double_support_fraction: 0.4,
             foot_lift_m: 0.02,
-            sway_m: 0.04,
+            sway_m: 0.055,
             hip_height_m: 0.225,
             hip_forward_m: 0.015,
             start_delay_s: 0.4,
