@@ -2,7 +2,7 @@
 
 mod cli;
 mod collect;
-mod sim;
 mod hgp;
 mod nn;
+mod sim;
 mod util;

@@ -214,6 +214,7 @@ impl DatasetWriter {
         file.sync_all().map_err(io_err)?;
         let bytes = file.metadata().map_err(io_err)?.len();
         let tmp = self.tmp.take().expect("temporary file exists until finish");
+        crate::artifact::set_shared_permissions(tmp.path()).map_err(io_err)?;
         tmp.persist(&self.path).map_err(|e| io_err(e.error))?;
         Ok(bytes)
     }
