@@ -10,7 +10,7 @@ use std::str::FromStr;
 use serde::Serialize;
 
 use crate::nn::policy::Actor;
-use crate::rl::{Env, EnvError};
+use crate::rl::{Env, EnvError, Step};
 use crate::task::{StepInfo, SupportPhase};
 
 #[derive(Debug, thiserror::Error)]
@@ -21,6 +21,8 @@ pub enum ControlError {
     Load { name: String, message: String },
     #[error("controller {name} produced an invalid action: {message}")]
     Act { name: String, message: String },
+    #[error("controller {name} failed to learn: {message}")]
+    Learn { name: String, message: String },
     #[error(transparent)]
     Env(#[from] EnvError),
 }
@@ -72,6 +74,17 @@ pub trait Controller: Send {
         _next_observation: &[f64],
     ) -> Result<(), ControlError> {
         Ok(())
+    }
+    /// Called by [`run_episode`] after every step with the whole step (reward, terminated,
+    /// truncated): learners that need the reward (DDPG) override this one. The default
+    /// forwards to [`Controller::observe`].
+    fn learn(
+        &mut self,
+        observation: &[f64],
+        action: &[f64],
+        step: &Step<StepInfo>,
+    ) -> Result<(), ControlError> {
+        self.observe(observation, action, &step.observation)
     }
 }
 
@@ -182,7 +195,7 @@ where
     while stats.steps < max_steps {
         let action = controller.act(&observation)?;
         let step = env.step(&action)?;
-        controller.observe(&observation, &action, &step.observation)?;
+        controller.learn(&observation, &action, &step)?;
         observer.on_step(&step.info);
         stats.steps += 1;
         stats.total_reward += step.reward;

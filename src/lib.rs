@@ -29,3 +29,4 @@ pub mod rl;
 pub mod seeding;
 pub mod sim;
 pub mod task;
+pub mod train;

@@ -3,4 +3,5 @@
 mod cli;
 mod collect;
 mod sim;
+mod train;
 mod util;

@@ -1,17 +1,117 @@
-//! naohrl train: DDPG fine-tuning and the baselines.
+//! naohrl train: one method on one stage for K episodes × T trials, trials in parallel
+//! (library side and definitions: [`crate::train`]).
+//!
+//! Writes `<run dir>/train/<stage>/<method>/`: `episodes.csv`, `learning_curve.svg` (this
+//! method), `cop_first_last.csv` and `.svg` (trial 0), `policy.safetensors` (trial 0) and
+//! `policy_trial{k}.safetensors` (DDPG methods), `checkpoint/trial{k}.safetensors`; and at the
+//! stage level `learning_curve.svg`, `table1.csv`, `table1.md` over every method found there.
 
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use sha2::Digest;
 
-use crate::config::ConfigError;
+use super::{Ctx, UsageError};
+use crate::config::{ConfigError, Stage};
+use crate::control::{Controller, NominalController};
+use crate::nn::{Actor, Normalizer};
+use crate::progress::{Progress, ProgressMode};
+use crate::rl::Ddpg;
+use crate::seeding::{derive_seed, rng_for, stream};
+use crate::task::{BalanceEnv, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
+use crate::train::record::{read_episodes_csv, write_cop_csv, write_episodes_csv};
+use crate::train::trial::{
+    read_checkpoint, run_trial, DdpgController, TrialController, TrialPlan, TrialState,
+    STREAM_AGENT,
+};
+use crate::train::{figures, table, Method};
 
-/// Config section (stub: the owner of this module fills it in).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+/// The pretrained actor `hrl` starts from.
+pub const PRETRAINED_ACTOR_FILE: &str = "actor_pretrained.safetensors";
+
+/// `[train]`: the on-line stage.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub struct TrainConfig {}
+pub struct TrainConfig {
+    /// Episodes per trial on the uphill stage (the paper: 500). Default 500.
+    pub episodes_uphill: usize,
+    /// Episodes per trial on the downhill stage (the paper: 500). Default 500.
+    pub episodes_downhill: usize,
+    /// Episodes per trial on the rotating platform (the paper: 1000). Default 1000.
+    pub episodes_rotating: usize,
+    /// Independent trials per method and stage (the paper: 50). Default 50.
+    pub trials: usize,
+    /// Checkpoint every this many episodes (0: only at the end). Default 25.
+    pub checkpoint_interval: usize,
+    /// Control steps after which an episode is cut (truncated, not terminal); 0 = no cap
+    /// beyond `task.max_episode_s`. Default 0.
+    pub max_steps_per_episode: usize,
+    /// Methods `naohrl run` trains, in order (hrl, model-based, ddpg, nominal).
+    pub methods: Vec<String>,
+    /// `ddpg.random_steps` for `hrl`: uniform random actions would throw away what the
+    /// pretrained actor knows, so by default it explores with its noise from the start.
+    /// Default 0.
+    pub hrl_random_steps: usize,
+    /// CoP samples kept per foot for the first and last episode (the paper shows 100).
+    /// Default 100.
+    pub cop_samples_per_foot: usize,
+    /// Relative band above the steady-state error inside which a curve counts as settled
+    /// (Table 1's learning time). Default 0.05.
+    pub settle_tolerance: f64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            episodes_uphill: 500,
+            episodes_downhill: 500,
+            episodes_rotating: 1000,
+            trials: 50,
+            checkpoint_interval: 25,
+            max_steps_per_episode: 0,
+            methods: Method::ALL.iter().map(|m| m.name().to_string()).collect(),
+            hrl_random_steps: 0,
+            cop_samples_per_foot: 100,
+            settle_tolerance: 0.05,
+        }
+    }
+}
 
 impl TrainConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
+        for (key, v) in [
+            ("train.episodes_uphill", self.episodes_uphill),
+            ("train.episodes_downhill", self.episodes_downhill),
+            ("train.episodes_rotating", self.episodes_rotating),
+            ("train.trials", self.trials),
+            ("train.cop_samples_per_foot", self.cop_samples_per_foot),
+        ] {
+            if v == 0 {
+                return Err(ConfigError::invalid(key, "must be at least 1"));
+            }
+        }
+        for m in &self.methods {
+            m.parse::<Method>()
+                .map_err(|e| ConfigError::invalid("train.methods", e.to_string()))?;
+        }
+        if !(self.settle_tolerance >= 0.0 && self.settle_tolerance.is_finite()) {
+            return Err(ConfigError::invalid(
+                "train.settle_tolerance",
+                format!("{} must be a finite number >= 0", self.settle_tolerance),
+            ));
+        }
         Ok(())
+    }
+
+    /// Episodes per trial on `stage`.
+    pub fn episodes(&self, stage: Stage) -> usize {
+        match stage {
+            Stage::Uphill => self.episodes_uphill,
+            Stage::Downhill => self.episodes_downhill,
+            Stage::Rotating => self.episodes_rotating,
+        }
     }
 }
 
@@ -24,7 +124,7 @@ pub struct Args {
     /// Method: hrl, model-based, ddpg or nominal.
     #[arg(long)]
     pub method: Option<String>,
-    /// Episodes per trial (overrides train.episodes).
+    /// Episodes per trial (overrides train.episodes_<stage>).
     #[arg(long)]
     pub episodes: Option<usize>,
     /// Independent trials (overrides train.trials).
@@ -33,8 +133,299 @@ pub struct Args {
     /// Continue from the last checkpoint.
     #[arg(long)]
     pub resume: bool,
+    /// Testing resume: stop every trial once this many episodes are done, without a
+    /// checkpoint beyond the last regular one, as an interrupted run would.
+    #[arg(long, hide = true)]
+    pub interrupt_after: Option<usize>,
 }
 
-pub fn execute(_ctx: &super::Ctx, _args: &Args) -> anyhow::Result<()> {
-    Err(super::not_yet("train"))
+fn usage(message: String) -> anyhow::Error {
+    UsageError::Invalid(message).into()
+}
+
+/// The model-based controller of `fit-hgp` (`<run dir>/hgp/`). The hierarchical-GP
+/// controller is not on this branch yet: wire `HgpController` here after merging `gp`.
+pub fn make_model_based_controller(hgp_dir: &Path) -> anyhow::Result<Box<dyn Controller>> {
+    Err(anyhow::anyhow!(
+        "method model-based is not available yet: the hierarchical-GP controller for {} is \
+         not built into this binary",
+        hgp_dir.display()
+    ))
+}
+
+/// Observation scaling of a DDPG agent without a pretrained actor: CoP about 0 with a 2 cm
+/// scale, joints about the gait's standing posture with a 0.1 rad scale.
+fn default_normalizer(env: &BalanceEnv) -> anyhow::Result<Normalizer<f32>> {
+    let mut mean = vec![0.0; STATE_DIM];
+    mean[2..].copy_from_slice(env.gait_targets());
+    let mut std = vec![0.1; STATE_DIM];
+    std[0] = 0.02;
+    std[1] = 0.02;
+    Ok(Normalizer::new(&mean, &std)?)
+}
+
+/// A hash of everything a trial's results depend on (so `--resume` refuses a checkpoint of
+/// another config).
+fn fingerprint(ctx: &Ctx, stage: Stage, method: Method, max_steps: usize) -> String {
+    let c = &ctx.config;
+    let text = serde_json::json!({
+        "stage": stage.name(), "method": method.name(), "seed": c.seed,
+        "platform": c.stages.platform(stage).to_string(), "sim": c.sim, "gait": c.gait,
+        "task": c.task, "ddpg": c.ddpg, "max_steps": max_steps,
+        "cop_samples": c.train.cop_samples_per_foot, "hrl_random_steps": c.train.hrl_random_steps,
+    })
+    .to_string();
+    sha2::Sha256::digest(text.as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
+    let stage = args
+        .stage
+        .ok_or_else(|| usage("--stage is required (uphill, downhill or rotating)".into()))?;
+    let method: Method = args
+        .method
+        .as_deref()
+        .ok_or_else(|| usage("--method is required (hrl, model-based, ddpg or nominal)".into()))?
+        .parse()
+        .map_err(|e: crate::train::UnknownMethod| usage(e.to_string()))?;
+    let c = &ctx.config;
+    let episodes = args.episodes.unwrap_or(c.train.episodes(stage));
+    let trials = args.trials.unwrap_or(c.train.trials);
+    if episodes == 0 || trials == 0 {
+        return Err(usage("--episodes and --trials must be at least 1".into()));
+    }
+    let max_steps = match c.train.max_steps_per_episode {
+        0 => usize::MAX,
+        n => n,
+    };
+    let platform = c.stages.platform(stage);
+    let stage_dir = ctx.path("train").join(stage.name());
+    let out = stage_dir.join(method.name());
+
+    // Everything the trials need, checked before any work starts.
+    let probe = BalanceEnv::new(&c.sim, &c.gait, &c.task, platform)?;
+    let mut ddpg_config = c.ddpg.clone();
+    let pretrained = match method {
+        Method::Hrl => {
+            let path = ctx.require(PRETRAINED_ACTOR_FILE, "naohrl pretrain")?;
+            let actor =
+                Actor::load(&path, STATE_DIM, ACTION_DIM, ACTION_BOUND_RAD).map_err(|e| {
+                    usage(format!(
+                        "{e}: the balance task has a {STATE_DIM}-d state and a {ACTION_DIM}-d \
+                         action bounded by {ACTION_BOUND_RAD}; rerun `naohrl pretrain`"
+                    ))
+                })?;
+            ddpg_config.random_steps = c.train.hrl_random_steps;
+            Some(actor)
+        }
+        _ => None,
+    };
+    let new_agent = |seed: u64| -> anyhow::Result<Ddpg> {
+        let rng = rng_for(seed, &[STREAM_AGENT]);
+        let agent = match &pretrained {
+            Some(actor) => Ddpg::with_actor(ddpg_config.clone(), actor.clone(), rng),
+            None => Ddpg::new(
+                ddpg_config.clone(),
+                default_normalizer(&probe)?,
+                ACTION_DIM,
+                ACTION_BOUND_RAD,
+                rng,
+            ),
+        };
+        agent.map_err(|e| usage(format!("cannot set up DDPG for {method}: {e}")))
+    };
+    let hgp_dir = ctx.path("hgp");
+    let new_controller = |seed: u64| -> anyhow::Result<TrialController> {
+        Ok(match method {
+            Method::Hrl | Method::Ddpg => TrialController::Ddpg(Box::new(DdpgController {
+                name: method.name().into(),
+                agent: new_agent(seed)?,
+            })),
+            Method::Nominal => TrialController::Other(Box::new(NominalController {
+                action_dim: ACTION_DIM,
+            })),
+            Method::ModelBased => TrialController::Other(make_model_based_controller(&hgp_dir)?),
+        })
+    };
+    if method == Method::ModelBased {
+        ctx.require("hgp", "naohrl fit-hgp")?;
+    }
+    new_controller(0)?; // fails early on a bad setup
+    crate::artifact::ensure_dir(&out.join("checkpoint"))?;
+
+    let stage_index = Stage::ALL.iter().position(|&s| s == stage).unwrap_or(0) as u64;
+    let fingerprint = fingerprint(ctx, stage, method, max_steps);
+    let plans: Vec<TrialPlan> = (0..trials)
+        .map(|k| TrialPlan {
+            trial: k,
+            seed: derive_seed(
+                c.seed,
+                &[stream::TRAIN, stage_index, method.seed_index(), k as u64],
+            ),
+            episodes,
+            max_steps,
+            checkpoint_interval: c.train.checkpoint_interval,
+            checkpoint_path: out.join("checkpoint").join(format!("trial{k}.safetensors")),
+            fingerprint: fingerprint.clone(),
+            cop_samples_per_foot: c.train.cop_samples_per_foot,
+            interrupt_after: args.interrupt_after,
+        })
+        .collect();
+    ctx.log(format!(
+        "train: {method} on {stage} ({platform}), {trials} trials × {episodes} episodes, \
+         step cap {}, seed {}, {} threads{} -> {}",
+        c.train.max_steps_per_episode,
+        c.seed,
+        ctx.threads,
+        if args.resume { ", resuming" } else { "" },
+        out.display()
+    ));
+
+    let progress = Progress::new(
+        "train",
+        "episodes",
+        (trials * episodes) as u64,
+        ProgressMode::Auto,
+    );
+    let on_episode = |r: &crate::train::record::EpisodeRecord| {
+        if ctx.json {
+            let mut v = serde_json::to_value(r).expect("record serialises");
+            v["stage"] = stage.name().into();
+            v["method"] = method.name().into();
+            println!("{v}");
+        }
+        progress.advance(1, || format!("trial {} episode {}", r.trial, r.episode + 1));
+    };
+    let run_one = |plan: &TrialPlan| -> anyhow::Result<_> {
+        let mut env = BalanceEnv::new(&c.sim, &c.gait, &c.task, platform)?;
+        let resumed = if args.resume && plan.checkpoint_path.exists() {
+            Some(read_checkpoint(&plan.checkpoint_path, plan).map_err(|e| usage(e.to_string()))?)
+        } else {
+            None
+        };
+        let (state, controller) = match resumed {
+            Some((state, Some(agent))) if method.is_ddpg() => (
+                state,
+                TrialController::Ddpg(Box::new(DdpgController {
+                    name: method.name().into(),
+                    agent,
+                })),
+            ),
+            Some((state, None)) if !method.is_ddpg() => (state, new_controller(plan.seed)?),
+            Some(_) => {
+                return Err(usage(format!(
+                    "{}: agent missing",
+                    plan.checkpoint_path.display()
+                )))
+            }
+            None => (TrialState::default(), new_controller(plan.seed)?),
+        };
+        progress.advance(state.episodes_done() as u64, String::new);
+        run_trial(&mut env, state, controller, plan, &on_episode)
+            .with_context(|| format!("{method} on {stage}, trial {}", plan.trial))
+    };
+    let pool = ctx.pool()?;
+    let outcomes = pool
+        .install(|| plans.par_iter().map(run_one).collect::<Vec<_>>())
+        .into_iter()
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    if outcomes.iter().any(|o| o.interrupted) {
+        progress.finish("interrupted");
+        anyhow::bail!(
+            "interrupted after {} episodes (--interrupt-after): continue with --resume",
+            args.interrupt_after.unwrap_or(0)
+        );
+    }
+    progress.finish("done");
+
+    // Outputs of this method.
+    let records: Vec<_> = outcomes
+        .iter()
+        .flat_map(|o| o.state.records.clone())
+        .collect();
+    write_episodes_csv(&out.join("episodes.csv"), &records)?;
+    let curve = table::curve(&records);
+    if !curve.episode.is_empty() {
+        figures::learning_curves(
+            &out.join("learning_curve.svg"),
+            stage.name(),
+            &[(method, trials, curve)],
+        )?;
+    }
+    let t0 = &outcomes[0].state;
+    let (first, last) = ((0, &t0.first_cop[..]), (episodes - 1, &t0.last_cop[..]));
+    write_cop_csv(&out.join("cop_first_last.csv"), first, last)?;
+    if !t0.first_cop.is_empty() || !t0.last_cop.is_empty() {
+        let title =
+            format!("{stage}, {method}, trial 0: CoP samples of the first and last episode");
+        figures::cop_first_last(&out.join("cop_first_last.svg"), &title, first, last)?;
+    }
+    for (k, o) in outcomes.iter().enumerate() {
+        if let Some(agent) = o.controller.agent() {
+            let meta = [
+                ("stage", stage.name().to_string()),
+                ("method", method.name().to_string()),
+                ("trial", k.to_string()),
+                ("episodes", episodes.to_string()),
+            ];
+            agent
+                .actor()
+                .save(&out.join(format!("policy_trial{k}.safetensors")), &meta)?;
+            if k == 0 {
+                agent.actor().save(&out.join("policy.safetensors"), &meta)?;
+            }
+        }
+    }
+    let rows = write_stage_outputs(&stage_dir, stage, c.train.settle_tolerance)?;
+    let row = rows.iter().find(|r| r.method == method.name());
+    let mut summary = serde_json::json!({
+        "summary": true, "stage": stage.name(), "method": method.name(), "trials": trials,
+        "episodes": episodes, "output": out.display().to_string(),
+    });
+    if let Some(row) = row {
+        summary["table1"] = serde_json::to_value(row)?;
+    }
+    ctx.emit(&summary, || {
+        let err = row
+            .and_then(|r| r.steady_state_error_m)
+            .map_or("–".into(), |e| format!("{e:.4} m"));
+        format!(
+            "{method} on {stage}: {trials} trials × {episodes} episodes, steady-state CoP \
+             error {err}; outputs in {}",
+            out.display()
+        )
+    });
+    Ok(())
+}
+
+/// Writes the stage-level curve and Table 1 over every method with an `episodes.csv`.
+fn write_stage_outputs(
+    stage_dir: &Path,
+    stage: Stage,
+    tolerance: f64,
+) -> anyhow::Result<Vec<table::Table1Row>> {
+    let mut curves = Vec::new();
+    let mut rows = Vec::new();
+    for m in Method::ALL {
+        let csv: PathBuf = stage_dir.join(m.name()).join("episodes.csv");
+        if !csv.exists() {
+            continue;
+        }
+        let records = read_episodes_csv(&csv)?;
+        let row = table::table1_row(m, &records, tolerance);
+        curves.push((m, row.trials, table::curve(&records)));
+        rows.push(row);
+    }
+    if curves.iter().any(|(_, _, c)| !c.episode.is_empty()) {
+        figures::learning_curves(&stage_dir.join("learning_curve.svg"), stage.name(), &curves)?;
+    }
+    table::write_table1(
+        &stage_dir.join("table1.csv"),
+        &stage_dir.join("table1.md"),
+        &rows,
+    )?;
+    Ok(rows)
 }

@@ -1,0 +1,149 @@
+//! The on-line stage (`naohrl train`, DESIGN.md section 6): one method on one stage for K
+//! episodes × T trials, its per-episode records, checkpoints, and the stage-level comparison
+//! (learning curves, Table 1).
+//!
+//! - [`Method`]: `hrl` (DDPG from the pretrained actor), `model-based` (the hierarchical-GP
+//!   controller of `fit-hgp`), `ddpg` (DDPG from a random actor), `nominal` (zero action).
+//! - [`trial`]: runs one trial episode by episode through [`crate::control::run_episode`],
+//!   checkpointing its whole state every N episodes.
+//! - [`record`]: the per-episode record and CoP samples, and their CSV files.
+//! - [`table`]: curves over trials and Table 1.
+//! - [`figures`]: the SVG figures.
+//!
+//! Definitions (used in every output):
+//! - An *episode* starts with `reset(seed)` (platform at its initial pose, robot at a
+//!   random start position drawn from the episode's seed) and ends at a fall, at the
+//!   platform's end or time limit, or after `train.max_steps_per_episode` control steps.
+//!   After a fall the next episode starts the robot at a new random position.
+//! - *Per-episode CoP error*: the mean, over the episode's single-support control steps, of
+//!   the Euclidean distance between measured and desired CoP (m). Episodes are training
+//!   episodes: DDPG methods act with their exploration noise, as in the paper's curves.
+//! - *Curve*: for each episode, the mean, minimum and maximum of the per-episode CoP error
+//!   over trials (episodes without a single-support step are left out of that episode).
+//! - *Steady-state error*: per trial, the mean per-episode CoP error over the last 10% of
+//!   the episodes (at least one episode); Table 1 gives its mean over trials (and min, max).
+//!   *Walking velocity* and *fall rate* are averaged over the same window.
+//! - *Settling episode*: the trial-mean curve is smoothed by a centred moving mean over
+//!   w = max(1, K/20) episodes; it is one past the last episode whose smoothed error lies
+//!   above steady-state × (1 + `train.settle_tolerance`) (0 if none does).
+//! - *On-line learning time*: the simulated robot time (s) of the episodes before the
+//!   settling episode, mean over trials (the paper's robot would spend that long walking);
+//!   the wall-clock time of the same episodes is reported beside it. Not defined for
+//!   `nominal`, which does not learn.
+//!
+//! Seeds: trial k of method m on stage s uses `derive_seed(seed, [TRAIN, s, m, k])`;
+//! episode e of that trial resets from `derive_seed(trial_seed, [EPISODE, e])`, and the
+//! agent draws from `rng_for(trial_seed, [AGENT])`. Trials share nothing, so results do not
+//! depend on `--threads`.
+
+pub mod figures;
+pub mod plot_shim;
+pub mod record;
+pub mod table;
+pub mod trial;
+
+use std::str::FromStr;
+
+/// Errors of the on-line stage (the command maps the user's to exit status 2).
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error(transparent)]
+    Control(#[from] crate::control::ControlError),
+    #[error(transparent)]
+    Rl(#[from] crate::rl::RlError),
+    #[error(transparent)]
+    Nn(#[from] crate::nn::NnError),
+    #[error(transparent)]
+    Artifact(#[from] crate::artifact::ArtifactError),
+    #[error(transparent)]
+    Plot(#[from] plot_shim::PlotError),
+    #[error("checkpoint {path}: {message}")]
+    Checkpoint { path: String, message: String },
+    #[error("{path}: {message}")]
+    Records { path: String, message: String },
+}
+
+/// What is trained (or run) on-line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Method {
+    Hrl,
+    ModelBased,
+    Ddpg,
+    Nominal,
+}
+
+impl Method {
+    /// Every method, in the order of plots and tables.
+    pub const ALL: [Method; 4] = [
+        Method::Hrl,
+        Method::ModelBased,
+        Method::Ddpg,
+        Method::Nominal,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Hrl => "hrl",
+            Method::ModelBased => "model-based",
+            Method::Ddpg => "ddpg",
+            Method::Nominal => "nominal",
+        }
+    }
+
+    /// The method's index in seed paths (stable: never reorder).
+    pub fn seed_index(self) -> u64 {
+        match self {
+            Method::Hrl => 0,
+            Method::ModelBased => 1,
+            Method::Ddpg => 2,
+            Method::Nominal => 3,
+        }
+    }
+
+    /// Whether the method changes its behaviour on-line (learning time is defined).
+    pub fn learns(self) -> bool {
+        self != Method::Nominal
+    }
+
+    /// Whether the method is a DDPG agent (has a policy file and a full checkpoint).
+    pub fn is_ddpg(self) -> bool {
+        matches!(self, Method::Hrl | Method::Ddpg)
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// An unknown method name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown method {0:?}: expected hrl, model-based, ddpg or nominal")]
+pub struct UnknownMethod(pub String);
+
+impl FromStr for Method {
+    type Err = UnknownMethod;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == s.trim())
+            .ok_or_else(|| UnknownMethod(s.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn method_names_parse_back_and_unknown_ones_are_rejected() {
+        for m in Method::ALL {
+            assert_eq!(m.name().parse::<Method>().unwrap(), m);
+        }
+        for bad in ["", "HRL", "model_based", "sac"] {
+            assert!(bad.parse::<Method>().is_err(), "{bad:?}");
+        }
+    }
+}

@@ -1,0 +1,563 @@
+//! TEMPORARY copy of `src/plot.rs` from branch `data` (commit ce89ca2, not yet merged here),
+//! minus its tests, so that `train` can draw its figures now. After the merge, delete this
+//! file and replace `plot_shim` with `crate::plot` in `src/train/figures.rs`.
+//!
+//! SVG plots shared by the stages (plotters, SVG backend, built-in font metrics):
+//!
+//! - [`band_plot`]: several series, each a line with a shaded min–max band (the learning
+//!   curves of Figures 8c–10c: mean over trials, band over trials);
+//! - [`line_plot`]: several series of lines with markers against a numeric x axis
+//!   (Figure 11: walking distance or success rate against the slope angle);
+//! - [`scatter_plot`]: 2-D points per group, each group with its bounding box (the CoP
+//!   samples of Figures 8a–b);
+//! - [`heat_map`]: values over a 2-D grid of labelled cells, a colour scale and the value
+//!   written in each cell (Figure 12: success rate over frequency × magnitude).
+//!
+//! Every plot has a title, axis labels (write the unit in them: "CoP error (cm)") and a
+//! legend (the colour scale for the heat map). Bad input (no data, mismatched lengths,
+//! non-finite values) is a [`PlotError`], never a panic. Files are written atomically.
+
+use std::path::Path;
+
+use plotters::coord::ranged1d::SegmentValue;
+use plotters::prelude::*;
+
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    #[error("plot {title:?}: {message}")]
+    BadInput { title: String, message: String },
+    #[error("plot {title:?}: drawing failed: {message}")]
+    Draw { title: String, message: String },
+    #[error(transparent)]
+    Write(#[from] crate::artifact::ArtifactError),
+}
+
+/// Title and axis labels (with units) of a plot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Axes {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    /// Where the legend box goes (move it off the data). Default upper right.
+    pub legend: LegendCorner,
+}
+
+/// A corner of the plotting area.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LegendCorner {
+    UpperRight,
+    UpperLeft,
+    LowerRight,
+    LowerLeft,
+}
+
+impl Axes {
+    pub fn new(title: &str, x_label: &str, y_label: &str) -> Axes {
+        Axes {
+            title: title.into(),
+            x_label: x_label.into(),
+            y_label: y_label.into(),
+            legend: LegendCorner::UpperRight,
+        }
+    }
+
+    /// The same axes with the legend in `corner`.
+    pub fn with_legend(mut self, corner: LegendCorner) -> Axes {
+        self.legend = corner;
+        self
+    }
+}
+
+/// A line with a min–max band around it (all vectors of the same length).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BandSeries {
+    pub name: String,
+    pub x: Vec<f64>,
+    /// The line (e.g. the mean over trials).
+    pub y: Vec<f64>,
+    /// Lower and upper edge of the band (e.g. min and max over trials).
+    pub low: Vec<f64>,
+    pub high: Vec<f64>,
+}
+
+/// A line through points, drawn with markers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Curve {
+    pub name: String,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+}
+
+/// A group of 2-D points, optionally framed by its bounding box.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointGroup {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+    pub bounding_box: bool,
+}
+
+/// Values over a grid: `values[row * x_labels.len() + column]`, row 0 at the bottom. A NaN
+/// value is a cell without data (drawn grey, labelled "–").
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeatMap {
+    pub x_labels: Vec<String>,
+    pub y_labels: Vec<String>,
+    pub values: Vec<f64>,
+    /// Label of the colour scale, with its unit ("success rate (%)").
+    pub value_label: String,
+    /// Range of the colour scale; `None`: the data's range.
+    pub range: Option<(f64, f64)>,
+    /// Decimals of the value written in each cell.
+    pub decimals: usize,
+}
+
+const SIZE: (u32, u32) = (900, 560);
+const FONT: &str = "sans-serif";
+
+/// Line colours: the Tableau 10 palette (distinct, colour-blind friendly enough).
+fn colour(i: usize) -> RGBColor {
+    const PALETTE: [(u8, u8, u8); 10] = [
+        (31, 119, 180),
+        (255, 127, 14),
+        (44, 160, 44),
+        (214, 39, 40),
+        (148, 103, 189),
+        (140, 86, 75),
+        (227, 119, 194),
+        (127, 127, 127),
+        (188, 189, 34),
+        (23, 190, 207),
+    ];
+    let (r, g, b) = PALETTE[i % PALETTE.len()];
+    RGBColor(r, g, b)
+}
+
+/// Viridis, linearly interpolated between five stops; `t` in [0, 1].
+fn viridis(t: f64) -> RGBColor {
+    const STOPS: [(f64, f64, f64); 5] = [
+        (68.0, 1.0, 84.0),
+        (59.0, 82.0, 139.0),
+        (33.0, 145.0, 140.0),
+        (94.0, 201.0, 98.0),
+        (253.0, 231.0, 37.0),
+    ];
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let pos = t * (STOPS.len() - 1) as f64;
+    let i = (pos.floor() as usize).min(STOPS.len() - 2);
+    let f = pos - i as f64;
+    let lerp = |a: f64, b: f64| (a + (b - a) * f).round() as u8;
+    let (a, b) = (STOPS[i], STOPS[i + 1]);
+    RGBColor(lerp(a.0, b.0), lerp(a.1, b.1), lerp(a.2, b.2))
+}
+
+fn bad(axes: &Axes, message: impl Into<String>) -> PlotError {
+    PlotError::BadInput {
+        title: axes.title.clone(),
+        message: message.into(),
+    }
+}
+
+fn check_finite<'v>(
+    axes: &Axes,
+    what: &str,
+    values: impl IntoIterator<Item = &'v f64>,
+) -> Result<(), PlotError> {
+    match values.into_iter().find(|v| !v.is_finite()) {
+        Some(v) => Err(bad(
+            axes,
+            format!("{what} contains the non-finite value {v}"),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// `[lo, hi]` widened by 5% (or by 1 around a single value) so that nothing sits on the frame.
+fn padded(lo: f64, hi: f64) -> (f64, f64) {
+    let span = hi - lo;
+    if span > 0.0 {
+        (lo - 0.05 * span, hi + 0.05 * span)
+    } else {
+        let pad = if lo != 0.0 { 0.1 * lo.abs() } else { 1.0 };
+        (lo - pad, hi + pad)
+    }
+}
+
+fn extent<'v>(values: impl IntoIterator<Item = &'v f64>) -> (f64, f64) {
+    values
+        .into_iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        })
+}
+
+/// Renders into a string with `draw`, then writes the file atomically.
+fn render(
+    path: &Path,
+    axes: &Axes,
+    size: (u32, u32),
+    draw: impl FnOnce(DrawingArea<SVGBackend, plotters::coord::Shift>) -> Result<(), String>,
+) -> Result<(), PlotError> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        let fail = |message: String| PlotError::Draw {
+            title: axes.title.clone(),
+            message,
+        };
+        root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
+        draw(root.clone()).map_err(fail)?;
+        root.present().map_err(|e| fail(e.to_string()))?;
+    }
+    crate::artifact::write_bytes_atomic(path, svg.as_bytes())?;
+    Ok(())
+}
+
+fn e2s<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
+}
+
+/// Lines with min–max bands (learning curves).
+pub fn band_plot(path: &Path, axes: &Axes, series: &[BandSeries]) -> Result<(), PlotError> {
+    if series.is_empty() || series.iter().any(|s| s.x.is_empty()) {
+        return Err(bad(axes, "no data to plot"));
+    }
+    for s in series {
+        for (what, v) in [("y", &s.y), ("low", &s.low), ("high", &s.high)] {
+            if v.len() != s.x.len() {
+                return Err(bad(
+                    axes,
+                    format!(
+                        "series {:?}: {what} has {} values, x has {}",
+                        s.name,
+                        v.len(),
+                        s.x.len()
+                    ),
+                ));
+            }
+        }
+        for (what, v) in [("x", &s.x), ("y", &s.y), ("low", &s.low), ("high", &s.high)] {
+            check_finite(axes, &format!("series {:?} {what}", s.name), v)?;
+        }
+    }
+    let x = padded_extent(series.iter().flat_map(|s| &s.x));
+    let y = padded_extent(
+        series
+            .iter()
+            .flat_map(|s| s.y.iter().chain(&s.low).chain(&s.high)),
+    );
+    render(path, axes, SIZE, |root| {
+        let mut chart = chart(&root, axes, x, y)?;
+        for (i, s) in series.iter().enumerate() {
+            let c = colour(i);
+            let band: Vec<(f64, f64)> =
+                s.x.iter()
+                    .zip(&s.high)
+                    .map(|(&x, &y)| (x, y))
+                    .chain(s.x.iter().zip(&s.low).rev().map(|(&x, &y)| (x, y)))
+                    .collect();
+            chart
+                .draw_series(std::iter::once(Polygon::new(band, c.mix(0.2).filled())))
+                .map_err(e2s)?;
+            chart
+                .draw_series(LineSeries::new(
+                    s.x.iter().zip(&s.y).map(|(&x, &y)| (x, y)),
+                    c.stroke_width(2),
+                ))
+                .map_err(e2s)?
+                .label(format!("{} (band: min–max)", s.name))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                });
+        }
+        legend(&mut chart, axes.legend)
+    })
+}
+
+/// Lines with markers against a numeric x axis.
+pub fn line_plot(path: &Path, axes: &Axes, series: &[Curve]) -> Result<(), PlotError> {
+    if series.is_empty() || series.iter().any(|s| s.x.is_empty()) {
+        return Err(bad(axes, "no data to plot"));
+    }
+    for s in series {
+        if s.y.len() != s.x.len() {
+            return Err(bad(
+                axes,
+                format!(
+                    "series {:?}: y has {} values, x has {}",
+                    s.name,
+                    s.y.len(),
+                    s.x.len()
+                ),
+            ));
+        }
+        check_finite(axes, &format!("series {:?} x", s.name), &s.x)?;
+        check_finite(axes, &format!("series {:?} y", s.name), &s.y)?;
+    }
+    let x = padded_extent(series.iter().flat_map(|s| &s.x));
+    let y = padded_extent(series.iter().flat_map(|s| &s.y));
+    render(path, axes, SIZE, |root| {
+        let mut chart = chart(&root, axes, x, y)?;
+        for (i, s) in series.iter().enumerate() {
+            let c = colour(i);
+            let points: Vec<(f64, f64)> = s.x.iter().zip(&s.y).map(|(&x, &y)| (x, y)).collect();
+            chart
+                .draw_series(LineSeries::new(points.iter().copied(), c.stroke_width(2)))
+                .map_err(e2s)?
+                .label(s.name.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                });
+            chart
+                .draw_series(points.iter().map(|&p| Circle::new(p, 4, c.filled())))
+                .map_err(e2s)?;
+        }
+        legend(&mut chart, axes.legend)
+    })
+}
+
+/// Point groups with their bounding boxes.
+pub fn scatter_plot(path: &Path, axes: &Axes, groups: &[PointGroup]) -> Result<(), PlotError> {
+    if groups.is_empty() || groups.iter().all(|g| g.points.is_empty()) {
+        return Err(bad(axes, "no points to plot"));
+    }
+    for g in groups {
+        check_finite(
+            axes,
+            &format!("group {:?}", g.name),
+            g.points.iter().flat_map(|(x, y)| [x, y]),
+        )?;
+    }
+    let x = padded_extent(groups.iter().flat_map(|g| g.points.iter().map(|p| &p.0)));
+    let y = padded_extent(groups.iter().flat_map(|g| g.points.iter().map(|p| &p.1)));
+    render(path, axes, SIZE, |root| {
+        let mut chart = chart(&root, axes, x, y)?;
+        for (i, g) in groups.iter().enumerate() {
+            let c = colour(i);
+            chart
+                .draw_series(
+                    g.points
+                        .iter()
+                        .map(|&p| Circle::new(p, 3, c.mix(0.7).filled())),
+                )
+                .map_err(e2s)?
+                .label(if g.bounding_box {
+                    format!("{} (box: bounds)", g.name)
+                } else {
+                    g.name.clone()
+                })
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
+            if g.bounding_box && !g.points.is_empty() {
+                let (x0, x1) = extent(g.points.iter().map(|p| &p.0));
+                let (y0, y1) = extent(g.points.iter().map(|p| &p.1));
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(x0, y0), (x1, y1)],
+                        c.stroke_width(2),
+                    )))
+                    .map_err(e2s)?;
+            }
+        }
+        legend(&mut chart, axes.legend)
+    })
+}
+
+/// A heat map with a colour scale and the value in every cell.
+pub fn heat_map(path: &Path, axes: &Axes, map: &HeatMap) -> Result<(), PlotError> {
+    let (nx, ny) = (map.x_labels.len(), map.y_labels.len());
+    if nx == 0 || ny == 0 {
+        return Err(bad(axes, "the grid has no cells"));
+    }
+    if map.values.len() != nx * ny {
+        return Err(bad(
+            axes,
+            format!(
+                "{} values for a grid of {nx} × {ny} cells",
+                map.values.len()
+            ),
+        ));
+    }
+    if map.values.iter().any(|v| v.is_infinite()) {
+        return Err(bad(axes, "values contain an infinity"));
+    }
+    let (lo, hi) = match map.range {
+        Some((lo, hi)) if lo.is_finite() && hi.is_finite() && lo < hi => (lo, hi),
+        Some((lo, hi)) => {
+            return Err(bad(
+                axes,
+                format!("colour range [{lo}, {hi}] is empty or not finite"),
+            ))
+        }
+        None => {
+            let (lo, hi) = extent(map.values.iter().filter(|v| v.is_finite()));
+            if !lo.is_finite() {
+                (0.0, 1.0)
+            } else if lo == hi {
+                padded(lo, hi)
+            } else {
+                (lo, hi)
+            }
+        }
+    };
+    let t = |v: f64| (v - lo) / (hi - lo);
+    render(path, axes, (SIZE.0 + 130, SIZE.1), |root| {
+        let (main, scale) = root.split_horizontally(SIZE.0);
+        let mut chart = ChartBuilder::on(&main)
+            .caption(&axes.title, (FONT, 24))
+            .margin(12)
+            .x_label_area_size(50)
+            .y_label_area_size(70)
+            // An integer range is inclusive as a discrete axis: 0..n-1 gives n segments.
+            .build_cartesian_2d((0..nx - 1).into_segmented(), (0..ny - 1).into_segmented())
+            .map_err(e2s)?;
+        let x_fmt = |v: &SegmentValue<usize>| match v {
+            SegmentValue::CenterOf(i) | SegmentValue::Exact(i) => {
+                map.x_labels.get(*i).cloned().unwrap_or_default()
+            }
+            SegmentValue::Last => String::new(),
+        };
+        let y_fmt = |v: &SegmentValue<usize>| match v {
+            SegmentValue::CenterOf(i) | SegmentValue::Exact(i) => {
+                map.y_labels.get(*i).cloned().unwrap_or_default()
+            }
+            SegmentValue::Last => String::new(),
+        };
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_labels(nx)
+            .y_labels(ny)
+            .x_label_formatter(&x_fmt)
+            .y_label_formatter(&y_fmt)
+            .x_desc(&axes.x_label)
+            .y_desc(&axes.y_label)
+            .axis_desc_style((FONT, 18))
+            .label_style((FONT, 14))
+            .draw()
+            .map_err(e2s)?;
+        for row in 0..ny {
+            for col in 0..nx {
+                let v = map.values[row * nx + col];
+                let fill = if v.is_nan() {
+                    RGBColor(200, 200, 200)
+                } else {
+                    viridis(t(v))
+                };
+                let cell = [
+                    (SegmentValue::Exact(col), SegmentValue::Exact(row)),
+                    (SegmentValue::Exact(col + 1), SegmentValue::Exact(row + 1)),
+                ];
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(cell, fill.filled())))
+                    .map_err(e2s)?;
+                let text = if v.is_nan() {
+                    "–".to_string()
+                } else {
+                    format!("{v:.*}", map.decimals)
+                };
+                // Dark text on the light end of the scale, light text on the dark end.
+                let ink = if !v.is_nan() && t(v) < 0.6 {
+                    WHITE
+                } else {
+                    BLACK
+                };
+                let style = TextStyle::from((FONT, 13).into_font()).color(&ink).pos(
+                    plotters::style::text_anchor::Pos::new(
+                        plotters::style::text_anchor::HPos::Center,
+                        plotters::style::text_anchor::VPos::Center,
+                    ),
+                );
+                chart
+                    .draw_series(std::iter::once(Text::new(
+                        text,
+                        (SegmentValue::CenterOf(col), SegmentValue::CenterOf(row)),
+                        style,
+                    )))
+                    .map_err(e2s)?;
+            }
+        }
+        // The colour scale: a vertical gradient with its range and label.
+        let mut bar = ChartBuilder::on(&scale)
+            .margin_top(60)
+            .margin_bottom(62)
+            .margin_right(20)
+            .y_label_area_size(70)
+            .build_cartesian_2d(0.0..1.0, lo..hi)
+            .map_err(e2s)?;
+        bar.configure_mesh()
+            .disable_mesh()
+            .disable_x_axis()
+            .y_desc(&map.value_label)
+            .axis_desc_style((FONT, 14))
+            .label_style((FONT, 12))
+            .draw()
+            .map_err(e2s)?;
+        const STEPS: usize = 64;
+        bar.draw_series((0..STEPS).map(|k| {
+            let (a, b) = (k as f64 / STEPS as f64, (k + 1) as f64 / STEPS as f64);
+            Rectangle::new(
+                [(0.0, lo + a * (hi - lo)), (1.0, lo + b * (hi - lo))],
+                viridis((a + b) / 2.0).filled(),
+            )
+        }))
+        .map_err(e2s)?;
+        Ok(())
+    })
+}
+
+fn padded_extent<'v>(values: impl IntoIterator<Item = &'v f64>) -> std::ops::Range<f64> {
+    let (lo, hi) = extent(values);
+    let (lo, hi) = padded(lo, hi);
+    lo..hi
+}
+
+type Chart2d<'a, 'b> = ChartContext<
+    'a,
+    SVGBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+fn chart<'a, 'b: 'a>(
+    root: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    axes: &Axes,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+) -> Result<Chart2d<'a, 'b>, String> {
+    let mut chart = ChartBuilder::on(root)
+        .caption(&axes.title, (FONT, 24))
+        .margin(12)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x, y)
+        .map_err(e2s)?;
+    chart
+        .configure_mesh()
+        .x_desc(&axes.x_label)
+        .y_desc(&axes.y_label)
+        .axis_desc_style((FONT, 18))
+        .label_style((FONT, 14))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(e2s)?;
+    Ok(chart)
+}
+
+fn legend<'a, 'b: 'a>(chart: &mut Chart2d<'a, 'b>, corner: LegendCorner) -> Result<(), String> {
+    let position = match corner {
+        LegendCorner::UpperRight => SeriesLabelPosition::UpperRight,
+        LegendCorner::UpperLeft => SeriesLabelPosition::UpperLeft,
+        LegendCorner::LowerRight => SeriesLabelPosition::LowerRight,
+        LegendCorner::LowerLeft => SeriesLabelPosition::LowerLeft,
+    };
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 14))
+        .draw()
+        .map_err(e2s)
+}

@@ -1,0 +1,303 @@
+//! One trial: episodes in order through [`run_episode`], the records they leave, and the
+//! trial checkpoint (`checkpoint/trial{k}.safetensors`).
+//!
+//! A checkpoint holds everything the rest of the trial depends on: the DDPG agent whole
+//! (networks, targets, Adam states, replay buffer, its random generator, counters; see
+//! [`Ddpg::write_into`]), the episode records so far and the CoP samples of the first and
+//! latest episode. Episode seeds are derived from the trial seed and the episode index and
+//! the environment is rebuilt by every `reset`, so a trial resumed from a checkpoint is
+//! bit-identical to one that never stopped. The non-DDPG controllers (`nominal`,
+//! `model-based`) are rebuilt from their files on resume; a model-based controller that
+//! adapts on-line restarts its adaptation (its state is not checkpointed).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use super::record::{CopCollector, CopSample, EpisodeRecord, RECORD_COLUMNS};
+use super::TrainError;
+use crate::control::{run_episode, ControlError, Controller};
+use crate::nn::io::{TensorReader, TensorWriter};
+use crate::rl::{Ddpg, Env, Step};
+use crate::seeding::derive_seed;
+use crate::task::StepInfo;
+
+/// Sub-streams of a trial seed.
+pub const STREAM_EPISODE: u64 = 0;
+pub const STREAM_AGENT: u64 = 1;
+
+/// The checkpoint's `train.format` metadata.
+pub const TRIAL_CHECKPOINT_FORMAT: &str = "naohrl-train-trial-v1";
+
+/// DDPG as a [`Controller`] for training: acts with its exploration noise and learns from
+/// every step.
+pub struct DdpgController {
+    pub name: String,
+    pub agent: Ddpg,
+}
+
+impl Controller for DdpgController {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    fn act(&mut self, observation: &[f64]) -> Result<Vec<f64>, ControlError> {
+        self.agent.act(observation).map_err(|e| ControlError::Act {
+            name: self.name.clone(),
+            message: e.to_string(),
+        })
+    }
+
+    fn learn(
+        &mut self,
+        observation: &[f64],
+        action: &[f64],
+        step: &Step<StepInfo>,
+    ) -> Result<(), ControlError> {
+        self.agent
+            .observe(
+                observation,
+                action,
+                step.reward,
+                &step.observation,
+                step.terminated,
+            )
+            .map(|_| ())
+            .map_err(|e| ControlError::Learn {
+                name: self.name.clone(),
+                message: e.to_string(),
+            })
+    }
+}
+
+/// The controller a trial runs.
+pub enum TrialController {
+    Ddpg(Box<DdpgController>),
+    Other(Box<dyn Controller>),
+}
+
+impl TrialController {
+    fn as_dyn(&mut self) -> &mut dyn Controller {
+        match self {
+            TrialController::Ddpg(c) => c.as_mut(),
+            TrialController::Other(c) => c.as_mut(),
+        }
+    }
+
+    pub fn agent(&self) -> Option<&Ddpg> {
+        match self {
+            TrialController::Ddpg(c) => Some(&c.agent),
+            TrialController::Other(_) => None,
+        }
+    }
+}
+
+/// What a trial has done so far.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TrialState {
+    pub records: Vec<EpisodeRecord>,
+    /// CoP samples of episode 0.
+    pub first_cop: Vec<CopSample>,
+    /// CoP samples of the latest episode.
+    pub last_cop: Vec<CopSample>,
+}
+
+impl TrialState {
+    pub fn episodes_done(&self) -> usize {
+        self.records.len()
+    }
+}
+
+/// How a trial runs.
+#[derive(Debug, Clone)]
+pub struct TrialPlan {
+    pub trial: usize,
+    /// The trial's seed (see the module doc of [`super`]).
+    pub seed: u64,
+    /// Episodes in the whole trial.
+    pub episodes: usize,
+    /// Step cap per episode.
+    pub max_steps: usize,
+    /// Checkpoint every this many episodes (0: only at the end).
+    pub checkpoint_interval: usize,
+    pub checkpoint_path: PathBuf,
+    /// Identifies the config; a checkpoint with another one is refused on resume.
+    pub fingerprint: String,
+    /// CoP samples kept per foot and episode.
+    pub cop_samples_per_foot: usize,
+    /// Test hook: stop (without a checkpoint) once this many episodes are done, as an
+    /// interrupted run would.
+    pub interrupt_after: Option<usize>,
+}
+
+/// How a trial ended.
+pub struct TrialOutcome {
+    pub state: TrialState,
+    pub controller: TrialController,
+    /// Stopped by `interrupt_after` before its last episode.
+    pub interrupted: bool,
+}
+
+/// The seed of episode `episode` of the trial seeded `trial_seed`.
+pub fn episode_seed(trial_seed: u64, episode: usize) -> u64 {
+    derive_seed(trial_seed, &[STREAM_EPISODE, episode as u64])
+}
+
+/// Runs the remaining episodes of a trial, checkpointing as planned; `on_episode` sees each
+/// record as it is made (from the trial's thread).
+pub fn run_trial<E>(
+    env: &mut E,
+    mut state: TrialState,
+    mut controller: TrialController,
+    plan: &TrialPlan,
+    on_episode: &(dyn Fn(&EpisodeRecord) + Sync),
+) -> Result<TrialOutcome, TrainError>
+where
+    E: Env<Info = StepInfo> + ?Sized,
+{
+    while state.episodes_done() < plan.episodes {
+        if plan.interrupt_after == Some(state.episodes_done()) {
+            return Ok(TrialOutcome {
+                state,
+                controller,
+                interrupted: true,
+            });
+        }
+        let episode = state.episodes_done();
+        let mut cop = CopCollector::default();
+        let start = Instant::now();
+        let stats = run_episode(
+            env,
+            controller.as_dyn(),
+            episode_seed(plan.seed, episode),
+            plan.max_steps,
+            &mut cop,
+        )?;
+        let record = EpisodeRecord::new(plan.trial, episode, &stats, start.elapsed().as_secs_f64());
+        let samples = cop.subsample(plan.cop_samples_per_foot);
+        if episode == 0 {
+            state.first_cop = samples.clone();
+        }
+        state.last_cop = samples;
+        on_episode(&record);
+        state.records.push(record);
+        let done = state.episodes_done();
+        let due = plan.checkpoint_interval > 0 && done % plan.checkpoint_interval == 0;
+        if due || done == plan.episodes {
+            write_checkpoint(&plan.checkpoint_path, plan, &state, controller.agent())?;
+        }
+    }
+    Ok(TrialOutcome {
+        state,
+        controller,
+        interrupted: false,
+    })
+}
+
+fn put_rows<const N: usize>(w: &mut TensorWriter, name: &str, rows: &[[f64; N]]) {
+    if rows.is_empty() {
+        return;
+    }
+    let flat: Vec<f64> = rows.iter().flatten().copied().collect();
+    w.put(name, &[rows.len(), N], &flat);
+}
+
+fn get_rows(r: &TensorReader, name: &str, columns: usize) -> Result<Vec<Vec<f64>>, TrainError> {
+    if !r.has(name) {
+        return Ok(Vec::new());
+    }
+    let shape = r.shape(name)?;
+    if shape.len() != 2 || shape[1] != columns {
+        return Err(TrainError::Checkpoint {
+            path: r.source().to_string(),
+            message: format!("{name} has shape {shape:?}, expected [n, {columns}]"),
+        });
+    }
+    let flat: Vec<f64> = r.get(name, &shape)?;
+    Ok(flat.chunks_exact(columns).map(<[f64]>::to_vec).collect())
+}
+
+/// Writes the trial checkpoint atomically.
+pub fn write_checkpoint(
+    path: &Path,
+    plan: &TrialPlan,
+    state: &TrialState,
+    agent: Option<&Ddpg>,
+) -> Result<(), TrainError> {
+    let mut w = TensorWriter::new();
+    if let Some(agent) = agent {
+        agent.write_into(&mut w);
+    }
+    w.put_meta("train.format", TRIAL_CHECKPOINT_FORMAT);
+    w.put_meta("train.fingerprint", plan.fingerprint.clone());
+    w.put_meta("train.trial", plan.trial.to_string());
+    w.put_meta("train.episodes_done", state.episodes_done().to_string());
+    w.put_meta("train.has_agent", agent.is_some().to_string());
+    let rows: Vec<[f64; RECORD_COLUMNS]> = state.records.iter().map(|r| r.to_row()).collect();
+    put_rows(&mut w, "train.records", &rows);
+    let cop = |v: &[CopSample]| v.iter().map(|s| s.to_row()).collect::<Vec<_>>();
+    put_rows(&mut w, "train.first_cop", &cop(&state.first_cop));
+    put_rows(&mut w, "train.last_cop", &cop(&state.last_cop));
+    let bytes = w.to_bytes()?;
+    crate::artifact::write_bytes_atomic(path, &bytes)?;
+    Ok(())
+}
+
+/// Reads a trial checkpoint written for `plan` (same trial and config fingerprint).
+pub fn read_checkpoint(
+    path: &Path,
+    plan: &TrialPlan,
+) -> Result<(TrialState, Option<Ddpg>), TrainError> {
+    let source = path.display().to_string();
+    let fail = |message: String| TrainError::Checkpoint {
+        path: source.clone(),
+        message,
+    };
+    let bytes = crate::artifact::read_bytes(path)?;
+    let r = TensorReader::parse(&bytes, &source)?;
+    if r.meta_opt("train.format") != Some(TRIAL_CHECKPOINT_FORMAT) {
+        return Err(fail("not a naohrl train checkpoint".into()));
+    }
+    if r.meta("train.fingerprint")? != plan.fingerprint {
+        return Err(fail(
+            "written with another config, method or stage: rerun without --resume to start \
+             over"
+                .into(),
+        ));
+    }
+    let trial: usize = r.meta_parse("train.trial")?;
+    if trial != plan.trial {
+        return Err(fail(format!(
+            "holds trial {trial}, expected {}",
+            plan.trial
+        )));
+    }
+    let records: Vec<EpisodeRecord> = get_rows(&r, "train.records", RECORD_COLUMNS)?
+        .iter()
+        .map(|row| EpisodeRecord::from_row(row))
+        .collect();
+    let done: usize = r.meta_parse("train.episodes_done")?;
+    let in_order = records
+        .iter()
+        .enumerate()
+        .all(|(i, rec)| rec.episode == i && rec.trial == plan.trial);
+    if records.len() != done || !in_order {
+        return Err(fail("episode records are inconsistent".into()));
+    }
+    let cop = |name| -> Result<Vec<CopSample>, TrainError> {
+        Ok(get_rows(&r, name, 3)?
+            .iter()
+            .map(|row| CopSample::from_row(row))
+            .collect())
+    };
+    let state = TrialState {
+        records,
+        first_cop: cop("train.first_cop")?,
+        last_cop: cop("train.last_cop")?,
+    };
+    let agent = if r.meta("train.has_agent")? == "true" {
+        Some(Ddpg::read_from(&r)?)
+    } else {
+        None
+    };
+    Ok((state, agent))
+}

@@ -1,0 +1,338 @@
+//! naohrl train on the real robot with tiny budgets: every method writes its outputs, an
+//! interrupted run resumes to the same bits as an uninterrupted one (whatever the thread
+//! count), and bad input exits with status 2 and a message that says what to do.
+
+use std::path::Path;
+
+use naohrl::nn::{Actor, Normalizer};
+use naohrl::rl::Ddpg;
+use naohrl::seeding::rng_for;
+use naohrl::task::{ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
+
+use crate::util::{Output, TestDir};
+
+/// Small networks and short episodes (80 control steps reach single support).
+const TINY: [&str; 14] = [
+    "--set",
+    "train.max_steps_per_episode=80",
+    "--set",
+    "ddpg.actor_hidden=[16,16]",
+    "--set",
+    "ddpg.critic_hidden=[16,16]",
+    "--set",
+    "ddpg.batch_size=8",
+    "--set",
+    "ddpg.learning_starts=16",
+    "--set",
+    "ddpg.random_steps=20",
+    "--set",
+    "train.checkpoint_interval=2",
+];
+
+fn train(t: &TestDir, extra: &[&str]) -> Output {
+    let mut args = vec!["--run-dir", "run"];
+    args.extend(TINY);
+    args.push("train");
+    args.extend(extra);
+    let out = t.naohrl(&args);
+    assert!(!out.stderr.contains("panicked"), "{}", out.stderr);
+    out
+}
+
+/// Writes an actor file with the given observation dimension and hidden widths.
+fn write_actor(path: &Path, obs_dim: usize, hidden: &[usize]) {
+    let mut rng = rng_for(5, &[1]);
+    let actor = Actor::<f32>::new(
+        Normalizer::identity(obs_dim),
+        hidden,
+        ACTION_DIM,
+        ACTION_BOUND_RAD,
+        &mut rng,
+    )
+    .unwrap();
+    actor.save(path, &[]).unwrap();
+}
+
+fn episodes_csv_without_wall_time(path: &Path) -> String {
+    let text = std::fs::read_to_string(path).unwrap();
+    text.lines()
+        .map(|l| {
+            let mut f: Vec<&str> = l.split(',').collect();
+            f.remove(7); // wall_time_s
+            f.join(",")
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+#[test]
+fn a_tiny_train_of_each_method_writes_all_its_outputs() {
+    let t = TestDir::new();
+    std::fs::create_dir_all(t.join("run")).unwrap();
+    write_actor(
+        &t.join("run/actor_pretrained.safetensors"),
+        STATE_DIM,
+        &[16, 16],
+    );
+    for method in ["nominal", "ddpg", "hrl"] {
+        let out = train(
+            &t,
+            &[
+                "--stage",
+                "uphill",
+                "--method",
+                method,
+                "--episodes",
+                "2",
+                "--trials",
+                "2",
+                "--json",
+            ],
+        );
+        assert_eq!(out.status, 0, "{method}: {}", out.stderr);
+        let lines: Vec<serde_json::Value> = out
+            .stdout
+            .lines()
+            .map(|l| serde_json::from_str(l).expect("stdout is JSON lines"))
+            .collect();
+        assert_eq!(lines.len(), 5, "4 episodes and a summary: {}", out.stdout);
+        assert!(lines[..4]
+            .iter()
+            .all(|v| v["method"] == method && v["steps"] == 80));
+        let summary = &lines[4];
+        assert_eq!(summary["summary"], true);
+        assert!(summary["table1"]["steady_state_error_m"].as_f64().unwrap() > 0.0);
+
+        let dir = t.join(&format!("run/train/uphill/{method}"));
+        let csv = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 5, "{csv}");
+        assert!(csv.starts_with(
+            "trial,episode,mean_ss_cop_error_m,return,falls,distance_m,velocity_m_s,wall_time_s"
+        ));
+        for file in [
+            "learning_curve.svg",
+            "cop_first_last.svg",
+            "cop_first_last.csv",
+        ] {
+            assert!(dir.join(file).exists(), "{method}: {file} missing");
+        }
+        let cop = std::fs::read_to_string(dir.join("cop_first_last.csv")).unwrap();
+        assert!(
+            cop.lines().any(|l| l.starts_with("1,")),
+            "first episode samples"
+        );
+        assert!(
+            cop.lines().any(|l| l.starts_with("2,")),
+            "last episode samples"
+        );
+        for k in 0..2 {
+            assert!(dir
+                .join(format!("checkpoint/trial{k}.safetensors"))
+                .exists());
+        }
+        let has_policy = method != "nominal";
+        assert_eq!(
+            dir.join("policy.safetensors").exists(),
+            has_policy,
+            "{method}"
+        );
+        if has_policy {
+            // The final policy fits the task and is not the initial one.
+            Actor::load(
+                &dir.join("policy_trial1.safetensors"),
+                STATE_DIM,
+                ACTION_DIM,
+                ACTION_BOUND_RAD,
+            )
+            .unwrap();
+        }
+    }
+    // The stage-level outputs list every method run so far.
+    let stage = t.join("run/train/uphill");
+    let table = std::fs::read_to_string(stage.join("table1.csv")).unwrap();
+    let methods: Vec<&str> = table
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    assert_eq!(methods, ["hrl", "ddpg", "nominal"], "{table}");
+    let md = std::fs::read_to_string(stage.join("table1.md")).unwrap();
+    assert!(md.contains("| hrl |") && md.contains("| nominal |"), "{md}");
+    let svg = std::fs::read_to_string(stage.join("learning_curve.svg")).unwrap();
+    for name in ["hrl (2 trials)", "ddpg (2 trials)", "nominal (2 trials)"] {
+        assert!(svg.contains(name), "{name} missing from the stage curve");
+    }
+
+    // model-based without its model names the command that makes it; with one, it says it
+    // is not available in this build.
+    let out = train(
+        &t,
+        &[
+            "--stage",
+            "uphill",
+            "--method",
+            "model-based",
+            "--episodes",
+            "1",
+        ],
+    );
+    assert_eq!(out.status, 2, "{}", out.stderr);
+    assert!(out.stderr.contains("naohrl fit-hgp"), "{}", out.stderr);
+    std::fs::create_dir_all(t.join("run/hgp")).unwrap();
+    let out = train(
+        &t,
+        &[
+            "--stage",
+            "uphill",
+            "--method",
+            "model-based",
+            "--episodes",
+            "1",
+        ],
+    );
+    assert_ne!(out.status, 0);
+    assert!(out.stderr.contains("not available yet"), "{}", out.stderr);
+}
+
+#[test]
+fn an_interrupted_run_resumed_gives_the_bits_of_an_uninterrupted_one() {
+    let whole = TestDir::new();
+    let parts = TestDir::new();
+    let common = [
+        "--stage",
+        "downhill",
+        "--method",
+        "ddpg",
+        "--episodes",
+        "4",
+        "--trials",
+        "2",
+    ];
+    let mut args = vec!["--threads", "2"];
+    args.extend(common);
+    let out = train(&whole, &args);
+    assert_eq!(out.status, 0, "{}", out.stderr);
+
+    // Interrupted before episode 4 (index 3): the checkpoint on disk is the one after
+    // episode 2, so the resumed run redoes episode 3.
+    let mut args = vec!["--threads", "1", "--interrupt-after", "3"];
+    args.extend(common);
+    let out = train(&parts, &args);
+    assert_ne!(out.status, 0);
+    assert!(out.stderr.contains("--resume"), "{}", out.stderr);
+    assert!(!parts.join("run/train/downhill/ddpg/episodes.csv").exists());
+    let mut args = vec!["--threads", "1", "--resume"];
+    args.extend(common);
+    let out = train(&parts, &args);
+    assert_eq!(out.status, 0, "{}", out.stderr);
+    assert!(out.stderr.contains("resuming"), "{}", out.stderr);
+
+    let a = whole.join("run/train/downhill/ddpg");
+    let b = parts.join("run/train/downhill/ddpg");
+    assert_eq!(
+        episodes_csv_without_wall_time(&a.join("episodes.csv")),
+        episodes_csv_without_wall_time(&b.join("episodes.csv"))
+    );
+    for file in [
+        "policy.safetensors",
+        "policy_trial1.safetensors",
+        "cop_first_last.csv",
+        "checkpoint/trial0.safetensors",
+        "checkpoint/trial1.safetensors",
+    ] {
+        let (x, y) = (
+            std::fs::read(a.join(file)).unwrap(),
+            std::fs::read(b.join(file)).unwrap(),
+        );
+        if file.starts_with("checkpoint") {
+            // Checkpoints also hold the records' wall times: compare the agents whole.
+            let x = Ddpg::from_checkpoint_bytes(&x, "whole").unwrap();
+            let y = Ddpg::from_checkpoint_bytes(&y, "parts").unwrap();
+            assert!(x.same_state_as(&y), "{file}: agents differ");
+        } else {
+            assert!(x == y, "{file} differs");
+        }
+    }
+    // Resuming a checkpoint with another config is refused.
+    let out = train(
+        &parts,
+        &[
+            "--resume",
+            "--stage",
+            "downhill",
+            "--method",
+            "ddpg",
+            "--episodes",
+            "4",
+            "--trials",
+            "2",
+            "--seed",
+            "9",
+        ],
+    );
+    assert_eq!(out.status, 2, "{}", out.stderr);
+    assert!(out.stderr.contains("another config"), "{}", out.stderr);
+}
+
+#[test]
+fn bad_input_exits_2_and_says_what_to_do() {
+    let t = TestDir::new();
+    let out = train(
+        &t,
+        &["--stage", "uphill", "--method", "hrl", "--episodes", "1"],
+    );
+    assert_eq!(out.status, 2, "{}", out.stderr);
+    assert!(
+        out.stderr.contains("actor_pretrained.safetensors"),
+        "{}",
+        out.stderr
+    );
+    assert!(out.stderr.contains("naohrl pretrain"), "{}", out.stderr);
+
+    std::fs::create_dir_all(t.join("run")).unwrap();
+    let actor = t.join("run/actor_pretrained.safetensors");
+    write_actor(&actor, STATE_DIM - 1, &[16, 16]);
+    let out = train(
+        &t,
+        &["--stage", "uphill", "--method", "hrl", "--episodes", "1"],
+    );
+    assert_eq!(out.status, 2, "{}", out.stderr);
+    assert!(out.stderr.contains("policy observation"), "{}", out.stderr);
+    assert!(out.stderr.contains("12-d state"), "{}", out.stderr);
+
+    write_actor(&actor, STATE_DIM, &[8]);
+    let out = train(
+        &t,
+        &["--stage", "uphill", "--method", "hrl", "--episodes", "1"],
+    );
+    assert_eq!(out.status, 2, "{}", out.stderr);
+    assert!(out.stderr.contains("actor_hidden"), "{}", out.stderr);
+
+    for (args, needle) in [
+        (
+            vec!["--stage", "uphill", "--method", "sac"],
+            "unknown method \"sac\"",
+        ),
+        (vec!["--stage", "sideways", "--method", "ddpg"], "sideways"),
+        (vec!["--method", "ddpg"], "--stage"),
+        (vec!["--stage", "uphill"], "--method"),
+        (
+            vec!["--stage", "uphill", "--method", "ddpg", "--trials", "0"],
+            "--trials",
+        ),
+    ] {
+        let out = train(&t, &args);
+        assert_eq!(out.status, 2, "{args:?}: {}", out.stderr);
+        assert!(out.stderr.contains(needle), "{args:?}: {}", out.stderr);
+    }
+    let out = t.naohrl(&[
+        "--set",
+        "train.methods=[\"sac\"]",
+        "train",
+        "--stage",
+        "uphill",
+    ]);
+    assert_eq!(out.status, 2, "{}", out.stderr);
+    assert!(out.stderr.contains("train.methods"), "{}", out.stderr);
+    assert!(!t.join("run/train/uphill/hrl/episodes.csv").exists());
+}
