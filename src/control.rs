@@ -141,6 +141,57 @@ impl Controller for PolicyController {
     }
 }
 
+/// The model-based controller of `fit-hgp` (`hgp::ModelBasedController`, Algorithm 1),
+/// which adapts on-line: every transition goes to its `observe`.
+///
+/// Compiled out until branch `gp` (which defines `crate::hgp::ModelBasedController`) is
+/// merged: the integrator deletes the `#[cfg(any())]` lines here and wires
+/// `commands::train::make_model_based_controller`.
+#[cfg(any())]
+pub struct HgpController {
+    pub name: String,
+    pub inner: crate::hgp::ModelBasedController,
+}
+
+#[cfg(any())]
+impl HgpController {
+    /// Loads an `hgp/` artifact; `seed` names the controller's random stream.
+    pub fn load(dir: &std::path::Path, seed: u64) -> Result<Self, ControlError> {
+        let name = format!("hgp:{}", dir.display());
+        let inner =
+            crate::hgp::ModelBasedController::load(dir, seed).map_err(|e| ControlError::Load {
+                name: name.clone(),
+                message: e.to_string(),
+            })?;
+        Ok(HgpController { name, inner })
+    }
+}
+
+#[cfg(any())]
+impl Controller for HgpController {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    fn act(&mut self, observation: &[f64]) -> Result<Vec<f64>, ControlError> {
+        Ok(self.inner.act(observation))
+    }
+
+    fn observe(
+        &mut self,
+        observation: &[f64],
+        action: &[f64],
+        next_observation: &[f64],
+    ) -> Result<(), ControlError> {
+        self.inner
+            .observe(observation, action, next_observation)
+            .map_err(|e| ControlError::Learn {
+                name: self.name.clone(),
+                message: e.to_string(),
+            })
+    }
+}
+
 /// What one episode of the balance task measured.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct EpisodeStats {

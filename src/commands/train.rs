@@ -143,9 +143,15 @@ fn usage(message: String) -> anyhow::Error {
     UsageError::Invalid(message).into()
 }
 
-/// The model-based controller of `fit-hgp` (`<run dir>/hgp/`). The hierarchical-GP
-/// controller is not on this branch yet: wire `HgpController` here after merging `gp`.
-pub fn make_model_based_controller(hgp_dir: &Path) -> anyhow::Result<Box<dyn Controller>> {
+/// The model-based controller of `fit-hgp` (`<run dir>/hgp/`), seeded per trial. Not on
+/// this branch yet: after merging `gp`, remove the `#[cfg(any())]` lines of
+/// `control::HgpController` and replace the body with
+/// `Ok(Box::new(crate::control::HgpController::load(hgp_dir, seed).map_err(|e| usage(e.to_string()))?))`.
+pub fn make_model_based_controller(
+    hgp_dir: &Path,
+    seed: u64,
+) -> anyhow::Result<Box<dyn Controller>> {
+    let _ = seed;
     Err(anyhow::anyhow!(
         "method model-based is not available yet: the hierarchical-GP controller for {} is \
          not built into this binary",
@@ -247,7 +253,9 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             Method::Nominal => TrialController::Other(Box::new(NominalController {
                 action_dim: ACTION_DIM,
             })),
-            Method::ModelBased => TrialController::Other(make_model_based_controller(&hgp_dir)?),
+            Method::ModelBased => {
+                TrialController::Other(make_model_based_controller(&hgp_dir, seed)?)
+            }
         })
     };
     if method == Method::ModelBased {
