@@ -10,7 +10,7 @@ use std::str::FromStr;
 use serde::Serialize;
 
 use crate::nn::policy::Actor;
-use crate::rl::{Env, EnvError};
+use crate::rl::{Env, EnvError, Step};
 use crate::task::{StepInfo, SupportPhase};
 
 #[derive(Debug, thiserror::Error)]
@@ -21,6 +21,8 @@ pub enum ControlError {
     Load { name: String, message: String },
     #[error("controller {name} produced an invalid action: {message}")]
     Act { name: String, message: String },
+    #[error("controller {name} failed to learn: {message}")]
+    Learn { name: String, message: String },
     #[error(transparent)]
     Env(#[from] EnvError),
 }
@@ -72,6 +74,17 @@ pub trait Controller: Send {
         _next_observation: &[f64],
     ) -> Result<(), ControlError> {
         Ok(())
+    }
+    /// Called by [`run_episode`] after every step with the whole step (reward, terminated,
+    /// truncated): learners that need the reward (DDPG) override this one. The default
+    /// forwards to [`Controller::observe`].
+    fn learn(
+        &mut self,
+        observation: &[f64],
+        action: &[f64],
+        step: &Step<StepInfo>,
+    ) -> Result<(), ControlError> {
+        self.observe(observation, action, &step.observation)
     }
 }
 
@@ -125,6 +138,57 @@ impl Controller for PolicyController {
             name: self.name.clone(),
             message: e.to_string(),
         })
+    }
+}
+
+/// The model-based controller of `fit-hgp` (`hgp::ModelBasedController`, Algorithm 1),
+/// which adapts on-line: every transition goes to its `observe`.
+///
+/// Compiled out until branch `gp` (which defines `crate::hgp::ModelBasedController`) is
+/// merged: the integrator deletes the `#[cfg(any())]` lines here and wires
+/// `commands::train::make_model_based_controller`.
+#[cfg(any())]
+pub struct HgpController {
+    pub name: String,
+    pub inner: crate::hgp::ModelBasedController,
+}
+
+#[cfg(any())]
+impl HgpController {
+    /// Loads an `hgp/` artifact; `seed` names the controller's random stream.
+    pub fn load(dir: &std::path::Path, seed: u64) -> Result<Self, ControlError> {
+        let name = format!("hgp:{}", dir.display());
+        let inner =
+            crate::hgp::ModelBasedController::load(dir, seed).map_err(|e| ControlError::Load {
+                name: name.clone(),
+                message: e.to_string(),
+            })?;
+        Ok(HgpController { name, inner })
+    }
+}
+
+#[cfg(any())]
+impl Controller for HgpController {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    fn act(&mut self, observation: &[f64]) -> Result<Vec<f64>, ControlError> {
+        Ok(self.inner.act(observation))
+    }
+
+    fn observe(
+        &mut self,
+        observation: &[f64],
+        action: &[f64],
+        next_observation: &[f64],
+    ) -> Result<(), ControlError> {
+        self.inner
+            .observe(observation, action, next_observation)
+            .map_err(|e| ControlError::Learn {
+                name: self.name.clone(),
+                message: e.to_string(),
+            })
     }
 }
 
@@ -182,7 +246,7 @@ where
     while stats.steps < max_steps {
         let action = controller.act(&observation)?;
         let step = env.step(&action)?;
-        controller.observe(&observation, &action, &step.observation)?;
+        controller.learn(&observation, &action, &step)?;
         observer.on_step(&step.info);
         stats.steps += 1;
         stats.total_reward += step.reward;

@@ -32,3 +32,4 @@ pub mod robustness;
 pub mod seeding;
 pub mod sim;
 pub mod task;
+pub mod train;

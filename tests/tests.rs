@@ -5,4 +5,5 @@ mod collect;
 mod hgp;
 mod nn;
 mod sim;
+mod train;
 mod util;
