@@ -2,5 +2,6 @@
 
 mod cli;
 mod collect;
+mod robustness;
 mod sim;
 mod util;

@@ -21,7 +21,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::json;
 
 use crate::config::{ConfigError, Stage};
-use crate::control::{ControlError, Controller, ControllerSpec, NominalController, PolicyController};
+use crate::control::{
+    ControlError, Controller, ControllerSpec, NominalController, PolicyController,
+};
 use crate::progress::{Progress, ProgressMode};
 use crate::robustness::{
     self, course_length_m, output, run_grid, ControllerEntry, Grid, GridKind, GridResult,
@@ -97,8 +99,12 @@ impl Default for RobustnessConfig {
                 .collect(),
             rounds: 100,
             max_steps_per_round: 2500,
-            uphill_angles_deg: vec![0.0, 4.0, 6.0, 10.0, 12.0, 15.0, 17.0, 20.0, 22.5, 25.0, 28.0],
-            downhill_angles_deg: vec![0.0, 4.0, 6.0, 10.0, 12.0, 15.0, 17.0, 22.5, 25.0, 28.0, 33.0],
+            uphill_angles_deg: vec![
+                0.0, 4.0, 6.0, 10.0, 12.0, 15.0, 17.0, 20.0, 22.5, 25.0, 28.0,
+            ],
+            downhill_angles_deg: vec![
+                0.0, 4.0, 6.0, 10.0, 12.0, 15.0, 17.0, 22.5, 25.0, 28.0, 33.0,
+            ],
             magnitudes_deg: vec![1.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 15.0, 18.0],
             frequencies_hz: vec![0.025, 0.031, 0.0417, 0.0625, 0.0833, 0.125, 0.25],
             both_roll_amplitude_ratio: 1.0,
@@ -194,13 +200,20 @@ impl RobustnessConfig {
                     "robustness.controllers",
                     format!(
                         "{name:?} has no entry in robustness.controller_specs (known: nominal, {})",
-                        self.controller_specs.keys().cloned().collect::<Vec<_>>().join(", ")
+                        self.controller_specs
+                            .keys()
+                            .cloned()
+                            .collect::<Vec<_>>()
+                            .join(", ")
                     ),
                 ));
             }
         }
         for (name, template) in &self.controller_specs {
-            if let Err(e) = template.replace("{stage}", "uphill").parse::<ControllerSpec>() {
+            if let Err(e) = template
+                .replace("{stage}", "uphill")
+                .parse::<ControllerSpec>()
+            {
                 return Err(ConfigError::invalid(
                     format!("robustness.controller_specs.{name}"),
                     e.to_string(),
@@ -253,7 +266,12 @@ fn entry(name: &str, source: Source) -> ControllerEntry {
 }
 
 /// Resolves controller `name` for `stage`: its spec, artifact check and loading.
-fn resolve(ctx: &Ctx, cfg: &RobustnessConfig, name: &str, stage: Stage) -> anyhow::Result<ControllerEntry> {
+fn resolve(
+    ctx: &Ctx,
+    cfg: &RobustnessConfig,
+    name: &str,
+    stage: Stage,
+) -> anyhow::Result<ControllerEntry> {
     if name == "nominal" {
         return Ok(entry(name, Source::Nominal));
     }
@@ -273,7 +291,13 @@ fn resolve(ctx: &Ctx, cfg: &RobustnessConfig, name: &str, stage: Stage) -> anyho
             "naohrl train --stage {stage} (or point robustness.controller_specs.{name} at an artifact)"
         )
     };
-    let absolute = |p: &PathBuf| if p.is_absolute() { p.clone() } else { ctx.path(p) };
+    let absolute = |p: &PathBuf| {
+        if p.is_absolute() {
+            p.clone()
+        } else {
+            ctx.path(p)
+        }
+    };
     match spec {
         ControllerSpec::Nominal => Ok(entry(name, Source::Nominal)),
         ControllerSpec::Hgp(dir) => Err(anyhow::anyhow!(
@@ -365,14 +389,23 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             .collect::<anyhow::Result<Vec<_>>>()?;
         resolved.push(entries);
     }
-    BalanceEnv::new(&config.sim, &config.gait, &config.task, grids[0].cells[0].platform)
-        .map_err(|e| UsageError::Invalid(e.to_string()))?;
+    BalanceEnv::new(
+        &config.sim,
+        &config.gait,
+        &config.task,
+        grids[0].cells[0].platform,
+    )
+    .map_err(|e| UsageError::Invalid(e.to_string()))?;
     let dir = ctx.path(ROBUSTNESS_DIR);
     crate::artifact::ensure_dir(&dir)?;
     ctx.log(format!(
         "eval-robustness: grids {}, controllers {}, {} rounds per cell, at most {} steps per \
          round, course length {course:.3} m, seed {}, {} threads -> {}",
-        grids.iter().map(|g| g.kind.name()).collect::<Vec<_>>().join(", "),
+        grids
+            .iter()
+            .map(|g| g.kind.name())
+            .collect::<Vec<_>>()
+            .join(", "),
         cfg.controllers.join(", "),
         cfg.rounds,
         cfg.max_steps_per_round,
@@ -388,8 +421,13 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         end_margin_m: config.task.end_margin_m,
     };
     let make_env = || {
-        BalanceEnv::new(&config.sim, &config.gait, &config.task, grids[0].cells[0].platform)
-            .map_err(|e| e.to_string())
+        BalanceEnv::new(
+            &config.sim,
+            &config.gait,
+            &config.task,
+            grids[0].cells[0].platform,
+        )
+        .map_err(|e| e.to_string())
     };
     let pool = ctx.pool()?;
     let mut grid_summaries = Vec::new();

@@ -21,7 +21,17 @@ use super::RobustnessError;
 
 /// One of the four grids.
 #[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, clap::ValueEnum,
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Hash,
+    PartialOrd,
+    Ord,
+    Serialize,
+    Deserialize,
+    clap::ValueEnum,
 )]
 #[serde(rename_all = "kebab-case")]
 pub enum GridKind {
@@ -191,7 +201,11 @@ impl Grid {
             })
         };
         match kind {
-            GridKind::Uphill => slope("robustness.uphill_angles_deg", &values.uphill_angles_deg, 1.0),
+            GridKind::Uphill => slope(
+                "robustness.uphill_angles_deg",
+                &values.uphill_angles_deg,
+                1.0,
+            ),
             GridKind::Downhill => slope(
                 "robustness.downhill_angles_deg",
                 &values.downhill_angles_deg,
@@ -228,7 +242,11 @@ impl Grid {
                 for &m in &values.magnitudes_deg {
                     check_angle("robustness.magnitudes_deg", m, max)?;
                     if kind == GridKind::RotatingBoth {
-                        check_angle("robustness.magnitudes_deg (roll on rotating-both)", ra * m, max)?;
+                        check_angle(
+                            "robustness.magnitudes_deg (roll on rotating-both)",
+                            ra * m,
+                            max,
+                        )?;
                     }
                     for &f in &values.frequencies_hz {
                         let platform = match kind {
@@ -297,14 +315,46 @@ mod tests {
     #[test]
     fn empty_negative_and_too_steep_grids_are_errors_naming_the_key() {
         let cases: Vec<(GridKind, Box<dyn Fn(&mut GridValues)>, &str)> = vec![
-            (GridKind::Uphill, Box::new(|v| v.uphill_angles_deg.clear()), "uphill_angles_deg is empty"),
-            (GridKind::Rotating, Box::new(|v| v.frequencies_hz.clear()), "frequencies_hz is empty"),
-            (GridKind::Rotating, Box::new(|v| v.frequencies_hz[1] = -0.1), "frequencies_hz contains -0.1"),
-            (GridKind::Downhill, Box::new(|v| v.downhill_angles_deg[0] = f64::NAN), "NaN"),
-            (GridKind::Uphill, Box::new(|v| v.uphill_angles_deg[1] = 40.0), "beyond the allowed"),
-            (GridKind::Rotating, Box::new(|v| v.magnitudes_deg[0] = 36.0), "beyond the allowed"),
-            (GridKind::RotatingBoth, Box::new(|v| v.both_roll_amplitude_ratio = 5.0), "roll on rotating-both"),
-            (GridKind::Uphill, Box::new(|v| v.max_platform_angle_deg = 95.0), "(0, 90)"),
+            (
+                GridKind::Uphill,
+                Box::new(|v| v.uphill_angles_deg.clear()),
+                "uphill_angles_deg is empty",
+            ),
+            (
+                GridKind::Rotating,
+                Box::new(|v| v.frequencies_hz.clear()),
+                "frequencies_hz is empty",
+            ),
+            (
+                GridKind::Rotating,
+                Box::new(|v| v.frequencies_hz[1] = -0.1),
+                "frequencies_hz contains -0.1",
+            ),
+            (
+                GridKind::Downhill,
+                Box::new(|v| v.downhill_angles_deg[0] = f64::NAN),
+                "NaN",
+            ),
+            (
+                GridKind::Uphill,
+                Box::new(|v| v.uphill_angles_deg[1] = 40.0),
+                "beyond the allowed",
+            ),
+            (
+                GridKind::Rotating,
+                Box::new(|v| v.magnitudes_deg[0] = 36.0),
+                "beyond the allowed",
+            ),
+            (
+                GridKind::RotatingBoth,
+                Box::new(|v| v.both_roll_amplitude_ratio = 5.0),
+                "roll on rotating-both",
+            ),
+            (
+                GridKind::Uphill,
+                Box::new(|v| v.max_platform_angle_deg = 95.0),
+                "(0, 90)",
+            ),
         ];
         for (kind, change, expected) in cases {
             let mut v = values();

@@ -149,7 +149,13 @@ fn run_round(
 ) -> Result<(usize, RoundEnd, f64), RobustnessError> {
     env.set_platform(cell.platform);
     let mut instance = (controller.make)()?;
-    let stats = run_episode(env, instance.as_mut(), seed, plan.max_steps_per_round, &mut ())?;
+    let stats = run_episode(
+        env,
+        instance.as_mut(),
+        seed,
+        plan.max_steps_per_round,
+        &mut (),
+    )?;
     let world = env.world();
     let at_end =
         world.front_toe_along_platform_m() >= world.platform_length_m() - plan.end_margin_m;
@@ -204,7 +210,8 @@ pub fn run_grid(
         .map_init(make_env, |env, &(c, k, r)| {
             let env = env.as_mut().map_err(|e| RobustnessError::Env(e.clone()))?;
             let seed = round_seed(plan.root_seed, grid, k, r);
-            let (steps, end, walked_m) = run_round(env, &controllers[c], &grid.cells[k], plan, seed)?;
+            let (steps, end, walked_m) =
+                run_round(env, &controllers[c], &grid.cells[k], plan, seed)?;
             if remaining[c * n_cells + k].fetch_sub(1, Ordering::Relaxed) == 1 {
                 on_cell_done();
             }

@@ -57,7 +57,10 @@ pub fn summarise(
         };
     }
     let mean_distance_m = distances_m.iter().sum::<f64>() / n as f64;
-    let max_distance_m = distances_m.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let max_distance_m = distances_m
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max);
     let fractions: Vec<f64> = distances_m.iter().map(|d| d / course_length_m).collect();
     let success_rate = mean_distance_m / course_length_m;
     let (ci_low, ci_high) = t_interval_95(&fractions, success_rate);
@@ -221,7 +224,10 @@ mod tests {
             (1e6, 1.959_966_0),
         ] {
             let q = student_t_quantile(0.975, dof);
-            assert!((q - expected).abs() < 2e-6 * expected, "dof {dof}: {q} vs {expected}");
+            assert!(
+                (q - expected).abs() < 2e-6 * expected,
+                "dof {dof}: {q} vs {expected}"
+            );
         }
         // dof 1 is the Cauchy distribution: CDF(t) = 1/2 + atan(t)/π.
         for t in [-3.0, -0.5, 0.0, 0.7, 10.0] {
