@@ -178,7 +178,7 @@ fn a_trained_policy_is_found_at_the_train_path_and_used() {
     let mut actor = Actor::<f32>::new(Normalizer::identity(12), &[16], 10, 0.1, &mut rng).unwrap();
     // Output biases of 2: the actor asks for about +0.096 rad on every joint, a correction
     // that visibly changes the walk (freshly initialised actors output almost 0).
-    let last = actor.net.layers().last().unwrap().clone();
+    let last = *actor.net.layers().last().unwrap();
     let params = actor.net.params_mut();
     params[last.bias_offset..last.bias_offset + last.fan_out].fill(2.0);
     actor

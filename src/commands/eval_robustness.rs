@@ -242,7 +242,7 @@ pub struct Args {
 /// A resolved controller: what to instantiate for every round.
 enum Source {
     Nominal,
-    Policy(PolicyController),
+    Policy(Box<PolicyController>),
 }
 
 fn entry(name: &str, source: Source) -> ControllerEntry {
@@ -313,7 +313,7 @@ fn resolve(
             }
             let policy = PolicyController::load(&path, STATE_DIM, ACTION_DIM, ACTION_BOUND_RAD)
                 .map_err(|e| UsageError::Invalid(format!("{e} (remake it with `{make_with}`)")))?;
-            Ok(entry(name, Source::Policy(policy)))
+            Ok(entry(name, Source::Policy(Box::new(policy))))
         }
     }
 }
@@ -372,7 +372,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     } else {
         course_length_m(&config.sim, &config.gait, &config.task)
     };
-    if !(course > 0.0) {
+    if course.is_nan() || course <= 0.0 {
         return Err(UsageError::Invalid(format!(
             "the course length {course} m is not positive: sim.platform_length_m is too short \
              for sim.start_x_max_m, task.end_margin_m and the foot"

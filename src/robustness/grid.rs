@@ -314,7 +314,8 @@ mod tests {
 
     #[test]
     fn empty_negative_and_too_steep_grids_are_errors_naming_the_key() {
-        let cases: Vec<(GridKind, Box<dyn Fn(&mut GridValues)>, &str)> = vec![
+        type Change = Box<dyn Fn(&mut GridValues)>;
+        let cases: Vec<(GridKind, Change, &str)> = vec![
             (
                 GridKind::Uphill,
                 Box::new(|v| v.uphill_angles_deg.clear()),
