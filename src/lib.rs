@@ -11,6 +11,7 @@
 //! - [`hgp`]: the two-layer hierarchical GP, expected cost, initial control inputs,
 //!   the model-based controller.
 //! - [`dataset`]: the collected transitions as MCAP.
+//! - [`robustness`]: the slope and oscillation grids of `eval-robustness` (Figures 11, 12).
 //! - [`commands`]: one file per subcommand, wiring the above together.
 //! - [`config`], [`artifact`], [`seeding`]: shared plumbing.
 
