@@ -12,6 +12,7 @@
 //!   the model-based controller.
 //! - [`dataset`]: the collected transitions as MCAP.
 //! - [`recording`]: episode recordings as MCAP for Foxglove (frames, joints, FSRs, CoP).
+//! - [`robustness`]: the slope and oscillation grids of `eval-robustness` (Figures 11, 12).
 //! - [`commands`]: one file per subcommand, wiring the above together.
 //! - [`config`], [`artifact`], [`seeding`]: shared plumbing.
 

@@ -4,6 +4,7 @@ mod cli;
 mod collect;
 mod hgp;
 mod nn;
+mod robustness;
 mod sim;
 mod train;
 mod util;
