@@ -188,7 +188,11 @@ fn run_step(ctx: &Ctx, step: &PipelineStep) -> anyhow::Result<()> {
             let stage = name
                 .strip_prefix("train-")
                 .with_context(|| format!("unknown pipeline step {name}"))?;
-            train::execute(ctx, &args_of(&["--stage", stage])?)
+            for method in &ctx.config.train.methods {
+                ctx.log(format!("run: train --stage {stage} --method {method}"));
+                train::execute(ctx, &args_of(&["--stage", stage, "--method", method])?)?;
+            }
+            Ok(())
         }
     }
 }
