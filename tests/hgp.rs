@@ -1,10 +1,12 @@
 //! The hierarchical GP pipeline on synthetic transitions (no simulator needed): a linear
 //! system whose best action is known, and bad datasets.
 
+use std::sync::OnceLock;
+
 use naohrl::dataset::Transitions;
 use naohrl::hgp::config::HgpConfig;
-use naohrl::hgp::fit_hgp;
 use naohrl::hgp::search::level_value;
+use naohrl::hgp::{artifact, fit_hgp, HgpFit, ModelBasedController};
 use naohrl::seeding::rng_for;
 use naohrl::task::layout::{Foot, ACTION_DIM, STATE_DIM};
 use rand::RngExt;
@@ -65,15 +67,20 @@ fn small_config() -> HgpConfig {
         cem_iterations: 3,
         cem_population: 32,
         cem_elites: 4,
+        refit_every: 5,
         ..Default::default()
     }
 }
 
+/// One fit of the linear system, shared by the tests below.
+fn linear_fit() -> &'static HgpFit {
+    static FIT: OnceLock<HgpFit> = OnceLock::new();
+    FIT.get_or_init(|| fit_hgp(&linear_system(340, 1), &small_config(), 7).expect("fit"))
+}
+
 #[test]
 fn initial_control_input_of_a_linear_system_is_its_best_action() {
-    let t = linear_system(340, 1);
-    let config = small_config();
-    let fit = fit_hgp(&t, &config, 7).expect("fit");
+    let fit = linear_fit();
     assert_eq!(fit.holdout_points, 34);
     // Layer 1 beats "no change" on the CoP, whose change the actions drive.
     for acc in &fit.holdout[..2] {
@@ -116,4 +123,66 @@ fn bad_datasets_give_clear_errors() {
     t.next_states[5 * STATE_DIM + 3] = f64::NAN;
     let err = fit_hgp(&t, &config, 1).unwrap_err().to_string();
     assert!(err.contains("transition 5"), "{err}");
+}
+
+#[test]
+fn artifact_round_trips_and_the_controller_acts_and_learns() {
+    let fit = linear_fit();
+    let dir = tempfile::tempdir().unwrap();
+    let hgp_dir = dir.path().join("hgp");
+    artifact::save(&hgp_dir, fit, &small_config()).unwrap();
+    let loaded = artifact::load(&hgp_dir).unwrap();
+    assert_eq!(loaded.table, fit.table);
+    // The reloaded layers predict exactly what the fitted ones do.
+    let state = vec![
+        0.005, -0.004, 0.1, 0.0, -0.1, 0.2, 0.0, 0.1, 0.0, -0.2, 0.1, 0.0,
+    ];
+    let actions: Vec<Vec<f64>> = (0..5)
+        .map(|k| {
+            (0..ACTION_DIM)
+                .map(|j| level_value((k + j) % 11, 11))
+                .collect()
+        })
+        .collect();
+    let x = fit.model.inputs(&state, &actions);
+    for (a, b) in [
+        (&fit.model.layer1, &loaded.model.layer1),
+        (&fit.model.layer2, &loaded.model.layer2),
+    ] {
+        let (pa, pb) = (a.predict_all(x.as_ref()), b.predict_all(x.as_ref()));
+        assert_eq!(pa, pb);
+    }
+
+    let mut controller = ModelBasedController::new(loaded, 3);
+    let action = controller.act(&state);
+    assert!((action[0] - (-0.05)).abs() <= 0.02 + 1e-9, "{action:?}");
+    assert!((action[5] - 0.04).abs() <= 0.02 + 1e-9, "{action:?}");
+    assert_eq!(controller.act(&[f64::NAN; 12]), vec![0.0; ACTION_DIM]);
+    // Feed transitions of the true system: layer 2 is refitted every 5.
+    let before = controller.design_points();
+    let mut s = state.clone();
+    for _ in 0..10 {
+        let a = controller.act(&s);
+        let mut next = s.clone();
+        next[0] += GAIN * a[0];
+        next[1] += GAIN * a[5];
+        controller.observe(&s, &a, &next).unwrap();
+        s = next;
+    }
+    assert_eq!(controller.refits(), 2);
+    assert_eq!(controller.design_points(), before + 10);
+    // The controller drove the CoP to the desired point.
+    assert!(s[0].abs() < 0.0025 && s[1].abs() < 0.0025, "{:?}", &s[..2]);
+
+    // A damaged array file is refused.
+    std::fs::write(hgp_dir.join(artifact::ARRAYS_FILE), b"garbage").unwrap();
+    assert!(artifact::load(&hgp_dir).is_err());
+}
+
+#[test]
+fn fit_hgp_without_a_dataset_names_the_command_to_run() {
+    let t = crate::util::TestDir::new();
+    let out = t.naohrl(&["fit-hgp", "--run-dir", "run"]);
+    assert_eq!(out.status, 2, "{}", out.stderr);
+    assert!(out.stderr.contains("naohrl collect"), "{}", out.stderr);
 }

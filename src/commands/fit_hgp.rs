@@ -1,9 +1,123 @@
 //! naohrl fit-hgp: the hierarchical GP on the collected dataset, and the action table.
+//!
+//! Reads `<run dir>/dataset.mcap` (or `--dataset FILE`), fits both layers and the initial
+//! control inputs (`hgp::fit_hgp`), writes `<run dir>/hgp/` (format in `hgp::artifact`),
+//! and prints, per state dimension, layer 1's hold-out accuracy on the transitions kept
+//! out of fitting (`[hgp] holdout_fraction`): RMSE and MSLL beside the "no change"
+//! predictor; then a summary (wall time, σ_A against the full action range).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use serde_json::json;
+
+use crate::hgp::{artifact, fit_hgp, HgpFit};
 
 /// Arguments of `naohrl fit-hgp` beyond the common ones.
 #[derive(Debug, Clone, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Dataset to fit (default: <run dir>/dataset.mcap).
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
+}
 
-pub fn execute(_ctx: &super::Ctx, _args: &Args) -> anyhow::Result<()> {
-    Err(super::not_yet("fit-hgp"))
+/// Standard deviation of one action dimension drawn uniformly over the levels (rad): the
+/// spread of the full action range that σ_A is compared with.
+pub fn full_range_std_rad(levels: usize) -> f64 {
+    let step = 2.0 * crate::task::layout::ACTION_BOUND_RAD / (levels - 1) as f64;
+    step * (((levels * levels - 1) as f64) / 12.0).sqrt()
+}
+
+/// The summary line of a fit.
+pub fn summary(fit: &HgpFit, levels: usize, wall_s: f64) -> serde_json::Value {
+    let sigmas: Vec<f64> = fit
+        .table
+        .rows
+        .iter()
+        .flat_map(|r| r.std_rad.clone())
+        .collect();
+    let mean_sigma = sigmas.iter().sum::<f64>() / sigmas.len().max(1) as f64;
+    let costs: Vec<f64> = fit.table.rows.iter().map(|r| r.expected_cost).collect();
+    let mean_cost = costs.iter().sum::<f64>() / costs.len().max(1) as f64;
+    let max_jitter = fit
+        .layer1_reports
+        .iter()
+        .chain(&fit.layer2_reports)
+        .map(|r| r.max_jitter)
+        .fold(0.0, f64::max);
+    json!({
+        "summary": "fit-hgp",
+        "train_points": fit.train_points,
+        "holdout_points": fit.holdout_points,
+        "layer1_kind": fit.model.layer1.outputs.first().map(|o| o.kind()),
+        "layer2_points": fit.model.layer2_x.nrows(),
+        "representative_states": fit.table.rows.len(),
+        "search_evaluations": fit.search_evaluations,
+        "mean_sigma_a_rad": mean_sigma,
+        "full_range_std_rad": full_range_std_rad(levels),
+        "sigma_a_over_full_range": mean_sigma / full_range_std_rad(levels),
+        "mean_expected_cost": mean_cost,
+        "max_jitter": max_jitter,
+        "wall_s": wall_s,
+    })
+}
+
+pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
+    let path = match &args.dataset {
+        Some(p) if !p.exists() => {
+            return Err(super::UsageError::MissingArtifact {
+                path: p.clone(),
+                make_with: "naohrl collect".into(),
+            }
+            .into())
+        }
+        Some(p) => p.clone(),
+        None => ctx.require("dataset.mcap", "naohrl collect")?,
+    };
+    let start = Instant::now();
+    let transitions = crate::dataset::read_transitions(&path)
+        .with_context(|| format!("reading {}", path.display()))?;
+    let hgp = &ctx.config.hgp;
+    ctx.log(format!(
+        "fit-hgp: {} transitions from {}; layer 1 on at most {}, {} representative states × {} candidate actions",
+        transitions.len(),
+        path.display(),
+        hgp.max_transitions,
+        hgp.representative_states,
+        hgp.candidate_actions + 1
+    ));
+    let fit = ctx
+        .pool()?
+        .install(|| fit_hgp(&transitions, hgp, ctx.config.seed))
+        .context("fitting the hierarchical GP")?;
+    let dir = ctx.path("hgp");
+    artifact::save(&dir, &fit, hgp).with_context(|| format!("writing {}", dir.display()))?;
+    let wall_s = start.elapsed().as_secs_f64();
+    for acc in &fit.holdout {
+        ctx.emit(&json!({ "holdout": acc }), || {
+            format!(
+                "{:<18} RMSE {:.3e} (no change {:.3e})   MSLL {:+.3} (no change {:+.3})",
+                acc.name, acc.rmse, acc.rmse_no_change, acc.msll, acc.msll_no_change
+            )
+        });
+    }
+    let s = summary(&fit, hgp.action_levels, wall_s);
+    ctx.emit(&s, || {
+        format!(
+            "fit-hgp: {} train / {} hold-out transitions, {} states in the action table, \
+             mean σ_A {:.4} rad ({:.0}% of the full range's {:.4}), mean expected cost {:.3}, \
+             wall {:.1} s -> {}",
+            fit.train_points,
+            fit.holdout_points,
+            fit.table.rows.len(),
+            s["mean_sigma_a_rad"].as_f64().unwrap_or(0.0),
+            100.0 * s["sigma_a_over_full_range"].as_f64().unwrap_or(0.0),
+            full_range_std_rad(hgp.action_levels),
+            s["mean_expected_cost"].as_f64().unwrap_or(0.0),
+            wall_s,
+            dir.display()
+        )
+    });
+    Ok(())
 }

@@ -328,6 +328,159 @@ impl GpModel {
     }
 }
 
+/// Metadata of one stored output GP.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StoredOutput {
+    pub kind: ModelKind,
+    pub hyper: SeArd,
+    pub jitter: f64,
+}
+
+/// The JSON half of a stored [`GpModel`]; the arrays go beside it (see
+/// [`GpModel::to_arrays`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StoredModel {
+    pub input: Normalisation,
+    pub target: Normalisation,
+    pub outputs: Vec<StoredOutput>,
+}
+
+/// A named array: name, shape, row-major values.
+pub type NamedArray = (String, Vec<usize>, Vec<f64>);
+
+impl GpModel {
+    /// Metadata for storage.
+    pub fn stored(&self) -> StoredModel {
+        StoredModel {
+            input: self.input.clone(),
+            target: self.target.clone(),
+            outputs: self
+                .outputs
+                .iter()
+                .map(|o| StoredOutput {
+                    kind: o.kind(),
+                    hyper: o.hyper().clone(),
+                    jitter: o.jitter(),
+                })
+                .collect(),
+        }
+    }
+
+    /// The arrays needed to predict, named `{prefix}out{k}.{part}` (normalised units):
+    /// exact outputs store `x`, `y`, `noise` (per-point noise, may be empty) and are
+    /// refactored on load; sparse outputs store `inducing`, `l_m`, `l_b`, `w`.
+    pub fn to_arrays(&self, prefix: &str) -> Vec<NamedArray> {
+        let mut out = Vec::new();
+        for (k, o) in self.outputs.iter().enumerate() {
+            let name = |part: &str| format!("{prefix}out{k}.{part}");
+            match o {
+                OutputGp::Exact(g) => {
+                    let (n, d) = (g.x.nrows(), g.x.ncols());
+                    out.push((name("x"), vec![n, d], to_row_major(g.x.as_ref())));
+                    out.push((name("y"), vec![n], g.y.clone()));
+                    out.push((
+                        name("noise"),
+                        vec![g.extra_noise.len()],
+                        g.extra_noise.clone(),
+                    ));
+                }
+                OutputGp::Sparse(g) => {
+                    let (m, d) = (g.inducing.nrows(), g.inducing.ncols());
+                    out.push((
+                        name("inducing"),
+                        vec![m, d],
+                        to_row_major(g.inducing.as_ref()),
+                    ));
+                    out.push((name("l_m"), vec![m, m], to_row_major(g.l_m.as_ref())));
+                    out.push((name("l_b"), vec![m, m], to_row_major(g.l_b.as_ref())));
+                    out.push((name("w"), vec![m], g.w.clone()));
+                }
+            }
+        }
+        out
+    }
+
+    /// Rebuilds a model from its metadata and arrays (`get` looks an array up by name and
+    /// returns its shape and values).
+    pub fn from_stored(
+        stored: &StoredModel,
+        prefix: &str,
+        get: &dyn Fn(&str) -> Option<(Vec<usize>, Vec<f64>)>,
+    ) -> Result<GpModel, GpError> {
+        let d = stored.input.mean.len();
+        if stored.input.std.len() != d
+            || stored.target.mean.len() != stored.outputs.len()
+            || stored.target.std.len() != stored.outputs.len()
+        {
+            return Err(GpError::Dimension {
+                what: "stored normalisation".into(),
+                expected: d,
+                got: stored.input.std.len(),
+            });
+        }
+        let mut outputs = Vec::new();
+        for (k, o) in stored.outputs.iter().enumerate() {
+            let fetch = |part: &str, dims: usize| -> Result<(Vec<usize>, Vec<f64>), GpError> {
+                let name = format!("{prefix}out{k}.{part}");
+                let (shape, values) = get(&name).ok_or_else(|| GpError::Dimension {
+                    what: format!("missing array {name}"),
+                    expected: 1,
+                    got: 0,
+                })?;
+                if shape.len() != dims || shape.iter().product::<usize>() != values.len() {
+                    return Err(GpError::Dimension {
+                        what: format!("array {name} shape"),
+                        expected: dims,
+                        got: shape.len(),
+                    });
+                }
+                super::check_finite(&name, &values, 1)?;
+                Ok((shape, values))
+            };
+            let gp = match o.kind {
+                ModelKind::Exact => {
+                    let (xs, xv) = fetch("x", 2)?;
+                    let (_, y) = fetch("y", 1)?;
+                    let (_, noise) = fetch("noise", 1)?;
+                    let x = from_row_major(xs[0], xs[1], &xv);
+                    let noise = if noise.is_empty() {
+                        None
+                    } else {
+                        Some(noise.as_slice())
+                    };
+                    OutputGp::Exact(ExactGp::fit(x.as_ref(), &y, noise, o.hyper.clone())?)
+                }
+                ModelKind::Sparse => {
+                    let (us, uv) = fetch("inducing", 2)?;
+                    let (ms, mv) = fetch("l_m", 2)?;
+                    let (bs, bv) = fetch("l_b", 2)?;
+                    let (_, w) = fetch("w", 1)?;
+                    OutputGp::Sparse(SparseGp::from_parts(
+                        o.hyper.clone(),
+                        from_row_major(us[0], us[1], &uv),
+                        from_row_major(ms[0], ms[1], &mv),
+                        from_row_major(bs[0], bs[1], &bv),
+                        w,
+                    )?)
+                }
+            };
+            if gp.hyper().dim() != d {
+                return Err(GpError::Dimension {
+                    what: "stored length scales".into(),
+                    expected: d,
+                    got: gp.hyper().dim(),
+                });
+            }
+            outputs.push(gp);
+        }
+        Ok(GpModel {
+            input: stored.input.clone(),
+            target: stored.target.clone(),
+            outputs,
+        })
+    }
+}
+
 /// Row-major copy of a matrix (the layout of stored arrays).
 pub fn to_row_major(m: MatRef<'_, f64>) -> Vec<f64> {
     let mut v = Vec::with_capacity(m.nrows() * m.ncols());

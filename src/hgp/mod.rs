@@ -8,12 +8,15 @@
 //! - [`action_table`]: the action table CSV (read by `pretrain`).
 
 pub mod action_table;
+pub mod artifact;
 pub mod config;
+pub mod controller;
 pub mod cost;
 pub mod fit;
 pub mod model;
 pub mod search;
 
+pub use controller::ModelBasedController;
 pub use fit::{fit_hgp, HgpFit, OutputAccuracy};
 pub use model::HierarchicalGp;
 

@@ -1,0 +1,227 @@
+//! The `hgp/` artifact directory: everything needed to predict with both layers, the
+//! design data of layer 2 (so that the controller can extend it), and the action table.
+//!
+//! | file | content |
+//! |---|---|
+//! | `arrays.safetensors` | F64 arrays, row-major: `layer1.out{k}.*` and `layer2.out{k}.*` (per output: exact GPs `x`, `y`, `noise` in normalised units; sparse GPs `inducing`, `l_m`, `l_b`, `w`), `layer2.design_x` (n2×22, raw), `layer2.design_y` (n2×2, CoP change in m), `layer2.design_noise` (n2×2, m²), `representative_states` (M×12) |
+//! | `action_table.csv` | per representative state: `s0..s11`, `mu0..mu9`, `sigma0..sigma9` (rad), `expected_cost` |
+//! | `model.json` | format and version, state and action names, cost, observation noise, the `[hgp]` config used, per-layer normalisation (mean, std per column) and per-output kind and hyperparameters (natural logs, normalised units), the SHA-256 of `arrays.safetensors`, hold-out accuracy and fit reports |
+//!
+//! Every file is written atomically; `model.json` is written last and names the hash of the
+//! arrays it belongs with, so a directory left by an interrupted write is refused on load.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use faer::Mat;
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use super::action_table::ActionTable;
+use super::config::HgpConfig;
+use super::cost::SaturatingCost;
+use super::fit::{HgpFit, OutputAccuracy};
+use super::model::HierarchicalGp;
+use super::HgpError;
+use crate::gp::model::{from_row_major, to_row_major, NamedArray, StoredModel};
+use crate::gp::{FitReport, GpModel};
+
+pub const FORMAT: &str = "naohrl-hgp";
+pub const VERSION: u32 = 1;
+pub const MODEL_FILE: &str = "model.json";
+pub const ARRAYS_FILE: &str = "arrays.safetensors";
+pub const TABLE_FILE: &str = "action_table.csv";
+
+/// `model.json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ModelJson {
+    pub format: String,
+    pub version: u32,
+    pub state_names: Vec<String>,
+    pub action_names: Vec<String>,
+    pub state_dim: usize,
+    pub action_dim: usize,
+    pub cost: SaturatingCost,
+    /// Observation noise variance of the next CoP x, y (m²).
+    pub obs_noise_var: [f64; 2],
+    pub config: HgpConfig,
+    pub layer1: StoredModel,
+    pub layer2: StoredModel,
+    pub arrays_sha256: String,
+    pub train_points: usize,
+    pub holdout_points: usize,
+    pub holdout: Vec<OutputAccuracy>,
+    pub layer1_reports: Vec<FitReport>,
+    pub layer2_reports: Vec<FitReport>,
+}
+
+/// What [`load`] returns.
+#[derive(Debug, Clone)]
+pub struct LoadedHgp {
+    pub model: HierarchicalGp,
+    pub table: ActionTable,
+    pub config: HgpConfig,
+    pub meta: ModelJson,
+}
+
+fn names(sd: usize, ad: usize) -> (Vec<String>, Vec<String>) {
+    use crate::task::layout::{action_names, state_names, ACTION_DIM, STATE_DIM};
+    if sd == STATE_DIM && ad == ACTION_DIM {
+        (state_names(), action_names())
+    } else {
+        (
+            (0..sd).map(|i| format!("s{i}")).collect(),
+            (0..ad).map(|i| format!("a{i}")).collect(),
+        )
+    }
+}
+
+fn matrix_array(name: &str, m: &Mat<f64>) -> NamedArray {
+    (
+        name.to_string(),
+        vec![m.nrows(), m.ncols()],
+        to_row_major(m.as_ref()),
+    )
+}
+
+/// Writes `dir/` (created if needed).
+pub fn save(dir: &Path, fit: &HgpFit, config: &HgpConfig) -> Result<(), HgpError> {
+    crate::artifact::ensure_dir(dir)?;
+    let m = &fit.model;
+    let mut arrays = m.layer1.to_arrays("layer1.");
+    arrays.extend(m.layer2.to_arrays("layer2."));
+    arrays.push(matrix_array("layer2.design_x", &m.layer2_x));
+    arrays.push(matrix_array("layer2.design_y", &m.layer2_y));
+    arrays.push(matrix_array("layer2.design_noise", &m.layer2_noise));
+    let reps = Mat::from_fn(m.representative_states.len(), m.state_dim, |i, j| {
+        m.representative_states[i][j]
+    });
+    arrays.push(matrix_array("representative_states", &reps));
+    let bytes: Vec<(String, Vec<usize>, Vec<u8>)> = arrays
+        .into_iter()
+        .map(|(n, shape, v)| (n, shape, v.iter().flat_map(|x| x.to_le_bytes()).collect()))
+        .collect();
+    let views: Vec<(String, TensorView<'_>)> = bytes
+        .iter()
+        .map(|(n, shape, b)| {
+            TensorView::new(Dtype::F64, shape.clone(), b)
+                .map(|v| (n.clone(), v))
+                .map_err(|e| artifact_err(dir, e.to_string()))
+        })
+        .collect::<Result<_, _>>()?;
+    let mut info = HashMap::new();
+    info.insert("format".to_string(), FORMAT.to_string());
+    let blob =
+        safetensors::serialize(views, Some(info)).map_err(|e| artifact_err(dir, e.to_string()))?;
+    let sha = hex(&Sha256::digest(&blob));
+    crate::artifact::write_bytes_atomic(&dir.join(ARRAYS_FILE), &blob)?;
+    fit.table.write_csv(&dir.join(TABLE_FILE))?;
+    let (state_names, action_names) = names(m.state_dim, m.action_dim);
+    let meta = ModelJson {
+        format: FORMAT.into(),
+        version: VERSION,
+        state_names,
+        action_names,
+        state_dim: m.state_dim,
+        action_dim: m.action_dim,
+        cost: m.cost,
+        obs_noise_var: m.obs_noise_var,
+        config: config.clone(),
+        layer1: m.layer1.stored(),
+        layer2: m.layer2.stored(),
+        arrays_sha256: sha,
+        train_points: fit.train_points,
+        holdout_points: fit.holdout_points,
+        holdout: fit.holdout.clone(),
+        layer1_reports: fit.layer1_reports.clone(),
+        layer2_reports: fit.layer2_reports.clone(),
+    };
+    let json = serde_json::to_vec_pretty(&meta).map_err(|e| artifact_err(dir, e.to_string()))?;
+    crate::artifact::write_bytes_atomic(&dir.join(MODEL_FILE), &json)?;
+    Ok(())
+}
+
+fn artifact_err(dir: &Path, message: String) -> HgpError {
+    HgpError::Artifact {
+        path: dir.display().to_string(),
+        message,
+    }
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Reads `dir/`, checking format, version, dimensions and the arrays' hash.
+pub fn load(dir: &Path) -> Result<LoadedHgp, HgpError> {
+    let err = |m: String| artifact_err(dir, m);
+    let json = crate::artifact::read_bytes(&dir.join(MODEL_FILE))?;
+    let meta: ModelJson =
+        serde_json::from_slice(&json).map_err(|e| err(format!("{MODEL_FILE}: {e}")))?;
+    if meta.format != FORMAT || meta.version != VERSION {
+        return Err(err(format!(
+            "format {} v{} (expected {FORMAT} v{VERSION})",
+            meta.format, meta.version
+        )));
+    }
+    let blob = crate::artifact::read_bytes(&dir.join(ARRAYS_FILE))?;
+    if hex(&Sha256::digest(&blob)) != meta.arrays_sha256 {
+        return Err(err(format!(
+            "{ARRAYS_FILE} does not match {MODEL_FILE} (interrupted write?): fit again"
+        )));
+    }
+    let tensors =
+        SafeTensors::deserialize(&blob).map_err(|e| err(format!("{ARRAYS_FILE}: {e}")))?;
+    let get = |name: &str| -> Option<(Vec<usize>, Vec<f64>)> {
+        let t = tensors.tensor(name).ok()?;
+        if t.dtype() != Dtype::F64 {
+            return None;
+        }
+        let v = t
+            .data()
+            .chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+            .collect();
+        Some((t.shape().to_vec(), v))
+    };
+    let matrix = |name: &str, cols: usize| -> Result<Mat<f64>, HgpError> {
+        let (shape, v) = get(name).ok_or_else(|| err(format!("missing array {name}")))?;
+        if shape.len() != 2 || shape[1] != cols || v.iter().any(|x| !x.is_finite()) {
+            return Err(err(format!(
+                "array {name}: shape {shape:?}, expected [_, {cols}]"
+            )));
+        }
+        Ok(from_row_major(shape[0], shape[1], &v))
+    };
+    let (sd, ad) = (meta.state_dim, meta.action_dim);
+    let layer1 = GpModel::from_stored(&meta.layer1, "layer1.", &get)?;
+    let layer2 = GpModel::from_stored(&meta.layer2, "layer2.", &get)?;
+    if layer1.input_dim() != sd + ad || layer2.input_dim() != sd + ad || layer2.output_dim() != 2 {
+        return Err(err(
+            "layer dimensions do not match the state and action".into()
+        ));
+    }
+    let reps = matrix("representative_states", sd)?;
+    let model = HierarchicalGp {
+        state_dim: sd,
+        action_dim: ad,
+        layer1,
+        layer2,
+        layer2_x: matrix("layer2.design_x", sd + ad)?,
+        layer2_y: matrix("layer2.design_y", 2)?,
+        layer2_noise: matrix("layer2.design_noise", 2)?,
+        obs_noise_var: meta.obs_noise_var,
+        representative_states: (0..reps.nrows())
+            .map(|i| (0..sd).map(|j| reps[(i, j)]).collect())
+            .collect(),
+        cost: meta.cost,
+    };
+    let table = ActionTable::read_csv(&dir.join(TABLE_FILE), sd, ad)?;
+    Ok(LoadedHgp {
+        model,
+        table,
+        config: meta.config.clone(),
+        meta,
+    })
+}

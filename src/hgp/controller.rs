@@ -1,0 +1,207 @@
+//! The model-based controller (the paper's Algorithm 1, lines 5–12): at each control step
+//! choose the action of least expected cost under the transition model (layer 2), warm
+//! started at the action-table entry of the nearest representative state; store each new
+//! transition in D2 and refit layer 2 (fixed hyperparameters) every `refit_every` new
+//! transitions, keeping the newest `max_online_points` of them.
+//!
+//! Used by `train --method model-based` and `rollout --controller hgp:DIR`:
+//! `ModelBasedController::load(dir, seed)`, then `act(state)` and
+//! `observe(state, action, next_state)` per step. It is `Send`.
+
+use std::collections::VecDeque;
+use std::path::Path;
+
+use faer::Mat;
+
+use super::action_table::ActionTable;
+use super::artifact::{load, LoadedHgp};
+use super::config::HgpConfig;
+use super::model::{HierarchicalGp, COP_DIMS};
+use super::search::{search_action, SearchSettings};
+use super::HgpError;
+use crate::seeding::{rng_for, stream, Rng};
+
+/// One online transition for D2: input [s, a], CoP change.
+#[derive(Debug, Clone)]
+struct OnlinePoint {
+    x: Vec<f64>,
+    dcop: [f64; 2],
+}
+
+/// Algorithm 1 on a fitted hierarchical GP.
+#[derive(Debug, Clone)]
+pub struct ModelBasedController {
+    model: HierarchicalGp,
+    table: ActionTable,
+    config: HgpConfig,
+    search: SearchSettings,
+    /// The design data of layer 2 as fitted (D2 before any online point).
+    base_x: Mat<f64>,
+    base_y: Mat<f64>,
+    base_noise: Mat<f64>,
+    online: VecDeque<OnlinePoint>,
+    since_refit: usize,
+    refits: usize,
+    rng: Rng,
+}
+
+impl ModelBasedController {
+    /// A controller on a loaded artifact. `seed` names its random stream (unused by the
+    /// default online search, which is deterministic).
+    pub fn new(loaded: LoadedHgp, seed: u64) -> ModelBasedController {
+        let search = SearchSettings {
+            levels: loaded.config.action_levels,
+            sweeps: loaded.config.online_sweeps,
+            cem_iterations: 0,
+            cem_population: 1,
+            cem_elites: 1,
+        };
+        ModelBasedController {
+            base_x: loaded.model.layer2_x.clone(),
+            base_y: loaded.model.layer2_y.clone(),
+            base_noise: loaded.model.layer2_noise.clone(),
+            model: loaded.model,
+            table: loaded.table,
+            config: loaded.config,
+            search,
+            online: VecDeque::new(),
+            since_refit: 0,
+            refits: 0,
+            rng: rng_for(seed, &[stream::TRAIN, 0x4847_5000]),
+        }
+    }
+
+    /// Loads `dir` (an `hgp/` artifact).
+    pub fn load(dir: &Path, seed: u64) -> Result<ModelBasedController, HgpError> {
+        Ok(Self::new(load(dir)?, seed))
+    }
+
+    pub fn model(&self) -> &HierarchicalGp {
+        &self.model
+    }
+
+    /// Layer-2 refits done so far.
+    pub fn refits(&self) -> usize {
+        self.refits
+    }
+
+    /// Points in D2 now (fitted design points plus online transitions in the model).
+    pub fn design_points(&self) -> usize {
+        self.model.layer2_x.nrows()
+    }
+
+    /// μ_A of the representative state nearest to `state` (normalised distance).
+    fn warm_start(&self, state: &[f64]) -> Option<Vec<f64>> {
+        let norm = &self.model.layer1.input;
+        let dist = |row: &[f64]| -> f64 {
+            row.iter()
+                .zip(state)
+                .enumerate()
+                .map(|(j, (a, b))| ((a - b) / norm.std[j]).powi(2))
+                .sum()
+        };
+        self.table
+            .rows
+            .iter()
+            .min_by(|a, b| dist(&a.state).total_cmp(&dist(&b.state)))
+            .map(|r| r.mean_rad.clone())
+    }
+
+    /// The action (rad) of least expected cost for `state`. A state of the wrong length or
+    /// with a non-finite value gets the zero action (no correction).
+    pub fn act(&mut self, state: &[f64]) -> Vec<f64> {
+        let ad = self.model.action_dim;
+        if state.len() != self.model.state_dim || state.iter().any(|v| !v.is_finite()) {
+            return vec![0.0; ad];
+        }
+        let warm = self.warm_start(state);
+        let model = &self.model;
+        let r = search_action(
+            |acts| model.expected_costs(state, acts),
+            ad,
+            &self.search,
+            warm.as_deref(),
+            &mut self.rng,
+        );
+        r.best_rad
+    }
+
+    /// Stores a transition in D2 (Algorithm 1, lines 10–11); refits layer 2 every
+    /// `refit_every` transitions. Transitions with wrong sizes or non-finite values are
+    /// ignored.
+    pub fn observe(
+        &mut self,
+        state: &[f64],
+        action: &[f64],
+        next_state: &[f64],
+    ) -> Result<(), HgpError> {
+        let (sd, ad) = (self.model.state_dim, self.model.action_dim);
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        if state.len() != sd
+            || next_state.len() != sd
+            || action.len() != ad
+            || !(finite(state) && finite(action) && finite(next_state))
+        {
+            return Ok(());
+        }
+        self.online.push_back(OnlinePoint {
+            x: state.iter().chain(action).copied().collect(),
+            dcop: [
+                next_state[COP_DIMS[0]] - state[COP_DIMS[0]],
+                next_state[COP_DIMS[1]] - state[COP_DIMS[1]],
+            ],
+        });
+        while self.online.len() > self.config.max_online_points {
+            self.online.pop_front();
+        }
+        self.since_refit += 1;
+        if self.since_refit >= self.config.refit_every {
+            self.refit()?;
+        }
+        Ok(())
+    }
+
+    /// Refits layer 2 on D2 ∪ D_new now.
+    pub fn refit(&mut self) -> Result<(), HgpError> {
+        let nb = self.base_x.nrows();
+        let n = nb + self.online.len();
+        let width = self.base_x.ncols();
+        let online: Vec<&OnlinePoint> = self.online.iter().collect();
+        let x = Mat::from_fn(n, width, |i, j| {
+            if i < nb {
+                self.base_x[(i, j)]
+            } else {
+                online[i - nb].x[j]
+            }
+        });
+        let y = Mat::from_fn(n, 2, |i, c| {
+            if i < nb {
+                self.base_y[(i, c)]
+            } else {
+                online[i - nb].dcop[c]
+            }
+        });
+        let noise = Mat::from_fn(n, 2, |i, c| {
+            if i < nb {
+                self.base_noise[(i, c)]
+            } else {
+                // A measured transition scatters by the observation noise (layer 1's
+                // noise variance); layer 2's own noise term is fitted to smooth targets.
+                self.model.obs_noise_var[c]
+            }
+        });
+        self.model.refit_layer2(x, y, noise)?;
+        self.since_refit = 0;
+        self.refits += 1;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn controller_is_send() {
+        fn assert_send<T: Send + 'static>() {}
+        assert_send::<super::ModelBasedController>();
+    }
+}
