@@ -348,6 +348,9 @@ pub struct StoredModel {
 /// A named array: name, shape, row-major values.
 pub type NamedArray = (String, Vec<usize>, Vec<f64>);
 
+/// Looks a stored array up by name: its shape and row-major values.
+pub type ArrayLookup<'a> = dyn Fn(&str) -> Option<(Vec<usize>, Vec<f64>)> + 'a;
+
 impl GpModel {
     /// Metadata for storage.
     pub fn stored(&self) -> StoredModel {
@@ -405,7 +408,7 @@ impl GpModel {
     pub fn from_stored(
         stored: &StoredModel,
         prefix: &str,
-        get: &dyn Fn(&str) -> Option<(Vec<usize>, Vec<f64>)>,
+        get: &ArrayLookup<'_>,
     ) -> Result<GpModel, GpError> {
         let d = stored.input.mean.len();
         if stored.input.std.len() != d
