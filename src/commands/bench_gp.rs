@@ -55,7 +55,10 @@ pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
         let start = Instant::now();
         let pred = pool.install(|| gp.predict(test_x.as_ref()));
         let predict_s = start.elapsed().as_secs_f64();
-        anyhow::ensure!(pred.var.iter().all(|v| v.is_finite()), "non-finite variance");
+        anyhow::ensure!(
+            pred.var.iter().all(|v| v.is_finite()),
+            "non-finite variance"
+        );
         let line = json!({
             "bench": "gp_exact_fit", "n": n, "dim": DIM, "fit_s": fit_s,
             "iterations": report.iterations, "evaluations": report.evaluations,
@@ -88,9 +91,8 @@ pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
     let x_sub = select_rows(x.as_ref(), &subset);
     let y_sub: Vec<f64> = subset.iter().map(|&i| y[i]).collect();
     let (sub_gp, _) = fit_hyperparameters(x_sub.as_ref(), &y_sub, None, &options)?;
-    let sparse = pool.install(|| {
-        SparseGp::fit(x.as_ref(), &y, None, sub_gp.hyper.clone(), x_sub.as_ref())
-    })?;
+    let sparse =
+        pool.install(|| SparseGp::fit(x.as_ref(), &y, None, sub_gp.hyper.clone(), x_sub.as_ref()))?;
     let sparse_fit_s = start.elapsed().as_secs_f64();
     let start = Instant::now();
     let ps = pool.install(|| sparse.predict(test_x.as_ref()));

@@ -91,6 +91,22 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
         .pool()?
         .install(|| fit_hgp(&transitions, hgp, ctx.config.seed))
         .context("fitting the hierarchical GP")?;
+    for (layer, reports) in [(1, &fit.layer1_reports), (2, &fit.layer2_reports)] {
+        for (k, r) in reports.iter().enumerate() {
+            if r.max_jitter > 0.0 {
+                ctx.log(format!(
+                    "warning: layer {layer} output {k}: kernel matrix needed diagonal jitter {:.1e} (near-duplicate inputs)",
+                    r.max_jitter
+                ));
+            }
+            if r.termination.starts_with("stopped early") {
+                ctx.log(format!(
+                    "warning: layer {layer} output {k}: {}",
+                    r.termination
+                ));
+            }
+        }
+    }
     let dir = ctx.path("hgp");
     artifact::save(&dir, &fit, hgp).with_context(|| format!("writing {}", dir.display()))?;
     let wall_s = start.elapsed().as_secs_f64();

@@ -146,3 +146,43 @@ impl HgpConfig {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_bad_values_are_rejected_by_name() {
+        assert!(HgpConfig::default().validate().is_ok());
+        let bad = [
+            HgpConfig {
+                cost_sigma_m: 0.0,
+                ..Default::default()
+            },
+            HgpConfig {
+                cost_sigma_m: f64::NAN,
+                ..Default::default()
+            },
+            HgpConfig {
+                action_levels: 10,
+                ..Default::default()
+            },
+            HgpConfig {
+                cem_elites: 100,
+                ..Default::default()
+            },
+            HgpConfig {
+                inducing_points: 5000,
+                ..Default::default()
+            },
+            HgpConfig {
+                candidate_actions: 1000,
+                ..Default::default()
+            },
+        ];
+        for c in bad {
+            let err = c.validate().unwrap_err().to_string();
+            assert!(err.contains("hgp."), "{err}");
+        }
+    }
+}
