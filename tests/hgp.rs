@@ -186,3 +186,30 @@ fn fit_hgp_without_a_dataset_names_the_command_to_run() {
     assert_eq!(out.status, 2, "{}", out.stderr);
     assert!(out.stderr.contains("naohrl collect"), "{}", out.stderr);
 }
+
+#[test]
+fn fit_is_bit_identical_whatever_the_thread_count() {
+    let t = linear_system(120, 4);
+    let config = HgpConfig {
+        representative_states: 3,
+        candidate_actions: 10,
+        // Layer 1 sparse, to cover its grouped sums too.
+        max_exact_points: 60,
+        inducing_points: 40,
+        ..small_config()
+    };
+    let fit_with = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| fit_hgp(&t, &config, 5).unwrap())
+    };
+    let (one, three) = (fit_with(1), fit_with(3));
+    assert_eq!(
+        one.model.layer1.outputs[0].kind(),
+        naohrl::gp::ModelKind::Sparse
+    );
+    assert_eq!(one.table, three.table);
+    assert_eq!(one.holdout, three.holdout);
+}
