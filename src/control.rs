@@ -143,17 +143,12 @@ impl Controller for PolicyController {
 
 /// The model-based controller of `fit-hgp` (`hgp::ModelBasedController`, Algorithm 1),
 /// which adapts on-line: every transition goes to its `observe`.
-///
-/// Compiled out until branch `gp` (which defines `crate::hgp::ModelBasedController`) is
-/// merged: the integrator deletes the `#[cfg(any())]` lines here and wires
-/// `commands::train::make_model_based_controller`.
-#[cfg(any())]
+#[derive(Clone)]
 pub struct HgpController {
     pub name: String,
     pub inner: crate::hgp::ModelBasedController,
 }
 
-#[cfg(any())]
 impl HgpController {
     /// Loads an `hgp/` artifact; `seed` names the controller's random stream.
     pub fn load(dir: &std::path::Path, seed: u64) -> Result<Self, ControlError> {
@@ -167,7 +162,6 @@ impl HgpController {
     }
 }
 
-#[cfg(any())]
 impl Controller for HgpController {
     fn name(&self) -> String {
         self.name.clone()

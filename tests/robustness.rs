@@ -267,7 +267,8 @@ fn bad_inputs_exit_2_with_a_clear_message() {
             "{extra:?} ran"
         );
     }
-    // The model-based controller is not built yet: a clear failure, before any round.
+    // The model-based controller without a fitted model names the command that makes it,
+    // before any round runs.
     let out = t.naohrl(&[
         "eval-robustness",
         "--run-dir",
@@ -277,7 +278,7 @@ fn bad_inputs_exit_2_with_a_clear_message() {
         "--controller",
         "model-based",
     ]);
-    assert_eq!(out.status, 1, "{}", out.stderr);
-    assert!(out.stderr.contains("not available yet"), "{}", out.stderr);
+    assert_eq!(out.status, 2, "{}", out.stderr);
+    assert!(out.stderr.contains("naohrl fit-hgp"), "{}", out.stderr);
     assert!(!t.join("run/robustness").exists());
 }

@@ -163,8 +163,8 @@ fn a_tiny_train_of_each_method_writes_all_its_outputs() {
         assert!(svg.contains(name), "{name} missing from the stage curve");
     }
 
-    // model-based without its model names the command that makes it; with one, it says it
-    // is not available in this build.
+    // model-based without its model names the command that makes it; an incomplete model
+    // directory is refused with a message naming it.
     let out = train(
         &t,
         &[
@@ -190,8 +190,9 @@ fn a_tiny_train_of_each_method_writes_all_its_outputs() {
             "1",
         ],
     );
-    assert_ne!(out.status, 0);
-    assert!(out.stderr.contains("not available yet"), "{}", out.stderr);
+    assert_eq!(out.status, 2, "{}", out.stderr);
+    assert!(out.stderr.contains("hgp"), "{}", out.stderr);
+    assert!(!out.stderr.contains("panicked"), "{}", out.stderr);
 }
 
 #[test]

@@ -22,7 +22,7 @@ use serde_json::json;
 
 use crate::config::{ConfigError, Stage};
 use crate::control::{
-    ControlError, Controller, ControllerSpec, NominalController, PolicyController,
+    ControlError, Controller, ControllerSpec, HgpController, NominalController, PolicyController,
 };
 use crate::progress::{Progress, ProgressMode};
 use crate::robustness::{
@@ -52,7 +52,7 @@ pub struct RobustnessConfig {
     /// Controller spec per name, `{stage}` replaced by the grid's training stage, relative
     /// paths from the run directory (defaults: `hrl` and `ddpg` =
     /// `policy:train/{stage}/<name>/policy.safetensors`, `model-based` =
-    /// `hgp:train/{stage}/model-based`).
+    /// `hgp:hgp`, the `fit-hgp` model, which adapts on-line afresh in every round).
     pub controller_specs: BTreeMap<String, String>,
     /// Rounds per cell (the paper: 100; default 100). Every round has its own seed.
     pub rounds: usize,
@@ -88,7 +88,7 @@ impl Default for RobustnessConfig {
         let specs = [
             ("hrl", "policy:train/{stage}/hrl/policy.safetensors"),
             ("ddpg", "policy:train/{stage}/ddpg/policy.safetensors"),
-            ("model-based", "hgp:train/{stage}/model-based"),
+            ("model-based", "hgp:hgp"),
         ];
         RobustnessConfig {
             grids: GridKind::ALL.to_vec(),
@@ -243,6 +243,8 @@ pub struct Args {
 enum Source {
     Nominal,
     Policy(Box<PolicyController>),
+    /// Cloned fresh for every round: the controller adapts on-line within a round.
+    Hgp(Box<HgpController>),
 }
 
 fn entry(name: &str, source: Source) -> ControllerEntry {
@@ -261,6 +263,9 @@ fn entry(name: &str, source: Source) -> ControllerEntry {
                     actor: policy.actor.clone(),
                 }) as Box<dyn Controller>)
             }),
+            Source::Hgp(hgp) => {
+                Box::new(move || Ok(Box::new((*hgp).clone()) as Box<dyn Controller>))
+            }
         },
     }
 }
@@ -300,12 +305,22 @@ fn resolve(
     };
     match spec {
         ControllerSpec::Nominal => Ok(entry(name, Source::Nominal)),
-        ControllerSpec::Hgp(dir) => Err(anyhow::anyhow!(
-            "controller {name:?} (hgp:{}): the model-based controller (ControllerSpec::Hgp) is \
-             not available yet in this build; leave {name:?} out of robustness.controllers \
-             (e.g. --controller nominal --controller hrl)",
-            absolute(&dir).display()
-        )),
+        ControllerSpec::Hgp(dir) => {
+            let dir = absolute(&dir);
+            if !dir.join(crate::hgp::artifact::MODEL_FILE).exists() {
+                return Err(UsageError::MissingArtifact {
+                    path: dir,
+                    make_with: "naohrl fit-hgp".into(),
+                }
+                .into());
+            }
+            let seed =
+                crate::seeding::derive_seed(ctx.config.seed, &[crate::seeding::stream::ROBUSTNESS]);
+            let hgp = HgpController::load(&dir, seed).map_err(|e| {
+                UsageError::Invalid(format!("{e} (remake it with `naohrl fit-hgp`)"))
+            })?;
+            Ok(entry(name, Source::Hgp(Box::new(hgp))))
+        }
         ControllerSpec::Policy(path) => {
             let path = absolute(&path);
             if !path.exists() {

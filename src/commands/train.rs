@@ -143,19 +143,13 @@ fn usage(message: String) -> anyhow::Error {
     UsageError::Invalid(message).into()
 }
 
-/// The model-based controller of `fit-hgp` (`<run dir>/hgp/`), seeded per trial. Not on
-/// this branch yet: after merging `gp`, remove the `#[cfg(any())]` lines of
-/// `control::HgpController` and replace the body with
-/// `Ok(Box::new(crate::control::HgpController::load(hgp_dir, seed).map_err(|e| usage(e.to_string()))?))`.
+/// The model-based controller of `fit-hgp` (`<run dir>/hgp/`), seeded per trial.
 pub fn make_model_based_controller(
     hgp_dir: &Path,
     seed: u64,
 ) -> anyhow::Result<Box<dyn Controller>> {
-    let _ = seed;
-    Err(anyhow::anyhow!(
-        "method model-based is not available yet: the hierarchical-GP controller for {} is \
-         not built into this binary",
-        hgp_dir.display()
+    Ok(Box::new(
+        crate::control::HgpController::load(hgp_dir, seed).map_err(|e| usage(e.to_string()))?,
     ))
 }
 

@@ -3,10 +3,10 @@
 
 use std::path::Path;
 
-use crate::plot;
 use super::record::CopSample;
 use super::table::Curve;
 use super::{Method, TrainError};
+use crate::plot;
 use crate::task::Foot;
 
 /// One learning curve per method (errors in cm), mean with a min–max band over trials.
