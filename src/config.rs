@@ -293,3 +293,17 @@ mod tests {
         assert!(err.contains("bogus_key"), "{err}");
     }
 }
+
+#[cfg(test)]
+mod shipped_configs {
+    use super::*;
+
+    #[test]
+    fn every_shipped_config_is_valid() {
+        for name in ["default", "quick", "paper"] {
+            let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("configs/{name}.toml"));
+            let config = Config::load(Some(&path), &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert_eq!(config.name, name);
+        }
+    }
+}

@@ -25,6 +25,8 @@ pub enum ControlError {
     Learn { name: String, message: String },
     #[error(transparent)]
     Env(#[from] EnvError),
+    #[error("episode observer: {0}")]
+    Observer(String),
 }
 
 /// Which controller to run.
@@ -203,13 +205,19 @@ pub struct EpisodeStats {
     pub velocity_m_s: f64,
 }
 
-/// Per-step observer of an episode (recording, CoP samples, ...).
-pub trait StepObserver {
-    fn on_step(&mut self, info: &StepInfo);
+/// Observer of an episode (recording, CoP samples, ...), shown the environment after the
+/// reset and after every step.
+pub trait StepObserver<E: ?Sized> {
+    fn on_reset(&mut self, _env: &E) -> Result<(), ControlError> {
+        Ok(())
+    }
+    fn on_step(&mut self, env: &E, info: &StepInfo) -> Result<(), ControlError>;
 }
 
-impl StepObserver for () {
-    fn on_step(&mut self, _info: &StepInfo) {}
+impl<E: ?Sized> StepObserver<E> for () {
+    fn on_step(&mut self, _env: &E, _info: &StepInfo) -> Result<(), ControlError> {
+        Ok(())
+    }
 }
 
 /// Runs one episode from `reset(seed)` until it terminates or is truncated (or
@@ -224,9 +232,10 @@ pub fn run_episode<E, C, O>(
 where
     E: Env<Info = StepInfo> + ?Sized,
     C: Controller + ?Sized,
-    O: StepObserver + ?Sized,
+    O: StepObserver<E> + ?Sized,
 {
     let mut observation = env.reset(seed);
+    observer.on_reset(env)?;
     let mut stats = EpisodeStats {
         steps: 0,
         total_reward: 0.0,
@@ -241,7 +250,7 @@ where
         let action = controller.act(&observation)?;
         let step = env.step(&action)?;
         controller.learn(&observation, &action, &step)?;
-        observer.on_step(&step.info);
+        observer.on_step(env, &step.info)?;
         stats.steps += 1;
         stats.total_reward += step.reward;
         if step.info.phase == SupportPhase::Single {

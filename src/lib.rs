@@ -28,6 +28,7 @@ pub mod nn;
 pub mod plot;
 pub mod progress;
 pub mod recording;
+pub mod report;
 pub mod rl;
 pub mod robustness;
 pub mod seeding;

@@ -5,6 +5,7 @@ mod collect;
 mod hgp;
 mod nn;
 mod robustness;
+mod run;
 mod sim;
 mod train;
 mod util;

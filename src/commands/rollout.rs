@@ -10,11 +10,14 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::commands::{Ctx, UsageError};
+use crate::control::{
+    run_episode, ControlError, Controller, ControllerSpec, HgpController, NominalController,
+    PolicyController, StepObserver,
+};
 use crate::recording::EpisodeRecorder;
-use crate::rl::Env;
 use crate::seeding::{derive_seed, stream};
 use crate::sim::PlatformSpec;
-use crate::task::{BalanceEnv, EpisodeEnd, SupportPhase};
+use crate::task::{BalanceEnv, EpisodeEnd, StepInfo, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
 
 /// Arguments of `naohrl rollout`.
 #[derive(Debug, Clone, clap::Args)]
@@ -59,47 +62,82 @@ pub fn make_env(ctx: &Ctx, platform: PlatformSpec) -> anyhow::Result<BalanceEnv>
         .map_err(|e| UsageError::Invalid(e.to_string()).into())
 }
 
-/// Runs one nominal-gait episode (zero action), recording it if asked.
-pub fn nominal_episode(
+/// Feeds every state of the episode to the recorder.
+struct RecordingObserver<'a>(&'a mut EpisodeRecorder);
+
+impl StepObserver<BalanceEnv> for RecordingObserver<'_> {
+    fn on_reset(&mut self, env: &BalanceEnv) -> Result<(), ControlError> {
+        self.0
+            .record(env, env.info())
+            .map_err(|e| ControlError::Observer(e.to_string()))
+    }
+
+    fn on_step(&mut self, env: &BalanceEnv, info: &StepInfo) -> Result<(), ControlError> {
+        self.0
+            .record(env, info)
+            .map_err(|e| ControlError::Observer(e.to_string()))
+    }
+}
+
+/// Runs one episode of `controller`, recording it if asked.
+pub fn controlled_episode(
     env: &mut BalanceEnv,
+    controller: &mut dyn Controller,
     seed: u64,
-    mut recorder: Option<&mut EpisodeRecorder>,
+    recorder: Option<&mut EpisodeRecorder>,
 ) -> anyhow::Result<EpisodeReport> {
-    env.reset(seed);
-    if let Some(r) = recorder.as_deref_mut() {
-        r.record(env, &env.info().clone())?;
-    }
-    let zero = [0.0; 10];
-    let (mut ss_error, mut ss_steps, mut steps, mut total_reward) = (0.0, 0usize, 0usize, 0.0);
-    loop {
-        let step = env.step(&zero)?;
-        steps += 1;
-        total_reward += step.reward;
-        if step.info.phase == SupportPhase::Single {
-            ss_error += step.info.cop_error_m;
-            ss_steps += 1;
+    let stats = match recorder {
+        Some(r) => run_episode(env, controller, seed, usize::MAX, &mut RecordingObserver(r))?,
+        None => run_episode(env, controller, seed, usize::MAX, &mut ())?,
+    };
+    Ok(EpisodeReport {
+        episode: 0,
+        seed,
+        platform: env.platform().to_string(),
+        controller: controller.name(),
+        distance_m: stats.distance_m,
+        fell: stats.fell,
+        end: env.end().unwrap_or(EpisodeEnd::TimeLimit),
+        mean_ss_cop_error_m: stats.mean_ss_cop_error_m,
+        velocity_m_s: stats.velocity_m_s,
+        time_s: stats.time_s,
+        steps: stats.steps,
+        total_reward: stats.total_reward,
+    })
+}
+
+/// The controller named by `--controller`, checked against the task's dimensions.
+fn make_controller(spec: &ControllerSpec, seed: u64) -> anyhow::Result<Box<dyn Controller>> {
+    Ok(match spec {
+        ControllerSpec::Nominal => Box::new(NominalController {
+            action_dim: ACTION_DIM,
+        }),
+        ControllerSpec::Policy(path) => {
+            if !path.exists() {
+                return Err(UsageError::MissingArtifact {
+                    path: path.clone(),
+                    make_with: "naohrl pretrain or naohrl train".into(),
+                }
+                .into());
+            }
+            Box::new(
+                PolicyController::load(path, STATE_DIM, ACTION_DIM, ACTION_BOUND_RAD)
+                    .map_err(|e| UsageError::Invalid(e.to_string()))?,
+            )
         }
-        if let Some(r) = recorder.as_deref_mut() {
-            r.record(env, &step.info)?;
+        ControllerSpec::Hgp(dir) => {
+            if !dir.join(crate::hgp::artifact::MODEL_FILE).exists() {
+                return Err(UsageError::MissingArtifact {
+                    path: dir.clone(),
+                    make_with: "naohrl fit-hgp".into(),
+                }
+                .into());
+            }
+            Box::new(
+                HgpController::load(dir, seed).map_err(|e| UsageError::Invalid(e.to_string()))?,
+            )
         }
-        if step.done() {
-            let time_s = step.info.time_s;
-            return Ok(EpisodeReport {
-                episode: 0,
-                seed,
-                platform: env.platform().to_string(),
-                controller: "nominal".into(),
-                distance_m: step.info.distance_m,
-                fell: step.terminated,
-                end: env.end().unwrap_or(EpisodeEnd::TimeLimit),
-                mean_ss_cop_error_m: (ss_steps > 0).then(|| ss_error / ss_steps as f64),
-                velocity_m_s: step.info.distance_m / time_s,
-                time_s,
-                steps,
-                total_reward,
-            });
-        }
-    }
+    })
 }
 
 pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
@@ -107,20 +145,14 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     if args.episodes == 0 {
         return Err(UsageError::Invalid("--episodes must be at least 1".into()).into());
     }
-    match args.controller.as_str() {
-        "nominal" => {}
-        other if other.starts_with("policy:") || other.starts_with("hgp:") => {
-            return Err(crate::commands::not_yet(&format!(
-                "rollout --controller {other}"
-            )))
-        }
-        other => {
-            return Err(UsageError::Invalid(format!(
-                "unknown --controller {other:?} (expected nominal, policy:FILE or hgp:DIR)"
-            ))
-            .into())
-        }
-    }
+    let spec: ControllerSpec = args
+        .controller
+        .parse()
+        .map_err(|e: ControlError| UsageError::Invalid(e.to_string()))?;
+    let controller_seed = derive_seed(ctx.config.seed, &[stream::ROLLOUT, u64::MAX]);
+    // Load the controller once (errors before any work); each episode gets a fresh copy
+    // of its initial state, since the model-based controller adapts within an episode.
+    make_controller(&spec, controller_seed)?;
     // Build one env first so that config and model errors surface before any work.
     let mut first_env = make_env(ctx, platform)?;
     let seed_of = |episode: usize| derive_seed(ctx.config.seed, &[stream::ROLLOUT, episode as u64]);
@@ -128,7 +160,12 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         Some(_) => Some(EpisodeRecorder::new()?),
         None => None,
     };
-    let first = nominal_episode(&mut first_env, seed_of(0), recorder.as_mut())?;
+    let first = controlled_episode(
+        &mut first_env,
+        make_controller(&spec, controller_seed)?.as_mut(),
+        seed_of(0),
+        recorder.as_mut(),
+    )?;
     if let (Some(rec), Some(path)) = (recorder, &args.record) {
         rec.finish(path)
             .with_context(|| format!("writing the recording {}", path.display()))?;
@@ -140,7 +177,8 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             .into_par_iter()
             .map(|episode| {
                 let mut env = make_env(ctx, platform)?;
-                nominal_episode(&mut env, seed_of(episode), None)
+                let mut controller = make_controller(&spec, controller_seed)?;
+                controlled_episode(&mut env, controller.as_mut(), seed_of(episode), None)
             })
             .collect()
     });

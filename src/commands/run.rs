@@ -225,6 +225,15 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         )?;
         timings.push((step.name.clone(), wall_time_s, false));
     }
+    let step_timings: Vec<crate::report::StepTiming> = timings
+        .iter()
+        .map(|(step, wall_time_s, skipped)| crate::report::StepTiming {
+            step: step.clone(),
+            wall_time_s: *wall_time_s,
+            skipped: *skipped,
+        })
+        .collect();
+    crate::report::write_report(&ctx.run_dir, &ctx.config, &step_timings)?;
     let summary = serde_json::json!({
         "run_dir": ctx.run_dir.display().to_string(),
         "steps": timings.iter().map(|(n, t, skipped)| serde_json::json!({
@@ -232,7 +241,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         })).collect::<Vec<_>>(),
     });
     ctx.emit(&summary, || {
-        let mut text = format!("run finished in {}\n", ctx.run_dir.display());
+        let mut text = format!("run finished: {}\n", ctx.path("report.md").display());
         for (name, t, skipped) in &timings {
             let note = if *skipped {
                 " (skipped, time of the last run)"

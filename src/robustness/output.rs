@@ -60,7 +60,8 @@ pub fn write_csvs(
             let s = &c.summary;
             writeln!(
                 w,
-                "{},{},{},{},{},{},{},{},{},{},{},{}",
+                // The platform is quoted: `sine-both:7@0.25,5@0.1` has a comma.
+                "{},{},\"{}\",{},{},{},{},{},{},{},{},{}",
                 c.controller,
                 cell_columns(&c.cell.params),
                 c.cell.platform,

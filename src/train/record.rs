@@ -195,10 +195,10 @@ pub struct CopCollector {
     pub right: Vec<CopSample>,
 }
 
-impl StepObserver for CopCollector {
-    fn on_step(&mut self, info: &StepInfo) {
+impl<E: ?Sized> StepObserver<E> for CopCollector {
+    fn on_step(&mut self, _env: &E, info: &StepInfo) -> Result<(), crate::control::ControlError> {
         if info.phase != SupportPhase::Single || info.fell {
-            return;
+            return Ok(());
         }
         let s = CopSample {
             foot: info.support_foot,
@@ -209,6 +209,7 @@ impl StepObserver for CopCollector {
             Foot::Left => self.left.push(s),
             Foot::Right => self.right.push(s),
         }
+        Ok(())
     }
 }
 

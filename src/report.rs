@@ -1,0 +1,236 @@
+//! `report.md`: every table and plot a run produced, with the paper's numbers beside ours,
+//! the config and seed, and the wall time of each step. Built from the run directory's
+//! files alone, so it can be regenerated at any time.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use crate::config::{Config, Stage};
+
+/// A step's wall time, and whether this invocation skipped it.
+pub struct StepTiming {
+    pub step: String,
+    pub wall_time_s: f64,
+    pub skipped: bool,
+}
+
+/// The paper's steady-state CoP errors (m), HRL and model-based (Section IV, Figures 8–10).
+fn paper_steady_state(stage: Stage) -> (f64, f64) {
+    match stage {
+        Stage::Uphill => (0.0125, 0.017),
+        Stage::Downhill => (0.010, 0.015),
+        Stage::Rotating => (0.0155, 0.019),
+    }
+}
+
+/// Splits one CSV line, honouring double quotes.
+fn csv_fields(line: &str) -> Vec<String> {
+    let (mut fields, mut current, mut quoted) = (Vec::new(), String::new(), false);
+    for ch in line.chars() {
+        match ch {
+            '"' => quoted = !quoted,
+            ',' if !quoted => fields.push(std::mem::take(&mut current)),
+            c => current.push(c),
+        }
+    }
+    fields.push(current);
+    fields
+}
+
+/// Rows of a CSV file as (header, rows).
+fn read_csv(path: &Path) -> Option<(Vec<String>, Vec<Vec<String>>)> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let mut lines = text.lines();
+    let header = csv_fields(lines.next()?);
+    Some((header, lines.map(csv_fields).collect()))
+}
+
+fn column(header: &[String], name: &str) -> Option<usize> {
+    header.iter().position(|h| h == name)
+}
+
+fn fmt_rate(text: &str) -> String {
+    text.parse::<f64>()
+        .map_or("–".into(), |v| format!("{v:.2}"))
+}
+
+/// A robustness grid as a Markdown table: one row per controller, one column per cell.
+fn grid_table(path: &Path, cell_columns: &[&str]) -> Option<String> {
+    let (header, rows) = read_csv(path)?;
+    let controller = column(&header, "controller")?;
+    let rate = column(&header, "success_rate")?;
+    let cell_idx: Vec<usize> = cell_columns
+        .iter()
+        .map(|c| column(&header, c))
+        .collect::<Option<_>>()?;
+    let mut cells: Vec<String> = Vec::new();
+    let mut controllers: Vec<String> = Vec::new();
+    for row in &rows {
+        let cell = cell_idx
+            .iter()
+            .map(|&i| row[i].clone())
+            .collect::<Vec<_>>()
+            .join("° @ ");
+        if !cells.contains(&cell) {
+            cells.push(cell);
+        }
+        if !controllers.contains(&row[controller]) {
+            controllers.push(row[controller].clone());
+        }
+    }
+    let mut out = format!("| controller | {} |\n|---|", cells.join(" | "));
+    out.push_str(&"---|".repeat(cells.len()));
+    out.push('\n');
+    for name in &controllers {
+        let _ = write!(out, "| {name} |");
+        for cell in &cells {
+            let value = rows
+                .iter()
+                .find(|r| {
+                    &r[controller] == name
+                        && &cell_idx
+                            .iter()
+                            .map(|&i| r[i].clone())
+                            .collect::<Vec<_>>()
+                            .join("° @ ")
+                            == cell
+                })
+                .map_or("–".into(), |r| fmt_rate(&r[rate]));
+            let _ = write!(out, " {value} |");
+        }
+        out.push('\n');
+    }
+    Some(out)
+}
+
+fn image(out: &mut String, run_dir: &Path, relative: &str, caption: &str) {
+    if run_dir.join(relative).exists() {
+        let _ = writeln!(out, "![{caption}]({relative})\n");
+    }
+}
+
+/// Writes `<run dir>/report.md`.
+pub fn write_report(
+    run_dir: &Path,
+    config: &Config,
+    timings: &[StepTiming],
+) -> Result<(), crate::artifact::ArtifactError> {
+    let mut out = String::new();
+    let _ = writeln!(out, "# naohrl report: {}\n", config.name);
+    let _ = writeln!(
+        out,
+        "Config: [`config.toml`](config.toml) (root seed {}; every random stream is derived \
+         from it). Reproduce with `naohrl run --config config.toml --run-dir <dir>`.\n",
+        config.seed
+    );
+    out.push_str("## Wall time per step\n\n| step | wall time (s) | note |\n|---|---|---|\n");
+    for t in timings {
+        let note = if t.skipped {
+            "up to date: time of the run that made it"
+        } else {
+            ""
+        };
+        let _ = writeln!(out, "| {} | {:.1} | {note} |", t.step, t.wall_time_s);
+    }
+    out.push('\n');
+
+    if let Ok(text) = std::fs::read_to_string(run_dir.join("hgp/model.json")) {
+        if let Ok(model) = serde_json::from_str::<serde_json::Value>(&text) {
+            out.push_str("## Hierarchical GP: hold-out accuracy of layer 1\n\n");
+            out.push_str("| output | RMSE | RMSE of \"no change\" | MSLL | MSLL of \"no change\" |\n|---|---|---|---|---|\n");
+            for o in model["holdout"].as_array().into_iter().flatten() {
+                let num = |k: &str| o[k].as_f64().map_or("–".into(), |v| format!("{v:.3e}"));
+                let _ = writeln!(
+                    out,
+                    "| {} | {} | {} | {} | {} |",
+                    o["name"].as_str().unwrap_or("?"),
+                    num("rmse"),
+                    num("rmse_no_change"),
+                    num("msll"),
+                    num("msll_no_change")
+                );
+            }
+            out.push_str("\nAction table: [`hgp/action_table.csv`](hgp/action_table.csv).\n\n");
+        }
+    }
+    if run_dir.join("pretrain/loss_curve.svg").exists() {
+        out.push_str("## Pre-training\n\n");
+        image(
+            &mut out,
+            run_dir,
+            "pretrain/loss_curve.svg",
+            "pre-training loss",
+        );
+    }
+    for stage in &config.run.stages {
+        let dir = format!("train/{stage}");
+        let Ok(table) = std::fs::read_to_string(run_dir.join(&dir).join("table1.md")) else {
+            continue;
+        };
+        let (hrl, mb) = paper_steady_state(*stage);
+        let _ = writeln!(
+            out,
+            "## Training: {stage} ({})\n",
+            config.stages.platform(*stage)
+        );
+        out.push_str(&table);
+        let _ = writeln!(
+            out,
+            "\nThe paper (Figures 8–10, Table 1): steady-state CoP error {hrl} m for HRL and \
+             {mb} m for model-based; HRL settles by about episode 330.\n"
+        );
+        image(
+            &mut out,
+            run_dir,
+            &format!("{dir}/learning_curve.svg"),
+            "learning curves",
+        );
+        for method in &config.train.methods {
+            image(
+                &mut out,
+                run_dir,
+                &format!("{dir}/{method}/cop_first_last.svg"),
+                &format!("{method}: CoP of the first and last episode"),
+            );
+        }
+    }
+    let robustness = run_dir.join("robustness");
+    if robustness.exists() {
+        out.push_str("## Robustness (success rate = mean walking distance / course length)\n\n");
+        for (grid, cells, paper) in [
+            ("uphill", &["angle_deg"][..], "The paper: 1 below 10°, 0.04 at 28°."),
+            ("downhill", &["angle_deg"][..], "The paper: 1 below 12°, 0.041 at 33°."),
+            (
+                "rotating",
+                &["magnitude_deg", "frequency_hz"][..],
+                "The paper: 1 for magnitude < 8° and frequency < 0.0417 Hz; 0 at 0.25 Hz for 14°, 15°, 18°.",
+            ),
+            (
+                "rotating-both",
+                &["magnitude_deg", "frequency_hz"][..],
+                "Beyond the paper (its future work): pitch and roll at once.",
+            ),
+        ] {
+            let Some(table) = grid_table(&robustness.join(format!("{grid}.csv")), cells) else {
+                continue;
+            };
+            let _ = writeln!(out, "### {grid}\n\n{table}\n{paper} Cells are angle° or magnitude° @ frequency (Hz); CSV: [`robustness/{grid}.csv`](robustness/{grid}.csv).\n");
+            image(&mut out, run_dir, &format!("robustness/{grid}_success_rate.svg"), "success rate");
+            image(&mut out, run_dir, &format!("robustness/{grid}_max_distance.svg"), "maximal distance");
+        }
+    }
+    crate::artifact::write_bytes_atomic(&run_dir.join("report.md"), out.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_fields_keep_quoted_commas() {
+        assert_eq!(
+            csv_fields("a,\"sine-both:7@0.25,5@0.1\",3"),
+            vec!["a", "sine-both:7@0.25,5@0.1", "3"]
+        );
+    }
+}
