@@ -54,6 +54,15 @@ fn fmt_rate(text: &str) -> String {
         .map_or("–".into(), |v| format!("{v:.2}"))
 }
 
+/// `10°` for a slope cell, `4° @ 0.25 Hz` for a magnitude × frequency cell.
+fn cell_label(values: &[String]) -> String {
+    match values {
+        [angle] => format!("{angle}°"),
+        [magnitude, frequency] => format!("{magnitude}° @ {frequency} Hz"),
+        other => other.join(" "),
+    }
+}
+
 /// A robustness grid as a Markdown table: one row per controller, one column per cell.
 fn grid_table(path: &Path, cell_columns: &[&str]) -> Option<String> {
     let (header, rows) = read_csv(path)?;
@@ -66,11 +75,8 @@ fn grid_table(path: &Path, cell_columns: &[&str]) -> Option<String> {
     let mut cells: Vec<String> = Vec::new();
     let mut controllers: Vec<String> = Vec::new();
     for row in &rows {
-        let cell = cell_idx
-            .iter()
-            .map(|&i| row[i].clone())
-            .collect::<Vec<_>>()
-            .join("° @ ");
+        let cell = cell_idx.iter().map(|&i| row[i].clone()).collect::<Vec<_>>();
+        let cell = cell_label(&cell);
         if !cells.contains(&cell) {
             cells.push(cell);
         }
@@ -88,11 +94,7 @@ fn grid_table(path: &Path, cell_columns: &[&str]) -> Option<String> {
                 .iter()
                 .find(|r| {
                     &r[controller] == name
-                        && &cell_idx
-                            .iter()
-                            .map(|&i| r[i].clone())
-                            .collect::<Vec<_>>()
-                            .join("° @ ")
+                        && &cell_label(&cell_idx.iter().map(|&i| r[i].clone()).collect::<Vec<_>>())
                             == cell
                 })
                 .map_or("–".into(), |r| fmt_rate(&r[rate]));
@@ -214,7 +216,7 @@ pub fn write_report(
             let Some(table) = grid_table(&robustness.join(format!("{grid}.csv")), cells) else {
                 continue;
             };
-            let _ = writeln!(out, "### {grid}\n\n{table}\n{paper} Cells are angle° or magnitude° @ frequency (Hz); CSV: [`robustness/{grid}.csv`](robustness/{grid}.csv).\n");
+            let _ = writeln!(out, "### {grid}\n\n{table}\n{paper} CSV: [`robustness/{grid}.csv`](robustness/{grid}.csv).\n");
             image(&mut out, run_dir, &format!("robustness/{grid}_success_rate.svg"), "success rate");
             image(&mut out, run_dir, &format!("robustness/{grid}_max_distance.svg"), "maximal distance");
         }
@@ -225,6 +227,23 @@ pub fn write_report(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn grid_table_puts_each_controllers_rate_under_its_cell() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("g.csv");
+        std::fs::write(
+            &path,
+            "controller,magnitude_deg,frequency_hz,platform,success_rate\n\
+             nominal,4,0.25,\"sine-both:4@0.25,4@0.25\",0.5\n\
+             hrl,4,0.25,\"sine-both:4@0.25,4@0.25\",0.75\n",
+        )
+        .unwrap();
+        let table = grid_table(&path, &["magnitude_deg", "frequency_hz"]).unwrap();
+        assert!(table.contains("| 4° @ 0.25 Hz |"), "{table}");
+        assert!(table.contains("| nominal | 0.50 |"), "{table}");
+        assert!(table.contains("| hrl | 0.75 |"), "{table}");
+    }
 
     #[test]
     fn csv_fields_keep_quoted_commas() {

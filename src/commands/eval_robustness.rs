@@ -220,7 +220,13 @@ impl RobustnessConfig {
                 ));
             }
         }
-        self.build_grids()?;
+        // Every grid's values are checked, not only the selected grids': a bad list is a
+        // bad config even when this run does not use it.
+        let values = self.grid_values();
+        for kind in GridKind::ALL {
+            Grid::build(kind, &values)
+                .map_err(|e| ConfigError::invalid("robustness", e.to_string()))?;
+        }
         Ok(())
     }
 }
