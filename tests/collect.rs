@@ -133,6 +133,7 @@ fn plan(seed: u64, episodes: usize) -> CollectPlan {
         episodes,
         steps_per_episode: 40,
         action_levels: 11,
+        action_range_rad: 0.1,
     }
 }
 

@@ -32,7 +32,7 @@ fn linear_system(n: usize, seed: u64) -> Transitions {
             *v = rng.random_range(-0.3..0.3);
         }
         let a: Vec<f64> = (0..ACTION_DIM)
-            .map(|_| level_value(rng.random_range(0..11), 11))
+            .map(|_| level_value(rng.random_range(0..11), 11, 0.1))
             .collect();
         let mut next = s.clone();
         let e0: f64 = StandardNormal.sample(&mut rng);
@@ -140,7 +140,7 @@ fn artifact_round_trips_and_the_controller_acts_and_learns() {
     let actions: Vec<Vec<f64>> = (0..5)
         .map(|k| {
             (0..ACTION_DIM)
-                .map(|j| level_value((k + j) % 11, 11))
+                .map(|j| level_value((k + j) % 11, 11, 0.1))
                 .collect()
         })
         .collect();

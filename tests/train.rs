@@ -46,7 +46,9 @@ fn write_actor(path: &Path, obs_dim: usize, hidden: &[usize]) {
         Normalizer::identity(obs_dim),
         hidden,
         ACTION_DIM,
-        ACTION_BOUND_RAD,
+        naohrl::config::Config::embedded_default()
+            .ddpg
+            .action_bound_rad,
         &mut rng,
     )
     .unwrap();

@@ -27,6 +27,10 @@ pub struct CollectConfig {
     /// Discrete levels per action component, evenly spaced in [-0.1, 0.1] rad (the paper:
     /// 11). At least 2. Default 11.
     pub action_levels: usize,
+    /// Largest random action (rad per joint, in (0, 0.1], default 0.03). The paper's full
+    /// ±0.1 rad, drawn afresh every control step, topples the gait within about 1 s, so the
+    /// data would hold only falls; ±0.03 keeps the robot walking while it explores.
+    pub action_range_rad: f64,
     /// Stage whose platform the data is collected on (`uphill`, `downhill`, `rotating`).
     /// Default `uphill`.
     pub stage: Stage,
@@ -38,6 +42,7 @@ impl Default for CollectConfig {
             episodes: 200,
             steps_per_episode: 250,
             action_levels: 11,
+            action_range_rad: 0.03,
             stage: Stage::Uphill,
         }
     }
@@ -74,6 +79,13 @@ impl CollectConfig {
                     "{} must be at least 2 (the paper uses 11)",
                     self.action_levels
                 ),
+            ));
+        }
+        let bound = crate::task::layout::ACTION_BOUND_RAD;
+        if !(self.action_range_rad > 0.0 && self.action_range_rad <= bound) {
+            return Err(ConfigError::invalid(
+                "collect.action_range_rad",
+                format!("{} must lie in (0, {bound}] rad", self.action_range_rad),
             ));
         }
         Ok(())
@@ -116,6 +128,7 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
         episodes: c.episodes,
         steps_per_episode: c.steps_per_episode,
         action_levels: c.action_levels,
+        action_range_rad: c.action_range_rad,
     };
     let meta = DatasetMeta::current(
         config.seed,

@@ -30,7 +30,7 @@ pub fn full_range_std_rad(levels: usize) -> f64 {
 }
 
 /// The summary line of a fit.
-pub fn summary(fit: &HgpFit, levels: usize, wall_s: f64) -> serde_json::Value {
+pub fn summary(fit: &HgpFit, levels: usize, range_rad: f64, wall_s: f64) -> serde_json::Value {
     let sigmas: Vec<f64> = fit
         .table
         .rows
@@ -56,6 +56,7 @@ pub fn summary(fit: &HgpFit, levels: usize, wall_s: f64) -> serde_json::Value {
         "search_evaluations": fit.search_evaluations,
         "mean_sigma_a_rad": mean_sigma,
         "full_range_std_rad": full_range_std_rad(levels),
+        "search_range_rad": range_rad,
         "sigma_a_over_full_range": mean_sigma / full_range_std_rad(levels),
         "mean_expected_cost": mean_cost,
         "max_jitter": max_jitter,
@@ -78,14 +79,17 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
     let start = Instant::now();
     let transitions = crate::dataset::read_transitions(&path)
         .with_context(|| format!("reading {}", path.display()))?;
-    let hgp = &ctx.config.hgp;
+    let mut hgp_resolved = ctx.config.hgp.clone();
+    hgp_resolved.action_range_rad = hgp_resolved.resolve_action_range(&transitions.actions);
+    let hgp = &hgp_resolved;
     ctx.log(format!(
-        "fit-hgp: {} transitions from {}; layer 1 on at most {}, {} representative states × {} candidate actions",
+        "fit-hgp: {} transitions from {}; layer 1 on at most {}, {} representative states × {} candidate actions in ±{} rad",
         transitions.len(),
         path.display(),
         hgp.max_transitions,
         hgp.representative_states,
-        hgp.candidate_actions + 1
+        hgp.candidate_actions + 1,
+        hgp.action_range_rad
     ));
     let fit = ctx
         .pool()?
@@ -118,7 +122,7 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
             )
         });
     }
-    let s = summary(&fit, hgp.action_levels, wall_s);
+    let s = summary(&fit, hgp.action_levels, hgp.action_range_rad, wall_s);
     ctx.emit(&s, || {
         format!(
             "fit-hgp: {} train / {} hold-out transitions, {} states in the action table, \

@@ -20,7 +20,7 @@ use crate::config::ConfigError;
 use crate::hgp::action_table::ActionTable;
 use crate::nn::fit::{fit_actor, FitConfig, FitReport};
 use crate::nn::{Actor, Normalizer};
-use crate::task::layout::{action_names, state_names, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
+use crate::task::layout::{action_names, state_names, ACTION_DIM, STATE_DIM};
 
 /// Where the state normalisation statistics come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -154,10 +154,13 @@ pub fn execute(ctx: &super::Ctx, _args: &Args) -> anyhow::Result<()> {
         .iter()
         .flat_map(|r| r.state.iter().copied())
         .collect();
+    // Targets beyond the actor's bound (ddpg.action_bound_rad) are its nearest reachable
+    // output.
+    let bound = ctx.config.ddpg.action_bound_rad;
     let targets: Vec<f64> = table
         .rows
         .iter()
-        .flat_map(|r| r.mean_rad.iter().copied())
+        .flat_map(|r| r.mean_rad.iter().map(move |&a| a.clamp(-bound, bound)))
         .collect();
     if table.rows.len() < 2 {
         return Err(super::UsageError::Invalid(format!(
@@ -180,7 +183,13 @@ pub fn execute(ctx: &super::Ctx, _args: &Args) -> anyhow::Result<()> {
         config.max_epochs,
         config.patience
     ));
-    let mut actor = Actor::<f32>::new(norm, hidden, ACTION_DIM, ACTION_BOUND_RAD, &mut rng)?;
+    let mut actor = Actor::<f32>::new(
+        norm,
+        hidden,
+        ACTION_DIM,
+        ctx.config.ddpg.action_bound_rad,
+        &mut rng,
+    )?;
     let started = std::time::Instant::now();
     let report = fit_actor(
         &mut actor,

@@ -218,6 +218,14 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
                          action bounded by {ACTION_BOUND_RAD}; rerun `naohrl pretrain`"
                     ))
                 })?;
+            let (got, want) = (actor.action_bound(), c.ddpg.action_bound_rad);
+            if ((got - want) / want).abs() > 1e-6 {
+                return Err(usage(format!(
+                    "{}: the pretrained actor is bounded by {got} rad, ddpg.action_bound_rad \
+                     is {want}; rerun `naohrl pretrain` with this config",
+                    path.display()
+                )));
+            }
             ddpg_config.random_steps = c.train.hrl_random_steps;
             Some(actor)
         }
@@ -231,7 +239,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
                 ddpg_config.clone(),
                 default_normalizer(&probe)?,
                 ACTION_DIM,
-                ACTION_BOUND_RAD,
+                ddpg_config.action_bound_rad,
                 rng,
             ),
         };

@@ -38,8 +38,11 @@ pub struct CollectPlan {
     pub episodes: usize,
     /// Step limit per episode (at least 1); an episode that reaches it is truncated.
     pub steps_per_episode: usize,
-    /// Discrete levels per action component (at least 2), evenly spaced in the bound.
+    /// Discrete levels per action component (at least 2), evenly spaced in
+    /// [-action_range_rad, action_range_rad].
     pub action_levels: usize,
+    /// Largest random action (rad, in (0, the environment's bound]).
+    pub action_range_rad: f64,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -60,6 +63,8 @@ pub enum CollectError {
         got: usize,
         expected: usize,
     },
+    #[error("collect.action_range_rad is {got}: it must lie in (0, {bound}] rad")]
+    Range { got: f64, bound: f64 },
     #[error("the environment's action bound is {got} rad, the dataset layout says {expected}")]
     Bound { got: f64, expected: f64 },
     #[error("episode {episode}, step {step}: {source}")]
@@ -260,7 +265,13 @@ where
         });
     }
     drop(probe);
-    let levels = action_levels(plan.action_levels, bound);
+    if !(plan.action_range_rad > 0.0 && plan.action_range_rad <= bound) {
+        return Err(CollectError::Range {
+            got: plan.action_range_rad,
+            bound,
+        });
+    }
+    let levels = action_levels(plan.action_levels, plan.action_range_rad);
 
     let summary = CollectSummary::new(meta.state_dim(), meta.action_dim());
     let next_episode = AtomicUsize::new(0);

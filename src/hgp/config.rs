@@ -35,6 +35,10 @@ pub struct HgpConfig {
     /// Levels per action dimension of the discrete action space (odd, so that 0 is one).
     /// Default 11.
     pub action_levels: usize,
+    /// Half-width of the searched action range (rad, ≤ 0.1). 0 (the default): the largest
+    /// |action| in the dataset, so the search never asks the model about actions it has no
+    /// data for; `fit-hgp` writes the resolved value into `hgp/model.json`.
+    pub action_range_rad: f64,
     /// Coordinate-descent sweeps of the action search. Default 3.
     pub search_sweeps: usize,
     /// Cross-entropy iterations after coordinate descent. Default 8.
@@ -66,6 +70,7 @@ impl Default for HgpConfig {
             representative_states: 40,
             candidate_actions: 24,
             action_levels: 11,
+            action_range_rad: 0.0,
             search_sweeps: 3,
             cem_iterations: 8,
             cem_population: 64,
@@ -78,6 +83,34 @@ impl Default for HgpConfig {
 }
 
 impl HgpConfig {
+    /// The searched half-width (rad): `action_range_rad`, or the full bound while it is
+    /// still unresolved (0).
+    pub fn search_range_rad(&self) -> f64 {
+        if self.action_range_rad > 0.0 {
+            self.action_range_rad
+        } else {
+            crate::task::layout::ACTION_BOUND_RAD
+        }
+    }
+
+    /// `action_range_rad` resolved against a dataset: the configured value, or the largest
+    /// |action| in `actions` (the full bound if there is none).
+    pub fn resolve_action_range(&self, actions: &[f64]) -> f64 {
+        if self.action_range_rad > 0.0 {
+            return self.action_range_rad;
+        }
+        let bound = crate::task::layout::ACTION_BOUND_RAD;
+        let largest = actions
+            .iter()
+            .filter(|a| a.is_finite())
+            .fold(0.0f64, |m, a| m.max(a.abs()));
+        if largest > 0.0 {
+            largest.min(bound)
+        } else {
+            bound
+        }
+    }
+
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |key: &str, msg: &str| Err(ConfigError::invalid(format!("hgp.{key}"), msg));
         if !self
@@ -123,6 +156,13 @@ impl HgpConfig {
         }
         if self.action_levels < 3 || self.action_levels % 2 == 0 {
             return bad("action_levels", "must be odd and at least 3");
+        }
+        let bound = crate::task::layout::ACTION_BOUND_RAD;
+        if !(self.action_range_rad >= 0.0 && self.action_range_rad <= bound) {
+            return bad(
+                "action_range_rad",
+                "must lie in [0, 0.1] rad (0: the dataset's largest |action|)",
+            );
         }
         if self.cem_population == 0 || self.cem_elites == 0 || self.cem_elites > self.cem_population
         {

@@ -50,6 +50,7 @@ impl ModelBasedController {
     /// default online search, which is deterministic).
     pub fn new(loaded: LoadedHgp, seed: u64) -> ModelBasedController {
         let search = SearchSettings {
+            range_rad: loaded.config.search_range_rad(),
             levels: loaded.config.action_levels,
             sweeps: loaded.config.online_sweeps,
             cem_iterations: 0,

@@ -286,7 +286,7 @@ pub fn fit_hgp(t: &Transitions, config: &HgpConfig, seed: u64) -> Result<HgpFit,
         config.representative_states,
         &mut rng2,
     );
-    let levels = config.action_levels;
+    let (levels, range) = (config.action_levels, config.search_range_rad());
     let mut x2_rows: Vec<Vec<f64>> = Vec::new();
     for (i, s) in reps.iter().enumerate() {
         let mut r = rng_for(seed, &[stream::FIT_HGP, 3, i as u64]);
@@ -296,7 +296,7 @@ pub fn fit_hgp(t: &Transitions, config: &HgpConfig, seed: u64) -> Result<HgpFit,
                     if j == 0 {
                         0.0
                     } else {
-                        level_value(r.random_range(0..levels), levels)
+                        level_value(r.random_range(0..levels), levels, range)
                     }
                 })
                 .collect();

@@ -13,8 +13,6 @@
 
 use rand::RngExt;
 
-use crate::task::layout::ACTION_BOUND_RAD;
-
 /// Search effort.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SearchSettings {
@@ -24,11 +22,14 @@ pub struct SearchSettings {
     pub cem_iterations: usize,
     pub cem_population: usize,
     pub cem_elites: usize,
+    /// The levels span [-range_rad, range_rad].
+    pub range_rad: f64,
 }
 
 impl SearchSettings {
     pub fn from_config(c: &super::config::HgpConfig) -> SearchSettings {
         SearchSettings {
+            range_rad: c.search_range_rad(),
             levels: c.action_levels,
             sweeps: c.search_sweeps,
             cem_iterations: c.cem_iterations,
@@ -52,14 +53,14 @@ pub struct SearchResult {
     pub evaluations: usize,
 }
 
-/// The value (rad) of level `k` of `levels` evenly spaced in [-bound, bound].
-pub fn level_value(k: usize, levels: usize) -> f64 {
-    -ACTION_BOUND_RAD + 2.0 * ACTION_BOUND_RAD * k as f64 / (levels - 1) as f64
+/// The value (rad) of level `k` of `levels` evenly spaced in [-range, range].
+pub fn level_value(k: usize, levels: usize, range_rad: f64) -> f64 {
+    -range_rad + 2.0 * range_rad * k as f64 / (levels - 1) as f64
 }
 
 /// The nearest level to a value (rad), clamped into range.
-pub fn nearest_level(value: f64, levels: usize) -> usize {
-    let t = (value + ACTION_BOUND_RAD) / (2.0 * ACTION_BOUND_RAD) * (levels - 1) as f64;
+pub fn nearest_level(value: f64, levels: usize, range_rad: f64) -> usize {
+    let t = (value + range_rad) / (2.0 * range_rad) * (levels - 1) as f64;
     if t.is_finite() {
         (t.round().max(0.0) as usize).min(levels - 1)
     } else {
@@ -67,8 +68,11 @@ pub fn nearest_level(value: f64, levels: usize) -> usize {
     }
 }
 
-fn values(levels_idx: &[usize], levels: usize) -> Vec<f64> {
-    levels_idx.iter().map(|&k| level_value(k, levels)).collect()
+fn values(levels_idx: &[usize], levels: usize, range_rad: f64) -> Vec<f64> {
+    levels_idx
+        .iter()
+        .map(|&k| level_value(k, levels, range_rad))
+        .collect()
 }
 
 /// Searches for the least-cost action. `evaluate` maps a batch of actions (rad) to their
@@ -83,12 +87,12 @@ pub fn search_action<F>(
 where
     F: Fn(&[Vec<f64>]) -> Vec<f64>,
 {
-    let levels = settings.levels;
+    let (levels, range) = (settings.levels, settings.range_rad);
     let mid = levels / 2;
     let mut evaluations = 0;
     let mut eval = |cands: &[Vec<usize>]| -> Vec<f64> {
         evaluations += cands.len();
-        let acts: Vec<Vec<f64>> = cands.iter().map(|c| values(c, levels)).collect();
+        let acts: Vec<Vec<f64>> = cands.iter().map(|c| values(c, levels, range)).collect();
         evaluate(&acts)
             .into_iter()
             .map(|c| if c.is_finite() { c } else { f64::INFINITY })
@@ -106,7 +110,7 @@ where
     // 1. Zero action, warm start, single-joint moves.
     let mut cands = vec![vec![mid; action_dim]];
     if let Some(w) = warm_start_rad {
-        cands.push(w.iter().map(|&v| nearest_level(v, levels)).collect());
+        cands.push(w.iter().map(|&v| nearest_level(v, levels, range)).collect());
     }
     for d in 0..action_dim {
         for k in (0..levels).filter(|&k| k != mid) {
@@ -172,7 +176,7 @@ where
             probs[d].iter_mut().for_each(|p| *p /= total);
         }
     }
-    let elite_vals: Vec<Vec<f64>> = elites.iter().map(|e| values(e, levels)).collect();
+    let elite_vals: Vec<Vec<f64>> = elites.iter().map(|e| values(e, levels, range)).collect();
     let n_el = elite_vals.len() as f64;
     let mean_rad: Vec<f64> = (0..action_dim)
         .map(|d| elite_vals.iter().map(|e| e[d]).sum::<f64>() / n_el)
@@ -189,7 +193,7 @@ where
         .collect();
     let mean_cost = evaluate(std::slice::from_ref(&mean_rad))[0];
     SearchResult {
-        best_rad: values(&best.1, levels),
+        best_rad: values(&best.1, levels, range),
         best_cost: best.0,
         mean_rad,
         std_rad,
@@ -229,6 +233,7 @@ mod tests {
             cem_iterations: 4,
             cem_population: 32,
             cem_elites: 4,
+            range_rad: 0.1,
         };
         let r = search_action(f, 10, &settings, None, &mut rng_for(1, &[0]));
         for d in 0..10 {
@@ -240,8 +245,10 @@ mod tests {
             assert!((r.mean_rad[d] - target[d]).abs() <= 0.02 + 1e-12);
         }
         assert!(r.best_cost < 1e-20);
-        assert_eq!(nearest_level(0.0, 11), 5);
-        assert_eq!(nearest_level(0.5, 11), 10);
-        assert_eq!(nearest_level(f64::NAN, 11), 5);
+        assert_eq!(nearest_level(0.0, 11, 0.1), 5);
+        assert_eq!(nearest_level(0.5, 11, 0.1), 10);
+        assert_eq!(nearest_level(f64::NAN, 11, 0.1), 5);
+        assert_eq!(nearest_level(0.012, 7, 0.03), 4);
+        assert!((level_value(6, 7, 0.03) - 0.03).abs() < 1e-15);
     }
 }

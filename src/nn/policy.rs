@@ -267,10 +267,11 @@ impl<T: Real> Actor<T> {
                 got: self.action_dim(),
             });
         }
+        // A policy may be bounded tighter than the environment (ddpg.action_bound_rad).
         let b = self.action_bound();
-        if ((b - action_bound) / action_bound).abs() > 1e-6 {
+        if b > action_bound * (1.0 + 1e-6) {
             return Err(NnError::Layout(format!(
-                "policy action bound {b} differs from the environment's {action_bound}"
+                "policy action bound {b} exceeds the environment's {action_bound}"
             )));
         }
         Ok(())

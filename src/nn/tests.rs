@@ -320,7 +320,10 @@ fn save_load_gives_bit_identical_outputs_and_training_continues_identically() {
     let err = Actor::load(&path, 13, 10, 0.1).unwrap_err().to_string();
     assert!(err.contains("observation"), "{err}");
     assert!(Actor::load(&path, 12, 9, 0.1).is_err());
-    assert!(Actor::load(&path, 12, 10, 0.2).is_err());
+    // A policy bounded tighter than the environment loads; a wider one does not.
+    assert!(Actor::load(&path, 12, 10, 0.2).is_ok());
+    let err = Actor::load(&path, 12, 10, 0.05).unwrap_err().to_string();
+    assert!(err.contains("exceeds"), "{err}");
 }
 
 #[test]

@@ -77,6 +77,9 @@ pub struct Ddpg {
     batch: Batch,
     target: Vec<f32>,
     grad: Vec<f32>,
+    /// Scratch: μ(s) over the minibatch and ∂L/∂a for the actor step.
+    policy_actions: Vec<f32>,
+    action_grad: Vec<f32>,
 }
 
 fn check_finite(what: &'static str, values: &[f64]) -> Result<(), RlError> {
@@ -175,6 +178,8 @@ impl Ddpg {
             batch: Batch::default(),
             target: Vec::new(),
             grad: Vec::new(),
+            policy_actions: Vec::new(),
+            action_grad: Vec::new(),
         })
     }
 
@@ -293,16 +298,36 @@ impl Ddpg {
         let (p, g) = self.critic.net.params_and_grads_mut();
         self.critic_opt.step(p, g)?;
 
-        // 3. Actor step through ∂Q/∂a of the updated critic.
+        // 3. Actor step through ∂Q/∂a of the updated critic, plus the action penalty
+        //    λ·mean_d (a_d/b)², once the critic has had its head start.
         let action = self.actor.forward(&batch.obs, n)?;
-        let q_pi = self.critic.forward(&batch.obs, action, n)?;
-        let actor_loss = -q_pi.iter().map(|&v| v as f64).sum::<f64>() / n as f64;
-        self.grad.clear();
-        self.grad.resize(n, -inv_n);
-        self.critic.backward(&self.grad)?;
-        self.actor.backward(self.critic.action_grad())?;
-        let (p, g) = self.actor.net.params_and_grads_mut();
-        self.actor_opt.step(p, g)?;
+        self.policy_actions.clear();
+        self.policy_actions.extend_from_slice(action);
+        let q_pi = self.critic.forward(&batch.obs, &self.policy_actions, n)?;
+        let mut actor_loss = -q_pi.iter().map(|&v| v as f64).sum::<f64>() / n as f64;
+        if self.updates >= self.config.actor_delay_updates {
+            self.grad.clear();
+            self.grad.resize(n, -inv_n);
+            self.critic.backward(&self.grad)?;
+            let lambda = self.config.action_l2 as f32;
+            let mut action_grad = std::mem::take(&mut self.action_grad);
+            action_grad.clear();
+            action_grad.extend_from_slice(self.critic.action_grad());
+            if lambda > 0.0 {
+                let b = self.action_bound as f32;
+                let scale = 2.0 * lambda * inv_n / (self.action_dim as f32 * b * b);
+                let mut penalty = 0.0f64;
+                for (g, &a) in action_grad.iter_mut().zip(&self.policy_actions) {
+                    *g += scale * a;
+                    penalty += (a / b).powi(2) as f64;
+                }
+                actor_loss += self.config.action_l2 * penalty / (n * self.action_dim) as f64;
+            }
+            self.actor.backward(&action_grad)?;
+            self.action_grad = action_grad;
+            let (p, g) = self.actor.net.params_and_grads_mut();
+            self.actor_opt.step(p, g)?;
+        }
 
         // 4. Targets follow.
         let tau = self.config.tau as f32;
@@ -403,6 +428,8 @@ impl Ddpg {
             batch: Batch::default(),
             target: Vec::new(),
             grad: Vec::new(),
+            policy_actions: Vec::new(),
+            action_grad: Vec::new(),
         })
     }
 

@@ -18,6 +18,9 @@
 //! | `noise_std_final` | σ after `noise_decay_steps` (linear decay) | 0.1 | ≥ 0 |
 //! | `noise_decay_steps` | environment steps over which σ decays; 0 = constant σ | 0 | ≥ 0 |
 //! | `max_grad_norm` | clip each network's global gradient norm to this; 0 = off | 0 | ≥ 0 |
+//! | `actor_delay_updates` | critic-only updates before the actor learns | 0 | ≥ 0 |
+//! | `action_l2` | weight λ of λ·mean (a/bound)² in the actor's loss | 0 | ≥ 0 |
+//! | `action_bound_rad` | output bound of the robot's actor (rad per joint) | 0.1 | (0, 0.1] |
 //!
 //! The paper's L2 weight decay on the critic (1e-2) and Ornstein-Uhlenbeck noise are left
 //! out, as in the Stable-Baselines3 and cleanrl implementations.
@@ -60,6 +63,18 @@ pub struct DdpgConfig {
     pub noise_decay_steps: u64,
     /// Global gradient-norm clip for both networks; 0 = off (default 0).
     pub max_grad_norm: f64,
+    /// Critic-only updates before the actor's first step (default 0). A fresh critic's
+    /// ∂Q/∂a is noise, and Adam turns even tiny gradients into full-size steps, so an
+    /// actor updated from the start can saturate before the critic knows anything.
+    pub actor_delay_updates: u64,
+    /// Weight λ of the action penalty λ·mean_d (a_d / bound)² added to the actor's loss
+    /// (default 0). It keeps the policy at the nominal gait (a = 0) wherever the critic
+    /// does not show a clear gain.
+    pub action_l2: f64,
+    /// Bound of the robot's learned actor, tanh × this (rad per joint, default 0.1, at
+    /// most the environment's 0.1). Used by `pretrain` and `train`; a tighter bound keeps
+    /// a policy whose critic is still wrong from tipping the robot over.
+    pub action_bound_rad: f64,
 }
 
 impl Default for DdpgConfig {
@@ -80,6 +95,9 @@ impl Default for DdpgConfig {
             noise_std_final: 0.1,
             noise_decay_steps: 0,
             max_grad_norm: 0.0,
+            actor_delay_updates: 0,
+            action_l2: 0.0,
+            action_bound_rad: crate::task::layout::ACTION_BOUND_RAD,
         }
     }
 }
@@ -139,10 +157,20 @@ impl DdpgConfig {
             "updates_per_step",
             "must be at least 1",
         )?;
+        let env_bound = crate::task::layout::ACTION_BOUND_RAD;
+        check(
+            self.action_bound_rad > 0.0 && self.action_bound_rad <= env_bound,
+            "action_bound_rad",
+            &format!(
+                "{} must lie in (0, {env_bound}] (the environment's action bound)",
+                self.action_bound_rad
+            ),
+        )?;
         for (k, s) in [
             ("noise_std", self.noise_std),
             ("noise_std_final", self.noise_std_final),
             ("max_grad_norm", self.max_grad_norm),
+            ("action_l2", self.action_l2),
         ] {
             check(
                 s >= 0.0 && s.is_finite(),

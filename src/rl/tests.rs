@@ -5,7 +5,7 @@ use super::ddpg::Ddpg;
 use super::ddpg_config::DdpgConfig;
 use super::env::Env;
 use super::pendulum::{Pendulum, EPISODE_STEPS};
-use crate::nn::Normalizer;
+use crate::nn::{Actor, Normalizer};
 use crate::seeding::rng_for;
 
 #[test]
@@ -196,7 +196,65 @@ pub fn pendulum_config() -> DdpgConfig {
         noise_std_final: 0.1,
         noise_decay_steps: 0,
         max_grad_norm: 0.0,
+        actor_delay_updates: 0,
+        action_l2: 0.0,
+        action_bound_rad: 0.1,
     }
+}
+
+/// A one-state task whose reward ignores the action, from an actor pushed to +0.6·bound:
+/// the critic's ∂Q/∂a carries no signal, so only the action penalty moves the actor.
+fn actor_output_after(config: DdpgConfig, updates: usize) -> (f64, f64) {
+    let mut rng = rng_for(3, &[]);
+    let mut actor = Actor::new(
+        Normalizer::identity(1),
+        &config.actor_hidden,
+        1,
+        1.0,
+        &mut rng,
+    )
+    .unwrap();
+    // Push the actor's output bias so that μ(s) ≈ tanh(0.7) ≈ 0.6.
+    let n = actor.net.num_params();
+    actor.net.params_mut()[n - 1] = 0.7;
+    let mut agent = Ddpg::with_actor(config, actor, rng).unwrap();
+    let obs = [0.5];
+    let before = agent.act_greedy(&obs).unwrap()[0];
+    for _ in 0..updates {
+        let a = agent.act(&obs).unwrap();
+        agent.observe(&obs, &a, 0.0, &obs, true).unwrap();
+    }
+    (before, agent.act_greedy(&obs).unwrap()[0])
+}
+
+#[test]
+fn actor_waits_for_the_critic_then_the_action_penalty_pulls_it_to_zero() {
+    let base = DdpgConfig {
+        noise_std: 0.0,
+        noise_std_final: 0.0,
+        random_steps: 0,
+        ..tiny_config()
+    };
+    // Delayed: 300 updates (the first 32 steps only fill the buffer) change nothing.
+    let delayed = DdpgConfig {
+        actor_delay_updates: 1000,
+        action_l2: 1.0,
+        ..base.clone()
+    };
+    let (before, after) = actor_output_after(delayed, 332);
+    assert_eq!(before, after, "the actor moved before actor_delay_updates");
+    // Penalised: the output shrinks towards 0; unpenalised it stays far from 0.
+    let (before, penalised) = actor_output_after(
+        DdpgConfig {
+            action_l2: 1.0,
+            ..base.clone()
+        },
+        1500,
+    );
+    let (_, free) = actor_output_after(base, 1500);
+    assert!(before > 0.55, "{before}");
+    assert!(penalised.abs() < 0.1, "penalised actor output {penalised}");
+    assert!(free.abs() > 0.3, "unpenalised actor output {free}");
 }
 
 /// Issue 6's check: mean return over the last 10 episodes ≥ −200 within 20,000 steps,

@@ -189,7 +189,9 @@ pub struct GaitConfig {
     /// Forward distance per step (m, default 0.06): each swing lands this far ahead of
     /// the support foot.
     pub step_length_m: f64,
-    /// Duration of one step: double support plus single support (s, default 0.8).
+    /// Duration of one step: double support plus single support (s, default 1.0). With
+    /// 0.8 s the gait walks but falls under ±0.02 rad of random joint offsets; with 1.0 s
+    /// and the lower hips it takes ±0.03 rad, the margin exploration needs.
     pub step_period_s: f64,
     /// Fraction of the step spent in double support, shifting the weight (default 0.4).
     pub double_support_fraction: f64,
@@ -197,7 +199,7 @@ pub struct GaitConfig {
     pub foot_lift_m: f64,
     /// Amplitude of the hips' sideways sway toward the support foot (m, default 0.055).
     pub sway_m: f64,
-    /// Height of the hip joints above the sole plane (m, default 0.225; straight legs
+    /// Height of the hip joints above the sole plane (m, default 0.215; straight legs
     /// are 0.248).
     pub hip_height_m: f64,
     /// Hips ahead of the ankles in standing (m, default 0.015): puts the CoM over the
@@ -211,11 +213,11 @@ impl Default for GaitConfig {
     fn default() -> Self {
         GaitConfig {
             step_length_m: 0.06,
-            step_period_s: 0.8,
+            step_period_s: 1.0,
             double_support_fraction: 0.4,
             foot_lift_m: 0.02,
             sway_m: 0.055,
-            hip_height_m: 0.225,
+            hip_height_m: 0.215,
             hip_forward_m: 0.015,
             start_delay_s: 0.4,
         }
