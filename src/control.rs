@@ -173,6 +173,20 @@ impl Controller for HgpController {
         Ok(self.inner.act(observation))
     }
 
+    fn learn(
+        &mut self,
+        observation: &[f64],
+        action: &[f64],
+        step: &Step<StepInfo>,
+    ) -> Result<(), ControlError> {
+        self.observe(observation, action, &step.observation)?;
+        if step.done() {
+            // A held action belongs to its episode.
+            self.inner.end_episode();
+        }
+        Ok(())
+    }
+
     fn observe(
         &mut self,
         observation: &[f64],

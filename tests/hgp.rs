@@ -174,6 +174,26 @@ fn artifact_round_trips_and_the_controller_acts_and_learns() {
     // The controller drove the CoP to the desired point.
     assert!(s[0].abs() < 0.0025 && s[1].abs() < 0.0025, "{:?}", &s[..2]);
 
+    // With decide_every = 3 a searched action is held for three steps, and a new episode
+    // searches afresh.
+    let mut config = small_config();
+    config.decide_every = 3;
+    artifact::save(&hgp_dir, fit, &config).unwrap();
+    let mut holding = ModelBasedController::new(artifact::load(&hgp_dir).unwrap(), 3);
+    let first = holding.act(&state);
+    let far = vec![0.0; 12];
+    assert_eq!(holding.act(&far), first);
+    assert_eq!(holding.act(&far), first);
+    let fresh = ModelBasedController::new(artifact::load(&hgp_dir).unwrap(), 3).act(&far);
+    assert_ne!(
+        first, fresh,
+        "the test needs states with different best actions"
+    );
+    assert_eq!(holding.act(&far), fresh);
+    holding.act(&far);
+    holding.end_episode();
+    assert_eq!(holding.act(&state), first);
+
     // A damaged array file is refused.
     std::fs::write(hgp_dir.join(artifact::ARRAYS_FILE), b"garbage").unwrap();
     assert!(artifact::load(&hgp_dir).is_err());

@@ -55,6 +55,10 @@ pub struct HgpConfig {
     /// Model-based controller: coordinate-descent sweeps per control step (warm-started at
     /// the action table). Default 1.
     pub online_sweeps: usize,
+    /// Model-based controller: search a new action every this many control steps and hold
+    /// it in between (default 1: every step, as in Algorithm 1). One search costs tens of
+    /// milliseconds, so 5 (a 0.1 s decision period) is what makes the default run fit.
+    pub decide_every: usize,
 }
 
 impl Default for HgpConfig {
@@ -71,6 +75,7 @@ impl Default for HgpConfig {
             candidate_actions: 24,
             action_levels: 11,
             action_range_rad: 0.0,
+            decide_every: 1,
             search_sweeps: 3,
             cem_iterations: 8,
             cem_population: 64,
@@ -156,6 +161,12 @@ impl HgpConfig {
         }
         if self.action_levels < 3 || self.action_levels % 2 == 0 {
             return bad("action_levels", "must be odd and at least 3");
+        }
+        if self.decide_every == 0 {
+            return bad(
+                "decide_every",
+                "must be at least 1 (1: search at every step)",
+            );
         }
         let bound = crate::task::layout::ACTION_BOUND_RAD;
         if !(self.action_range_rad >= 0.0 && self.action_range_rad <= bound) {

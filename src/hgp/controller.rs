@@ -42,6 +42,9 @@ pub struct ModelBasedController {
     online: VecDeque<OnlinePoint>,
     since_refit: usize,
     refits: usize,
+    /// Steps since the last search and the action it chose (held for `decide_every`).
+    steps_since_search: usize,
+    held_action: Option<Vec<f64>>,
     rng: Rng,
 }
 
@@ -68,6 +71,8 @@ impl ModelBasedController {
             online: VecDeque::new(),
             since_refit: 0,
             refits: 0,
+            steps_since_search: 0,
+            held_action: None,
             rng: rng_for(seed, &[stream::TRAIN, 0x4847_5000]),
         }
     }
@@ -115,6 +120,12 @@ impl ModelBasedController {
         if state.len() != self.model.state_dim || state.iter().any(|v| !v.is_finite()) {
             return vec![0.0; ad];
         }
+        if let Some(held) = &self.held_action {
+            if self.steps_since_search < self.config.decide_every {
+                self.steps_since_search += 1;
+                return held.clone();
+            }
+        }
         let warm = self.warm_start(state);
         let model = &self.model;
         let r = search_action(
@@ -124,7 +135,15 @@ impl ModelBasedController {
             warm.as_deref(),
             &mut self.rng,
         );
+        self.held_action = Some(r.best_rad.clone());
+        self.steps_since_search = 1;
         r.best_rad
+    }
+
+    /// Forgets the held action: the next `act` searches afresh.
+    pub fn end_episode(&mut self) {
+        self.held_action = None;
+        self.steps_since_search = 0;
     }
 
     /// Stores a transition in D2 (Algorithm 1, lines 10–11); refits layer 2 every
