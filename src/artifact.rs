@@ -7,28 +7,31 @@ use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ArtifactError {
-    #[error("cannot create run directory {path}: {source} (choose a writable --run-dir)")]
+    #[error(
+        "cannot create or write to directory {path}: {cause} (make it writable or choose \
+         another --run-dir)"
+    )]
     RunDir {
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}: {cause} (is its directory writable?)")]
     Write {
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}: {cause}")]
     Read {
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
 }
 
 /// Creates `dir` (and parents) and checks that it is writable.
 pub fn ensure_dir(dir: &Path) -> Result<(), ArtifactError> {
-    let err = |source| ArtifactError::RunDir {
+    let err = |cause| ArtifactError::RunDir {
         path: dir.to_path_buf(),
-        source,
+        cause,
     };
     std::fs::create_dir_all(dir).map_err(err)?;
     // create_dir_all succeeds on an existing read-only directory: probe it.
@@ -45,9 +48,9 @@ pub fn write_atomic<F>(path: &Path, write: F) -> Result<(), ArtifactError>
 where
     F: FnOnce(&mut std::io::BufWriter<&mut std::fs::File>) -> std::io::Result<()>,
 {
-    let err = |source| ArtifactError::Write {
+    let err = |cause| ArtifactError::Write {
         path: path.to_path_buf(),
-        source,
+        cause,
     };
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
@@ -88,9 +91,9 @@ pub fn write_bytes_atomic(path: &Path, bytes: &[u8]) -> Result<(), ArtifactError
 
 /// Reads a whole file with an error that names it.
 pub fn read_bytes(path: &Path) -> Result<Vec<u8>, ArtifactError> {
-    std::fs::read(path).map_err(|source| ArtifactError::Read {
+    std::fs::read(path).map_err(|cause| ArtifactError::Read {
         path: path.to_path_buf(),
-        source,
+        cause,
     })
 }
 

@@ -97,6 +97,25 @@ impl CommonArgs {
     }
 }
 
+/// A command-line parse error on one line (DESIGN.md 8b: every error is one line): clap's
+/// message, its hints (possible values, tips) and where to read more, without the usage
+/// block.
+pub fn one_line_usage_error(error: &clap::Error) -> String {
+    let text = error.render().to_string();
+    let parts: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| {
+            !l.is_empty() && !l.starts_with("Usage:") && !l.starts_with("For more information")
+        })
+        .collect();
+    let mut line = parts.join(" ");
+    if !line.starts_with("error:") {
+        line = format!("error: {line}");
+    }
+    format!("{line} (see --help)")
+}
+
 /// Runs the parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     let ctx = cli.common.context()?;

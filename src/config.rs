@@ -12,12 +12,15 @@ pub const DEFAULT_CONFIG_TOML: &str = include_str!("../configs/default.toml");
 
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("cannot read config {path}: {source}")]
+    #[error(
+        "cannot read config {path}: {cause} (check the --config path; configs/ holds \
+         default.toml, quick.toml and paper.toml)"
+    )]
     Read {
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
-    #[error("config {origin}: {message}")]
+    #[error("config {origin}, {message}")]
     Parse { origin: String, message: String },
     #[error("--set {assignment:?}: {message} (write --set section.key=value)")]
     Set { assignment: String, message: String },
@@ -148,7 +151,7 @@ impl Config {
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Config, ConfigError> {
         let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
             origin: origin.to_string(),
-            message: e.to_string(),
+            message: located_message(text, &e),
         })?;
         config.validate()?;
         Ok(config)
@@ -158,9 +161,9 @@ impl Config {
     pub fn load(path: Option<&Path>, sets: &[String]) -> Result<Config, ConfigError> {
         let (text, origin) = match path {
             Some(p) => (
-                std::fs::read_to_string(p).map_err(|source| ConfigError::Read {
+                std::fs::read_to_string(p).map_err(|cause| ConfigError::Read {
                     path: p.to_path_buf(),
-                    source,
+                    cause,
                 })?,
                 p.display().to_string(),
             ),
@@ -175,18 +178,20 @@ impl Config {
         }
         let mut table: toml::Table = toml::from_str(&text).map_err(|e| ConfigError::Parse {
             origin: origin.clone(),
-            message: e.to_string(),
+            message: located_message(&text, &e),
         })?;
+        let mut config = config;
+        // Deserialised after each assignment so that an error names the one at fault.
         for assignment in sets {
             apply_set(&mut table, assignment)?;
+            config =
+                toml::Value::Table(table.clone())
+                    .try_into()
+                    .map_err(|e: toml::de::Error| ConfigError::Set {
+                        assignment: assignment.clone(),
+                        message: e.message().to_string(),
+                    })?;
         }
-        let config: Config =
-            toml::Value::Table(table)
-                .try_into()
-                .map_err(|e: toml::de::Error| ConfigError::Set {
-                    assignment: sets.join(" "),
-                    message: e.message().to_string(),
-                })?;
         config.validate()?;
         Ok(config)
     }
@@ -224,6 +229,30 @@ impl Config {
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).expect("config serialises")
     }
+}
+
+/// A TOML error on one line: line, column, the section and the offending line, then the
+/// parser's message (which names the unknown key and the keys expected, or the type
+/// expected).
+fn located_message(text: &str, error: &toml::de::Error) -> String {
+    let Some(span) = error.span() else {
+        return error.message().to_string();
+    };
+    let start = span.start.min(text.len());
+    let before = &text[..start];
+    let line_no = before.matches('\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let column = text[line_start..start].chars().count() + 1;
+    let line = text[line_start..].lines().next().unwrap_or("").trim();
+    let section = text[..line_start]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['))
+        .map(|l| format!(" in {}", l.split('#').next().unwrap_or(l).trim()))
+        .unwrap_or_default();
+    let message = error.message().trim().replace('\n', " ");
+    format!("line {line_no}, column {column}{section} (`{line}`): {message}")
 }
 
 /// Applies one `key.path=value` override to the raw table. The value is read as a TOML

@@ -75,6 +75,9 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
         Some(p) => p.clone(),
         None => ctx.require("dataset.mcap", "naohrl collect")?,
     };
+    // An output directory that cannot be written fails before the fit, not after it.
+    let dir = ctx.path("hgp");
+    crate::artifact::ensure_dir(if dir.exists() { &dir } else { &ctx.run_dir })?;
     let start = Instant::now();
     let transitions = crate::dataset::read_transitions(&path)
         .with_context(|| format!("reading {}", path.display()))?;
@@ -107,7 +110,6 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
             }
         }
     }
-    let dir = ctx.path("hgp");
     artifact::save(&dir, &fit, hgp).with_context(|| format!("writing {}", dir.display()))?;
     let wall_s = start.elapsed().as_secs_f64();
     for acc in &fit.holdout {

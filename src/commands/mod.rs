@@ -27,12 +27,25 @@ pub enum UsageError {
     MissingArtifact { path: PathBuf, make_with: String },
 }
 
-/// Exit status for an error chain: 2 for bad usage or config, 1 otherwise.
+/// Exit status for an error chain: 2 for bad usage or config, 1 otherwise. An input
+/// artifact that is missing, corrupt or of another layout counts as bad usage (the fix is
+/// to remake it), like a missing one; failing to write counts as any other failure.
 pub fn exit_status(error: &anyhow::Error) -> i32 {
+    use crate::dataset::DatasetError;
     let is_usage = error.chain().any(|cause| {
         cause.is::<UsageError>()
             || cause.is::<ConfigError>()
             || cause.is::<crate::sim::platform_spec::PlatformSpecError>()
+            || matches!(
+                cause.downcast_ref::<DatasetError>(),
+                Some(
+                    DatasetError::NotMcap { .. }
+                        | DatasetError::Truncated { .. }
+                        | DatasetError::Corrupt { .. }
+                        | DatasetError::Version { .. }
+                        | DatasetError::Layout { .. }
+                )
+            )
     });
     if is_usage {
         2

@@ -147,8 +147,9 @@ fn normaliser(
 pub fn execute(ctx: &super::Ctx, _args: &Args) -> anyhow::Result<()> {
     let config = &ctx.config.pretrain;
     let table_path = ctx.require(ACTION_TABLE_FILE, "naohrl fit-hgp")?;
-    let table = ActionTable::read_csv(&table_path, STATE_DIM, ACTION_DIM)
-        .map_err(|e| super::UsageError::Invalid(e.to_string()))?;
+    let table = ActionTable::read_csv(&table_path, STATE_DIM, ACTION_DIM).map_err(|e| {
+        super::UsageError::Invalid(format!("{e} (remake it with `naohrl fit-hgp`)"))
+    })?;
     let states: Vec<f64> = table
         .rows
         .iter()
@@ -168,6 +169,10 @@ pub fn execute(ctx: &super::Ctx, _args: &Args) -> anyhow::Result<()> {
         .into());
     }
     let norm = normaliser(ctx, config.normalisation, &states)?;
+    // Both output directories are checked before anything is written, so that a failure
+    // leaves the previous actor and loss curve as they were.
+    crate::artifact::ensure_dir(&ctx.run_dir)?;
+    crate::artifact::ensure_dir(&ctx.path("pretrain"))?;
     let mut rng = crate::seeding::rng_for(ctx.config.seed, &[crate::seeding::stream::PRETRAIN]);
     let hidden = &ctx.config.ddpg.actor_hidden;
     ctx.log(format!(
@@ -192,7 +197,6 @@ pub fn execute(ctx: &super::Ctx, _args: &Args) -> anyhow::Result<()> {
     let wall_s = started.elapsed().as_secs_f64();
     let val_rmse_rad = report.best_val_mse.sqrt();
 
-    crate::artifact::ensure_dir(&ctx.run_dir)?;
     let out_path = ctx.path(ACTOR_FILE);
     actor.save(
         &out_path,

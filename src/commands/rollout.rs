@@ -116,13 +116,18 @@ fn make_controller(spec: &ControllerSpec, seed: u64) -> anyhow::Result<Box<dyn C
             if !path.exists() {
                 return Err(UsageError::MissingArtifact {
                     path: path.clone(),
-                    make_with: "naohrl pretrain or naohrl train".into(),
+                    make_with: "naohrl pretrain` or `naohrl train".into(),
                 }
                 .into());
             }
             Box::new(
-                PolicyController::load(path, STATE_DIM, ACTION_DIM, ACTION_BOUND_RAD)
-                    .map_err(|e| UsageError::Invalid(e.to_string()))?,
+                PolicyController::load(path, STATE_DIM, ACTION_DIM, ACTION_BOUND_RAD).map_err(
+                    |e| {
+                        UsageError::Invalid(format!(
+                            "{e} (remake it with `naohrl pretrain` or `naohrl train`)"
+                        ))
+                    },
+                )?,
             )
         }
         ControllerSpec::Hgp(dir) => {
@@ -133,9 +138,9 @@ fn make_controller(spec: &ControllerSpec, seed: u64) -> anyhow::Result<Box<dyn C
                 }
                 .into());
             }
-            Box::new(
-                HgpController::load(dir, seed).map_err(|e| UsageError::Invalid(e.to_string()))?,
-            )
+            Box::new(HgpController::load(dir, seed).map_err(|e| {
+                UsageError::Invalid(format!("{e} (remake it with `naohrl fit-hgp`)"))
+            })?)
         }
     })
 }
@@ -153,6 +158,21 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     // Load the controller once (errors before any work); each episode gets a fresh copy
     // of its initial state, since the model-based controller adapts within an episode.
     make_controller(&spec, controller_seed)?;
+    // A recording that could not be written fails here, not after the episode.
+    if let Some(path) = &args.record {
+        let dir = path
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(std::path::Path::new("."));
+        std::fs::create_dir_all(dir)
+            .and_then(|()| tempfile::tempfile_in(dir).map(drop))
+            .map_err(|e| {
+                anyhow::anyhow!(
+                    "cannot write the recording {}: {e} (choose another --record path)",
+                    path.display()
+                )
+            })?;
+    }
     // Build one env first so that config and model errors surface before any work.
     let mut first_env = make_env(ctx, platform)?;
     let seed_of = |episode: usize| derive_seed(ctx.config.seed, &[stream::ROLLOUT, episode as u64]);

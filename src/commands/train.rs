@@ -149,7 +149,8 @@ pub fn make_model_based_controller(
     seed: u64,
 ) -> anyhow::Result<Box<dyn Controller>> {
     Ok(Box::new(
-        crate::control::HgpController::load(hgp_dir, seed).map_err(|e| usage(e.to_string()))?,
+        crate::control::HgpController::load(hgp_dir, seed)
+            .map_err(|e| usage(format!("{e} (remake it with `naohrl fit-hgp`)")))?,
     ))
 }
 
@@ -235,7 +236,13 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
                 rng,
             ),
         };
-        agent.map_err(|e| usage(format!("cannot set up DDPG for {method}: {e}")))
+        agent.map_err(|e| match &pretrained {
+            Some(_) => usage(format!(
+                "cannot start hrl from {}: {e} (rerun `naohrl pretrain` with this config)",
+                ctx.path(PRETRAINED_ACTOR_FILE).display()
+            )),
+            None => usage(format!("cannot set up DDPG for {method}: {e}")),
+        })
     };
     let hgp_dir = ctx.path("hgp");
     let new_controller = |seed: u64| -> anyhow::Result<TrialController> {

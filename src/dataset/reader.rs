@@ -14,29 +14,32 @@ use crate::task::layout;
 /// Errors of the dataset writer and reader.
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
-    #[error("cannot read dataset {path}: {source}")]
+    #[error("cannot read dataset {path}: {cause}")]
     Read {
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
-    #[error("cannot write dataset {path}: {source}")]
+    #[error("cannot write dataset {path}: {cause}")]
     Write {
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
-    #[error("MCAP error in {path}: {source}")]
+    #[error("MCAP error in {path}: {cause}")]
     Mcap {
         path: PathBuf,
-        source: mcap::McapError,
+        cause: mcap::McapError,
     },
-    #[error("{path} is not an MCAP file (it does not start with the MCAP magic bytes)")]
+    #[error(
+        "{path} is not an MCAP file (it does not start with the MCAP magic bytes): run \
+         `naohrl collect` again"
+    )]
     NotMcap { path: PathBuf },
     #[error(
         "dataset {path} is truncated (it does not end with the MCAP footer and magic): \
          an interrupted write? Run `naohrl collect` again"
     )]
     Truncated { path: PathBuf },
-    #[error("dataset {path} is corrupt: {detail}")]
+    #[error("dataset {path} is corrupt: {detail}: run `naohrl collect` again")]
     Corrupt { path: PathBuf, detail: String },
     #[error(
         "dataset {path} has format version {found}, this naohrl reads version {expected}: \
@@ -47,7 +50,9 @@ pub enum DatasetError {
         found: u32,
         expected: u32,
     },
-    #[error("dataset {path} does not match this build's layout: {detail}")]
+    #[error(
+        "dataset {path} does not match this build's layout: {detail}: run `naohrl collect` again"
+    )]
     Layout { path: PathBuf, detail: String },
     #[error("transition {episode}/{step}: {message}")]
     BadRecord {
@@ -73,7 +78,7 @@ pub fn read_transitions(path: &Path) -> Result<Transitions, DatasetError> {
 pub fn read_dataset(path: &Path) -> Result<Dataset, DatasetError> {
     let bytes = std::fs::read(path).map_err(|source| DatasetError::Read {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     })?;
     read_dataset_bytes(&bytes, path)
 }

@@ -40,7 +40,7 @@ impl DatasetWriter {
     pub fn create(path: &Path, meta: &DatasetMeta) -> Result<DatasetWriter, DatasetError> {
         let io_err = |source| DatasetError::Write {
             path: path.to_path_buf(),
-            source,
+            cause: source,
         };
         let dir = match path.parent() {
             Some(p) if !p.as_os_str().is_empty() => p,
@@ -59,7 +59,7 @@ impl DatasetWriter {
             .library(format!("naohrl {}", env!("CARGO_PKG_VERSION")));
         let mcap_err = |source| DatasetError::Mcap {
             path: path.to_path_buf(),
-            source,
+            cause: source,
         };
         let mut mcap = options.create(BufWriter::new(file)).map_err(mcap_err)?;
         let schema = format::transition_json_schema(meta.state_dim(), meta.action_dim());
@@ -169,7 +169,7 @@ impl DatasetWriter {
             .write_to_known_channel(&header, &data)
             .map_err(|source| DatasetError::Mcap {
                 path: path.clone(),
-                source,
+                cause: source,
             })?;
         self.sequence = self.sequence.wrapping_add(1);
         self.written += 1;
@@ -192,7 +192,7 @@ impl DatasetWriter {
             })
             .map_err(|source| DatasetError::Mcap {
                 path: path.clone(),
-                source,
+                cause: source,
             })
     }
 
@@ -201,12 +201,12 @@ impl DatasetWriter {
     pub fn finish(mut self) -> Result<u64, DatasetError> {
         let io_err = |source| DatasetError::Write {
             path: self.path.clone(),
-            source,
+            cause: source,
         };
         let mut mcap = self.mcap.take().expect("writer is open until finish");
         mcap.finish().map_err(|source| DatasetError::Mcap {
             path: self.path.clone(),
-            source,
+            cause: source,
         })?;
         let mut buffered = mcap.into_inner();
         buffered.flush().map_err(io_err)?;
