@@ -239,6 +239,9 @@ fn located_message(text: &str, error: &toml::de::Error) -> String {
         return error.message().to_string();
     };
     let start = span.start.min(text.len());
+    if !text.is_char_boundary(start) {
+        return error.message().to_string();
+    }
     let before = &text[..start];
     let line_no = before.matches('\n').count() + 1;
     let line_start = before.rfind('\n').map_or(0, |i| i + 1);

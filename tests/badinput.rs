@@ -377,6 +377,12 @@ fn corpus() -> Vec<Case> {
             &["task.fall_reward", "NaN", "finite"],
         ),
         case(
+            "name not a directory name",
+            &["--set", "name=../elsewhere", "run"],
+            2,
+            &["name", "\"../elsewhere\"", "letters, digits"],
+        ),
+        case(
             "negative count",
             &["--set", "train.trials=-1", "run"],
             2,
@@ -738,6 +744,12 @@ fn corpus() -> Vec<Case> {
             &["run/dataset.mcap/sub", "--run-dir"],
         ),
         case(
+            "run: run directory under a file",
+            &["--run-dir", "run/dataset.mcap/sub", "run"],
+            1,
+            &["run/dataset.mcap/sub", "--run-dir"],
+        ),
+        case(
             "pretrain/ blocked by a file",
             &["pretrain"],
             1,
@@ -812,6 +824,14 @@ fn every_bad_input_exits_with_one_line_that_says_what_to_do_and_touches_nothing(
 
         let lines: Vec<&str> = out.stderr.lines().collect();
         let line = lines.first().copied().unwrap_or("");
+        // The table of the corpus, shown with --nocapture.
+        println!(
+            "| {} | `{}` | {} | {} |",
+            case.what,
+            case.args.join(" "),
+            out.status,
+            line
+        );
         let mut problems = Vec::new();
         if out.status != case.status {
             problems.push(format!(
