@@ -61,6 +61,8 @@ pub enum Command {
     EvalRobustness(commands::eval_robustness::Args),
     /// All stages in sequence, then report.md.
     Run(commands::run::Args),
+    /// Combine the shards of `--shard I/N` runs into the unsharded outputs.
+    Merge(commands::merge::Args),
     /// Run a controller on a platform and report each episode.
     Rollout(commands::rollout::Args),
     /// Performance figures.
@@ -107,6 +109,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Train(a) => commands::train::execute(&ctx, a),
         Command::EvalRobustness(a) => commands::eval_robustness::execute(&ctx, a),
         Command::Run(a) => commands::run::execute(&ctx, a),
+        Command::Merge(a) => commands::merge::execute(&ctx, a),
         Command::Rollout(a) => commands::rollout::execute(&ctx, a),
         Command::Bench(a) => commands::bench::execute(&ctx, a),
     }

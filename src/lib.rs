@@ -32,6 +32,7 @@ pub mod report;
 pub mod rl;
 pub mod robustness;
 pub mod seeding;
+pub mod shard;
 pub mod sim;
 pub mod task;
 pub mod train;

@@ -11,6 +11,12 @@
 //! and a relative path is taken from the run directory. The defaults point at what
 //! `naohrl train --stage S --method M` writes: `train/S/M/policy.safetensors`. Every
 //! controller of every selected grid is resolved and loaded before any round runs.
+//!
+//! With `--shard I/N` ([`crate::shard`]) it runs only its share of the rounds (job j over
+//! all selected grids in order, j mod N = I − 1) and writes them to
+//! `robustness/shards/shard-I-of-N/` (`rounds.csv`, then `manifest.json`); `naohrl merge`
+//! summarises them with [`robustness::runner::grid_result`] and writes the same files as an
+//! unsharded run ([`write_grid_outputs`]).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -26,8 +32,8 @@ use crate::control::{
 };
 use crate::progress::{Progress, ProgressMode};
 use crate::robustness::{
-    self, course_length_m, output, run_grid, ControllerEntry, Grid, GridKind, GridResult,
-    GridValues, RunPlan,
+    self, course_length_m, output, runner::run_grid_jobs, ControllerEntry, Grid, GridKind,
+    GridResult, GridValues, RunPlan,
 };
 use crate::task::{BalanceEnv, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
 
@@ -243,6 +249,10 @@ pub struct Args {
     /// Rounds per cell (overrides robustness.rounds).
     #[arg(long)]
     pub rounds: Option<usize>,
+    /// Run only shard I of N of the rounds (round-robin over every grid's rounds); combine
+    /// the shards with `naohrl merge`.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<crate::shard::ShardSpec>,
 }
 
 /// A resolved controller: what to instantiate for every round.
@@ -374,20 +384,14 @@ fn cell_text(result: &robustness::runner::CellResult) -> String {
     )
 }
 
-pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
-    let mut cfg = ctx.config.robustness.clone();
-    if !args.grids.is_empty() {
-        cfg.grids = args.grids.clone();
-    }
-    if !args.controllers.is_empty() {
-        cfg.controllers = args.controllers.clone();
-    }
-    if let Some(rounds) = args.rounds {
-        cfg.rounds = rounds;
-    }
+/// The grids and the run plan of `cfg` (the `[robustness]` section after the command
+/// line's overrides), checked: what an unsharded run and `naohrl merge` both use.
+pub fn grids_and_plan(
+    config: &crate::config::Config,
+    cfg: &RobustnessConfig,
+) -> anyhow::Result<(Vec<Grid>, RunPlan)> {
     cfg.validate()?;
     let grids = cfg.build_grids()?;
-    let config = &ctx.config;
     let course = if cfg.course_length_m > 0.0 {
         cfg.course_length_m
     } else {
@@ -400,6 +404,53 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         ))
         .into());
     }
+    let plan = RunPlan {
+        root_seed: config.seed,
+        rounds: cfg.rounds,
+        max_steps_per_round: cfg.max_steps_per_round,
+        course_length_m: course,
+        end_margin_m: config.task.end_margin_m,
+    };
+    Ok((grids, plan))
+}
+
+/// A grid's CSVs and plots in `dir` (the robustness directory); returns their paths.
+pub fn write_grid_outputs(
+    dir: &std::path::Path,
+    result: &GridResult,
+    names: &[String],
+) -> anyhow::Result<Vec<PathBuf>> {
+    let mut files = output::write_csvs(dir, result, names)?;
+    files.extend(output::write_plots(dir, result, names)?);
+    Ok(files)
+}
+
+/// The config a shard's rounds depend on (`[robustness]` as overridden on the command
+/// line) and its hash (shards must agree on it).
+pub fn effective_config(
+    config: &crate::config::Config,
+    cfg: &RobustnessConfig,
+) -> (crate::config::Config, String) {
+    let mut effective = config.clone();
+    effective.robustness = cfg.clone();
+    let hash = super::run::hash_parts(&["eval-robustness".to_string(), effective.to_toml()]);
+    (effective, hash)
+}
+
+pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
+    let mut cfg = ctx.config.robustness.clone();
+    if !args.grids.is_empty() {
+        cfg.grids = args.grids.clone();
+    }
+    if !args.controllers.is_empty() {
+        cfg.controllers = args.controllers.clone();
+    }
+    if let Some(rounds) = args.rounds {
+        cfg.rounds = rounds;
+    }
+    let (grids, plan) = grids_and_plan(&ctx.config, &cfg)?;
+    let config = &ctx.config;
+    let course = plan.course_length_m;
     // Everything the user can get wrong fails here, before any round runs.
     let mut resolved: Vec<Vec<ControllerEntry>> = Vec::new();
     for grid in &grids {
@@ -434,13 +485,6 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         ctx.threads,
         dir.display()
     ));
-    let plan = RunPlan {
-        root_seed: config.seed,
-        rounds: cfg.rounds,
-        max_steps_per_round: cfg.max_steps_per_round,
-        course_length_m: course,
-        end_margin_m: config.task.end_margin_m,
-    };
     let make_env = || {
         BalanceEnv::new(
             &config.sim,
@@ -452,8 +496,14 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     };
     let pool = ctx.pool()?;
     let mut grid_summaries = Vec::new();
+    let started = Instant::now();
+    let (mut first_job, mut shard_rounds) = (0, Vec::new());
     for (grid, controllers) in grids.iter().zip(&resolved) {
-        let total = (grid.cells.len() * controllers.len()) as u64;
+        let jobs = controllers.len() * grid.cells.len() * cfg.rounds;
+        let wanted = |j: usize| args.shard.is_none_or(|s| s.owns(first_job + j));
+        let total = (0..controllers.len() * grid.cells.len())
+            .filter(|cell| (0..cfg.rounds).any(|r| wanted(cell * cfg.rounds + r)))
+            .count() as u64;
         let progress = Progress::new(
             &format!("eval-robustness {}", grid.kind),
             "cells",
@@ -462,14 +512,19 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         );
         let start = Instant::now();
         let on_cell = || progress.advance(1, String::new);
-        let result: GridResult = pool
-            .install(|| run_grid(grid, controllers, &plan, &make_env, &on_cell))
+        let rounds = pool
+            .install(|| run_grid_jobs(grid, controllers, &plan, &make_env, &on_cell, &wanted))
             .with_context(|| format!("running the {} grid", grid.kind))?;
+        first_job += jobs;
         let wall_time_s = start.elapsed().as_secs_f64();
         progress.finish(&format!("{:.1} s", wall_time_s));
+        if args.shard.is_some() {
+            shard_rounds.extend(rounds.into_iter().map(|r| (grid.kind.name(), r)));
+            continue;
+        }
         let names: Vec<String> = controllers.iter().map(|c| c.name.clone()).collect();
-        let mut files = output::write_csvs(&dir, &result, &names)?;
-        files.extend(output::write_plots(&dir, &result, &names)?);
+        let result: GridResult = robustness::runner::grid_result(grid, &names, &plan, rounds);
+        let files = write_grid_outputs(&dir, &result, &names)?;
         if !ctx.json {
             println!(
                 "{} grid ({} cells × {} controllers × {} rounds, {:.1} s):",
@@ -492,6 +547,45 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             "files": files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
         }));
     }
+    if let Some(shard) = args.shard {
+        let shard_dir = crate::shard::shard_dir(&dir, shard);
+        crate::artifact::ensure_dir(&shard_dir)?;
+        let list: Vec<_> = shard_rounds.iter().map(|(g, r)| (*g, r)).collect();
+        crate::shard::write_rounds(&shard_dir.join(crate::shard::ROUNDS_FILE), &list)?;
+        let (effective, config_hash) = effective_config(config, &cfg);
+        crate::shard::write_manifest(
+            &shard_dir,
+            &crate::shard::Manifest {
+                format: crate::shard::MANIFEST_FORMAT.into(),
+                command: "eval-robustness".into(),
+                shard: shard.index,
+                shards: shard.count,
+                config_hash,
+                config: effective.to_toml(),
+                stage: None,
+                method: None,
+                items: first_job,
+                items_done: list.len(),
+                wall_time_s: started.elapsed().as_secs_f64(),
+            },
+        )?;
+        let summary = json!({
+            "summary": true, "command": "eval-robustness", "shard": shard.to_string(),
+            "rounds_done": list.len(), "rounds_total": first_job,
+            "output_dir": shard_dir.display().to_string(),
+        });
+        ctx.emit(&summary, || {
+            format!(
+                "eval-robustness: shard {shard}, {} of {first_job} rounds in {}; combine the \
+                 shards with `naohrl merge {}`",
+                list.len(),
+                shard_dir.display(),
+                ctx.run_dir.display()
+            )
+        });
+        return Ok(());
+    }
+    let _ = std::fs::remove_dir_all(dir.join(crate::shard::SHARDS_DIR)); // superseded
     let summary = json!({
         "summary": true,
         "command": "eval-robustness",

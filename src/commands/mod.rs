@@ -9,6 +9,7 @@ pub mod bench_sim;
 pub mod collect;
 pub mod eval_robustness;
 pub mod fit_hgp;
+pub mod merge;
 pub mod pretrain;
 pub mod rollout;
 pub mod run;

@@ -5,6 +5,14 @@
 //! config hash and its outputs still exist, unless `--force`. Hashes chain: a step's hash
 //! covers the config sections it reads and its upstream step's hash, so changing a training
 //! key reruns training and what follows, never collection.
+//!
+//! `--until STEP` stops after that step. `--shard I/N` ([`crate::shard`]) runs shard I's
+//! share of the steps that can be sharded, for a cluster array or background processes
+//! (README, "Scaling out"): the shared steps (collect, fit-hgp, pretrain) must already be
+//! up to date (`naohrl run --until pretrain`, once), and are never run by a shard. A shard
+//! trains its trials of every stage and method that is not up to date; once those are
+//! merged (`naohrl merge`, which stamps them), the same command runs its share of
+//! eval-robustness. Shards write no stamps and no report: merge does.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -59,6 +67,14 @@ pub struct Args {
     /// Rerun every step even if its artifacts are up to date.
     #[arg(long)]
     pub force: bool,
+    /// Stop after this step (collect, fit-hgp, pretrain, train-<stage>, eval-robustness),
+    /// e.g. `--until pretrain` before sharded training.
+    #[arg(long, value_name = "STEP")]
+    pub until: Option<String>,
+    /// Run only shard I of N of the training, or once that is merged, of eval-robustness
+    /// (needs `naohrl run --until pretrain` first; combine with `naohrl merge`).
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<crate::shard::ShardSpec>,
 }
 
 /// What a finished step leaves behind.
@@ -78,7 +94,8 @@ pub struct PipelineStep {
     pub outputs: Vec<String>,
 }
 
-fn hash_parts(parts: &[String]) -> String {
+/// SHA-256 over length-prefixed parts, as hex (also the shards' config hash).
+pub fn hash_parts(parts: &[String]) -> String {
     let mut hasher = Sha256::new();
     for part in parts {
         hasher.update((part.len() as u64).to_le_bytes());
@@ -156,7 +173,8 @@ pub fn pipeline(config: &Config) -> Vec<PipelineStep> {
     steps
 }
 
-fn stamp_path(ctx: &Ctx, step: &str) -> PathBuf {
+/// Where the stamp of `step` lives.
+pub fn stamp_path(ctx: &Ctx, step: &str) -> PathBuf {
     ctx.path("stamps").join(format!("{step}.json"))
 }
 
@@ -177,20 +195,23 @@ fn args_of<A: clap::Args + clap::FromArgMatches>(argv: &[&str]) -> anyhow::Resul
     Ok(A::from_arg_matches(&matches)?)
 }
 
-fn run_step(ctx: &Ctx, step: &PipelineStep) -> anyhow::Result<()> {
+/// Runs `step`; `extra` is passed to its command (`--shard I/N`).
+fn run_step(ctx: &Ctx, step: &PipelineStep, extra: &[&str]) -> anyhow::Result<()> {
     use super::{collect, eval_robustness, fit_hgp, pretrain, train};
     match step.name.as_str() {
         "collect" => collect::execute(ctx, &args_of(&[])?),
         "fit-hgp" => fit_hgp::execute(ctx, &args_of(&[])?),
         "pretrain" => pretrain::execute(ctx, &args_of(&[])?),
-        "eval-robustness" => eval_robustness::execute(ctx, &args_of(&[])?),
+        "eval-robustness" => eval_robustness::execute(ctx, &args_of(extra)?),
         name => {
             let stage = name
                 .strip_prefix("train-")
                 .with_context(|| format!("unknown pipeline step {name}"))?;
             for method in &ctx.config.train.methods {
                 ctx.log(format!("run: train --stage {stage} --method {method}"));
-                train::execute(ctx, &args_of(&["--stage", stage, "--method", method])?)?;
+                let mut argv = vec!["--stage", stage, "--method", method.as_str()];
+                argv.extend_from_slice(extra);
+                train::execute(ctx, &args_of(&argv)?)?;
             }
             Ok(())
         }
@@ -198,20 +219,62 @@ fn run_step(ctx: &Ctx, step: &PipelineStep) -> anyhow::Result<()> {
 }
 
 pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
+    let steps = pipeline(&ctx.config);
+    let usage = |message: String| -> anyhow::Error { super::UsageError::Invalid(message).into() };
+    if let Some(until) = &args.until {
+        if !steps.iter().any(|s| &s.name == until) {
+            let names: Vec<&str> = steps.iter().map(|s| s.name.as_str()).collect();
+            return Err(usage(format!(
+                "--until {until:?}: not a step of this config's pipeline ({})",
+                names.join(", ")
+            )));
+        }
+    }
+    if args.shard.is_some() && args.force {
+        return Err(usage(
+            "--force does not go with --shard: delete stamps/<step>.json to redo a step".into(),
+        ));
+    }
     crate::artifact::ensure_dir(&ctx.run_dir)?;
     crate::artifact::write_bytes_atomic(&ctx.path("config.toml"), ctx.config.to_toml().as_bytes())?;
     let mut timings: Vec<(String, f64, bool)> = Vec::new();
-    for step in pipeline(&ctx.config) {
+    let (mut shard_ran, mut robustness_waits) = (Vec::<String>::new(), false);
+    for step in steps {
+        let last = args.until.as_deref() == Some(step.name.as_str());
         if !args.force {
             if let Some(stamp) = up_to_date(ctx, &step) {
                 ctx.log(format!("run: {} is up to date, skipped", step.name));
                 timings.push((step.name.clone(), stamp.wall_time_s, true));
+                if last {
+                    break;
+                }
                 continue;
             }
         }
+        if let Some(shard) = args.shard {
+            if !(step.name.starts_with("train-") || step.name == "eval-robustness") {
+                return Err(usage(format!(
+                    "run --shard: step {} is not up to date; the shared steps run once, before \
+                     the shards: `naohrl run --until pretrain` with the same config",
+                    step.name
+                )));
+            }
+            if step.name == "eval-robustness" && !shard_ran.is_empty() {
+                robustness_waits = true; // it needs the merged training outputs
+                break;
+            }
+            ctx.log(format!("run: {} (shard {shard}) ...", step.name));
+            run_step(ctx, &step, &["--shard", &shard.to_string()])
+                .with_context(|| format!("step {} of naohrl run --shard {shard}", step.name))?;
+            shard_ran.push(step.name.clone());
+            if last {
+                break;
+            }
+            continue;
+        }
         ctx.log(format!("run: {} ...", step.name));
         let started = Instant::now();
-        run_step(ctx, &step).with_context(|| format!("step {} of naohrl run", step.name))?;
+        run_step(ctx, &step, &[]).with_context(|| format!("step {} of naohrl run", step.name))?;
         let wall_time_s = started.elapsed().as_secs_f64();
         let stamp = Stamp {
             step: step.name.clone(),
@@ -224,6 +287,34 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             &serde_json::to_vec_pretty(&stamp)?,
         )?;
         timings.push((step.name.clone(), wall_time_s, false));
+        if last {
+            break;
+        }
+    }
+    if let Some(shard) = args.shard {
+        let dir = ctx.run_dir.display();
+        let next = if shard_ran.is_empty() {
+            "nothing to do: every step is up to date".to_string()
+        } else if robustness_waits {
+            format!(
+                "when all {} shards are done: `naohrl merge {dir}`, then the same `naohrl run \
+                 --shard` again for eval-robustness, then `naohrl merge {dir}`",
+                shard.count
+            )
+        } else {
+            format!(
+                "when all {} shards are done: `naohrl merge {dir}`",
+                shard.count
+            )
+        };
+        let summary = serde_json::json!({
+            "run_dir": dir.to_string(), "shard": shard.to_string(), "steps": shard_ran,
+            "next": next,
+        });
+        ctx.emit(&summary, || {
+            format!("run shard {shard}: {} done; {next}", shard_ran.join(", "))
+        });
+        return Ok(());
     }
     let step_timings: Vec<crate::report::StepTiming> = timings
         .iter()

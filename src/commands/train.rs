@@ -5,6 +5,13 @@
 //! method), `cop_first_last.csv` and `.svg` (trial 0), `policy.safetensors` (trial 0) and
 //! `policy_trial{k}.safetensors` (DDPG methods), `checkpoint/trial{k}.safetensors`; and at the
 //! stage level `learning_curve.svg`, `table1.csv`, `table1.md` over every method found there.
+//!
+//! With `--shard I/N` ([`crate::shard`]) it runs only trials k with k mod N = I − 1 and
+//! writes their per-trial files (checkpoints, `policy_trial{k}`, and for trial 0
+//! `policy.safetensors` and `cop_first_last.*`) where the unsharded run does, plus
+//! `shards/shard-I-of-N/` (`episodes.csv` of its trials, `manifest.json`); `naohrl merge`
+//! then writes the method's and the stage's outputs with [`write_method_outputs`] and
+//! [`write_stage_outputs`], as an unsharded run does.
 
 use std::path::{Path, PathBuf};
 
@@ -137,6 +144,10 @@ pub struct Args {
     /// checkpoint beyond the last regular one, as an interrupted run would.
     #[arg(long, hide = true)]
     pub interrupt_after: Option<usize>,
+    /// Run only shard I of N of the trials (trial k is shard k mod N + 1); combine the
+    /// shards with `naohrl merge`.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<crate::shard::ShardSpec>,
 }
 
 fn usage(message: String) -> anyhow::Error {
@@ -261,6 +272,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     let stage_index = Stage::ALL.iter().position(|&s| s == stage).unwrap_or(0) as u64;
     let fingerprint = fingerprint(ctx, stage, method, max_steps);
     let plans: Vec<TrialPlan> = (0..trials)
+        .filter(|&k| args.shard.is_none_or(|s| s.owns(k)))
         .map(|k| TrialPlan {
             trial: k,
             seed: derive_seed(
@@ -276,20 +288,24 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             interrupt_after: args.interrupt_after,
         })
         .collect();
+    let shard_note = args.shard.map_or(String::new(), |s| {
+        format!(", shard {s} ({} of the trials)", plans.len())
+    });
     ctx.log(format!(
         "train: {method} on {stage} ({platform}), {trials} trials × {episodes} episodes, \
-         step cap {}, seed {}, {} threads{} -> {}",
+         step cap {}, seed {}, {} threads{}{shard_note} -> {}",
         c.train.max_steps_per_episode,
         c.seed,
         ctx.threads,
         if args.resume { ", resuming" } else { "" },
         out.display()
     ));
+    let started = std::time::Instant::now();
 
     let progress = Progress::new(
         "train",
         "episodes",
-        (trials * episodes) as u64,
+        (plans.len() * episodes) as u64,
         ProgressMode::Auto,
     );
     let on_episode = |r: &crate::train::record::EpisodeRecord| {
@@ -343,44 +359,25 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     }
     progress.finish("done");
 
-    // Outputs of this method.
+    for (plan, o) in plans.iter().zip(&outcomes) {
+        write_trial_outputs(&out, stage, method, episodes, plan.trial, o)?;
+    }
     let records: Vec<_> = outcomes
         .iter()
         .flat_map(|o| o.state.records.clone())
         .collect();
-    write_episodes_csv(&out.join("episodes.csv"), &records)?;
-    let curve = table::curve(&records);
-    if !curve.episode.is_empty() {
-        figures::learning_curves(
-            &out.join("learning_curve.svg"),
-            stage.name(),
-            &[(method, trials, curve)],
-        )?;
+    if let Some(shard) = args.shard {
+        return finish_shard(
+            ctx,
+            args,
+            shard,
+            &out,
+            records,
+            started.elapsed().as_secs_f64(),
+        );
     }
-    let t0 = &outcomes[0].state;
-    let (first, last) = ((0, &t0.first_cop[..]), (episodes - 1, &t0.last_cop[..]));
-    write_cop_csv(&out.join("cop_first_last.csv"), first, last)?;
-    if !t0.first_cop.is_empty() || !t0.last_cop.is_empty() {
-        let title =
-            format!("{stage}, {method}, trial 0: CoP samples of the first and last episode");
-        figures::cop_first_last(&out.join("cop_first_last.svg"), &title, first, last)?;
-    }
-    for (k, o) in outcomes.iter().enumerate() {
-        if let Some(agent) = o.controller.agent() {
-            let meta = [
-                ("stage", stage.name().to_string()),
-                ("method", method.name().to_string()),
-                ("trial", k.to_string()),
-                ("episodes", episodes.to_string()),
-            ];
-            agent
-                .actor()
-                .save(&out.join(format!("policy_trial{k}.safetensors")), &meta)?;
-            if k == 0 {
-                agent.actor().save(&out.join("policy.safetensors"), &meta)?;
-            }
-        }
-    }
+    let _ = std::fs::remove_dir_all(out.join(crate::shard::SHARDS_DIR)); // superseded
+    write_method_outputs(&out, stage, method, trials, &records)?;
     let rows = write_stage_outputs(&stage_dir, stage, c.train.settle_tolerance)?;
     let row = rows.iter().find(|r| r.method == method.name());
     let mut summary = serde_json::json!({
@@ -403,8 +400,143 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// What trial `trial` leaves in the method's directory `out`: `policy_trial{k}` (DDPG
+/// methods) and, for trial 0, `policy.safetensors` and `cop_first_last.csv`/`.svg`.
+fn write_trial_outputs(
+    out: &Path,
+    stage: Stage,
+    method: Method,
+    episodes: usize,
+    trial: usize,
+    outcome: &crate::train::trial::TrialOutcome,
+) -> anyhow::Result<()> {
+    if trial == 0 {
+        let t0 = &outcome.state;
+        let (first, last) = ((0, &t0.first_cop[..]), (episodes - 1, &t0.last_cop[..]));
+        write_cop_csv(&out.join("cop_first_last.csv"), first, last)?;
+        if !t0.first_cop.is_empty() || !t0.last_cop.is_empty() {
+            let title =
+                format!("{stage}, {method}, trial 0: CoP samples of the first and last episode");
+            figures::cop_first_last(&out.join("cop_first_last.svg"), &title, first, last)?;
+        }
+    }
+    if let Some(agent) = outcome.controller.agent() {
+        let meta = [
+            ("stage", stage.name().to_string()),
+            ("method", method.name().to_string()),
+            ("trial", trial.to_string()),
+            ("episodes", episodes.to_string()),
+        ];
+        agent
+            .actor()
+            .save(&out.join(format!("policy_trial{trial}.safetensors")), &meta)?;
+        if trial == 0 {
+            agent.actor().save(&out.join("policy.safetensors"), &meta)?;
+        }
+    }
+    Ok(())
+}
+
+/// The method's `episodes.csv` and `learning_curve.svg` from every trial's records (trial
+/// order): what an unsharded run and `naohrl merge` write.
+pub fn write_method_outputs(
+    out: &Path,
+    stage: Stage,
+    method: Method,
+    trials: usize,
+    records: &[crate::train::record::EpisodeRecord],
+) -> anyhow::Result<()> {
+    write_episodes_csv(&out.join("episodes.csv"), records)?;
+    let curve = table::curve(records);
+    if !curve.episode.is_empty() {
+        figures::learning_curves(
+            &out.join("learning_curve.svg"),
+            stage.name(),
+            &[(method, trials, curve)],
+        )?;
+    }
+    Ok(())
+}
+
+/// The config a shard's results depend on, with the command line's `--episodes` and
+/// `--trials` folded in, and its hash (shards of one method must agree on it).
+pub fn effective_config(
+    config: &crate::config::Config,
+    stage: Stage,
+    method: Method,
+    episodes: usize,
+    trials: usize,
+) -> (crate::config::Config, String) {
+    let mut config = config.clone();
+    config.train.trials = trials;
+    match stage {
+        Stage::Uphill => config.train.episodes_uphill = episodes,
+        Stage::Downhill => config.train.episodes_downhill = episodes,
+        Stage::Rotating => config.train.episodes_rotating = episodes,
+    }
+    let hash = super::run::hash_parts(&[
+        "train".into(),
+        stage.name().into(),
+        method.name().into(),
+        config.to_toml(),
+    ]);
+    (config, hash)
+}
+
+/// A shard's own files: its trials' records and, last, its manifest.
+fn finish_shard(
+    ctx: &Ctx,
+    args: &Args,
+    shard: crate::shard::ShardSpec,
+    out: &Path,
+    records: Vec<crate::train::record::EpisodeRecord>,
+    wall_time_s: f64,
+) -> anyhow::Result<()> {
+    let (stage, method) = (
+        args.stage.expect("checked"),
+        args.method.as_deref().expect("checked"),
+    );
+    let method: Method = method.parse().expect("checked");
+    let c = &ctx.config;
+    let episodes = args.episodes.unwrap_or(c.train.episodes(stage));
+    let trials = args.trials.unwrap_or(c.train.trials);
+    let (config, config_hash) = effective_config(c, stage, method, episodes, trials);
+    let dir = crate::shard::shard_dir(out, shard);
+    crate::artifact::ensure_dir(&dir)?;
+    write_episodes_csv(&dir.join("episodes.csv"), &records)?;
+    let done = (0..trials).filter(|&k| shard.owns(k)).count();
+    let manifest = crate::shard::Manifest {
+        format: crate::shard::MANIFEST_FORMAT.into(),
+        command: "train".into(),
+        shard: shard.index,
+        shards: shard.count,
+        config_hash,
+        config: config.to_toml(),
+        stage: Some(stage.name().into()),
+        method: Some(method.name().into()),
+        items: trials,
+        items_done: done,
+        wall_time_s,
+    };
+    crate::shard::write_manifest(&dir, &manifest)?;
+    let summary = serde_json::json!({
+        "summary": true, "stage": stage.name(), "method": method.name(), "trials": trials,
+        "episodes": episodes, "shard": shard.to_string(), "trials_done": done,
+        "output": dir.display().to_string(),
+    });
+    ctx.emit(&summary, || {
+        format!(
+            "{method} on {stage}: shard {shard}, {done} of {trials} trials × {episodes} \
+             episodes in {}; combine the shards with `naohrl merge {}`",
+            dir.display(),
+            ctx.run_dir.display()
+        )
+    });
+    Ok(())
+}
+
 /// Writes the stage-level curve and Table 1 over every method with an `episodes.csv`.
-fn write_stage_outputs(
+pub fn write_stage_outputs(
     stage_dir: &Path,
     stage: Stage,
     tolerance: f64,

@@ -185,6 +185,23 @@ pub fn run_grid(
     make_env: &(dyn Fn() -> Result<BalanceEnv, String> + Sync),
     on_cell_done: &(dyn Fn() + Sync),
 ) -> Result<GridResult, RobustnessError> {
+    let rounds = run_grid_jobs(grid, controllers, plan, make_env, on_cell_done, &|_| true)?;
+    let names: Vec<String> = controllers.iter().map(|c| c.name.clone()).collect();
+    Ok(grid_result(grid, &names, plan, rounds))
+}
+
+/// Runs the jobs of `grid` that `wanted` accepts (a shard's share, [`crate::shard`]): job
+/// j is (controller c, cell k, round r) with j = (c · cells + k) · rounds + r. Returns
+/// their rounds in job order; `on_cell_done` is called once per (controller, cell) whose
+/// wanted rounds are all done.
+pub fn run_grid_jobs(
+    grid: &Grid,
+    controllers: &[ControllerEntry],
+    plan: &RunPlan,
+    make_env: &(dyn Fn() -> Result<BalanceEnv, String> + Sync),
+    on_cell_done: &(dyn Fn() + Sync),
+    wanted: &(dyn Fn(usize) -> bool + Sync),
+) -> Result<Vec<RoundResult>, RobustnessError> {
     if plan.rounds == 0 || plan.max_steps_per_round == 0 {
         return Err(RobustnessError::Grid(
             "rounds and max_steps_per_round must be at least 1".into(),
@@ -201,10 +218,16 @@ pub fn run_grid(
     let n_cells = grid.cells.len();
     let jobs: Vec<(usize, usize, usize)> = (0..controllers.len())
         .flat_map(|c| (0..n_cells).flat_map(move |k| (0..plan.rounds).map(move |r| (c, k, r))))
+        .enumerate()
+        .filter(|&(j, _)| wanted(j))
+        .map(|(_, job)| job)
         .collect();
     let remaining: Vec<AtomicUsize> = (0..controllers.len() * n_cells)
-        .map(|_| AtomicUsize::new(plan.rounds))
+        .map(|_| AtomicUsize::new(0))
         .collect();
+    for &(c, k, _) in &jobs {
+        remaining[c * n_cells + k].fetch_add(1, Ordering::Relaxed);
+    }
     let outcomes: Vec<Result<RoundResult, RobustnessError>> = jobs
         .par_iter()
         .map_init(make_env, |env, &(c, k, r)| {
@@ -231,7 +254,17 @@ pub fn run_grid(
             })
         })
         .collect();
-    let rounds = outcomes.into_iter().collect::<Result<Vec<_>, _>>()?;
+    outcomes.into_iter().collect()
+}
+
+/// A grid's result from all of its rounds in job order (every controller × cell × round
+/// exactly once): each (controller, cell) summarised from its rounds.
+pub fn grid_result(
+    grid: &Grid,
+    controller_names: &[String],
+    plan: &RunPlan,
+    rounds: Vec<RoundResult>,
+) -> GridResult {
     let cells = rounds
         .chunks(plan.rounds)
         .map(|chunk| {
@@ -243,17 +276,17 @@ pub fn run_grid(
                 .filter(|r| r.end == RoundEnd::EndOfPlatform)
                 .count();
             CellResult {
-                controller: controllers[c].name.clone(),
+                controller: controller_names[c].clone(),
                 cell_index: k,
                 cell: grid.cells[k],
                 summary: summarise(&distances, plan.course_length_m, falls, completed),
             }
         })
         .collect();
-    Ok(GridResult {
+    GridResult {
         grid: grid.clone(),
         course_length_m: plan.course_length_m,
         cells,
         rounds,
-    })
+    }
 }

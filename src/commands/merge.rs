@@ -1,0 +1,448 @@
+//! naohrl merge <run dir>: combines the shards of sharded `train` and `eval-robustness`
+//! runs ([`crate::shard`]) into exactly the outputs one unsharded run writes, with the same
+//! writer functions.
+//!
+//! Every unit with a `shards/` directory is merged: `train/<stage>/<method>/` (then each
+//! such stage's `learning_curve.svg` and Table 1) and `robustness/`. Nothing is written
+//! unless every unit's shards are complete and consistent: a missing, unfinished or
+//! duplicated shard, shards of different N or of different configs, and results that are
+//! not exactly the shards' share are all reported at once, each naming its shards, with
+//! exit status 2. Merging is idempotent; the shard directories are kept.
+//!
+//! When the run directory holds the `config.toml` of `naohrl run` and a merged unit was
+//! made from exactly that config, the pipeline step it completes gets its stamp (so
+//! `naohrl run` then skips it; its wall time is the slowest shard's, summed over a stage's
+//! methods) and `report.md` is rewritten.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use serde_json::json;
+
+use super::{eval_robustness, run, train, Ctx, UsageError};
+use crate::config::{Config, Stage};
+use crate::robustness::runner::{grid_result, round_seed, RoundResult};
+use crate::shard::{read_rounds, read_shard_set, ShardSet, ShardSpec, ROUNDS_FILE};
+use crate::train::record::{read_episodes_csv, EpisodeRecord};
+use crate::train::Method;
+
+/// Arguments of `naohrl merge`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// The run directory whose shards to merge (default: --run-dir, else runs/<config name>/).
+    #[arg(value_name = "RUN_DIR")]
+    pub dir: Option<PathBuf>,
+}
+
+/// A train unit's shards, loaded and checked.
+struct TrainMerge {
+    stage: Stage,
+    method: Method,
+    dir: PathBuf,
+    config: Config,
+    set: ShardSet,
+    records: Vec<EpisodeRecord>,
+}
+
+/// The robustness unit's shards, loaded and checked: per grid, its rounds in job order.
+struct RobustnessMerge {
+    config: Config,
+    set: ShardSet,
+    grids: Vec<(crate::robustness::Grid, Vec<RoundResult>)>,
+    plan: crate::robustness::RunPlan,
+}
+
+fn manifest_config(set: &ShardSet, unit: &str) -> Result<Config, String> {
+    Config::from_toml_str(
+        &set.first().config,
+        &format!("{unit}: the shards' manifest"),
+    )
+    .map_err(|e| e.to_string())
+}
+
+fn load_train(
+    run_dir: &Path,
+    stage: Stage,
+    method: Method,
+    set: ShardSet,
+) -> Result<TrainMerge, String> {
+    let dir = run_dir.join("train").join(stage.name()).join(method.name());
+    let unit = format!("train/{stage}/{method}");
+    let m = set.first();
+    if m.command != "train"
+        || m.stage.as_deref() != Some(stage.name())
+        || m.method.as_deref() != Some(method.name())
+    {
+        return Err(format!(
+            "{unit}: the shards' manifest is for {} {:?} {:?}",
+            m.command, m.stage, m.method
+        ));
+    }
+    let config = manifest_config(&set, &unit)?;
+    let (trials, episodes) = (config.train.trials, config.train.episodes(stage));
+    let mut problems = Vec::new();
+    let mut records = Vec::new();
+    for (path, manifest) in &set.shards {
+        let shard_records =
+            read_episodes_csv(&path.join("episodes.csv")).map_err(|e| e.to_string())?;
+        if let Some(r) = shard_records
+            .iter()
+            .find(|r| ShardSpec::owner(r.trial, set.count) != manifest.spec())
+        {
+            problems.push(format!(
+                "{unit}: shard {} holds trial {}, which is shard {}'s",
+                manifest.spec(),
+                r.trial,
+                ShardSpec::owner(r.trial, set.count)
+            ));
+        }
+        records.extend(shard_records);
+    }
+    records.sort_by_key(|r| (r.trial, r.episode));
+    let keys: Vec<(usize, usize)> = records.iter().map(|r| (r.trial, r.episode)).collect();
+    let expected: Vec<(usize, usize)> = (0..trials)
+        .flat_map(|k| (0..episodes).map(move |e| (k, e)))
+        .collect();
+    if keys != expected {
+        for k in 0..trials {
+            let have = keys.iter().filter(|(t, _)| *t == k).count();
+            if have != episodes {
+                problems.push(format!(
+                    "{unit}: trial {k} has {have} of {episodes} episodes (shard {})",
+                    ShardSpec::owner(k, set.count)
+                ));
+            }
+        }
+        if problems.is_empty() {
+            problems.push(format!(
+                "{unit}: the episode records are not trials 0..{trials} × episodes 0..{episodes}"
+            ));
+        }
+    }
+    // Per-trial files are written by the shard that ran the trial, into the shared run
+    // directory.
+    let mut needed = vec![(0, "cop_first_last.csv".to_string())];
+    if method.is_ddpg() {
+        needed.push((0, "policy.safetensors".into()));
+        needed.extend((0..trials).map(|k| (k, format!("policy_trial{k}.safetensors"))));
+    }
+    for (k, file) in needed {
+        if !dir.join(&file).exists() {
+            problems.push(format!(
+                "{unit}/{file} is missing: shard {} writes it into the run directory (the \
+                 shards must share it)",
+                ShardSpec::owner(k, set.count)
+            ));
+        }
+    }
+    if !problems.is_empty() {
+        return Err(problems.join("\n"));
+    }
+    Ok(TrainMerge {
+        stage,
+        method,
+        dir,
+        config,
+        set,
+        records,
+    })
+}
+
+fn load_robustness(set: ShardSet) -> Result<RobustnessMerge, String> {
+    let unit = "robustness";
+    if set.first().command != "eval-robustness" {
+        return Err(format!(
+            "{unit}: the shards' manifest is not eval-robustness's"
+        ));
+    }
+    let config = manifest_config(&set, unit)?;
+    let cfg = config.robustness.clone();
+    let (grids, plan) =
+        eval_robustness::grids_and_plan(&config, &cfg).map_err(|e| format!("{unit}: {e:#}"))?;
+    let controllers = cfg.controllers.len();
+    let mut offset = 0;
+    let mut slots: Vec<(crate::robustness::Grid, usize, Vec<Option<RoundResult>>)> = Vec::new();
+    for grid in grids {
+        let jobs = controllers * grid.cells.len() * plan.rounds;
+        slots.push((grid, offset, vec![None; jobs]));
+        offset += jobs;
+    }
+    let mut problems = Vec::new();
+    for (path, manifest) in &set.shards {
+        let rounds = read_rounds(&path.join(ROUNDS_FILE)).map_err(|e| e.to_string())?;
+        for (grid_name, r) in rounds {
+            let Some((grid, first, slot)) = slots
+                .iter_mut()
+                .find(|(g, _, _)| g.kind.name() == grid_name)
+            else {
+                problems.push(format!(
+                    "{unit}: shard {} has rounds of grid {grid_name:?}, which the config does not select",
+                    manifest.spec()
+                ));
+                break;
+            };
+            let cells = grid.cells.len();
+            if r.controller_index >= controllers || r.cell_index >= cells || r.round >= plan.rounds
+            {
+                problems.push(format!(
+                    "{unit}: shard {} has a round outside the {grid_name} grid",
+                    manifest.spec()
+                ));
+                break;
+            }
+            let local = (r.controller_index * cells + r.cell_index) * plan.rounds + r.round;
+            let owner = ShardSpec::owner(*first + local, set.count);
+            let seed = round_seed(plan.root_seed, grid, r.cell_index, r.round);
+            if owner != manifest.spec() || seed != r.seed || slot[local].is_some() {
+                problems.push(format!(
+                    "{unit}: shard {} holds {grid_name} round {} of cell {} of controller {}, \
+                     which is shard {owner}'s{}",
+                    manifest.spec(),
+                    r.round,
+                    r.cell_index,
+                    r.controller_index,
+                    if seed != r.seed {
+                        " (and its seed differs)"
+                    } else {
+                        ""
+                    }
+                ));
+                break;
+            }
+            slot[local] = Some(r);
+        }
+    }
+    let mut grids = Vec::new();
+    for (grid, first, slot) in slots {
+        let missing: Vec<usize> = (0..slot.len()).filter(|&j| slot[j].is_none()).collect();
+        if let Some(&j) = missing.first() {
+            problems.push(format!(
+                "{unit}: {} of the {} grid's rounds are missing (first: job {}, shard {})",
+                missing.len(),
+                grid.kind,
+                first + j,
+                ShardSpec::owner(first + j, set.count)
+            ));
+            continue;
+        }
+        grids.push((grid, slot.into_iter().flatten().collect()));
+    }
+    if !problems.is_empty() {
+        return Err(problems.join("\n"));
+    }
+    Ok(RobustnessMerge {
+        config,
+        set,
+        grids,
+        plan,
+    })
+}
+
+fn slowest_shard_s(set: &ShardSet) -> f64 {
+    set.shards
+        .iter()
+        .map(|(_, m)| m.wall_time_s)
+        .fold(0.0, f64::max)
+}
+
+pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
+    let run_dir = args.dir.clone().unwrap_or_else(|| ctx.run_dir.clone());
+    if !run_dir.is_dir() {
+        return Err(
+            UsageError::Invalid(format!("{} is not a run directory", run_dir.display())).into(),
+        );
+    }
+    let mut problems: Vec<String> = Vec::new();
+    let mut trains: Vec<TrainMerge> = Vec::new();
+    for stage in Stage::ALL {
+        for method in Method::ALL {
+            let unit = run_dir.join("train").join(stage.name()).join(method.name());
+            if !unit.join(crate::shard::SHARDS_DIR).is_dir() {
+                continue;
+            }
+            let rerun = format!(
+                "naohrl train --stage {stage} --method {method} --shard {{shard}}` (or `naohrl \
+                 run --shard {{shard}}`) with the shards' config"
+            );
+            match read_shard_set(&unit, &run_dir, &rerun)
+                .map_err(|e| e.to_string())
+                .and_then(|set| load_train(&run_dir, stage, method, set))
+            {
+                Ok(t) => trains.push(t),
+                Err(e) => problems.push(e),
+            }
+        }
+    }
+    let robustness_unit = run_dir.join(eval_robustness::ROBUSTNESS_DIR);
+    let mut robustness = None;
+    if robustness_unit.join(crate::shard::SHARDS_DIR).is_dir() {
+        let rerun = "naohrl eval-robustness --shard {shard}` (or `naohrl run --shard {shard}`) \
+                     with the shards' config";
+        match read_shard_set(&robustness_unit, &run_dir, rerun)
+            .map_err(|e| e.to_string())
+            .and_then(load_robustness)
+        {
+            Ok(r) => robustness = Some(r),
+            Err(e) => problems.push(e),
+        }
+    }
+    if trains.is_empty() && robustness.is_none() && problems.is_empty() {
+        return Err(UsageError::Invalid(format!(
+            "no shards to merge in {} (looked for train/<stage>/<method>/shards/ and \
+             robustness/shards/): run `naohrl train`, `eval-robustness` or `run` with \
+             --shard I/N first",
+            run_dir.display()
+        ))
+        .into());
+    }
+    if !problems.is_empty() {
+        return Err(UsageError::Invalid(format!(
+            "merge refused, nothing written:\n{}",
+            problems.join("\n")
+        ))
+        .into());
+    }
+
+    // Everything is complete: write what the unsharded runs write.
+    let mut merged = Vec::new();
+    let mut stages: Vec<(Stage, f64)> = Vec::new();
+    for t in &trains {
+        train::write_method_outputs(&t.dir, t.stage, t.method, t.config.train.trials, &t.records)?;
+        if !stages.iter().any(|(s, _)| *s == t.stage) {
+            stages.push((t.stage, t.config.train.settle_tolerance));
+        }
+        merged.push(json!({
+            "unit": format!("train/{}/{}", t.stage, t.method), "shards": t.set.count,
+            "trials": t.config.train.trials, "episodes": t.config.train.episodes(t.stage),
+        }));
+    }
+    for (stage, tolerance) in &stages {
+        train::write_stage_outputs(
+            &run_dir.join("train").join(stage.name()),
+            *stage,
+            *tolerance,
+        )?;
+    }
+    if let Some(r) = &robustness {
+        let dir = run_dir.join(eval_robustness::ROBUSTNESS_DIR);
+        let names = &r.config.robustness.controllers;
+        for (grid, rounds) in &r.grids {
+            let result = grid_result(grid, names, &r.plan, rounds.clone());
+            eval_robustness::write_grid_outputs(&dir, &result, names)?;
+        }
+        merged.push(json!({
+            "unit": "robustness", "shards": r.set.count,
+            "grids": r.grids.iter().map(|(g, _)| g.kind.name()).collect::<Vec<_>>(),
+            "rounds": r.plan.rounds,
+        }));
+    }
+    let stamped = stamp_and_report(ctx, &run_dir, &trains, robustness.as_ref())?;
+    let summary = json!({
+        "summary": true, "command": "merge", "run_dir": run_dir.display().to_string(),
+        "merged": merged, "stamped": stamped,
+    });
+    ctx.emit(&summary, || {
+        let mut text = format!("merged into {}:\n", run_dir.display());
+        for m in &merged {
+            text.push_str(&format!(
+                "  {} ({} shards)\n",
+                m["unit"].as_str().unwrap_or(""),
+                m["shards"]
+            ));
+        }
+        if !stamped.is_empty() {
+            text.push_str(&format!(
+                "  steps of naohrl run now up to date: {}; report.md rewritten",
+                stamped.join(", ")
+            ));
+        }
+        text.trim_end().to_string()
+    });
+    Ok(())
+}
+
+/// With the `config.toml` of `naohrl run` in the run directory: stamps the pipeline steps
+/// the merged units complete (made from exactly that config) and rewrites `report.md`.
+/// Returns the stamped steps.
+fn stamp_and_report(
+    ctx: &Ctx,
+    run_dir: &Path,
+    trains: &[TrainMerge],
+    robustness: Option<&RobustnessMerge>,
+) -> anyhow::Result<Vec<String>> {
+    let config_path = run_dir.join("config.toml");
+    let Ok(text) = std::fs::read_to_string(&config_path) else {
+        return Ok(Vec::new());
+    };
+    let config = Config::from_toml_str(&text, &config_path.display().to_string())
+        .with_context(|| "the run directory's config.toml".to_string())?;
+    let run_ctx = Ctx {
+        config,
+        config_path: Some(config_path),
+        run_dir: run_dir.to_path_buf(),
+        threads: ctx.threads,
+        json: ctx.json,
+    };
+    let config = &run_ctx.config;
+    let mut stamped = Vec::new();
+    for step in run::pipeline(config) {
+        let wall_time_s = if let Some(stage) = step
+            .name
+            .strip_prefix("train-")
+            .and_then(|s| Stage::ALL.into_iter().find(|st| st.name() == s))
+        {
+            let mut total = Some(0.0);
+            for name in &config.train.methods {
+                let method: Method = name.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
+                let (_, hash) = train::effective_config(
+                    config,
+                    stage,
+                    method,
+                    config.train.episodes(stage),
+                    config.train.trials,
+                );
+                let found = trains.iter().find(|t| {
+                    t.stage == stage && t.method == method && t.set.first().config_hash == hash
+                });
+                total = match (total, found) {
+                    (Some(sum), Some(t)) => Some(sum + slowest_shard_s(&t.set)),
+                    _ => None,
+                };
+            }
+            total
+        } else if step.name == "eval-robustness" {
+            let (_, hash) = eval_robustness::effective_config(config, &config.robustness);
+            robustness
+                .filter(|r| r.set.first().config_hash == hash)
+                .map(|r| slowest_shard_s(&r.set))
+        } else {
+            None
+        };
+        let Some(wall_time_s) = wall_time_s else {
+            continue;
+        };
+        let stamp = run::Stamp {
+            step: step.name.clone(),
+            config_hash: step.config_hash.clone(),
+            outputs: step.outputs.clone(),
+            wall_time_s,
+        };
+        crate::artifact::write_bytes_atomic(
+            &run::stamp_path(&run_ctx, &step.name),
+            &serde_json::to_vec_pretty(&stamp)?,
+        )?;
+        stamped.push(step.name);
+    }
+    let timings: Vec<crate::report::StepTiming> = run::pipeline(config)
+        .iter()
+        .filter_map(|step| {
+            run::up_to_date(&run_ctx, step).map(|stamp| crate::report::StepTiming {
+                step: step.name.clone(),
+                wall_time_s: stamp.wall_time_s,
+                skipped: !stamped.contains(&step.name),
+            })
+        })
+        .collect();
+    crate::report::write_report(run_dir, config, &timings)?;
+    Ok(stamped)
+}
