@@ -170,8 +170,8 @@ fn show(path: &Path, base: &Path) -> String {
 
 /// Reads every shard directory under `<unit>/shards/` and checks that they form one
 /// complete set: every directory has a readable manifest, all agree on N and on the config
-/// hash, each index 1..=N appears exactly once, and the items done add up. `rerun` is the
-/// command that makes a shard (`{shard}` is replaced by `I/N`), named in the message.
+/// hash, each index 1..=N appears exactly once, and the items done add up. `rerun` says
+/// how to make a missing shard (`{shard}` is replaced by its `I/N`).
 /// Every problem is listed, each naming its shards, in one error.
 pub fn read_shard_set(unit: &Path, base: &Path, rerun: &str) -> Result<ShardSet, ShardError> {
     let dir = unit.join(SHARDS_DIR);
@@ -268,7 +268,7 @@ pub fn read_shard_set(unit: &Path, base: &Path, rerun: &str) -> Result<ShardSet,
         if !missing.is_empty() {
             let list: Vec<String> = missing.iter().map(ShardSpec::to_string).collect();
             problems.push(format!(
-                "{label}: missing shard{} {}: run `{}`",
+                "{label}: missing shard{} {}: run {}",
                 if missing.len() > 1 { "s" } else { "" },
                 list.join(", "),
                 rerun.replace("{shard}", &missing[0].to_string())
@@ -421,7 +421,7 @@ mod tests {
     }
 
     fn problems(unit: &Path) -> String {
-        read_shard_set(unit, unit, "naohrl x --shard {shard}")
+        read_shard_set(unit, unit, "`naohrl x --shard {shard}`")
             .unwrap_err()
             .to_string()
     }

@@ -6,6 +6,7 @@ mod hgp;
 mod nn;
 mod robustness;
 mod run;
+mod shard;
 mod sim;
 mod train;
 mod util;

@@ -261,7 +261,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
                 continue;
             }
             let rerun = format!(
-                "naohrl train --stage {stage} --method {method} --shard {{shard}}` (or `naohrl \
+                "`naohrl train --stage {stage} --method {method} --shard {{shard}}` (or `naohrl \
                  run --shard {{shard}}`) with the shards' config"
             );
             match read_shard_set(&unit, &run_dir, &rerun)
@@ -276,8 +276,8 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     let robustness_unit = run_dir.join(eval_robustness::ROBUSTNESS_DIR);
     let mut robustness = None;
     if robustness_unit.join(crate::shard::SHARDS_DIR).is_dir() {
-        let rerun = "naohrl eval-robustness --shard {shard}` (or `naohrl run --shard {shard}`) \
-                     with the shards' config";
+        let rerun = "`naohrl eval-robustness --shard {shard}` (or `naohrl run --shard \
+                     {shard}`) with the shards' config";
         match read_shard_set(&robustness_unit, &run_dir, rerun)
             .map_err(|e| e.to_string())
             .and_then(load_robustness)
