@@ -289,3 +289,97 @@ fn three_shards_merged_give_the_unsharded_bits_and_bad_sets_are_refused() {
     assert_eq!(out.status, 2, "{}", out.stderr);
     assert!(out.stderr.contains("4/3"), "{}", out.stderr);
 }
+
+/// The quick config without its slowest method (model-based).
+const QUICK_CHEAP: [&str; 4] = [
+    "--set",
+    "train.methods=[\"hrl\", \"ddpg\", \"nominal\"]",
+    "--set",
+    "robustness.controllers=[\"nominal\", \"hrl\"]",
+];
+
+/// Every CSV under `train/` and `robustness/` of a run directory but the shards' own,
+/// wall-clock columns left out.
+fn csvs(run_dir: &Path) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    let mut stack = vec![run_dir.join("train"), run_dir.join("robustness")];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                if !path.ends_with("shards") {
+                    stack.push(path);
+                }
+            } else if path.extension().is_some_and(|e| e == "csv") {
+                let text = std::fs::read_to_string(&path).unwrap();
+                let text = if text.lines().next().unwrap_or("").contains("wall") {
+                    without_wall_time(&path)
+                } else {
+                    text
+                };
+                let name = path.strip_prefix(run_dir).unwrap().display().to_string();
+                out.push((name, text));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn the_local_script_runs_the_pipeline_as_2_shards_like_one_unsharded_run() {
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/quick.toml");
+    let mut common = vec!["--config", config, "--run-dir", "run"];
+    common.extend(QUICK_CHEAP);
+
+    let whole = TestDir::new();
+    let mut args = common.clone();
+    args.extend(["--threads", "2", "run"]);
+    let out = whole.naohrl(&args);
+    assert_eq!(out.status, 0, "{}", out.stderr);
+
+    let sharded = TestDir::new();
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/local-shards.sh");
+    let out = Command::new("sh")
+        .arg(script)
+        .arg("2")
+        .args(&common)
+        .env("NAOHRL", env!("CARGO_BIN_EXE_naohrl"))
+        .env("LOG_DIR", "logs")
+        .current_dir(sharded.path())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    for log in ["train-shard-2-of-2.log", "robustness-shard-2-of-2.log"] {
+        let text = std::fs::read_to_string(sharded.join("logs").join(log)).unwrap();
+        assert!(text.contains("shard 2/2"), "{log}: {text}");
+    }
+
+    let (a, b) = (csvs(&whole.join("run")), csvs(&sharded.join("run")));
+    assert!(
+        a.len() >= 12,
+        "{:?}",
+        a.iter().map(|c| &c.0).collect::<Vec<_>>()
+    );
+    assert_eq!(
+        a.iter().map(|c| &c.0).collect::<Vec<_>>(),
+        b.iter().map(|c| &c.0).collect::<Vec<_>>()
+    );
+    for ((name, x), (_, y)) in a.iter().zip(&b) {
+        assert_eq!(x, y, "{name} differs between the whole and the sharded run");
+    }
+    // The merges stamped every step: a plain run has nothing left to do.
+    let report = std::fs::read_to_string(sharded.join("run/report.md")).unwrap();
+    assert!(report.contains("## Training: rotating"), "{report}");
+    assert!(report.contains("### rotating"), "{report}");
+    let mut args = common.clone();
+    args.push("run");
+    let out = sharded.naohrl(&args);
+    assert_eq!(out.status, 0, "{}", out.stderr);
+    assert!(
+        !out.stderr.lines().any(|l| l.ends_with(" ...")),
+        "{}",
+        out.stderr
+    );
+}
