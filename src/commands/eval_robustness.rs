@@ -384,59 +384,6 @@ fn cell_text(result: &robustness::runner::CellResult) -> String {
     )
 }
 
-/// The grids and the run plan of `cfg` (the `[robustness]` section after the command
-/// line's overrides), checked: what an unsharded run and `naohrl merge` both use.
-pub fn grids_and_plan(
-    config: &crate::config::Config,
-    cfg: &RobustnessConfig,
-) -> anyhow::Result<(Vec<Grid>, RunPlan)> {
-    cfg.validate()?;
-    let grids = cfg.build_grids()?;
-    let course = if cfg.course_length_m > 0.0 {
-        cfg.course_length_m
-    } else {
-        course_length_m(&config.sim, &config.gait, &config.task)
-    };
-    if course.is_nan() || course <= 0.0 {
-        return Err(UsageError::Invalid(format!(
-            "the course length {course} m is not positive: sim.platform_length_m is too short \
-             for sim.start_x_max_m, task.end_margin_m and the foot"
-        ))
-        .into());
-    }
-    let plan = RunPlan {
-        root_seed: config.seed,
-        rounds: cfg.rounds,
-        max_steps_per_round: cfg.max_steps_per_round,
-        course_length_m: course,
-        end_margin_m: config.task.end_margin_m,
-    };
-    Ok((grids, plan))
-}
-
-/// A grid's CSVs and plots in `dir` (the robustness directory); returns their paths.
-pub fn write_grid_outputs(
-    dir: &std::path::Path,
-    result: &GridResult,
-    names: &[String],
-) -> anyhow::Result<Vec<PathBuf>> {
-    let mut files = output::write_csvs(dir, result, names)?;
-    files.extend(output::write_plots(dir, result, names)?);
-    Ok(files)
-}
-
-/// The config a shard's rounds depend on (`[robustness]` as overridden on the command
-/// line) and its hash (shards must agree on it).
-pub fn effective_config(
-    config: &crate::config::Config,
-    cfg: &RobustnessConfig,
-) -> (crate::config::Config, String) {
-    let mut effective = config.clone();
-    effective.robustness = cfg.clone();
-    let hash = super::run::hash_parts(&["eval-robustness".to_string(), effective.to_toml()]);
-    (effective, hash)
-}
-
 pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     let mut cfg = ctx.config.robustness.clone();
     if !args.grids.is_empty() {
@@ -604,4 +551,57 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         )
     });
     Ok(())
+}
+
+/// The grids and the run plan of `cfg` (the `[robustness]` section after the command
+/// line's overrides), checked: what an unsharded run and `naohrl merge` both use.
+pub fn grids_and_plan(
+    config: &crate::config::Config,
+    cfg: &RobustnessConfig,
+) -> anyhow::Result<(Vec<Grid>, RunPlan)> {
+    cfg.validate()?;
+    let grids = cfg.build_grids()?;
+    let course = if cfg.course_length_m > 0.0 {
+        cfg.course_length_m
+    } else {
+        course_length_m(&config.sim, &config.gait, &config.task)
+    };
+    if course.is_nan() || course <= 0.0 {
+        return Err(UsageError::Invalid(format!(
+            "the course length {course} m is not positive: sim.platform_length_m is too short \
+             for sim.start_x_max_m, task.end_margin_m and the foot"
+        ))
+        .into());
+    }
+    let plan = RunPlan {
+        root_seed: config.seed,
+        rounds: cfg.rounds,
+        max_steps_per_round: cfg.max_steps_per_round,
+        course_length_m: course,
+        end_margin_m: config.task.end_margin_m,
+    };
+    Ok((grids, plan))
+}
+
+/// A grid's CSVs and plots in `dir` (the robustness directory); returns their paths.
+pub fn write_grid_outputs(
+    dir: &std::path::Path,
+    result: &GridResult,
+    names: &[String],
+) -> anyhow::Result<Vec<PathBuf>> {
+    let mut files = output::write_csvs(dir, result, names)?;
+    files.extend(output::write_plots(dir, result, names)?);
+    Ok(files)
+}
+
+/// The config a shard's rounds depend on (`[robustness]` as overridden on the command
+/// line) and its hash (shards must agree on it).
+pub fn effective_config(
+    config: &crate::config::Config,
+    cfg: &RobustnessConfig,
+) -> (crate::config::Config, String) {
+    let mut effective = config.clone();
+    effective.robustness = cfg.clone();
+    let hash = super::run::hash_parts(&["eval-robustness".to_string(), effective.to_toml()]);
+    (effective, hash)
 }
