@@ -1,7 +1,7 @@
 //! naohrl bench gp: GP performance figures on synthetic 22-d data (the layer-1 input
 //! width), one output: exact fit with hyperparameter optimisation (L-BFGS, at most
 //! `[hgp] max_iters` iterations) at N = 1000, 2000, 4000; prediction of 10,000 points with
-//! variance; the sparse approximation (`[hgp] inducing_points`) at N = 4000, its fit time
+//! variance and its held-out error; the sparse approximation (`[hgp] inducing_points`) at N = 4000, its fit time
 //! and its accuracy against the exact GP with the same hyperparameters.
 //! One JSON line per figure with `--json`; the summary last.
 
@@ -44,7 +44,10 @@ pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
         ..Default::default()
     };
     let pool = ctx.pool()?;
-    let (test_x, _) = data(TEST_POINTS, seed, 99);
+    let (test_x, test_y) = data(TEST_POINTS, seed, 99);
+    let test_mean = test_y.iter().sum::<f64>() / test_y.len() as f64;
+    let test_std =
+        (test_y.iter().map(|v| (v - test_mean).powi(2)).sum::<f64>() / test_y.len() as f64).sqrt();
     let mut fits = Vec::new();
     let mut exact_4000: Option<(ExactGp, Mat<f64>, Vec<f64>)> = None;
     for n in [1000usize, 2000, 4000] {
@@ -59,21 +62,31 @@ pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
             pred.var.iter().all(|v| v.is_finite()),
             "non-finite variance"
         );
+        // Held-out error on the 10,000 test points (noisy targets, noise sd 0.1).
+        let rmse_rel = rms_diff(&pred.mean, &test_y) / test_std;
         let line = json!({
             "bench": "gp_exact_fit", "n": n, "dim": DIM, "fit_s": fit_s,
             "iterations": report.iterations, "evaluations": report.evaluations,
-            "s_per_evaluation": fit_s / report.evaluations.max(1) as f64,
-            "termination": report.termination, "predict_10k_s": predict_s,
+            "warm_start_points": report.warm_start_points,
+            "warm_start_evaluations": report.warm_start_evaluations,
+            "termination": report.termination, "lml": report.lml,
+            "test_rmse_rel": rmse_rel, "predict_10k_s": predict_s,
             "threads": ctx.threads,
         });
         ctx.emit(&line, || {
+            let warm = if report.warm_start_points > 0 {
+                format!(
+                    " after {} on subsets of ≤{} rows",
+                    report.warm_start_evaluations, report.warm_start_points
+                )
+            } else {
+                String::new()
+            };
             format!(
-                "exact GP N={n:>4} d={DIM}: fit {fit_s:.2} s ({} iterations, {} evaluations, \
-                 {:.3} s each; {}), predict {TEST_POINTS} points with variance {predict_s:.2} s",
-                report.iterations,
-                report.evaluations,
-                fit_s / report.evaluations.max(1) as f64,
-                report.termination
+                "exact GP N={n:>4} d={DIM}: fit {fit_s:.2} s ({} iterations, {} evaluations on all \
+                 N{warm}; {}), LML {:.2}, held-out RMSE {rmse_rel:.4}·std(y); predict \
+                 {TEST_POINTS} points with variance {predict_s:.2} s",
+                report.iterations, report.evaluations, report.termination, report.lml
             )
         });
         fits.push(line);

@@ -9,6 +9,7 @@
 //! the Cholesky factor for the gradient only (as GPML does); every solve uses the factor.
 
 use faer::linalg::matmul::matmul;
+use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::{Accum, Mat, MatRef, Par};
 use rayon::prelude::*;
 
@@ -104,24 +105,32 @@ fn check_hyper(hyper: &SeArd, d: usize) -> Result<(), GpError> {
     Ok(())
 }
 
-/// K_f and the factor of K_y.
+/// The diagonal added to K_f: σ_n² plus the per-point noise.
+fn noise_diagonal(hyper: &SeArd, n: usize, extra_noise: Option<&[f64]>) -> Vec<f64> {
+    let sn2 = hyper.noise_var();
+    (0..n)
+        .map(|i| sn2 + extra_noise.map_or(0.0, |v| v[i]))
+        .collect()
+}
+
+/// The lower triangle of K_f and the factor of K_y.
 fn factor(
     hyper: &SeArd,
     z: MatRef<'_, f64>,
     extra_noise: Option<&[f64]>,
 ) -> Result<(Mat<f64>, linalg::Cholesky), GpError> {
-    let kf = hyper.gram_scaled(z);
-    let mut ky = kf.clone();
-    let sn2 = hyper.noise_var();
-    for i in 0..ky.nrows() {
-        ky[(i, i)] += sn2 + extra_noise.map_or(0.0, |v| v[i]);
-    }
-    let chol = linalg::cholesky(ky.as_ref())?;
+    let kf = hyper.gram_lower_scaled(z);
+    let chol =
+        linalg::cholesky_shifted(kf.as_ref(), &noise_diagonal(hyper, z.nrows(), extra_noise))?;
     Ok((kf, chol))
 }
 
 /// Log marginal likelihood, its gradient with respect to [`SeArd::to_vec`] (if asked), and
 /// the jitter the factorisation needed.
+///
+/// Cost: the Cholesky factor (N³/3 flops), and for the gradient the lower triangle of
+/// K_y⁻¹ (2N³/3) and one product of N² (d + 1) — every N² pass reads only the lower
+/// triangle, column by column.
 pub fn log_marginal_likelihood(
     x: MatRef<'_, f64>,
     y: &[f64],
@@ -136,54 +145,118 @@ pub fn log_marginal_likelihood(
     let z = hyper.scale(x);
     let (kf, chol) = factor(hyper, z.as_ref(), extra_noise)?;
     let l = chol.l.as_ref();
-    let mut alpha = column(y);
-    linalg::solve_llt(l, alpha.as_mut());
-    let fit_term: f64 = (0..n).map(|i| y[i] * alpha[(i, 0)]).sum();
+    let mut alpha_col = column(y);
+    linalg::solve_llt(l, alpha_col.as_mut());
+    let alpha = alpha_col.col_as_slice(0);
+    let fit_term: f64 = y.iter().zip(alpha).map(|(yi, ai)| yi * ai).sum();
     let log_det_half: f64 = (0..n).map(|i| l[(i, i)].ln()).sum();
     let lml = -0.5 * fit_term - log_det_half - 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
     if !with_gradient {
         return Ok((lml, None, chol.jitter));
     }
-    // W = ααᵀ - K_y⁻¹, then Q = W ⊙ K_f.
-    let mut w = linalg::inverse_from_factor(l);
+    // Lower triangle of Q = W ⊙ K_f with W = ααᵀ - K_y⁻¹ (both symmetric), in place over
+    // the lower triangle of K_y⁻¹; tr W on the way.
+    let mut q = linalg::inverse_lower_from_factor(l);
+    let mut trace_w = 0.0;
     for j in 0..n {
-        for i in 0..n {
-            w[(i, j)] = alpha[(i, 0)] * alpha[(j, 0)] - w[(i, j)];
-        }
-    }
-    let trace_w: f64 = (0..n).map(|i| w[(i, i)]).sum();
-    let mut grad = vec![0.0; d + 2];
-    let mut q = w;
-    let mut sum_wkf = 0.0;
-    for j in 0..n {
-        for i in 0..n {
-            q[(i, j)] *= kf[(i, j)];
-            sum_wkf += q[(i, j)];
+        let a_j = alpha[j];
+        let q_col = &mut q.col_as_slice_mut(j)[j..];
+        trace_w += a_j * a_j - q_col[0];
+        for ((q_ij, &k_ij), &a_i) in q_col
+            .iter_mut()
+            .zip(&kf.col_as_slice(j)[j..])
+            .zip(&alpha[j..])
+        {
+            *q_ij = (a_i * a_j - *q_ij) * k_ij;
         }
     }
     // ∂K_f/∂ln ℓ_d = K_f ⊙ (z_id - z_jd)², so ½ Σ_ij Q_ij (z_id - z_jd)²
-    // = Σ_i z_id² (Q1)_i - z_dᵀ Q z_d (Q symmetric), with one product Q Z.
-    let mut qz = Mat::<f64>::zeros(n, d);
-    matmul(
-        qz.as_mut(),
+    // = Σ_i z_id² (Q1)_i - z_dᵀ Q z_d (Q symmetric), and ∂/∂ln σ_f² gives ½ 1ᵀQ1.
+    // One product P = Q [Z 1] from the lower triangle: tril(Q) [Z 1] + strict_triu(Qᵀ) [Z 1].
+    let z1 = Mat::from_fn(n, d + 1, |i, k| if k < d { z[(i, k)] } else { 1.0 });
+    let mut p = Mat::<f64>::zeros(n, d + 1);
+    triangular::matmul(
+        p.as_mut(),
+        BlockStructure::Rectangular,
         Accum::Replace,
         q.as_ref(),
-        z.as_ref(),
+        BlockStructure::TriangularLower,
+        z1.as_ref(),
+        BlockStructure::Rectangular,
         1.0,
         Par::Seq,
     );
-    let q_row_sums: Vec<f64> = (0..n).map(|i| (0..n).map(|j| q[(i, j)]).sum()).collect();
+    triangular::matmul(
+        p.as_mut(),
+        BlockStructure::Rectangular,
+        Accum::Add,
+        q.transpose(),
+        BlockStructure::StrictTriangularUpper,
+        z1.as_ref(),
+        BlockStructure::Rectangular,
+        1.0,
+        Par::Seq,
+    );
+    let q_row_sums = p.col_as_slice(d);
+    let mut grad = vec![0.0; d + 2];
     for dd in 0..d {
-        let mut g = 0.0;
-        for i in 0..n {
-            let zi = z[(i, dd)];
-            g += zi * zi * q_row_sums[i] - zi * qz[(i, dd)];
-        }
-        grad[dd] = g;
+        grad[dd] = z
+            .col_as_slice(dd)
+            .iter()
+            .zip(p.col_as_slice(dd))
+            .zip(q_row_sums)
+            .map(|((&z_i, &p_i), &r_i)| z_i * (z_i * r_i - p_i))
+            .sum();
     }
-    grad[d] = 0.5 * sum_wkf;
+    grad[d] = 0.5 * q_row_sums.iter().sum::<f64>();
     grad[d + 1] = 0.5 * hyper.noise_var() * trace_w;
     Ok((lml, Some(grad), chol.jitter))
+}
+
+/// The gradient of [`log_marginal_likelihood`] the straightforward way (full matrices,
+/// ½ tr((ααᵀ - K_y⁻¹) ∂K_y/∂θ) per parameter): the reference the fast one is tested on.
+#[cfg(test)]
+fn lml_gradient_reference(
+    x: MatRef<'_, f64>,
+    y: &[f64],
+    extra_noise: Option<&[f64]>,
+    hyper: &SeArd,
+) -> Vec<f64> {
+    let (n, d) = (x.nrows(), x.ncols());
+    let ell = hyper.lengthscales();
+    let sf2 = hyper.signal_var();
+    let kf = Mat::from_fn(n, n, |i, j| {
+        let r2: f64 = (0..d)
+            .map(|k| ((x[(i, k)] - x[(j, k)]) / ell[k]).powi(2))
+            .sum();
+        sf2 * (-0.5 * r2).exp()
+    });
+    let mut ky = kf.clone();
+    let shift = noise_diagonal(hyper, n, extra_noise);
+    for i in 0..n {
+        ky[(i, i)] += shift[i];
+    }
+    let chol = linalg::cholesky(ky.as_ref()).unwrap();
+    let kinv = linalg::inverse_from_factor(chol.l.as_ref());
+    let mut alpha = column(y);
+    linalg::solve_llt(chol.l.as_ref(), alpha.as_mut());
+    let w = Mat::from_fn(n, n, |i, j| alpha[(i, 0)] * alpha[(j, 0)] - kinv[(i, j)]);
+    let half_trace = |dk: &dyn Fn(usize, usize) -> f64| {
+        let mut t = 0.0;
+        for i in 0..n {
+            for j in 0..n {
+                t += w[(i, j)] * dk(i, j);
+            }
+        }
+        0.5 * t
+    };
+    let mut grad: Vec<f64> = (0..d)
+        .map(|k| half_trace(&|i, j| kf[(i, j)] * ((x[(i, k)] - x[(j, k)]) / ell[k]).powi(2)))
+        .collect();
+    grad.push(half_trace(&|i, j| kf[(i, j)]));
+    let sn2 = hyper.noise_var();
+    grad.push(half_trace(&|i, j| if i == j { sn2 } else { 0.0 }));
+    grad
 }
 
 impl ExactGp {
@@ -215,6 +288,14 @@ impl ExactGp {
 
     pub fn len(&self) -> usize {
         self.y.len()
+    }
+
+    /// The log marginal likelihood of the training data, from the stored factor.
+    pub fn log_marginal_likelihood(&self) -> f64 {
+        let n = self.y.len();
+        let fit_term: f64 = self.y.iter().zip(&self.alpha).map(|(y, a)| y * a).sum();
+        let log_det_half: f64 = (0..n).map(|i| self.l[(i, i)].ln()).sum();
+        -0.5 * fit_term - log_det_half - 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln()
     }
 
     pub fn is_empty(&self) -> bool {
@@ -314,6 +395,28 @@ mod tests {
     }
 
     #[test]
+    fn fast_gradient_equals_the_straightforward_one() {
+        let (x, y) = toy(40, 4);
+        let noise: Vec<f64> = (0..40).map(|i| 0.02 * (i % 4) as f64).collect();
+        for extra in [None, Some(noise.as_slice())] {
+            let hyper = SeArd::new(&[0.6, 1.1, 2.5, 0.9], 0.8, 0.03);
+            let (_, grad, _) =
+                log_marginal_likelihood(x.as_ref(), &y, extra, &hyper, true).unwrap();
+            let grad = grad.unwrap();
+            let want = lml_gradient_reference(x.as_ref(), &y, extra, &hyper);
+            for k in 0..want.len() {
+                let rel = (grad[k] - want[k]).abs() / want[k].abs().max(1e-3);
+                assert!(
+                    rel < 1e-9,
+                    "param {k}: fast {} vs reference {}",
+                    grad[k],
+                    want[k]
+                );
+            }
+        }
+    }
+
+    #[test]
     fn posterior_on_two_points_equals_closed_form() {
         // 1-D, two training points: invert the 2×2 K_y by hand.
         let (l, sf2, sn2) = (0.8_f64, 1.5_f64, 0.1_f64);
@@ -348,6 +451,7 @@ mod tests {
         let want = -0.5 * quad_y - 0.5 * det.ln() - (2.0 * std::f64::consts::PI).ln();
         let (lml, _, _) = log_marginal_likelihood(x.as_ref(), &ys, None, &gp.hyper, false).unwrap();
         assert!((lml - want).abs() < 1e-12);
+        assert!((gp.log_marginal_likelihood() - want).abs() < 1e-12);
     }
 
     #[test]

@@ -3,13 +3,22 @@
 //! variable u per log hyperparameter, ln h = lo + (hi - lo)·sigmoid(u), so that the bounds
 //! hold by construction and no hyperparameter can leave them or become NaN.
 //!
+//! Fewer evaluations at large N: a warm start on an evenly spaced subset of the rows
+//! (fitted the same way, recursively), then L-BFGS on all N from there, stopping when an
+//! iteration changes the LML by less than `lml_stall_per_point` nats per point. The
+//! hyperparameters returned maximise the likelihood of all N points; the subset only
+//! chooses where the search starts.
+//!
 //! | option | default | meaning (normalised units: inputs and targets have unit variance) |
 //! |---|---|---|
-//! | `max_iters` | 100 | L-BFGS iterations |
+//! | `max_iters` | 100 | L-BFGS iterations (per stage) |
 //! | `lengthscale_bounds` | (1e-2, 1e3) | range of each ℓ_d |
 //! | `signal_var_bounds` | (1e-4, 1e2) | range of σ_f² |
 //! | `noise_var_bounds` | (1e-6, 1e1) | range of σ_n² |
-//! | initial values | ℓ_d = √D, σ_f² = 1, σ_n² = 0.1 | unless `init` is given |
+//! | `lml_stall_per_point` | 1e-5 | stop when an iteration gains less than this LML / N (nats) |
+//! | `warm_start_points` | 500 | N ≥ 2× this: first fit on max(this, N / shrink) evenly spaced rows; 0: off |
+//! | `warm_start_shrink` | 2 | N / subset size of each warm-start stage |
+//! | initial values | [`data_init`]: ℓ_d by the median heuristic, σ_f² = mean y², σ_n² = σ_f²/10 | unless `init` is given |
 
 use std::sync::Mutex;
 
@@ -30,8 +39,15 @@ pub struct FitOptions {
     pub lengthscale_bounds: (f64, f64),
     pub signal_var_bounds: (f64, f64),
     pub noise_var_bounds: (f64, f64),
-    /// Starting point (clamped into the bounds); `None`: the defaults above.
+    /// Starting point (clamped into the bounds); `None`: [`data_init`].
     pub init: Option<SeArd>,
+    /// Stop when one L-BFGS iteration changes the LML by less than this per training
+    /// point (nats; the optimiser's cost is -LML/N).
+    pub lml_stall_per_point: f64,
+    /// Warm start on a subset when N ≥ 2× this (see the module doc); 0: off.
+    pub warm_start_points: usize,
+    /// The warm-start subset has max(`warm_start_points`, N / this) rows (at least 2).
+    pub warm_start_shrink: usize,
 }
 
 impl Default for FitOptions {
@@ -42,6 +58,9 @@ impl Default for FitOptions {
             signal_var_bounds: (1e-4, 1e2),
             noise_var_bounds: (1e-6, 1e1),
             init: None,
+            lml_stall_per_point: 1e-5,
+            warm_start_points: 500,
+            warm_start_shrink: 2,
         }
     }
 }
@@ -58,8 +77,15 @@ pub struct FitReport {
     pub max_jitter: f64,
     /// Why the optimiser stopped.
     pub termination: String,
+    /// Rows of the largest warm-start subset (0: no warm start).
+    #[serde(default)]
+    pub warm_start_points: usize,
+    /// Evaluations on the warm-start subsets (all stages, each cheaper than a full one).
+    #[serde(default)]
+    pub warm_start_evaluations: u64,
 }
 
+#[derive(Clone)]
 struct Bounds {
     lo: Vec<f64>,
     hi: Vec<f64>,
@@ -200,35 +226,133 @@ impl Gradient for ProblemRef<'_, '_> {
     }
 }
 
-/// Default starting point for `d` normalised inputs.
+/// Fixed starting point for `d` normalised inputs (ℓ_d = √D, σ_f² = 1, σ_n² = 0.1).
 pub fn default_init(d: usize) -> SeArd {
     SeArd::new(&vec![(d as f64).sqrt(); d], 1.0, 0.1)
 }
 
-/// Fits the hyperparameters of one output's GP and returns the GP factored at them.
-/// If the optimiser stops on an error (e.g. a failed line search), the best point seen is
-/// used and the reason is in the report.
-pub fn fit_hyperparameters(
+/// Rows sampled by [`data_init`] for the median pairwise distance.
+const MEDIAN_ROWS: usize = 200;
+
+/// Data-driven starting point: every ℓ_d = s_d · median_ij |(x_i - x_j)/s| (the median
+/// heuristic on inputs scaled by their column standard deviations s_d, over up to
+/// [`MEDIAN_ROWS`] evenly spaced rows), σ_f² = mean of y² (the prior mean is zero),
+/// σ_n² = σ_f² / 10. Degenerate data (constant inputs or targets) fall back to
+/// [`default_init`]'s values.
+pub fn data_init(x: MatRef<'_, f64>, y: &[f64]) -> SeArd {
+    let (n, d) = (x.nrows(), x.ncols());
+    let fallback = default_init(d);
+    let std: Vec<f64> = (0..d)
+        .map(|k| {
+            let m = (0..n).map(|i| x[(i, k)]).sum::<f64>() / n.max(1) as f64;
+            let v = (0..n).map(|i| (x[(i, k)] - m).powi(2)).sum::<f64>() / n.max(1) as f64;
+            if v.sqrt() > 1e-12 * (1.0 + m.abs()) {
+                v.sqrt()
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    let rows = evenly_spaced(n, MEDIAN_ROWS);
+    let mut dists = Vec::with_capacity(rows.len() * rows.len() / 2);
+    for (a, &ra) in rows.iter().enumerate() {
+        for &rb in &rows[a + 1..] {
+            let r2: f64 = (0..d)
+                .map(|k| ((x[(ra, k)] - x[(rb, k)]) / std[k]).powi(2))
+                .sum();
+            dists.push(r2.sqrt());
+        }
+    }
+    dists.sort_unstable_by(f64::total_cmp);
+    let median = dists.get(dists.len() / 2).copied().unwrap_or(0.0);
+    let lengthscales: Vec<f64> = if median > 1e-12 && median.is_finite() {
+        std.iter().map(|s| s * median).collect()
+    } else {
+        fallback.lengthscales()
+    };
+    let mean_sq = y.iter().map(|v| v * v).sum::<f64>() / y.len().max(1) as f64;
+    let signal_var = if mean_sq > 1e-12 && mean_sq.is_finite() {
+        mean_sq
+    } else {
+        1.0
+    };
+    SeArd::new(&lengthscales, signal_var, 0.1 * signal_var)
+}
+
+/// `m` (at most n) indices spread evenly over 0..n, in order.
+fn evenly_spaced(n: usize, m: usize) -> Vec<usize> {
+    let m = m.min(n);
+    (0..m).map(|i| i * n / m).collect()
+}
+
+/// The rows `rows` of `v`.
+fn select(v: &[f64], rows: &[usize]) -> Vec<f64> {
+    rows.iter().map(|&i| v[i]).collect()
+}
+
+/// The result of one optimisation (with its warm starts): the best point and the counts.
+struct Search {
+    theta: Vec<f64>,
+    iterations: u64,
+    evaluations: u64,
+    max_jitter: f64,
+    termination: String,
+    warm_start_points: usize,
+    warm_start_evaluations: u64,
+}
+
+/// Warm start (if N is large enough), then L-BFGS from there on all rows.
+fn search(
     x: MatRef<'_, f64>,
     y: &[f64],
     extra_noise: Option<&[f64]>,
     options: &FitOptions,
-) -> Result<(ExactGp, FitReport), GpError> {
-    check_data(x, y, extra_noise)?;
-    let d = x.ncols();
-    let bounds = Bounds::new(d, options)?;
-    let init = options.init.clone().unwrap_or_else(|| default_init(d));
-    if init.dim() != d || !init.is_finite() {
-        return Err(GpError::Hyperparameter(
-            "initial values: wrong size or NaN".into(),
-        ));
-    }
-    let u0 = bounds.to_u(&init.to_vec());
+    bounds: &Bounds,
+    init: Vec<f64>,
+) -> Result<Search, GpError> {
+    let n = x.nrows();
+    let warm = options.warm_start_points;
+    let (start, warm_points, warm_evaluations, warm_jitter) = if warm > 0 && n >= 2 * warm {
+        let rows = evenly_spaced(n, warm.max(n / options.warm_start_shrink.max(2)));
+        let x_sub = super::sparse::select_rows(x, &rows);
+        let y_sub = select(y, &rows);
+        let v_sub = extra_noise.map(|v| select(v, &rows));
+        let sub = search(
+            x_sub.as_ref(),
+            &y_sub,
+            v_sub.as_deref(),
+            options,
+            bounds,
+            init,
+        )?;
+        let points = rows.len().max(sub.warm_start_points);
+        let evaluations = sub.evaluations + sub.warm_start_evaluations;
+        (sub.theta, points, evaluations, sub.max_jitter)
+    } else {
+        (init, 0, 0, 0.0)
+    };
+    let mut found = optimise(x, y, extra_noise, options, bounds, &start)?;
+    found.warm_start_points = warm_points;
+    found.warm_start_evaluations = warm_evaluations;
+    found.max_jitter = found.max_jitter.max(warm_jitter);
+    Ok(found)
+}
+
+/// L-BFGS on the rows given, from `theta0`.
+fn optimise(
+    x: MatRef<'_, f64>,
+    y: &[f64],
+    extra_noise: Option<&[f64]>,
+    options: &FitOptions,
+    bounds: &Bounds,
+    theta0: &[f64],
+) -> Result<Search, GpError> {
+    let u0 = bounds.to_u(theta0);
     let problem = Problem {
         x,
         y,
         extra_noise,
-        bounds,
+        bounds: bounds.clone(),
         state: Mutex::new(ProblemState::default()),
     };
     // Evaluate the start first: if even it fails, the data are the problem.
@@ -240,7 +364,7 @@ pub fn fit_hyperparameters(
     }
     let solver = LBFGS::new(MoreThuenteLineSearch::new(), 7)
         .with_tolerance_grad(1e-6)
-        .and_then(|s| s.with_tolerance_cost(1e-10))
+        .and_then(|s| s.with_tolerance_cost(options.lml_stall_per_point))
         .expect("valid tolerances");
     let outcome = Executor::new(ProblemRef(&problem), solver)
         .configure(|s| s.param(u0.clone()).max_iters(options.max_iters))
@@ -255,18 +379,51 @@ pub fn fit_hyperparameters(
     };
     let st = problem.state.lock().expect("lock");
     let (_, best_u) = st.best.clone().expect("the start was evaluated");
-    let evaluations = st.evaluations;
-    let max_jitter = st.max_jitter;
-    drop(st);
-    let hyper = SeArd::from_vec(&problem.bounds.to_theta(&best_u));
-    let gp = ExactGp::fit(x, y, extra_noise, hyper.clone())?;
-    let (lml, _, _) = log_marginal_likelihood(x, y, extra_noise, &hyper, false)?;
-    let report = FitReport {
-        lml,
+    Ok(Search {
+        theta: problem.bounds.to_theta(&best_u),
         iterations,
-        evaluations,
-        max_jitter: max_jitter.max(gp.jitter),
+        evaluations: st.evaluations,
+        max_jitter: st.max_jitter,
         termination,
+        warm_start_points: 0,
+        warm_start_evaluations: 0,
+    })
+}
+
+/// Fits the hyperparameters of one output's GP and returns the GP factored at them.
+/// If the optimiser stops on an error (e.g. a failed line search), the best point seen is
+/// used and the reason is in the report.
+pub fn fit_hyperparameters(
+    x: MatRef<'_, f64>,
+    y: &[f64],
+    extra_noise: Option<&[f64]>,
+    options: &FitOptions,
+) -> Result<(ExactGp, FitReport), GpError> {
+    check_data(x, y, extra_noise)?;
+    let d = x.ncols();
+    let bounds = Bounds::new(d, options)?;
+    if !(options.lml_stall_per_point >= 0.0 && options.lml_stall_per_point.is_finite()) {
+        return Err(GpError::Hyperparameter(
+            "lml_stall_per_point must be finite and non-negative".into(),
+        ));
+    }
+    let init = options.init.clone().unwrap_or_else(|| data_init(x, y));
+    if init.dim() != d || !init.is_finite() {
+        return Err(GpError::Hyperparameter(
+            "initial values: wrong size or NaN".into(),
+        ));
+    }
+    let found = search(x, y, extra_noise, options, &bounds, init.to_vec())?;
+    let hyper = SeArd::from_vec(&found.theta);
+    let gp = ExactGp::fit(x, y, extra_noise, hyper)?;
+    let report = FitReport {
+        lml: gp.log_marginal_likelihood(),
+        iterations: found.iterations,
+        evaluations: found.evaluations,
+        max_jitter: found.max_jitter.max(gp.jitter),
+        termination: found.termination,
+        warm_start_points: found.warm_start_points,
+        warm_start_evaluations: found.warm_start_evaluations,
     };
     Ok((gp, report))
 }
@@ -308,6 +465,69 @@ mod tests {
         let (lml0, _, _) =
             log_marginal_likelihood(x.as_ref(), &y, None, &default_init(4), false).unwrap();
         assert!(report.lml > lml0);
+    }
+
+    #[test]
+    fn warm_start_reaches_the_full_data_optimum() {
+        let mut rng = rng_for(11, &[2]);
+        let n = 160;
+        let x = Mat::from_fn(n, 3, |_, _| rng.random_range(-2.0..2.0_f64));
+        let y: Vec<f64> = (0..n)
+            .map(|i| {
+                let e: f64 = StandardNormal.sample(&mut rng);
+                (1.2 * x[(i, 0)]).sin() + 0.3 * x[(i, 1)] + 0.1 * e
+            })
+            .collect();
+        let tight = FitOptions {
+            lml_stall_per_point: 1e-10,
+            max_iters: 200,
+            ..Default::default()
+        };
+        let cold_options = FitOptions {
+            warm_start_points: 0,
+            ..tight.clone()
+        };
+        let warm_options = FitOptions {
+            warm_start_points: 30,
+            ..tight
+        };
+        let (_, cold) = fit_hyperparameters(x.as_ref(), &y, None, &cold_options).unwrap();
+        let (_, warm) = fit_hyperparameters(x.as_ref(), &y, None, &warm_options).unwrap();
+        assert_eq!(cold.warm_start_points, 0);
+        // 160 rows: a subset of 80 (= N/2), which warm-starts from 40 (too small for more).
+        assert_eq!(warm.warm_start_points, 80);
+        assert!(warm.warm_start_evaluations > 0);
+        // The subset only chooses the start: both end at the same optimum of all N.
+        assert!(
+            (warm.lml - cold.lml).abs() < 1e-3 * n as f64,
+            "warm {warm:?} cold {cold:?}"
+        );
+        // And the subset's own optimum is not it: its hyperparameters score lower on all N.
+        let rows = evenly_spaced(n, 40);
+        let x_sub = crate::gp::sparse::select_rows(x.as_ref(), &rows);
+        let (sub_gp, _) =
+            fit_hyperparameters(x_sub.as_ref(), &select(&y, &rows), None, &cold_options).unwrap();
+        let (lml_sub, _, _) =
+            log_marginal_likelihood(x.as_ref(), &y, None, &sub_gp.hyper, false).unwrap();
+        assert!(lml_sub < warm.lml, "{lml_sub} vs {}", warm.lml);
+    }
+
+    #[test]
+    fn data_init_uses_the_median_distance_and_target_scale() {
+        // Column 1 is 10x column 0: its length scale comes out 10x as long.
+        let x = Mat::from_fn(50, 2, |i, j| {
+            ((i * 7 % 13) as f64 - 6.0) * if j == 0 { 1.0 } else { 10.0 }
+        });
+        let y: Vec<f64> = (0..50).map(|i| 3.0 * ((i % 5) as f64 - 2.0)).collect();
+        let h = data_init(x.as_ref(), &y);
+        let l = h.lengthscales();
+        assert!((l[1] / l[0] - 10.0).abs() < 1e-9, "{l:?}");
+        let mean_sq = y.iter().map(|v| v * v).sum::<f64>() / 50.0;
+        assert!((h.signal_var() - mean_sq).abs() < 1e-9 * mean_sq);
+        assert!((h.noise_var() - 0.1 * mean_sq).abs() < 1e-9 * mean_sq);
+        // Constant inputs and targets: the fixed defaults, finite.
+        let h = data_init(Mat::<f64>::zeros(5, 3).as_ref(), &[0.0; 5]);
+        assert_eq!(h, default_init(3));
     }
 
     #[test]

@@ -4,6 +4,7 @@
 //! product: |z_i - z_j|² = |z_i|² + |z_j|² - 2 z_iᵀ z_j.
 
 use faer::linalg::matmul::matmul;
+use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::{Accum, Mat, MatRef, Par};
 use serde::{Deserialize, Serialize};
 
@@ -86,12 +87,34 @@ impl SeArd {
         let sq_b = row_sq_norms(z_b);
         let sf2 = self.signal_var();
         for j in 0..k.ncols() {
-            for i in 0..k.nrows() {
-                let r2 = (sq_a[i] + sq_b[j] - 2.0 * k[(i, j)]).max(0.0);
-                // libm, not std: on this machine glibc's exp runs ~30x slower right after
-                // faer's AVX-512 kernels (measured: 1.4 s against 0.08 s per 1e6 calls).
-                k[(i, j)] = sf2 * libm::exp(-0.5 * r2);
-            }
+            exp_of_dot_products(k.col_as_slice_mut(j), &sq_a, sq_b[j], sf2);
+        }
+        k
+    }
+
+    /// Lower triangle of the noise-free Gram matrix of the scaled inputs (diagonal exactly
+    /// σ_f²); the strict upper triangle is zero. Half the work of [`Self::gram_scaled`]:
+    /// the likelihood and its gradient read only this triangle.
+    pub fn gram_lower_scaled(&self, z: MatRef<'_, f64>) -> Mat<f64> {
+        let n = z.nrows();
+        let mut k = Mat::<f64>::zeros(n, n);
+        triangular::matmul(
+            k.as_mut(),
+            BlockStructure::TriangularLower,
+            Accum::Replace,
+            z,
+            BlockStructure::Rectangular,
+            z.transpose(),
+            BlockStructure::Rectangular,
+            1.0,
+            Par::Seq,
+        );
+        let sq = row_sq_norms(z);
+        let sf2 = self.signal_var();
+        for j in 0..n {
+            let col = &mut k.col_as_slice_mut(j)[j..];
+            exp_of_dot_products(col, &sq[j..], sq[j], sf2);
+            col[0] = sf2;
         }
         k
     }
@@ -113,6 +136,82 @@ impl SeArd {
     }
 }
 
+/// Turns dot products z_iᵀz_j (one column of a product, rows i) into kernel values
+/// σ_f² exp(-½ |z_i - z_j|²), in place, from |z_i|² (`sq_rows`) and |z_j|². Runs in
+/// pulp's AVX2 dispatch (when the CPU has it), where the loop with [`exp_nonpositive`]
+/// vectorises: ~3 ns a value against ~14 ns with `libm::exp` (and glibc's exp was measured
+/// ~30x slower still right after faer's AVX-512 kernels).
+fn exp_of_dot_products(col: &mut [f64], sq_rows: &[f64], sq_col: f64, sf2: f64) {
+    struct Op<'a> {
+        col: &'a mut [f64],
+        sq_rows: &'a [f64],
+        sq_col: f64,
+        sf2: f64,
+    }
+    impl pulp::WithSimd for Op<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) {
+            for (k, &sq_i) in self.col.iter_mut().zip(self.sq_rows) {
+                let r2 = (sq_i + self.sq_col - 2.0 * *k).max(0.0);
+                *k = self.sf2 * exp_nonpositive(-0.5 * r2);
+            }
+        }
+    }
+    pulp::Arch::new().dispatch(Op {
+        col,
+        sq_rows,
+        sq_col,
+        sf2,
+    });
+}
+
+/// exp(x) for x ≤ 0, branch-free so that loops over it vectorise: x = k ln 2 + r with
+/// |r| ≤ ½ ln 2, exp(r) by its Taylor series to degree 13 (truncation < 1e-17), times 2^k
+/// built in the exponent bits. Relative error within a few ulp; exactly 1 at 0; 0 below
+/// -708 (where 2^k would leave the normal range).
+#[inline(always)]
+pub(crate) fn exp_nonpositive(x: f64) -> f64 {
+    // 1.5·2^52: adding it rounds to an integer, which then sits in the low mantissa bits.
+    const SHIFTER: f64 = 6755399441055744.0;
+    // ln 2 split so that k·LN2_HI is exact for |k| < 2^20 (fdlibm's constants).
+    const LN2_HI: f64 = 0.693_147_180_369_123_8;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    const INV_FACT: [f64; 14] = [
+        1.0,
+        1.0,
+        1.0 / 2.0,
+        1.0 / 6.0,
+        1.0 / 24.0,
+        1.0 / 120.0,
+        1.0 / 720.0,
+        1.0 / 5040.0,
+        1.0 / 40320.0,
+        1.0 / 362880.0,
+        1.0 / 3628800.0,
+        1.0 / 39916800.0,
+        1.0 / 479001600.0,
+        1.0 / 6227020800.0,
+    ];
+    let underflow = x < -708.0;
+    let x = if underflow { -708.0 } else { x };
+    let t = x * std::f64::consts::LOG2_E + SHIFTER;
+    let k = t - SHIFTER;
+    let r = (x - k * LN2_HI) - k * LN2_LO;
+    let mut p = INV_FACT[13];
+    for c in INV_FACT[..13].iter().rev() {
+        p = p * r + c;
+    }
+    // t's bits minus the shifter's are k (two's complement); 2^k has exponent k + 1023.
+    let k_bits = t.to_bits().wrapping_sub(SHIFTER.to_bits());
+    let two_k = f64::from_bits(k_bits.wrapping_add(1023) << 52);
+    if underflow {
+        0.0
+    } else {
+        p * two_k
+    }
+}
+
 /// |z_i|² for every row.
 pub(crate) fn row_sq_norms(z: MatRef<'_, f64>) -> Vec<f64> {
     let mut sq = vec![0.0; z.nrows()];
@@ -129,6 +228,21 @@ mod tests {
     use super::*;
 
     #[test]
+    fn branch_free_exp_matches_std() {
+        let mut worst: f64 = 0.0;
+        for i in 0..=200_000 {
+            let x = -708.0 * (i as f64 / 200_000.0).powi(2);
+            let want = x.exp();
+            worst = worst.max((exp_nonpositive(x) - want).abs() / want);
+        }
+        assert!(worst < 4.0 * f64::EPSILON, "relative error {worst:e}");
+        assert_eq!(exp_nonpositive(0.0), 1.0);
+        assert_eq!(exp_nonpositive(-0.0), 1.0);
+        assert_eq!(exp_nonpositive(-709.0), 0.0);
+        assert_eq!(exp_nonpositive(f64::NEG_INFINITY), 0.0);
+    }
+
+    #[test]
     fn kernel_matrix_matches_the_formula() {
         let h = SeArd::new(&[0.5, 2.0], 1.7, 0.1);
         let x = Mat::from_fn(4, 2, |i, j| (i as f64) * 0.3 - (j as f64) * 0.7 + 0.1);
@@ -140,6 +254,16 @@ mod tests {
                     + ((x[(i, 1)] - y[(j, 1)]) / 2.0).powi(2);
                 let want = 1.7 * (-0.5 * r2).exp();
                 assert!((k[(i, j)] - want).abs() < 1e-13, "{} vs {want}", k[(i, j)]);
+            }
+        }
+        // The lower-triangle Gram matrix equals the full one there, zero above.
+        let z = h.scale(x.as_ref());
+        let full = h.gram_scaled(z.as_ref());
+        let lower = h.gram_lower_scaled(z.as_ref());
+        for i in 0..4 {
+            for j in 0..4 {
+                let want = if i >= j { full[(i, j)] } else { 0.0 };
+                assert!((lower[(i, j)] - want).abs() < 1e-14);
             }
         }
     }

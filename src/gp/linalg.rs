@@ -25,8 +25,15 @@ pub struct Cholesky {
 /// the factorisation is retried with a growing diagonal jitter; the jitter used is returned
 /// so that callers can report it.
 pub fn cholesky(a: MatRef<'_, f64>) -> Result<Cholesky, GpError> {
+    cholesky_shifted(a, &vec![0.0; a.nrows()])
+}
+
+/// Factors `a + diag(shift)` (the lower triangle of `a` is read), with the jitter
+/// escalation of [`cholesky`]. One copy of `a` per attempt, no other N² work.
+pub fn cholesky_shifted(a: MatRef<'_, f64>, shift: &[f64]) -> Result<Cholesky, GpError> {
     let n = a.nrows();
-    let mean_diag = (0..n).map(|i| a[(i, i)].abs()).sum::<f64>() / n.max(1) as f64;
+    assert_eq!(shift.len(), n, "one diagonal shift per row");
+    let mean_diag = (0..n).map(|i| (a[(i, i)] + shift[i]).abs()).sum::<f64>() / n.max(1) as f64;
     let scale = if mean_diag > 0.0 && mean_diag.is_finite() {
         mean_diag
     } else {
@@ -39,10 +46,10 @@ pub fn cholesky(a: MatRef<'_, f64>) -> Result<Cholesky, GpError> {
     ));
     let mut jitter = 0.0;
     let mut relative = 1e-10;
+    let mut l = a.to_owned();
     loop {
-        let mut l = a.to_owned();
         for i in 0..n {
-            l[(i, i)] += jitter;
+            l[(i, i)] = a[(i, i)] + shift[i] + jitter;
         }
         let result = llt::factor::cholesky_in_place(
             l.as_mut(),
@@ -54,9 +61,7 @@ pub fn cholesky(a: MatRef<'_, f64>) -> Result<Cholesky, GpError> {
         match result {
             Ok(_) => {
                 for j in 1..n {
-                    for i in 0..j {
-                        l[(i, j)] = 0.0;
-                    }
+                    l.col_as_slice_mut(j)[..j].fill(0.0);
                 }
                 return Ok(Cholesky { l, jitter });
             }
@@ -69,6 +74,7 @@ pub fn cholesky(a: MatRef<'_, f64>) -> Result<Cholesky, GpError> {
                 }
                 jitter = relative * scale;
                 relative *= 10.0;
+                l.as_mut().copy_from(a);
             }
         }
     }
@@ -93,14 +99,22 @@ pub fn solve_llt(l: MatRef<'_, f64>, mut rhs: MatMut<'_, f64>) {
 /// (L Lᵀ)⁻¹ as a full symmetric matrix.
 pub fn inverse_from_factor(l: MatRef<'_, f64>) -> Mat<f64> {
     let n = l.nrows();
-    let mut out = Mat::<f64>::zeros(n, n);
-    let mut mem = MemBuffer::new(llt::inverse::inverse_scratch::<f64>(n, Par::Seq));
-    llt::inverse::inverse(out.as_mut(), l, Par::Seq, MemStack::new(&mut mem));
+    let mut out = inverse_lower_from_factor(l);
     for j in 0..n {
         for i in (j + 1)..n {
             out[(j, i)] = out[(i, j)];
         }
     }
+    out
+}
+
+/// The lower triangle (with the diagonal) of (L Lᵀ)⁻¹; the strict upper triangle is zero.
+/// N³ flops after the factorisation: L⁻¹, then the triangular product L⁻ᵀL⁻¹.
+pub fn inverse_lower_from_factor(l: MatRef<'_, f64>) -> Mat<f64> {
+    let n = l.nrows();
+    let mut out = Mat::<f64>::zeros(n, n);
+    let mut mem = MemBuffer::new(llt::inverse::inverse_scratch::<f64>(n, Par::Seq));
+    llt::inverse::inverse(out.as_mut(), l, Par::Seq, MemStack::new(&mut mem));
     out
 }
 
