@@ -56,13 +56,15 @@ pub fn summarise(
             completed,
         };
     }
-    let mean_distance_m = distances_m.iter().sum::<f64>() / n as f64;
     let max_distance_m = distances_m
         .iter()
         .copied()
         .fold(f64::NEG_INFINITY, f64::max);
+    // Rounding can put a sum of equal distances a few ulps above the largest one (three
+    // full courses of 1.645 m averaged 1.6450000000000002): the bounds hold exactly.
+    let mean_distance_m = (distances_m.iter().sum::<f64>() / n as f64).min(max_distance_m);
     let fractions: Vec<f64> = distances_m.iter().map(|d| d / course_length_m).collect();
-    let success_rate = mean_distance_m / course_length_m;
+    let success_rate = (fractions.iter().sum::<f64>() / n as f64).clamp(0.0, 1.0);
     let (ci_low, ci_high) = t_interval_95(&fractions, success_rate);
     CellSummary {
         rounds: n,
@@ -253,6 +255,10 @@ mod tests {
         // All rounds complete: rate 1, zero-width interval; a wide one is clipped.
         let all = summarise(&[2.0, 2.0, 2.0], course, 0, 3);
         assert_eq!((all.success_rate, all.ci_low, all.ci_high), (1.0, 1.0, 1.0));
+        // A course whose length does not add up exactly still gives exactly 1.
+        let full = summarise(&[1.645; 3], 1.645, 0, 3);
+        assert_eq!((full.success_rate, full.ci_low, full.ci_high), (1.0, 1.0, 1.0));
+        assert_eq!(full.mean_distance_m, 1.645);
         let wide = summarise(&[0.0, 2.0], course, 1, 1);
         assert_eq!((wide.ci_low, wide.ci_high), (0.0, 1.0));
         let one = summarise(&[0.4], course, 1, 0);
