@@ -11,14 +11,12 @@ use serde::Serialize;
 
 use crate::nn::policy::Actor;
 use crate::rl::{Env, EnvError, Step};
-use crate::task::{StepInfo, SupportPhase};
+use crate::task::{StepInfo, SupportPhase, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ControlError {
     #[error("malformed controller spec {0:?}: expected nominal, policy:FILE or hgp:DIR")]
     Spec(String),
-    #[error("controller {name}: {message}")]
-    Load { name: String, message: String },
     #[error("controller {name} produced an invalid action: {message}")]
     Act { name: String, message: String },
     #[error("controller {name} failed to learn: {message}")]
@@ -105,7 +103,74 @@ impl Controller for NominalController {
     }
 }
 
+/// Why [`LoadedController::load`] failed; the commands add how to remake the artifact.
+#[derive(Debug, thiserror::Error)]
+pub enum ControllerLoadError {
+    /// The artifact is not there: the policy file, or the `hgp/` directory (reported as the
+    /// directory when its model file is missing).
+    #[error("missing controller artifact {}", path.display())]
+    Missing { path: PathBuf },
+    /// The artifact is there but unreadable, corrupt or of another layout.
+    #[error("controller {name}: {message}")]
+    Invalid { name: String, message: String },
+}
+
+/// A controller loaded once (artifact read and checked against the balance task's
+/// dimensions), from which every episode or round gets a fresh instance: the model-based
+/// controller adapts within an episode, so each one starts from a clone of the loaded state.
+#[derive(Clone)]
+pub enum LoadedController {
+    Nominal,
+    Policy(Box<PolicyController>),
+    Hgp(Box<HgpController>),
+}
+
+impl LoadedController {
+    /// Loads `spec`; `seed` names the model-based controller's random stream.
+    pub fn load(spec: &ControllerSpec, seed: u64) -> Result<Self, ControllerLoadError> {
+        match spec {
+            ControllerSpec::Nominal => Ok(LoadedController::Nominal),
+            ControllerSpec::Policy(path) => {
+                if !path.exists() {
+                    return Err(ControllerLoadError::Missing { path: path.clone() });
+                }
+                let policy = PolicyController::load(path, STATE_DIM, ACTION_DIM, ACTION_BOUND_RAD)?;
+                Ok(LoadedController::Policy(Box::new(policy)))
+            }
+            ControllerSpec::Hgp(dir) => {
+                if !dir.join(crate::hgp::artifact::MODEL_FILE).exists() {
+                    return Err(ControllerLoadError::Missing { path: dir.clone() });
+                }
+                Ok(LoadedController::Hgp(Box::new(HgpController::load(
+                    dir, seed,
+                )?)))
+            }
+        }
+    }
+
+    /// The same controller with a policy renamed to `name` (e.g. its config name, `hrl`);
+    /// the nominal and model-based controllers keep theirs (`nominal`, `hgp:DIR`).
+    pub fn with_policy_name(mut self, name: &str) -> Self {
+        if let LoadedController::Policy(policy) = &mut self {
+            policy.name = name.to_string();
+        }
+        self
+    }
+
+    /// A fresh instance, in the state just after loading.
+    pub fn instantiate(&self) -> Box<dyn Controller> {
+        match self {
+            LoadedController::Nominal => Box::new(NominalController {
+                action_dim: ACTION_DIM,
+            }),
+            LoadedController::Policy(policy) => Box::new(PolicyController::clone(policy)),
+            LoadedController::Hgp(hgp) => Box::new(HgpController::clone(hgp)),
+        }
+    }
+}
+
 /// A trained actor, run greedily.
+#[derive(Clone)]
 pub struct PolicyController {
     pub name: String,
     pub actor: Actor<f32>,
@@ -118,10 +183,10 @@ impl PolicyController {
         obs_dim: usize,
         action_dim: usize,
         action_bound: f64,
-    ) -> Result<Self, ControlError> {
+    ) -> Result<Self, ControllerLoadError> {
         let name = format!("policy:{}", path.display());
         let actor = Actor::load(path, obs_dim, action_dim, action_bound).map_err(|e| {
-            ControlError::Load {
+            ControllerLoadError::Invalid {
                 name: name.clone(),
                 message: e.to_string(),
             }
@@ -153,13 +218,14 @@ pub struct HgpController {
 
 impl HgpController {
     /// Loads an `hgp/` artifact; `seed` names the controller's random stream.
-    pub fn load(dir: &std::path::Path, seed: u64) -> Result<Self, ControlError> {
+    pub fn load(dir: &std::path::Path, seed: u64) -> Result<Self, ControllerLoadError> {
         let name = format!("hgp:{}", dir.display());
-        let inner =
-            crate::hgp::ModelBasedController::load(dir, seed).map_err(|e| ControlError::Load {
+        let inner = crate::hgp::ModelBasedController::load(dir, seed).map_err(|e| {
+            ControllerLoadError::Invalid {
                 name: name.clone(),
                 message: e.to_string(),
-            })?;
+            }
+        })?;
         Ok(HgpController { name, inner })
     }
 }
@@ -301,5 +367,68 @@ mod tests {
         for bad in ["", "policy:", "hgp", "random", "policy"] {
             assert!(bad.parse::<ControllerSpec>().is_err(), "{bad:?}");
         }
+    }
+
+    #[test]
+    fn loaded_controllers_report_missing_and_invalid_artifacts_and_instances_act_as_loaded() {
+        let tmp = tempfile::tempdir().unwrap();
+        // Missing artifacts name their path: the policy file, the hgp directory.
+        let file = tmp.path().join("none.safetensors");
+        match LoadedController::load(&ControllerSpec::Policy(file.clone()), 1) {
+            Err(ControllerLoadError::Missing { path }) => assert_eq!(path, file),
+            other => panic!("missing policy: {:?}", other.err()),
+        }
+        let dir = tmp.path().join("hgp");
+        std::fs::create_dir(&dir).unwrap(); // a directory without its model file
+        match LoadedController::load(&ControllerSpec::Hgp(dir.clone()), 1) {
+            Err(ControllerLoadError::Missing { path }) => assert_eq!(path, dir),
+            other => panic!("missing hgp model: {:?}", other.err()),
+        }
+        // Nominal: the zero action.
+        let nominal = LoadedController::load(&ControllerSpec::Nominal, 1).unwrap();
+        let mut c = nominal.instantiate();
+        assert_eq!(c.name(), "nominal");
+        assert_eq!(c.act(&[0.1; STATE_DIM]).unwrap(), vec![0.0; ACTION_DIM]);
+        // An actor of another state dimension is invalid, named after its file.
+        let mut rng = crate::seeding::rng_for(4, &[]);
+        let wrong = tmp.path().join("wrong.safetensors");
+        Actor::new(
+            crate::nn::Normalizer::identity(STATE_DIM + 1),
+            &[8],
+            ACTION_DIM,
+            ACTION_BOUND_RAD,
+            &mut rng,
+        )
+        .unwrap()
+        .save(&wrong, &[])
+        .unwrap();
+        match LoadedController::load(&ControllerSpec::Policy(wrong.clone()), 1) {
+            Err(e @ ControllerLoadError::Invalid { .. }) => assert!(
+                e.to_string()
+                    .starts_with(&format!("controller policy:{}: ", wrong.display())),
+                "{e}"
+            ),
+            other => panic!("wrong dimension: {:?}", other.err()),
+        }
+        // A valid actor: every instance acts like the saved actor, renamed on request.
+        let actor = Actor::new(
+            crate::nn::Normalizer::identity(STATE_DIM),
+            &[8],
+            ACTION_DIM,
+            ACTION_BOUND_RAD,
+            &mut rng,
+        )
+        .unwrap();
+        let good = tmp.path().join("good.safetensors");
+        actor.save(&good, &[]).unwrap();
+        let loaded = LoadedController::load(&ControllerSpec::Policy(good.clone()), 1).unwrap();
+        let obs: Vec<f64> = (0..STATE_DIM).map(|i| 0.01 * i as f64).collect();
+        let mut first = loaded.instantiate();
+        assert_eq!(first.name(), format!("policy:{}", good.display()));
+        let expected = actor.clone().act(&obs).unwrap();
+        assert_eq!(first.act(&obs).unwrap(), expected);
+        let mut renamed = loaded.with_policy_name("hrl").instantiate();
+        assert_eq!(renamed.name(), "hrl");
+        assert_eq!(renamed.act(&obs).unwrap(), expected);
     }
 }

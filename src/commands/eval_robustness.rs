@@ -27,15 +27,13 @@ use serde::{Deserialize, Serialize};
 use serde_json::json;
 
 use crate::config::{ConfigError, Stage};
-use crate::control::{
-    ControlError, Controller, ControllerSpec, HgpController, NominalController, PolicyController,
-};
+use crate::control::{ControlError, ControllerSpec, LoadedController};
 use crate::progress::{Progress, ProgressMode};
 use crate::robustness::{
     self, course_length_m, output, runner::run_grid_jobs, ControllerEntry, Grid, GridKind,
     GridResult, GridValues, RunPlan,
 };
-use crate::task::{BalanceEnv, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
+use crate::task::BalanceEnv;
 
 use super::{Ctx, UsageError};
 
@@ -255,34 +253,13 @@ pub struct Args {
     pub shard: Option<crate::shard::ShardSpec>,
 }
 
-/// A resolved controller: what to instantiate for every round.
-enum Source {
-    Nominal,
-    Policy(Box<PolicyController>),
-    /// Cloned fresh for every round: the controller adapts on-line within a round.
-    Hgp(Box<HgpController>),
-}
-
-fn entry(name: &str, source: Source) -> ControllerEntry {
-    let name_owned = name.to_string();
+/// The entry of controller `name`: a fresh instance of `loaded` for every round (the
+/// model-based controller adapts on-line within a round), a policy renamed to `name`.
+fn entry(name: &str, loaded: LoadedController) -> ControllerEntry {
+    let loaded = loaded.with_policy_name(name);
     ControllerEntry {
         name: name.to_string(),
-        make: match source {
-            Source::Nominal => Box::new(|| {
-                Ok(Box::new(NominalController {
-                    action_dim: ACTION_DIM,
-                }) as Box<dyn Controller>)
-            }),
-            Source::Policy(policy) => Box::new(move || {
-                Ok(Box::new(PolicyController {
-                    name: name_owned.clone(),
-                    actor: policy.actor.clone(),
-                }) as Box<dyn Controller>)
-            }),
-            Source::Hgp(hgp) => {
-                Box::new(move || Ok(Box::new((*hgp).clone()) as Box<dyn Controller>))
-            }
-        },
+        make: Box::new(move || Ok(loaded.instantiate())),
     }
 }
 
@@ -294,7 +271,7 @@ fn resolve(
     stage: Stage,
 ) -> anyhow::Result<ControllerEntry> {
     if name == "nominal" {
-        return Ok(entry(name, Source::Nominal));
+        return Ok(entry(name, LoadedController::Nominal));
     }
     let template = cfg.controller_specs.get(name).ok_or_else(|| {
         UsageError::Invalid(format!(
@@ -319,34 +296,15 @@ fn resolve(
             ctx.path(p)
         }
     };
-    match spec {
-        ControllerSpec::Nominal => Ok(entry(name, Source::Nominal)),
-        ControllerSpec::Hgp(dir) => {
-            let dir = absolute(&dir);
-            if !dir.join(crate::hgp::artifact::MODEL_FILE).exists() {
-                return Err(UsageError::MissingArtifact {
-                    path: dir,
-                    make_with: "naohrl fit-hgp".into(),
-                }
-                .into());
-            }
-            let seed =
-                crate::seeding::derive_seed(ctx.config.seed, &[crate::seeding::stream::ROBUSTNESS]);
-            let hgp = HgpController::load(&dir, seed).map_err(|e| {
-                UsageError::Invalid(format!("{e} (remake it with `naohrl fit-hgp`)"))
-            })?;
-            Ok(entry(name, Source::Hgp(Box::new(hgp))))
-        }
-        ControllerSpec::Policy(path) => {
-            let path = absolute(&path);
-            if !path.exists() {
-                return Err(UsageError::MissingArtifact { path, make_with }.into());
-            }
-            let policy = PolicyController::load(&path, STATE_DIM, ACTION_DIM, ACTION_BOUND_RAD)
-                .map_err(|e| UsageError::Invalid(format!("{e} (remake it with `{make_with}`)")))?;
-            Ok(entry(name, Source::Policy(Box::new(policy))))
-        }
-    }
+    let (spec, make_with) = match spec {
+        ControllerSpec::Nominal => (ControllerSpec::Nominal, make_with),
+        ControllerSpec::Hgp(dir) => (ControllerSpec::Hgp(absolute(&dir)), "naohrl fit-hgp".into()),
+        ControllerSpec::Policy(path) => (ControllerSpec::Policy(absolute(&path)), make_with),
+    };
+    let seed = crate::seeding::derive_seed(ctx.config.seed, &[crate::seeding::stream::ROBUSTNESS]);
+    let loaded = LoadedController::load(&spec, seed)
+        .map_err(|e| UsageError::controller_load(e, &make_with))?;
+    Ok(entry(name, loaded))
 }
 
 fn cell_json(grid: GridKind, result: &robustness::runner::CellResult) -> serde_json::Value {

@@ -28,6 +28,20 @@ pub enum UsageError {
     MissingArtifact { path: PathBuf, make_with: String },
 }
 
+impl UsageError {
+    /// A controller that failed to load, with how to remake its artifact (`make_with`).
+    pub fn controller_load(error: crate::control::ControllerLoadError, make_with: &str) -> Self {
+        use crate::control::ControllerLoadError;
+        match error {
+            ControllerLoadError::Missing { path } => UsageError::MissingArtifact {
+                path,
+                make_with: make_with.to_string(),
+            },
+            invalid => UsageError::Invalid(format!("{invalid} (remake it with `{make_with}`)")),
+        }
+    }
+}
+
 /// Exit status for an error chain: 2 for bad usage or config, 1 otherwise. An input
 /// artifact that is missing, corrupt or of another layout counts as bad usage (the fix is
 /// to remake it), like a missing one; failing to write counts as any other failure.

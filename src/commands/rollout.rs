@@ -11,13 +11,12 @@ use serde::Serialize;
 
 use crate::commands::{Ctx, UsageError};
 use crate::control::{
-    run_episode, ControlError, Controller, ControllerSpec, HgpController, NominalController,
-    PolicyController, StepObserver,
+    run_episode, ControlError, Controller, ControllerSpec, LoadedController, StepObserver,
 };
 use crate::recording::EpisodeRecorder;
 use crate::seeding::{derive_seed, stream};
 use crate::sim::PlatformSpec;
-use crate::task::{BalanceEnv, EpisodeEnd, StepInfo, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
+use crate::task::{BalanceEnv, EpisodeEnd, StepInfo};
 
 /// Arguments of `naohrl rollout`.
 #[derive(Debug, Clone, clap::Args)]
@@ -106,42 +105,14 @@ pub fn controlled_episode(
     })
 }
 
-/// The controller named by `--controller`, checked against the task's dimensions.
-fn make_controller(spec: &ControllerSpec, seed: u64) -> anyhow::Result<Box<dyn Controller>> {
-    Ok(match spec {
-        ControllerSpec::Nominal => Box::new(NominalController {
-            action_dim: ACTION_DIM,
-        }),
-        ControllerSpec::Policy(path) => {
-            if !path.exists() {
-                return Err(UsageError::MissingArtifact {
-                    path: path.clone(),
-                    make_with: "naohrl pretrain` or `naohrl train".into(),
-                }
-                .into());
-            }
-            Box::new(
-                PolicyController::load(path, STATE_DIM, ACTION_DIM, ACTION_BOUND_RAD).map_err(
-                    |e| {
-                        UsageError::Invalid(format!(
-                            "{e} (remake it with `naohrl pretrain` or `naohrl train`)"
-                        ))
-                    },
-                )?,
-            )
-        }
-        ControllerSpec::Hgp(dir) => {
-            if !dir.join(crate::hgp::artifact::MODEL_FILE).exists() {
-                return Err(UsageError::MissingArtifact {
-                    path: dir.clone(),
-                    make_with: "naohrl fit-hgp".into(),
-                }
-                .into());
-            }
-            Box::new(HgpController::load(dir, seed).map_err(|e| {
-                UsageError::Invalid(format!("{e} (remake it with `naohrl fit-hgp`)"))
-            })?)
-        }
+/// Loads the controller named by `--controller`, checked against the task's dimensions.
+fn load_controller(spec: &ControllerSpec, seed: u64) -> anyhow::Result<LoadedController> {
+    LoadedController::load(spec, seed).map_err(|e| {
+        let make_with = match spec {
+            ControllerSpec::Hgp(_) => "naohrl fit-hgp",
+            _ => "naohrl pretrain` or `naohrl train",
+        };
+        UsageError::controller_load(e, make_with).into()
     })
 }
 
@@ -157,7 +128,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     let controller_seed = derive_seed(ctx.config.seed, &[stream::ROLLOUT, u64::MAX]);
     // Load the controller once (errors before any work); each episode gets a fresh copy
     // of its initial state, since the model-based controller adapts within an episode.
-    make_controller(&spec, controller_seed)?;
+    let loaded = load_controller(&spec, controller_seed)?;
     // A recording that could not be written fails here, not after the episode.
     if let Some(path) = &args.record {
         let dir = path
@@ -182,7 +153,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     };
     let first = controlled_episode(
         &mut first_env,
-        make_controller(&spec, controller_seed)?.as_mut(),
+        loaded.instantiate().as_mut(),
         seed_of(0),
         recorder.as_mut(),
     )?;
@@ -197,7 +168,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             .into_par_iter()
             .map(|episode| {
                 let mut env = make_env(ctx, platform)?;
-                let mut controller = make_controller(&spec, controller_seed)?;
+                let mut controller = loaded.instantiate();
                 controlled_episode(&mut env, controller.as_mut(), seed_of(episode), None)
             })
             .collect()

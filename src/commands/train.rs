@@ -22,7 +22,7 @@ use sha2::Digest;
 
 use super::{Ctx, UsageError};
 use crate::config::{ConfigError, Stage};
-use crate::control::{Controller, NominalController};
+use crate::control::{Controller, ControllerSpec, LoadedController};
 use crate::nn::{Actor, Normalizer};
 use crate::progress::{Progress, ProgressMode};
 use crate::rl::Ddpg;
@@ -159,10 +159,10 @@ pub fn make_model_based_controller(
     hgp_dir: &Path,
     seed: u64,
 ) -> anyhow::Result<Box<dyn Controller>> {
-    Ok(Box::new(
-        crate::control::HgpController::load(hgp_dir, seed)
-            .map_err(|e| usage(format!("{e} (remake it with `naohrl fit-hgp`)")))?,
-    ))
+    let spec = ControllerSpec::Hgp(hgp_dir.to_path_buf());
+    let loaded = LoadedController::load(&spec, seed)
+        .map_err(|e| UsageError::controller_load(e, "naohrl fit-hgp"))?;
+    Ok(loaded.instantiate())
 }
 
 /// Observation scaling of a DDPG agent without a pretrained actor: CoP about 0 with a 2 cm
@@ -270,9 +270,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
                 name: method.name().into(),
                 agent: new_agent(seed)?,
             })),
-            Method::Nominal => TrialController::Other(Box::new(NominalController {
-                action_dim: ACTION_DIM,
-            })),
+            Method::Nominal => TrialController::Other(LoadedController::Nominal.instantiate()),
             Method::ModelBased => {
                 TrialController::Other(make_model_based_controller(&hgp_dir, seed)?)
             }

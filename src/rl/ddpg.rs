@@ -6,7 +6,8 @@
 //! 1. y = r + γ (1 − terminated) Q'(s', μ'(s')) (a time-limit cut bootstraps);
 //! 2. critic: one Adam step on (1/N) Σ (Q(s, a) − y)²;
 //! 3. actor: one Adam step on −(1/N) Σ Q(s, μ(s)), the gradient reaching μ through
-//!    ∂Q/∂a of the just-updated critic;
+//!    ∂Q/∂a of the just-updated critic (from the `actor_delay_updates`-th update on;
+//!    before that the actor is not evaluated);
 //! 4. θ' ← τ θ + (1 − τ) θ' for both targets.
 //!
 //! The agent's whole state (four networks, two Adam states, replay buffer, its random
@@ -45,8 +46,9 @@ pub enum RlError {
 pub struct UpdateStats {
     /// (1/N) Σ (Q − y)².
     pub critic_loss: f64,
-    /// −(1/N) Σ Q(s, μ(s)).
-    pub actor_loss: f64,
+    /// −(1/N) Σ Q(s, μ(s)) (plus the action penalty); `None` during the critic-only
+    /// warm-up (`actor_delay_updates`), when the actor is not evaluated.
+    pub actor_loss: Option<f64>,
     /// Mean Q(s, a) over the minibatch.
     pub mean_q: f64,
 }
@@ -299,13 +301,15 @@ impl Ddpg {
         self.critic_opt.step(p, g)?;
 
         // 3. Actor step through ∂Q/∂a of the updated critic, plus the action penalty
-        //    λ·mean_d (a_d/b)², once the critic has had its head start.
-        let action = self.actor.forward(&batch.obs, n)?;
-        self.policy_actions.clear();
-        self.policy_actions.extend_from_slice(action);
-        let q_pi = self.critic.forward(&batch.obs, &self.policy_actions, n)?;
-        let mut actor_loss = -q_pi.iter().map(|&v| v as f64).sum::<f64>() / n as f64;
+        //    λ·mean_d (a_d/b)², once the critic has had its head start (before that the
+        //    actor is not evaluated at all).
+        let mut actor_loss = None;
         if self.updates >= self.config.actor_delay_updates {
+            let action = self.actor.forward(&batch.obs, n)?;
+            self.policy_actions.clear();
+            self.policy_actions.extend_from_slice(action);
+            let q_pi = self.critic.forward(&batch.obs, &self.policy_actions, n)?;
+            let mut loss = -q_pi.iter().map(|&v| v as f64).sum::<f64>() / n as f64;
             self.grad.clear();
             self.grad.resize(n, -inv_n);
             self.critic.backward(&self.grad)?;
@@ -321,12 +325,13 @@ impl Ddpg {
                     *g += scale * a;
                     penalty += (a / b).powi(2) as f64;
                 }
-                actor_loss += self.config.action_l2 * penalty / (n * self.action_dim) as f64;
+                loss += self.config.action_l2 * penalty / (n * self.action_dim) as f64;
             }
             self.actor.backward(&action_grad)?;
             self.action_grad = action_grad;
             let (p, g) = self.actor.net.params_and_grads_mut();
             self.actor_opt.step(p, g)?;
+            actor_loss = Some(loss);
         }
 
         // 4. Targets follow.

@@ -293,3 +293,29 @@ fn ddpg_swings_up_the_pendulum_for_three_of_three_seeds() {
         );
     }
 }
+
+#[test]
+fn actor_loss_is_reported_only_once_the_actor_learns() {
+    // During the critic-only warm-up the actor is not evaluated, so there is no actor loss.
+    let config = DdpgConfig {
+        learning_starts: 1000, // updates only by hand below
+        actor_delay_updates: 3,
+        ..tiny_config()
+    };
+    let mut agent = Ddpg::new(config, Normalizer::identity(1), 1, 1.0, rng_for(9, &[])).unwrap();
+    let obs = [0.5];
+    for _ in 0..20 {
+        let a = agent.act(&obs).unwrap();
+        agent.observe(&obs, &a, 1.0, &obs, false).unwrap();
+    }
+    for update in 0..3 {
+        let stats = agent.update().unwrap();
+        assert_eq!(stats.actor_loss, None, "update {update} is in the warm-up");
+        assert!(stats.critic_loss.is_finite());
+    }
+    let loss = agent.update().unwrap().actor_loss;
+    assert!(
+        loss.is_some_and(f64::is_finite),
+        "actor loss after the warm-up: {loss:?}"
+    );
+}
