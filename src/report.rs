@@ -105,6 +105,54 @@ fn grid_table(path: &Path, cell_columns: &[&str]) -> Option<String> {
     Some(out)
 }
 
+/// A magnitude × frequency grid as one Markdown table per controller (rows: magnitude,
+/// columns: frequency), the layout of the paper's Figure 12; one row per controller with a
+/// column per cell would be 70 columns wide.
+fn heat_tables(path: &Path) -> Option<String> {
+    let (header, rows) = read_csv(path)?;
+    let controller = column(&header, "controller")?;
+    let rate = column(&header, "success_rate")?;
+    let magnitude = column(&header, "magnitude_deg")?;
+    let frequency = column(&header, "frequency_hz")?;
+    let mut controllers: Vec<&str> = Vec::new();
+    let mut magnitudes: Vec<&str> = Vec::new();
+    let mut frequencies: Vec<&str> = Vec::new();
+    for row in &rows {
+        for (list, i) in [
+            (&mut controllers, controller),
+            (&mut magnitudes, magnitude),
+            (&mut frequencies, frequency),
+        ] {
+            if !list.contains(&row[i].as_str()) {
+                list.push(&row[i]);
+            }
+        }
+    }
+    let mut out = String::new();
+    for name in &controllers {
+        let _ = write!(out, "{name}:\n\n| magnitude \\ frequency |");
+        for f in &frequencies {
+            let _ = write!(out, " {f} Hz |");
+        }
+        out.push_str("\n|---|");
+        out.push_str(&"---|".repeat(frequencies.len()));
+        out.push('\n');
+        for m in &magnitudes {
+            let _ = write!(out, "| {m}° |");
+            for f in &frequencies {
+                let value = rows
+                    .iter()
+                    .find(|r| r[controller] == *name && r[magnitude] == *m && r[frequency] == *f)
+                    .map_or("–".into(), |r| fmt_rate(&r[rate]));
+                let _ = write!(out, " {value} |");
+            }
+            out.push('\n');
+        }
+        out.push('\n');
+    }
+    Some(out)
+}
+
 fn image(out: &mut String, run_dir: &Path, relative: &str, caption: &str) {
     if run_dir.join(relative).exists() {
         let _ = writeln!(out, "![{caption}]({relative})\n");
@@ -213,7 +261,13 @@ pub fn write_report(
                 "Beyond the paper (its future work): pitch and roll at once.",
             ),
         ] {
-            let Some(table) = grid_table(&robustness.join(format!("{grid}.csv")), cells) else {
+            let csv = robustness.join(format!("{grid}.csv"));
+            let table = if cells.len() == 2 {
+                heat_tables(&csv)
+            } else {
+                grid_table(&csv, cells)
+            };
+            let Some(table) = table else {
                 continue;
             };
             let _ = writeln!(out, "### {grid}\n\n{table}\n{paper} CSV: [`robustness/{grid}.csv`](robustness/{grid}.csv).\n");
@@ -243,6 +297,32 @@ mod tests {
         assert!(table.contains("| 4° @ 0.25 Hz |"), "{table}");
         assert!(table.contains("| nominal | 0.50 |"), "{table}");
         assert!(table.contains("| hrl | 0.75 |"), "{table}");
+    }
+
+    #[test]
+    fn heat_tables_put_magnitudes_in_rows_and_frequencies_in_columns() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("g.csv");
+        std::fs::write(
+            &path,
+            "controller,magnitude_deg,frequency_hz,platform,success_rate\n\
+             nominal,2,0.1,\"sine-pitch:2@0.1\",1\n\
+             nominal,2,0.25,\"sine-pitch:2@0.25\",0.5\n\
+             nominal,4,0.1,\"sine-pitch:4@0.1\",0.25\n\
+             hrl,2,0.1,\"sine-pitch:2@0.1\",0.75\n",
+        )
+        .unwrap();
+        let tables = heat_tables(&path).unwrap();
+        let nominal = &tables[tables.find("nominal:").unwrap()..tables.find("hrl:").unwrap()];
+        assert!(
+            nominal.contains("| magnitude \\ frequency | 0.1 Hz | 0.25 Hz |"),
+            "{tables}"
+        );
+        assert!(nominal.contains("| 2° | 1.00 | 0.50 |"), "{tables}");
+        // A cell the CSV lacks is a dash, not a number.
+        assert!(nominal.contains("| 4° | 0.25 | – |"), "{tables}");
+        let hrl = &tables[tables.find("hrl:").unwrap()..];
+        assert!(hrl.contains("| 2° | 0.75 | – |"), "{tables}");
     }
 
     #[test]

@@ -257,7 +257,10 @@ mod tests {
         assert_eq!((all.success_rate, all.ci_low, all.ci_high), (1.0, 1.0, 1.0));
         // A course whose length does not add up exactly still gives exactly 1.
         let full = summarise(&[1.645; 3], 1.645, 0, 3);
-        assert_eq!((full.success_rate, full.ci_low, full.ci_high), (1.0, 1.0, 1.0));
+        assert_eq!(
+            (full.success_rate, full.ci_low, full.ci_high),
+            (1.0, 1.0, 1.0)
+        );
         assert_eq!(full.mean_distance_m, 1.645);
         let wide = summarise(&[0.0, 2.0], course, 1, 1);
         assert_eq!((wide.ci_low, wide.ci_high), (0.0, 1.0));
