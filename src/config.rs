@@ -135,6 +135,8 @@ pub struct Config {
     #[serde(default)]
     pub train: crate::commands::train::TrainConfig,
     #[serde(default)]
+    pub feedback: crate::control::feedback::FeedbackConfig,
+    #[serde(default)]
     pub robustness: crate::commands::eval_robustness::RobustnessConfig,
     #[serde(default)]
     pub run: crate::commands::run::RunConfig,
@@ -220,6 +222,7 @@ impl Config {
         self.pretrain.validate()?;
         self.ddpg.validate()?;
         self.train.validate()?;
+        self.feedback.validate()?;
         self.robustness.validate()?;
         self.run.validate()?;
         Ok(())
@@ -254,7 +257,14 @@ fn located_message(text: &str, error: &toml::de::Error) -> String {
         .find(|l| l.starts_with('['))
         .map(|l| format!(" in {}", l.split('#').next().unwrap_or(l).trim()))
         .unwrap_or_default();
-    let message = error.message().trim().replace('\n', " ");
+    let mut message = error.message().trim().replace('\n', " ");
+    if message.contains("unknown field `desired_cop_m`") {
+        message.push_str(
+            " (removed: the desired CoP is the support foot's sensor centre plus \
+             `task.desired_cop_offset_m`, shared by the reward, the metric and the model-based \
+             cost)",
+        );
+    }
     format!("line {line_no}, column {column}{section} (`{line}`): {message}")
 }
 

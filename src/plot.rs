@@ -84,12 +84,25 @@ pub struct Curve {
     pub y: Vec<f64>,
 }
 
-/// A group of 2-D points, optionally framed by its bounding box.
+/// A group of 2-D points, drawn as `style` says.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PointGroup {
     pub name: String,
     pub points: Vec<(f64, f64)>,
-    pub bounding_box: bool,
+    pub style: PointStyle,
+}
+
+/// How a [`PointGroup`] is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PointStyle {
+    /// Dots.
+    Dots,
+    /// Dots framed by their bounding box.
+    BoundedDots,
+    /// A large cross at each point (a target).
+    Cross,
+    /// A closed outline through the points in order (no dots).
+    Outline,
 }
 
 /// Values over a grid: `values[row * x_labels.len() + column]`, row 0 at the bottom. A NaN
@@ -218,6 +231,23 @@ fn e2s<E: std::fmt::Display>(e: E) -> String {
 
 /// Lines with min–max bands (learning curves).
 pub fn band_plot(path: &Path, axes: &Axes, series: &[BandSeries]) -> Result<(), PlotError> {
+    band_plot_with_faint(path, axes, series, &[])
+}
+
+/// Lines with min–max bands, plus thin faint lines each in the colour of the band series
+/// it is paired with (by index): e.g. training episodes beside evaluations.
+pub fn band_plot_with_faint(
+    path: &Path,
+    axes: &Axes,
+    series: &[BandSeries],
+    faint: &[(usize, Curve)],
+) -> Result<(), PlotError> {
+    for (_, c) in faint {
+        if c.y.len() != c.x.len() {
+            return Err(bad(axes, format!("faint line {:?}: y and x differ in length", c.name)));
+        }
+        check_finite(axes, &format!("faint line {:?}", c.name), c.x.iter().chain(&c.y))?;
+    }
     if series.is_empty() || series.iter().any(|s| s.x.is_empty()) {
         return Err(bad(axes, "no data to plot"));
     }
@@ -243,10 +273,22 @@ pub fn band_plot(path: &Path, axes: &Axes, series: &[BandSeries]) -> Result<(), 
     let y = padded_extent(
         series
             .iter()
-            .flat_map(|s| s.y.iter().chain(&s.low).chain(&s.high)),
+            .flat_map(|s| s.y.iter().chain(&s.low).chain(&s.high))
+            .chain(faint.iter().flat_map(|(_, c)| &c.y)),
     );
     render(path, axes, SIZE, |root| {
         let mut chart = chart(&root, axes, x, y)?;
+        for (i, c) in faint {
+            let colour = colour(*i).mix(0.35);
+            chart
+                .draw_series(LineSeries::new(
+                    c.x.iter().zip(&c.y).map(|(&x, &y)| (x, y)),
+                    colour.stroke_width(1),
+                ))
+                .map_err(e2s)?
+                .label(c.name.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+        }
         for (i, s) in series.iter().enumerate() {
             let c = colour(i);
             let band: Vec<(f64, f64)> =
@@ -333,20 +375,48 @@ pub fn scatter_plot(path: &Path, axes: &Axes, groups: &[PointGroup]) -> Result<(
         let mut chart = chart(&root, axes, x, y)?;
         for (i, g) in groups.iter().enumerate() {
             let c = colour(i);
-            chart
-                .draw_series(
-                    g.points
-                        .iter()
-                        .map(|&p| Circle::new(p, 3, c.mix(0.7).filled())),
-                )
-                .map_err(e2s)?
-                .label(if g.bounding_box {
-                    format!("{} (box: bounds)", g.name)
-                } else {
-                    g.name.clone()
-                })
-                .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
-            if g.bounding_box && !g.points.is_empty() {
+            match g.style {
+                PointStyle::Dots | PointStyle::BoundedDots => {
+                    chart
+                        .draw_series(
+                            g.points
+                                .iter()
+                                .map(|&p| Circle::new(p, 3, c.mix(0.7).filled())),
+                        )
+                        .map_err(e2s)?
+                        .label(if g.style == PointStyle::BoundedDots {
+                            format!("{} (box: bounds)", g.name)
+                        } else {
+                            g.name.clone()
+                        })
+                        .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
+                }
+                PointStyle::Cross => {
+                    chart
+                        .draw_series(
+                            g.points
+                                .iter()
+                                .map(|&p| Cross::new(p, 8, c.stroke_width(3))),
+                        )
+                        .map_err(e2s)?
+                        .label(g.name.clone())
+                        .legend(move |(x, y)| Cross::new((x + 10, y), 5, c.stroke_width(2)));
+                }
+                PointStyle::Outline => {
+                    let mut ring = g.points.clone();
+                    if let Some(&p) = g.points.first() {
+                        ring.push(p);
+                    }
+                    chart
+                        .draw_series(std::iter::once(PathElement::new(ring, c.stroke_width(1))))
+                        .map_err(e2s)?
+                        .label(g.name.clone())
+                        .legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(1))
+                        });
+                }
+            }
+            if g.style == PointStyle::BoundedDots && !g.points.is_empty() {
                 let (x0, x1) = extent(g.points.iter().map(|p| &p.0));
                 let (y0, y1) = extent(g.points.iter().map(|p| &p.1));
                 chart
@@ -661,12 +731,17 @@ mod tests {
                 points: (0..30)
                     .map(|i| (f64::from(i).sin(), f64::from(i).cos()))
                     .collect(),
-                bounding_box: true,
+                style: PointStyle::BoundedDots,
             },
             PointGroup {
                 name: "desired CoP".into(),
                 points: vec![(0.0, 0.0)],
-                bounding_box: false,
+                style: PointStyle::Cross,
+            },
+            PointGroup {
+                name: "sensors".into(),
+                points: vec![(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)],
+                style: PointStyle::Outline,
             },
         ];
         let axes = Axes::new("Left foot CoP", "x (cm)", "y (cm)");
@@ -682,7 +757,8 @@ mod tests {
             ],
         );
         let svg = std::fs::read_to_string(&path).unwrap();
-        assert!(svg.matches("<circle").count() >= 31);
+        assert!(svg.matches("<circle").count() >= 30);
+        has_all(&svg_text(&path), &["sensors"]);
         assert!(svg.contains("<rect"), "bounding box");
     }
 
@@ -743,7 +819,7 @@ mod tests {
         let empty = PointGroup {
             name: "a".into(),
             points: vec![],
-            bounding_box: true,
+            style: PointStyle::BoundedDots,
         };
         assert!(scatter_plot(&path, &axes, &[empty]).is_err());
         let map = HeatMap {

@@ -35,6 +35,8 @@ pub mod stream {
     pub const ROBUSTNESS: u64 = 5;
     pub const ROLLOUT: u64 = 6;
     pub const BENCH: u64 = 7;
+    /// Greedy evaluation episodes of `train` (shared by every method).
+    pub const EVAL: u64 = 8;
 }
 
 #[cfg(test)]

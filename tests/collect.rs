@@ -74,6 +74,22 @@ impl Env for FakeEnv {
     fn observation(&self) -> Vec<f64> {
         self.state.clone()
     }
+    fn last_info(&self) -> StepInfo {
+        StepInfo {
+            time_s: self.time_s,
+            phase: SupportPhase::Double,
+            support_foot: Foot::Left,
+            measured_cop_m: [self.state[0], self.state[1]],
+            desired_cop_m: [0.0, 0.0],
+            cop_error_m: self.state[0].hypot(self.state[1]),
+            swing_load_fraction: 0.0,
+            physical_single_support: false,
+            distance_m: 0.0,
+            platform_pitch_rad: 0.0,
+            platform_roll_rad: 0.0,
+            fell: false,
+        }
+    }
     fn step(&mut self, action: &[f64]) -> Result<Step<StepInfo>, EnvError> {
         check_action(action, ACTION_DIM)?;
         if self.over {
@@ -118,6 +134,8 @@ impl Env for FakeEnv {
                 measured_cop_m: [self.state[0], self.state[1]],
                 desired_cop_m: [0.0, 0.0],
                 cop_error_m,
+                swing_load_fraction: 0.0,
+                physical_single_support: self.steps % 4 >= 2,
                 distance_m: 0.01 * f64::from(self.steps),
                 platform_pitch_rad: 0.1 * (self.time_s).sin(),
                 platform_roll_rad: 0.0,

@@ -300,9 +300,13 @@ fn resolve(
         ControllerSpec::Nominal => (ControllerSpec::Nominal, make_with),
         ControllerSpec::Hgp(dir) => (ControllerSpec::Hgp(absolute(&dir)), "naohrl fit-hgp".into()),
         ControllerSpec::Policy(path) => (ControllerSpec::Policy(absolute(&path)), make_with),
+        ControllerSpec::Feedback(gains) => (
+            ControllerSpec::Feedback(gains),
+            "[feedback.gains.NAME] in the config".into(),
+        ),
     };
     let seed = crate::seeding::derive_seed(ctx.config.seed, &[crate::seeding::stream::ROBUSTNESS]);
-    let loaded = LoadedController::load(&spec, seed)
+    let loaded = LoadedController::load(&spec, seed, &ctx.config.feedback, &ctx.config.task)
         .map_err(|e| UsageError::controller_load(e, &make_with))?;
     Ok(entry(name, loaded))
 }

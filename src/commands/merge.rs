@@ -23,7 +23,7 @@ use super::{eval_robustness, run, train, Ctx, UsageError};
 use crate::config::{Config, Stage};
 use crate::robustness::runner::{grid_result, round_seed, RoundResult};
 use crate::shard::{read_rounds, read_shard_set, ShardSet, ShardSpec, ROUNDS_FILE};
-use crate::train::record::{read_episodes_csv, EpisodeRecord};
+use crate::train::record::{read_episodes_csv, read_evaluations_csv, EpisodeRecord, EvalRecord};
 use crate::train::Method;
 
 /// Arguments of `naohrl merge`.
@@ -42,6 +42,7 @@ struct TrainMerge {
     config: Config,
     set: ShardSet,
     records: Vec<EpisodeRecord>,
+    evaluations: Vec<EvalRecord>,
 }
 
 /// The robustness unit's shards, loaded and checked: per grid, its rounds in job order.
@@ -82,9 +83,15 @@ fn load_train(
     let (trials, episodes) = (config.train.trials, config.train.episodes(stage));
     let mut problems = Vec::new();
     let mut records = Vec::new();
+    let mut evaluations = Vec::new();
     for (path, manifest) in &set.shards {
         let shard_records =
             read_episodes_csv(&path.join("episodes.csv")).map_err(|e| e.to_string())?;
+        let evals_path = path.join(train::EVALUATIONS_FILE);
+        if evals_path.exists() {
+            evaluations
+                .extend(read_evaluations_csv(&evals_path).map_err(|e| e.to_string())?);
+        }
         if let Some(r) = shard_records
             .iter()
             .find(|r| ShardSpec::owner(r.trial, set.count) != manifest.spec())
@@ -99,6 +106,8 @@ fn load_train(
         records.extend(shard_records);
     }
     records.sort_by_key(|r| (r.trial, r.episode));
+    // Each trial's evaluations stay in the order it made them.
+    evaluations.sort_by_key(|e| (e.trial, e.after_episodes, e.eval_episode));
     let keys: Vec<(usize, usize)> = records.iter().map(|r| (r.trial, r.episode)).collect();
     let expected: Vec<(usize, usize)> = (0..trials)
         .flat_map(|k| (0..episodes).map(move |e| (k, e)))
@@ -145,6 +154,7 @@ fn load_train(
         config,
         set,
         records,
+        evaluations,
     })
 }
 
@@ -307,7 +317,14 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     let mut merged = Vec::new();
     let mut stages: Vec<(Stage, f64)> = Vec::new();
     for t in &trains {
-        train::write_method_outputs(&t.dir, t.stage, t.method, t.config.train.trials, &t.records)?;
+        train::write_method_outputs(
+            &t.dir,
+            t.stage,
+            t.method,
+            t.config.train.trials,
+            &t.records,
+            &t.evaluations,
+        )?;
         if !stages.iter().any(|(s, _)| *s == t.stage) {
             stages.push((t.stage, t.config.train.settle_tolerance));
         }

@@ -106,10 +106,15 @@ pub fn controlled_episode(
 }
 
 /// Loads the controller named by `--controller`, checked against the task's dimensions.
-fn load_controller(spec: &ControllerSpec, seed: u64) -> anyhow::Result<LoadedController> {
-    LoadedController::load(spec, seed).map_err(|e| {
+fn load_controller(
+    ctx: &Ctx,
+    spec: &ControllerSpec,
+    seed: u64,
+) -> anyhow::Result<LoadedController> {
+    LoadedController::load(spec, seed, &ctx.config.feedback, &ctx.config.task).map_err(|e| {
         let make_with = match spec {
             ControllerSpec::Hgp(_) => "naohrl fit-hgp",
+            ControllerSpec::Feedback(_) => "[feedback.gains.NAME] in the config",
             _ => "naohrl pretrain` or `naohrl train",
         };
         UsageError::controller_load(e, make_with).into()
@@ -128,7 +133,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     let controller_seed = derive_seed(ctx.config.seed, &[stream::ROLLOUT, u64::MAX]);
     // Load the controller once (errors before any work); each episode gets a fresh copy
     // of its initial state, since the model-based controller adapts within an episode.
-    let loaded = load_controller(&spec, controller_seed)?;
+    let loaded = load_controller(ctx, &spec, controller_seed)?;
     // A recording that could not be written fails here, not after the episode.
     if let Some(path) = &args.record {
         let dir = path

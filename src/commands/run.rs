@@ -153,6 +153,7 @@ pub fn pipeline(config: &Config) -> Vec<PipelineStep> {
             pretrain_hash.clone(),
             toml_of(&config.ddpg),
             toml_of(&config.train),
+            toml_of(&config.feedback),
         ]);
         train_hashes.push(hash.clone());
         steps.push(PipelineStep {

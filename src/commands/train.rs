@@ -1,8 +1,8 @@
 //! naohrl train: one method on one stage for K episodes × T trials, trials in parallel
 //! (library side and definitions: [`crate::train`]).
 //!
-//! Writes `<run dir>/train/<stage>/<method>/`: `episodes.csv`, `learning_curve.svg` (this
-//! method), `cop_first_last.csv` and `.svg` (trial 0), `policy.safetensors` (trial 0) and
+//! Writes `<run dir>/train/<stage>/<method>/`: `episodes.csv`, `evaluations.csv` (the
+//! greedy evaluations), `learning_curve.svg` (this method), `cop_first_last.csv` and `.svg` (trial 0), `policy.safetensors` (trial 0) and
 //! `policy_trial{k}.safetensors` (DDPG methods), `checkpoint/trial{k}.safetensors`; and at the
 //! stage level `learning_curve.svg`, `table1.csv`, `table1.md` over every method found there.
 //!
@@ -28,10 +28,13 @@ use crate::progress::{Progress, ProgressMode};
 use crate::rl::Ddpg;
 use crate::seeding::{derive_seed, rng_for, stream};
 use crate::task::{BalanceEnv, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
-use crate::train::record::{read_episodes_csv, write_cop_csv, write_episodes_csv};
+use crate::train::record::{
+    read_episodes_csv, read_evaluations_csv, write_cop_csv, write_episodes_csv,
+    write_evaluations_csv, EpisodeRecord, EvalRecord,
+};
 use crate::train::trial::{
-    read_checkpoint, run_trial, DdpgController, TrialController, TrialPlan, TrialState,
-    STREAM_AGENT,
+    read_checkpoint, run_trial, DdpgController, EvalPlan, TrialController, TrialPlan,
+    TrialState, STREAM_AGENT,
 };
 use crate::train::{figures, table, Method};
 
@@ -64,9 +67,16 @@ pub struct TrainConfig {
     /// CoP samples kept per foot for the first and last episode (the paper shows 100).
     /// Default 100.
     pub cop_samples_per_foot: usize,
-    /// Relative band above the steady-state error inside which a curve counts as settled
-    /// (Table 1's learning time). Default 0.05.
+    /// Relative band above the final evaluation's error inside which the evaluation curve
+    /// counts as settled (Table 1's learning episodes and time). Default 0.1.
     pub settle_tolerance: f64,
+    /// Greedy evaluation every this many training episodes, besides before the first and
+    /// after the last (0: only those two). Default 5.
+    pub eval_every: usize,
+    /// Greedy evaluation episodes per evaluation, on seeds shared by every method (0: no
+    /// evaluations; Table 1 then comes from the last 10% of the training episodes).
+    /// Default 4.
+    pub eval_episodes: usize,
 }
 
 impl Default for TrainConfig {
@@ -81,7 +91,9 @@ impl Default for TrainConfig {
             methods: Method::ALL.iter().map(|m| m.name().to_string()).collect(),
             hrl_random_steps: 0,
             cop_samples_per_foot: 100,
-            settle_tolerance: 0.05,
+            settle_tolerance: 0.1,
+            eval_every: 5,
+            eval_episodes: 4,
         }
     }
 }
@@ -128,7 +140,7 @@ pub struct Args {
     /// Stage to train on.
     #[arg(long, value_enum)]
     pub stage: Option<crate::config::Stage>,
-    /// Method: hrl, model-based, ddpg or nominal.
+    /// Method: hrl, model-based, ddpg, feedback or nominal.
     #[arg(long)]
     pub method: Option<String>,
     /// Episodes per trial (overrides train.episodes_<stage>).
@@ -156,11 +168,12 @@ fn usage(message: String) -> anyhow::Error {
 
 /// The model-based controller of `fit-hgp` (`<run dir>/hgp/`), seeded per trial.
 pub fn make_model_based_controller(
+    ctx: &Ctx,
     hgp_dir: &Path,
     seed: u64,
 ) -> anyhow::Result<Box<dyn Controller>> {
     let spec = ControllerSpec::Hgp(hgp_dir.to_path_buf());
-    let loaded = LoadedController::load(&spec, seed)
+    let loaded = LoadedController::load(&spec, seed, &ctx.config.feedback, &ctx.config.task)
         .map_err(|e| UsageError::controller_load(e, "naohrl fit-hgp"))?;
     Ok(loaded.instantiate())
 }
@@ -176,6 +189,18 @@ fn default_normalizer(env: &BalanceEnv) -> anyhow::Result<Normalizer<f32>> {
     Ok(Normalizer::new(&mean, &std)?)
 }
 
+/// The evaluation plan of trial `trial` on `stage`: its seeds depend on the stage, the
+/// trial index and the episode index only, so every method meets the same episodes.
+pub fn eval_plan(c: &crate::config::Config, stage: Stage, trial: usize) -> EvalPlan {
+    let stage_index = Stage::ALL.iter().position(|&s| s == stage).unwrap_or(0) as u64;
+    EvalPlan {
+        every: c.train.eval_every,
+        seeds: (0..c.train.eval_episodes)
+            .map(|j| derive_seed(c.seed, &[stream::EVAL, stage_index, trial as u64, j as u64]))
+            .collect(),
+    }
+}
+
 /// A hash of everything a trial's results depend on (so `--resume` refuses a checkpoint of
 /// another config).
 fn fingerprint(ctx: &Ctx, stage: Stage, method: Method, max_steps: usize) -> String {
@@ -185,6 +210,8 @@ fn fingerprint(ctx: &Ctx, stage: Stage, method: Method, max_steps: usize) -> Str
         "platform": c.stages.platform(stage).to_string(), "sim": c.sim, "gait": c.gait,
         "task": c.task, "ddpg": c.ddpg, "max_steps": max_steps,
         "cop_samples": c.train.cop_samples_per_foot, "hrl_random_steps": c.train.hrl_random_steps,
+        "feedback": c.feedback, "eval_every": c.train.eval_every,
+        "eval_episodes": c.train.eval_episodes,
     })
     .to_string();
     sha2::Sha256::digest(text.as_bytes())
@@ -200,7 +227,9 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     let method: Method = args
         .method
         .as_deref()
-        .ok_or_else(|| usage("--method is required (hrl, model-based, ddpg or nominal)".into()))?
+        .ok_or_else(|| {
+            usage("--method is required (hrl, model-based, ddpg, feedback or nominal)".into())
+        })?
         .parse()
         .map_err(|e: crate::train::UnknownMethod| usage(e.to_string()))?;
     let c = &ctx.config;
@@ -271,8 +300,14 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
                 agent: new_agent(seed)?,
             })),
             Method::Nominal => TrialController::Other(LoadedController::Nominal.instantiate()),
+            Method::Feedback => {
+                let spec = ControllerSpec::Feedback(stage.name().to_string());
+                let loaded = LoadedController::load(&spec, seed, &c.feedback, &c.task)
+                    .map_err(|e| usage(format!("{e} (set [feedback.gains.{stage}])")))?;
+                TrialController::Other(loaded.instantiate())
+            }
             Method::ModelBased => {
-                TrialController::Other(make_model_based_controller(&hgp_dir, seed)?)
+                TrialController::Other(make_model_based_controller(ctx, &hgp_dir, seed)?)
             }
         })
     };
@@ -298,6 +333,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             checkpoint_path: out.join("checkpoint").join(format!("trial{k}.safetensors")),
             fingerprint: fingerprint.clone(),
             cop_samples_per_foot: c.train.cop_samples_per_foot,
+            eval: eval_plan(c, stage, k),
             interrupt_after: args.interrupt_after,
         })
         .collect();
@@ -373,11 +409,15 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     progress.finish("done");
 
     for (plan, o) in plans.iter().zip(&outcomes) {
-        write_trial_outputs(&out, stage, method, episodes, plan.trial, o)?;
+        write_trial_outputs(ctx, &out, stage, method, episodes, plan.trial, o)?;
     }
     let records: Vec<_> = outcomes
         .iter()
         .flat_map(|o| o.state.records.clone())
+        .collect();
+    let evaluations: Vec<_> = outcomes
+        .iter()
+        .flat_map(|o| o.state.evaluations.clone())
         .collect();
     if let Some(shard) = args.shard {
         return finish_shard(
@@ -385,12 +425,12 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             args,
             shard,
             &out,
-            records,
+            (records, evaluations),
             started.elapsed().as_secs_f64(),
         );
     }
     let _ = std::fs::remove_dir_all(out.join(crate::shard::SHARDS_DIR)); // superseded
-    write_method_outputs(&out, stage, method, trials, &records)?;
+    write_method_outputs(&out, stage, method, trials, &records, &evaluations)?;
     let rows = write_stage_outputs(&stage_dir, stage, c.train.settle_tolerance)?;
     let row = rows.iter().find(|r| r.method == method.name());
     let mut summary = serde_json::json!({
@@ -416,6 +456,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
 /// What trial `trial` leaves in the method's directory `out`: `policy_trial{k}` (DDPG
 /// methods) and, for trial 0, `policy.safetensors` and `cop_first_last.csv`/`.svg`.
 fn write_trial_outputs(
+    ctx: &Ctx,
     out: &Path,
     stage: Stage,
     method: Method,
@@ -430,7 +471,13 @@ fn write_trial_outputs(
         if !t0.first_cop.is_empty() || !t0.last_cop.is_empty() {
             let title =
                 format!("{stage}, {method}, trial 0: CoP samples of the first and last episode");
-            figures::cop_first_last(&out.join("cop_first_last.svg"), &title, first, last)?;
+            figures::cop_first_last(
+                &out.join("cop_first_last.svg"),
+                &title,
+                first,
+                last,
+                ctx.config.task.desired_cop_offset_m,
+            )?;
         }
     }
     if let Some(agent) = outcome.controller.agent() {
@@ -450,26 +497,32 @@ fn write_trial_outputs(
     Ok(())
 }
 
-/// The method's `episodes.csv` and `learning_curve.svg` from every trial's records (trial
-/// order): what an unsharded run and `naohrl merge` write.
+/// The method's `episodes.csv`, `evaluations.csv` and `learning_curve.svg` from every
+/// trial's records (trial order): what an unsharded run and `naohrl merge` write.
 pub fn write_method_outputs(
     out: &Path,
     stage: Stage,
     method: Method,
     trials: usize,
-    records: &[crate::train::record::EpisodeRecord],
+    records: &[EpisodeRecord],
+    evaluations: &[EvalRecord],
 ) -> anyhow::Result<()> {
     write_episodes_csv(&out.join("episodes.csv"), records)?;
-    let curve = table::curve(records);
-    if !curve.episode.is_empty() {
-        figures::learning_curves(
-            &out.join("learning_curve.svg"),
-            stage.name(),
-            &[(method, trials, curve)],
-        )?;
+    write_evaluations_csv(&out.join(EVALUATIONS_FILE), evaluations)?;
+    let curves = figures::MethodCurves {
+        method,
+        trials,
+        evaluation: table::eval_curve(evaluations),
+        training: table::curve(records),
+    };
+    if curves.has_data() {
+        figures::learning_curves(&out.join("learning_curve.svg"), stage.name(), &[curves])?;
     }
     Ok(())
 }
+
+/// The greedy evaluations of a method.
+pub const EVALUATIONS_FILE: &str = "evaluations.csv";
 
 /// The config a shard's results depend on, with the command line's `--episodes` and
 /// `--trials` folded in, and its hash (shards of one method must agree on it).
@@ -502,7 +555,7 @@ fn finish_shard(
     args: &Args,
     shard: crate::shard::ShardSpec,
     out: &Path,
-    records: Vec<crate::train::record::EpisodeRecord>,
+    (records, evaluations): (Vec<EpisodeRecord>, Vec<EvalRecord>),
     wall_time_s: f64,
 ) -> anyhow::Result<()> {
     let (stage, method) = (
@@ -517,6 +570,7 @@ fn finish_shard(
     let dir = crate::shard::shard_dir(out, shard);
     crate::artifact::ensure_dir(&dir)?;
     write_episodes_csv(&dir.join("episodes.csv"), &records)?;
+    write_evaluations_csv(&dir.join(EVALUATIONS_FILE), &evaluations)?;
     let done = (0..trials).filter(|&k| shard.owns(k)).count();
     let manifest = crate::shard::Manifest {
         format: crate::shard::MANIFEST_FORMAT.into(),
@@ -548,25 +602,50 @@ fn finish_shard(
     Ok(())
 }
 
-/// Writes the stage-level curve and Table 1 over every method with an `episodes.csv`.
+/// Writes the stage-level curves and Table 1 over every method with an `episodes.csv`
+/// (learned − nominal pairs each method with `nominal`'s evaluations when it is there).
 pub fn write_stage_outputs(
     stage_dir: &Path,
     stage: Stage,
     tolerance: f64,
 ) -> anyhow::Result<Vec<table::Table1Row>> {
-    let mut curves = Vec::new();
-    let mut rows = Vec::new();
+    let mut found = Vec::new();
     for m in Method::ALL {
         let csv: PathBuf = stage_dir.join(m.name()).join("episodes.csv");
         if !csv.exists() {
             continue;
         }
         let records = read_episodes_csv(&csv)?;
-        let row = table::table1_row(m, &records, tolerance);
-        curves.push((m, row.trials, table::curve(&records)));
+        let evals_path = stage_dir.join(m.name()).join(EVALUATIONS_FILE);
+        let evals = if evals_path.exists() {
+            read_evaluations_csv(&evals_path)?
+        } else {
+            Vec::new()
+        };
+        found.push((m, records, evals));
+    }
+    let nominal: Option<Vec<EvalRecord>> = found
+        .iter()
+        .find(|(m, _, e)| *m == Method::Nominal && !e.is_empty())
+        .map(|(_, _, e)| e.clone());
+    let mut curves = Vec::new();
+    let mut rows = Vec::new();
+    for (m, records, evals) in &found {
+        let row = if evals.is_empty() {
+            table::table1_row(*m, records, tolerance)
+        } else {
+            let base = nominal.as_deref().filter(|_| *m != Method::Nominal);
+            table::table1_row_from_evaluations(*m, records, evals, base, tolerance)
+        };
+        curves.push(figures::MethodCurves {
+            method: *m,
+            trials: row.trials,
+            evaluation: table::eval_curve(evals),
+            training: table::curve(records),
+        });
         rows.push(row);
     }
-    if curves.iter().any(|(_, _, c)| !c.episode.is_empty()) {
+    if curves.iter().any(figures::MethodCurves::has_data) {
         figures::learning_curves(&stage_dir.join("learning_curve.svg"), stage.name(), &curves)?;
     }
     table::write_table1(

@@ -3,9 +3,12 @@
 //! (`hgp/action_table.csv`), read by `pretrain`.
 //!
 //! CSV columns: `s0..s11` (state), `mu0..mu9` (μ_A, rad), `sigma0..sigma9` (σ_A, rad),
-//! `expected_cost`.
+//! `expected_cost`, `support_foot` (0 left, 1 right: the foot whose desired CoP the cost
+//! aimed at).
 
 use std::path::Path;
+
+use crate::task::Foot;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ActionTableError {
@@ -35,6 +38,15 @@ pub struct ActionTableRow {
     pub mean_rad: Vec<f64>,
     pub std_rad: Vec<f64>,
     pub expected_cost: f64,
+    /// The support foot of the predicted step (its desired CoP is the cost's target).
+    pub support_foot: Foot,
+}
+
+fn foot_code(foot: Foot) -> f64 {
+    match foot {
+        Foot::Left => 0.0,
+        Foot::Right => 1.0,
+    }
 }
 
 impl ActionTable {
@@ -43,6 +55,7 @@ impl ActionTable {
         cols.extend((0..self.action_dim).map(|i| format!("mu{i}")));
         cols.extend((0..self.action_dim).map(|i| format!("sigma{i}")));
         cols.push("expected_cost".into());
+        cols.push("support_foot".into());
         cols.join(",")
     }
 
@@ -57,7 +70,7 @@ impl ActionTable {
                     .iter()
                     .chain(&row.mean_rad)
                     .chain(&row.std_rad)
-                    .chain(std::iter::once(&row.expected_cost))
+                    .chain([row.expected_cost, foot_code(row.support_foot)].iter())
                     .map(|v| format!("{v:e}"))
                     .collect();
                 writeln!(w, "{}", fields.join(","))?;
@@ -93,7 +106,7 @@ impl ActionTable {
                 ),
             });
         }
-        let width = state_dim + 2 * action_dim + 1;
+        let width = state_dim + 2 * action_dim + 2;
         for (i, line) in lines.enumerate() {
             let row_err = |message: String| ActionTableError::Row {
                 path: name.clone(),
@@ -117,8 +130,13 @@ impl ActionTable {
             table.rows.push(ActionTableRow {
                 state: values[..state_dim].to_vec(),
                 mean_rad: values[state_dim..state_dim + action_dim].to_vec(),
-                std_rad: values[state_dim + action_dim..width - 1].to_vec(),
-                expected_cost: values[width - 1],
+                std_rad: values[state_dim + action_dim..width - 2].to_vec(),
+                expected_cost: values[width - 2],
+                support_foot: match values[width - 1] {
+                    0.0 => Foot::Left,
+                    1.0 => Foot::Right,
+                    other => return Err(row_err(format!("support_foot {other} is not 0 or 1"))),
+                },
             });
         }
         if table.rows.is_empty() {
@@ -140,12 +158,22 @@ mod tests {
         let table = ActionTable {
             state_dim: 2,
             action_dim: 1,
-            rows: vec![ActionTableRow {
-                state: vec![0.1, -1.0 / 3.0],
-                mean_rad: vec![0.05],
-                std_rad: vec![0.01],
-                expected_cost: 0.3,
-            }],
+            rows: vec![
+                ActionTableRow {
+                    state: vec![0.1, -1.0 / 3.0],
+                    mean_rad: vec![0.05],
+                    std_rad: vec![0.01],
+                    expected_cost: 0.3,
+                    support_foot: Foot::Left,
+                },
+                ActionTableRow {
+                    state: vec![0.2, 1.0 / 7.0],
+                    mean_rad: vec![-0.05],
+                    std_rad: vec![0.02],
+                    expected_cost: 0.1,
+                    support_foot: Foot::Right,
+                },
+            ],
         };
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("t.csv");

@@ -20,7 +20,7 @@ use sha2::{Digest, Sha256};
 
 use super::action_table::ActionTable;
 use super::config::HgpConfig;
-use super::cost::SaturatingCost;
+use super::cost::CopCost;
 use super::fit::{HgpFit, OutputAccuracy};
 use super::model::HierarchicalGp;
 use super::HgpError;
@@ -28,7 +28,9 @@ use crate::gp::model::{from_row_major, to_row_major, NamedArray, StoredModel};
 use crate::gp::{FitReport, GpModel};
 
 pub const FORMAT: &str = "naohrl-hgp";
-pub const VERSION: u32 = 1;
+/// 2: the cost aims at each support foot's desired CoP (`CopCost`), the action table
+/// names the foot.
+pub const VERSION: u32 = 2;
 pub const MODEL_FILE: &str = "model.json";
 pub const ARRAYS_FILE: &str = "arrays.safetensors";
 pub const TABLE_FILE: &str = "action_table.csv";
@@ -42,7 +44,7 @@ pub struct ModelJson {
     pub action_names: Vec<String>,
     pub state_dim: usize,
     pub action_dim: usize,
-    pub cost: SaturatingCost,
+    pub cost: CopCost,
     /// Observation noise variance of the next CoP x, y (m²).
     pub obs_noise_var: [f64; 2],
     pub config: HgpConfig,

@@ -1,4 +1,5 @@
-//! Hierarchical GP config (`[hgp]`): the cost, layer sizes, the sparse approximation, the
+//! Hierarchical GP config (`[hgp]`): the cost's width (its target is the task's desired
+//! CoP, `task.desired_cop_offset_m`), layer sizes, the sparse approximation, the
 //! action search and the online updates of the model-based controller.
 
 use serde::{Deserialize, Serialize};
@@ -9,9 +10,6 @@ use crate::config::ConfigError;
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct HgpConfig {
-    /// Desired CoP (m) in the support-foot frame. The simulator puts that frame's origin
-    /// at the centre of the foot's FSR rectangle, so the default (0, 0) is that centre.
-    pub desired_cop_m: [f64; 2],
     /// Width σ_e (m) of the saturating cost c = 1 - exp(-d²/(2σ_e²)), d the CoP error.
     /// Default 0.01 m: the cost then varies across the errors that occur (0–3 cm).
     pub cost_sigma_m: f64,
@@ -64,7 +62,6 @@ pub struct HgpConfig {
 impl Default for HgpConfig {
     fn default() -> Self {
         HgpConfig {
-            desired_cop_m: [0.0, 0.0],
             cost_sigma_m: 0.01,
             max_transitions: 20_000,
             holdout_fraction: 0.1,
@@ -118,16 +115,6 @@ impl HgpConfig {
 
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |key: &str, msg: &str| Err(ConfigError::invalid(format!("hgp.{key}"), msg));
-        if !self
-            .desired_cop_m
-            .iter()
-            .all(|v| v.is_finite() && v.abs() < 0.5)
-        {
-            return bad(
-                "desired_cop_m",
-                "must be finite and within 0.5 m of the foot",
-            );
-        }
         if !(self.cost_sigma_m.is_finite() && self.cost_sigma_m > 0.0 && self.cost_sigma_m < 1.0) {
             return bad("cost_sigma_m", "must be in (0, 1) m");
         }

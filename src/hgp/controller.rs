@@ -5,7 +5,7 @@
 //! transitions, keeping the newest `max_online_points` of them.
 //!
 //! Used by `train --method model-based` and `rollout --controller hgp:DIR`:
-//! `ModelBasedController::load(dir, seed)`, then `act(state)` and
+//! `ModelBasedController::load(dir, seed)`, then `act(state, support_foot)` and
 //! `observe(state, action, next_state)` per step. It is `Send`.
 
 use std::collections::VecDeque;
@@ -20,6 +20,7 @@ use super::model::{HierarchicalGp, COP_DIMS};
 use super::search::{search_action, SearchSettings};
 use super::HgpError;
 use crate::seeding::{rng_for, stream, Rng};
+use crate::task::Foot;
 
 /// One online transition for D2: input [s, a], CoP change.
 #[derive(Debug, Clone)]
@@ -96,8 +97,9 @@ impl ModelBasedController {
         self.model.layer2_x.nrows()
     }
 
-    /// μ_A of the representative state nearest to `state` (normalised distance).
-    fn warm_start(&self, state: &[f64]) -> Option<Vec<f64>> {
+    /// μ_A of the representative state nearest to `state` (normalised distance) among
+    /// those of the same support foot (all of them if none is).
+    fn warm_start(&self, state: &[f64], foot: Foot) -> Option<Vec<f64>> {
         let norm = &self.model.layer1.input;
         let dist = |row: &[f64]| -> f64 {
             row.iter()
@@ -106,16 +108,20 @@ impl ModelBasedController {
                 .map(|(j, (a, b))| ((a - b) / norm.std[j]).powi(2))
                 .sum()
         };
+        let same_foot = self.table.rows.iter().any(|r| r.support_foot == foot);
         self.table
             .rows
             .iter()
+            .filter(|r| !same_foot || r.support_foot == foot)
             .min_by(|a, b| dist(&a.state).total_cmp(&dist(&b.state)))
             .map(|r| r.mean_rad.clone())
     }
 
-    /// The action (rad) of least expected cost for `state`. A state of the wrong length or
-    /// with a non-finite value gets the zero action (no correction).
-    pub fn act(&mut self, state: &[f64]) -> Vec<f64> {
+    /// The action (rad) of least expected cost for `state` whose support foot is `foot`
+    /// (the cost aims at that foot's desired CoP: the next step's support foot is the
+    /// current one except at the instant of a switch). A state of the wrong length or with
+    /// a non-finite value gets the zero action (no correction).
+    pub fn act(&mut self, state: &[f64], foot: Foot) -> Vec<f64> {
         let ad = self.model.action_dim;
         if state.len() != self.model.state_dim || state.iter().any(|v| !v.is_finite()) {
             return vec![0.0; ad];
@@ -126,10 +132,10 @@ impl ModelBasedController {
                 return held.clone();
             }
         }
-        let warm = self.warm_start(state);
+        let warm = self.warm_start(state, foot);
         let model = &self.model;
         let r = search_action(
-            |acts| model.expected_costs(state, acts),
+            |acts| model.expected_costs(state, foot, acts),
             ad,
             &self.search,
             warm.as_deref(),

@@ -5,9 +5,35 @@
 //! E[c] = 1 - |I + ΣΛ⁻¹|^{-1/2} exp(-½ (μ - x₀)ᵀ S (μ - x₀)),  Λ = σ_e² I,
 //! S = Λ⁻¹ (I + ΣΛ⁻¹)⁻¹ = (Λ + Σ)⁻¹.
 //!
-//! x is the CoP (m) in the support-foot frame, x₀ the desired CoP.
+//! x is the CoP (m) in the support-foot frame, x₀ the desired CoP of that foot: the one
+//! the reward and the metric use (`task::target`), so [`CopCost`] holds only the offset
+//! from the sensor centre and builds the target per foot.
 
 use serde::{Deserialize, Serialize};
+
+use crate::task::target::desired_cop_m;
+use crate::task::Foot;
+
+/// The model-based cost of the balance task: a [`SaturatingCost`] around the support
+/// foot's desired CoP.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CopCost {
+    /// `task.desired_cop_offset_m` when the model was fitted (m).
+    pub desired_offset_m: [f64; 2],
+    /// Width σ_e (m).
+    pub sigma_m: f64,
+}
+
+impl CopCost {
+    /// The cost of a step whose support foot is `foot`.
+    pub fn for_foot(&self, foot: Foot) -> SaturatingCost {
+        SaturatingCost {
+            target_m: desired_cop_m(foot, self.desired_offset_m),
+            sigma_m: self.sigma_m,
+        }
+    }
+}
 
 /// The cost of a CoP error (2-d).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::action_table::{ActionTable, ActionTableRow};
 use super::config::HgpConfig;
-use super::cost::SaturatingCost;
+use super::cost::CopCost;
 use super::model::{HierarchicalGp, COP_DIMS};
 use super::search::{level_value, search_action, SearchSettings};
 use super::HgpError;
@@ -18,6 +18,7 @@ use crate::gp::model::Normalisation;
 use crate::gp::sparse::random_subset;
 use crate::gp::{FitReport, GpModel};
 use crate::seeding::{rng_for, stream};
+use crate::task::Foot;
 
 /// Hold-out accuracy of layer 1 for one state dimension, beside the "no change" predictor
 /// (s_{t+1} = s_t). MSLL: mean standardised log loss (Rasmussen & Williams 2.5), the mean
@@ -146,13 +147,15 @@ fn holdout_accuracy(
 
 /// k-means (k-means++ seeding, Lloyd iterations) on the normalised states; returns the
 /// visited state nearest to each centre (distinct), in raw units.
+/// The representative states (rows of the dataset nearest to k-means centres), each with
+/// the support foot of its transition's next step (the frame the predicted CoP is in).
 fn representative_states(
     t: &Transitions,
     rows: &[usize],
     norm: &Normalisation,
     k: usize,
     rng: &mut crate::seeding::Rng,
-) -> Vec<Vec<f64>> {
+) -> Vec<(Vec<f64>, Foot)> {
     let sd = t.state_dim;
     let sample: Vec<usize> = if rows.len() > 5000 {
         random_subset(rows.len(), 5000, rng)
@@ -226,12 +229,18 @@ fn representative_states(
     }
     chosen
         .iter()
-        .map(|&i| t.state(sample[i]).to_vec())
+        .map(|&i| (t.state(sample[i]).to_vec(), t.support_foot[sample[i]]))
         .collect()
 }
 
-/// Fits the hierarchical GP and the action table on a dataset.
-pub fn fit_hgp(t: &Transitions, config: &HgpConfig, seed: u64) -> Result<HgpFit, HgpError> {
+/// Fits the hierarchical GP and the action table on a dataset; the cost aims at each
+/// support foot's desired CoP with `desired_offset_m` (`task.desired_cop_offset_m`).
+pub fn fit_hgp(
+    t: &Transitions,
+    config: &HgpConfig,
+    desired_offset_m: [f64; 2],
+    seed: u64,
+) -> Result<HgpFit, HgpError> {
     config
         .validate()
         .map_err(|e| HgpError::Data(e.to_string()))?;
@@ -279,13 +288,14 @@ pub fn fit_hgp(t: &Transitions, config: &HgpConfig, seed: u64) -> Result<HgpFit,
         std: layer1.input.std[..sd].to_vec(),
     };
     let mut rng2 = rng_for(seed, &[stream::FIT_HGP, 2]);
-    let reps = representative_states(
+    let reps_with_feet = representative_states(
         t,
         &train_rows,
         &state_norm,
         config.representative_states,
         &mut rng2,
     );
+    let (reps, rep_feet): (Vec<Vec<f64>>, Vec<Foot>) = reps_with_feet.into_iter().unzip();
     let (levels, range) = (config.action_levels, config.search_range_rad());
     let mut x2_rows: Vec<Vec<f64>> = Vec::new();
     for (i, s) in reps.iter().enumerate() {
@@ -328,8 +338,8 @@ pub fn fit_hgp(t: &Transitions, config: &HgpConfig, seed: u64) -> Result<HgpFit,
         layer2_y: y2,
         layer2_noise: v2,
         representative_states: reps,
-        cost: SaturatingCost {
-            target_m: config.desired_cop_m,
+        cost: CopCost {
+            desired_offset_m,
             sigma_m: config.cost_sigma_m,
         },
     };
@@ -343,7 +353,7 @@ pub fn fit_hgp(t: &Transitions, config: &HgpConfig, seed: u64) -> Result<HgpFit,
         .map(|(i, s)| {
             let mut r = rng_for(seed, &[stream::FIT_HGP, 5, i as u64]);
             search_action(
-                |acts| model.expected_costs(s, acts),
+                |acts| model.expected_costs(s, rep_feet[i], acts),
                 ad,
                 &search,
                 None,
@@ -359,11 +369,13 @@ pub fn fit_hgp(t: &Transitions, config: &HgpConfig, seed: u64) -> Result<HgpFit,
             .representative_states
             .iter()
             .zip(&results)
-            .map(|(s, r)| ActionTableRow {
+            .zip(&rep_feet)
+            .map(|((s, r), &foot)| ActionTableRow {
                 state: s.clone(),
                 mean_rad: r.mean_rad.clone(),
                 std_rad: r.std_rad.clone(),
                 expected_cost: r.mean_cost,
+                support_foot: foot,
             })
             .collect(),
     };

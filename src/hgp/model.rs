@@ -14,7 +14,8 @@
 
 use faer::Mat;
 
-use super::cost::SaturatingCost;
+use super::cost::CopCost;
+use crate::task::Foot;
 use crate::gp::{GpError, GpModel};
 
 /// CoP coordinates in the state vector (task::layout: CoP x, y first).
@@ -37,7 +38,7 @@ pub struct HierarchicalGp {
     pub obs_noise_var: [f64; 2],
     /// The representative states s_i (raw units).
     pub representative_states: Vec<Vec<f64>>,
-    pub cost: SaturatingCost,
+    pub cost: CopCost,
 }
 
 impl HierarchicalGp {
@@ -78,11 +79,13 @@ impl HierarchicalGp {
             .collect()
     }
 
-    /// Expected saturating cost of the next CoP for each action (closed form).
-    pub fn expected_costs(&self, state: &[f64], actions: &[Vec<f64>]) -> Vec<f64> {
+    /// Expected saturating cost of the next CoP for each action (closed form), around the
+    /// desired CoP of `foot`, the support foot of the predicted step.
+    pub fn expected_costs(&self, state: &[f64], foot: Foot, actions: &[Vec<f64>]) -> Vec<f64> {
+        let cost = self.cost.for_foot(foot);
         self.predict_next_cop(state, actions)
             .into_iter()
-            .map(|(m, v)| self.cost.expected_diag(m, v))
+            .map(|(m, v)| cost.expected_diag(m, v))
             .collect()
     }
 

@@ -48,6 +48,9 @@ pub trait Env {
     fn reset(&mut self, seed: u64) -> Vec<f64>;
     /// The current observation.
     fn observation(&self) -> Vec<f64>;
+    /// The diagnostics of the last `step` (after `reset`: of the reset), so that a
+    /// controller can see them before its first action.
+    fn last_info(&self) -> Self::Info;
     /// Applies `action` (clipped to the bound) for one control step.
     fn step(&mut self, action: &[f64]) -> Result<Step<Self::Info>, EnvError>;
 }

@@ -46,6 +46,8 @@ impl Pendulum {
 impl Env for Pendulum {
     type Info = ();
 
+    fn last_info(&self) {}
+
     fn observation_dim(&self) -> usize {
         3
     }

@@ -5,8 +5,9 @@
 //! sensor rectangle (clamped to it), so the readings add up to the normal force and their
 //! CoP is the contact point's when it lies inside the rectangle.
 //!
-//! The desired CoP is the centre of the support foot's sensor rectangle (the mean of its
-//! four FSR positions), in that foot's ankle frame.
+//! The ankle frame's origin is the ankle, not the sensor centre: the centre of a foot's
+//! four sensors is about (0.020, ±0.0044) m in it. What the task aims the CoP at is the
+//! task's business (`task::target`), built on [`sensor_centre_m`].
 
 use crate::task::Foot;
 
@@ -32,8 +33,8 @@ pub fn fsr_positions(foot: Foot) -> &'static [[f64; 2]; 4] {
     }
 }
 
-/// The desired CoP of a support foot (m, ankle frame): the centre of its four sensors.
-pub fn desired_cop(foot: Foot) -> [f64; 2] {
+/// The centre of a foot's four sensors (m, ankle frame): the mean of their positions.
+pub fn sensor_centre_m(foot: Foot) -> [f64; 2] {
     let p = fsr_positions(foot);
     let mean = |k: usize| p.iter().map(|s| s[k]).sum::<f64>() / 4.0;
     [mean(0), mean(1)]
@@ -157,10 +158,10 @@ mod tests {
     }
 
     #[test]
-    fn desired_cop_is_the_sensor_centre() {
-        let [x, y] = desired_cop(Foot::Left);
+    fn sensor_centre_is_the_mean_of_the_four_sensors_not_the_ankle() {
+        let [x, y] = sensor_centre_m(Foot::Left);
         assert!((x - 0.020_15).abs() < 1e-12 && (y - 0.0044).abs() < 1e-12);
-        let [_, y] = desired_cop(Foot::Right);
+        let [_, y] = sensor_centre_m(Foot::Right);
         assert!((y + 0.0044).abs() < 1e-12);
     }
 }

@@ -102,6 +102,20 @@ impl PlatformSpec {
     pub fn max_abs_deg(&self) -> f64 {
         self.pitch.max_abs_deg().max(self.roll.max_abs_deg())
     }
+
+    /// The longest period of its moving axes (s); `None` for a static platform (or one
+    /// at 0 Hz).
+    pub fn longest_period_s(&self) -> Option<f64> {
+        [self.pitch, self.roll]
+            .iter()
+            .filter_map(|m| match *m {
+                AxisMotion::Sine { frequency_hz, .. } if frequency_hz > 0.0 => {
+                    Some(1.0 / frequency_hz)
+                }
+                _ => None,
+            })
+            .reduce(f64::max)
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

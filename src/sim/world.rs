@@ -58,6 +58,8 @@ pub struct World {
     joint_links: [usize; 10],
     joint_effort_nm: [f64; 10],
     spec: PlatformSpec,
+    /// The platform's clock at t = 0 (s): its motion is `spec` at `time_s + this`.
+    platform_t0_s: f64,
     platform_length_m: f64,
     platform_width_m: f64,
     platform_thickness_m: f64,
@@ -92,6 +94,19 @@ impl World {
         start_x_m: f64,
         q: &[f64; 10],
     ) -> Result<World, SimError> {
+        Self::new_at_platform_time(model, sim, spec, start_x_m, q, 0.0)
+    }
+
+    /// As [`World::new`], with the platform's motion started `platform_t0_s` seconds into
+    /// its cycle (a sinusoidal platform at another phase).
+    pub fn new_at_platform_time(
+        model: &RobotModel,
+        sim: &SimConfig,
+        spec: PlatformSpec,
+        start_x_m: f64,
+        q: &[f64; 10],
+        platform_t0_s: f64,
+    ) -> Result<World, SimError> {
         let mut phys = PhysicsWorld::new();
         phys.gravity = Vector::new(0.0, 0.0, -9.81);
         let params = &mut phys.integration_parameters;
@@ -100,7 +115,7 @@ impl World {
         params.num_internal_pgs_iterations = sim.pgs_iterations;
         params.num_internal_stabilization_iterations = sim.stabilization_iterations;
 
-        let rotation = platform_rotation(&spec, 0.0);
+        let rotation = platform_rotation(&spec, platform_t0_s);
         let half_h = (sim.platform_thickness_m / 2.0) as f32;
         let platform_pose = Pose::from_parts(rotation * Vector::new(0.0, 0.0, -half_h), rotation);
         let platform_body = phys.bodies.insert(
@@ -176,6 +191,7 @@ impl World {
             fall_height_m: sim.fall_height_m,
             dt_s: sim.physics_dt_s(),
             time_s: 0.0,
+            platform_t0_s,
             steps: 0,
             servos_on: true,
             targets: *q,
@@ -209,7 +225,7 @@ impl World {
         };
         let mid = 0.5 * (sole_point(self.foot_bodies[0]) + sole_point(self.foot_bodies[1]));
         let torso = *bodies[self.torso_body].position();
-        let rotation = platform_rotation(&self.spec, 0.0);
+        let rotation = platform_rotation(&self.spec, self.platform_t0_s);
         let local = Vector::new(
             (start_x_m - self.platform_length_m / 2.0) as f32,
             0.0,
@@ -273,7 +289,7 @@ impl World {
             self.apply_servo_targets();
         }
         let t_next = self.time_s + self.dt_s;
-        let rotation = platform_rotation(&self.spec, t_next);
+        let rotation = platform_rotation(&self.spec, t_next + self.platform_t0_s);
         let half_h = (self.platform_thickness_m / 2.0) as f32;
         self.phys.bodies[self.platform_body].set_next_kinematic_position(Pose::from_parts(
             rotation * Vector::new(0.0, 0.0, -half_h),
@@ -305,8 +321,8 @@ impl World {
     /// Commanded platform (pitch, roll) at the current time (rad).
     pub fn commanded_platform_angles_rad(&self) -> (f64, f64) {
         (
-            self.spec.pitch.angle_rad(self.time_s),
-            self.spec.roll.angle_rad(self.time_s),
+            self.spec.pitch.angle_rad(self.time_s + self.platform_t0_s),
+            self.spec.roll.angle_rad(self.time_s + self.platform_t0_s),
         )
     }
 

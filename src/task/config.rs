@@ -24,6 +24,20 @@ pub enum ActionMode {
     Accumulated,
 }
 
+/// Where a sinusoidal platform starts its cycle at `reset`.
+///
+/// - `zero` (default, the paper's Figure 7): angle(0) = 0, every episode sees the start of
+///   the cycle. At 0.013 Hz a 10 s episode then sees the platform rise from 0° to 5° only.
+/// - `random`: the cycle starts at a phase drawn uniformly from the episode's seed, so short
+///   episodes together see every part of the cycle (tilted both ways, rising and falling).
+///   Static platforms are unaffected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PlatformPhase {
+    Zero,
+    Random,
+}
+
 /// `[task]`.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -39,7 +53,10 @@ pub struct TaskConfig {
     pub end_margin_m: f64,
     /// Reward on a fall (default -10).
     pub fall_reward: f64,
-    /// Reward inside the stable region around the desired CoP (default +10).
+    /// Bonus added to the shaped term inside the stable region around the desired CoP
+    /// (default +10, the paper's; ≥ 0, so that the reward never pays less closer to the
+    /// target; `task::reward`). The shipped configs use 0: measured, the +10 spikes make
+    /// DDPG's actor drift into falls (README).
     pub stable_reward: f64,
     /// Radius of the stable region (m, default 0.005).
     pub stable_radius_m: f64,
@@ -49,6 +66,22 @@ pub struct TaskConfig {
     pub reward_length_m: f64,
     /// Diagonal of Ψ (default 0.5, the paper's).
     pub reward_psi: f64,
+    /// Reward of a step the metric does not count (gait-clock double support, or the swing
+    /// foot loaded; default 0): there the CoP moves between the feet by design.
+    pub uncounted_step_reward: f64,
+    /// Offset (m, x forward, y outward on either foot) of the desired CoP from the centre
+    /// of the support foot's four sensors (default [0, 0]: the centre). The reward, the
+    /// metric, the model-based cost and the action table all aim at this one point.
+    pub desired_cop_offset_m: [f64; 2],
+    /// A gait-clock single-support step counts as physical single support (metric and
+    /// reward) when the swing foot carries less than this share of the summed FSR load
+    /// (default 0.02). An unloaded foot reads about 0.3% of the robot's weight in FSR
+    /// noise (σ = 0.1 N per sensor, clamped at 0); 2% (about 1 N) is above that noise and
+    /// below any real contact (README: the measured distribution).
+    pub single_support_max_swing_load: f64,
+    /// Where a sinusoidal platform starts its cycle at reset (default "zero"; see
+    /// [`PlatformPhase`]).
+    pub platform_phase: PlatformPhase,
 }
 
 impl Default for TaskConfig {
@@ -63,6 +96,10 @@ impl Default for TaskConfig {
             stable_radius_m: 0.005,
             reward_length_m: 0.02,
             reward_psi: 0.5,
+            uncounted_step_reward: 0.0,
+            desired_cop_offset_m: [0.0, 0.0],
+            single_support_max_swing_load: 0.02,
+            platform_phase: PlatformPhase::Zero,
         }
     }
 }
@@ -88,9 +125,36 @@ impl TaskConfig {
         check("task.stable_radius_m", self.stable_radius_m, false)?;
         check("task.reward_length_m", self.reward_length_m, true)?;
         check("task.reward_psi", self.reward_psi, true)?;
+        check("task.stable_reward", self.stable_reward, false).map_err(|_| {
+            ConfigError::invalid(
+                "task.stable_reward",
+                format!(
+                    "{} must be a finite number >= 0 (a negative bonus would pay less closer \
+                     to the target)",
+                    self.stable_reward
+                ),
+            )
+        })?;
+        let share = self.single_support_max_swing_load;
+        if !(share > 0.0 && share <= 0.5) {
+            return Err(ConfigError::invalid(
+                "task.single_support_max_swing_load",
+                format!("{share} must be a share of the load in (0, 0.5]"),
+            ));
+        }
+        if !self
+            .desired_cop_offset_m
+            .iter()
+            .all(|v| v.is_finite() && v.abs() <= 0.1)
+        {
+            return Err(ConfigError::invalid(
+                "task.desired_cop_offset_m",
+                "must be finite and within 0.1 m of the sensor centre",
+            ));
+        }
         for (key, v) in [
             ("task.fall_reward", self.fall_reward),
-            ("task.stable_reward", self.stable_reward),
+            ("task.uncounted_step_reward", self.uncounted_step_reward),
         ] {
             if !v.is_finite() {
                 return Err(ConfigError::invalid(key, format!("{v} must be finite")));

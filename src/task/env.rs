@@ -7,10 +7,12 @@
 //!   ten noisy encoder angles in `JOINT_NAMES` order.
 //! - Action (10): Δq, clipped to ±0.1 rad, combined with the gait per
 //!   [`ActionMode`](crate::task::config::ActionMode).
-//! - Reward: `task.fall_reward` on a fall; `task.stable_reward` inside the stable radius;
-//!   otherwise exp(-½ Σ (e_i/ℓ)²/ψ) over the CoP error e (ℓ = `task.reward_length_m`).
+//! - Reward: [`crate::task::reward`] (fall, physical single support, other steps).
 //! - `terminated` on a fall; `truncated` at the platform's end or the time limit.
-//! - Desired CoP: the centre of the support foot's sensors (`sim::cop::desired_cop`).
+//! - Desired CoP and physical single support: [`crate::task::target`]. The ankle frame's
+//!   origin is the ankle; the desired point is near the sensor centre, (0.020, ±0.0044) m.
+//! - A sinusoidal platform starts its cycle at phase 0 or at a phase drawn from the
+//!   episode's seed (`task.platform_phase`).
 
 use crate::config::ConfigError;
 use crate::rl::env::check_action;
@@ -23,9 +25,10 @@ use crate::sim::model::RobotModel;
 use crate::sim::sensors::Sensors;
 use crate::sim::world::{FallReason, World};
 use crate::sim::{PlatformSpec, SimError};
-use crate::task::config::{ActionMode, TaskConfig};
+use crate::task::config::{ActionMode, PlatformPhase, TaskConfig};
+use crate::task::target::{desired_cop_m, is_physical_single_support, swing_load_fraction};
 use crate::task::layout::{ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
-use crate::task::{Foot, StepInfo, SupportPhase};
+use crate::task::{Foot, StepInfo};
 use rand::RngExt;
 
 #[derive(Debug, thiserror::Error)]
@@ -51,6 +54,7 @@ pub enum EpisodeEnd {
 /// Streams under an episode's seed.
 const STREAM_START: u64 = 0;
 const STREAM_NOISE: u64 = 1;
+const STREAM_PLATFORM_PHASE: u64 = 2;
 
 /// NAO walking its nominal gait on the platform, corrected by the action.
 pub struct BalanceEnv {
@@ -110,18 +114,7 @@ impl BalanceEnv {
             fsr: [[0.0; 4]; 2],
             gait_now: first,
             start_position_m: 0.0,
-            info: StepInfo {
-                time_s: 0.0,
-                phase: SupportPhase::Double,
-                support_foot: Foot::Left,
-                measured_cop_m: [0.0; 2],
-                desired_cop_m: [0.0; 2],
-                cop_error_m: 0.0,
-                distance_m: 0.0,
-                platform_pitch_rad: 0.0,
-                platform_roll_rad: 0.0,
-                fell: false,
-            },
+            info: StepInfo::standing(Foot::Left),
             fall: None,
             end: None,
             done: false,
@@ -230,7 +223,7 @@ impl BalanceEnv {
         self.observation[0] = self.measured_cop[0];
         self.observation[1] = self.measured_cop[1];
         self.observation[2..].copy_from_slice(&q);
-        let desired = cop::desired_cop(support);
+        let desired = desired_cop_m(support, self.task.desired_cop_offset_m);
         let e = [
             self.measured_cop[0] - desired[0],
             self.measured_cop[1] - desired[1],
@@ -244,6 +237,13 @@ impl BalanceEnv {
             measured_cop_m: self.measured_cop,
             desired_cop_m: desired,
             cop_error_m: (e[0] * e[0] + e[1] * e[1]).sqrt(),
+            swing_load_fraction: swing_load_fraction(support, &self.fsr),
+            physical_single_support: is_physical_single_support(
+                self.gait_now.phase,
+                support,
+                &self.fsr,
+                self.task.single_support_max_swing_load,
+            ),
             distance_m: self.world.position_along_platform_m() - self.start_position_m,
             platform_pitch_rad: pitch,
             platform_roll_rad: roll,
@@ -252,18 +252,17 @@ impl BalanceEnv {
     }
 
     fn reward(&self) -> f64 {
-        if self.info.fell {
-            return self.task.fall_reward;
+        crate::task::reward::reward(&self.task, &self.info)
+    }
+
+    /// The platform clock at reset for an episode seeded `seed` (s).
+    fn platform_t0_s(&self, seed: u64) -> f64 {
+        match (self.task.platform_phase, self.platform.longest_period_s()) {
+            (PlatformPhase::Random, Some(period)) => {
+                rng_for(seed, &[STREAM_PLATFORM_PHASE]).random_range(0.0..period)
+            }
+            _ => 0.0,
         }
-        let e = self.info.cop_error_m;
-        if e <= self.task.stable_radius_m {
-            return self.task.stable_reward;
-        }
-        let d = [
-            (self.info.measured_cop_m[0] - self.info.desired_cop_m[0]) / self.task.reward_length_m,
-            (self.info.measured_cop_m[1] - self.info.desired_cop_m[1]) / self.task.reward_length_m,
-        ];
-        (-0.5 * (d[0] * d[0] + d[1] * d[1]) / self.task.reward_psi).exp()
     }
 }
 
@@ -302,16 +301,17 @@ impl Env for BalanceEnv {
             .gait
             .sample(0.0)
             .expect("checked when the gait was built");
-        self.world = World::new(
+        self.world = World::new_at_platform_time(
             &self.model,
             &self.sim,
             self.platform,
             start_x,
             &self.gait_now.q,
+            self.platform_t0_s(seed),
         )
         .expect("the model was checked when the environment was built");
         self.start_position_m = self.world.position_along_platform_m();
-        self.measured_cop = cop::desired_cop(Foot::Left);
+        self.measured_cop = desired_cop_m(Foot::Left, self.task.desired_cop_offset_m);
         self.done = false;
         self.end = None;
         if self.advance().is_err() {
@@ -326,6 +326,10 @@ impl Env for BalanceEnv {
 
     fn observation(&self) -> Vec<f64> {
         self.observation.to_vec()
+    }
+
+    fn last_info(&self) -> StepInfo {
+        self.info.clone()
     }
 
     fn step(&mut self, action: &[f64]) -> Result<Step<StepInfo>, EnvError> {
@@ -383,28 +387,6 @@ mod tests {
     #[test]
     fn the_environment_can_move_to_another_thread() {
         assert_send::<BalanceEnv>();
-    }
-
-    #[test]
-    fn reward_has_the_documented_values() {
-        let mut env = BalanceEnv::new(
-            &SimConfig::default(),
-            &GaitConfig::default(),
-            &TaskConfig::default(),
-            PlatformSpec::FLAT,
-        )
-        .unwrap();
-        env.info.desired_cop_m = [0.02, 0.0];
-        env.info.measured_cop_m = [0.04, 0.0];
-        env.info.cop_error_m = 0.02;
-        env.info.fell = false;
-        // e = 0.02 m / 0.02 m = 1: exp(-0.5 · 1 / 0.5) = exp(-1).
-        assert!((env.reward() - (-1f64).exp()).abs() < 1e-12);
-        env.info.measured_cop_m = [0.022, 0.0];
-        env.info.cop_error_m = 0.002;
-        assert_eq!(env.reward(), 10.0);
-        env.info.fell = true;
-        assert_eq!(env.reward(), -10.0);
     }
 
     #[test]

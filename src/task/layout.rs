@@ -67,6 +67,12 @@ pub struct StepInfo {
     pub desired_cop_m: [f64; 2],
     /// Euclidean distance between measured and desired CoP (m).
     pub cop_error_m: f64,
+    /// The swing (non-support) foot's share of the summed FSR load (0 when nothing is
+    /// loaded).
+    pub swing_load_fraction: f64,
+    /// Gait-clock single support with the swing foot (almost) unloaded: the steps the
+    /// metric and the reward count (`task::target`).
+    pub physical_single_support: bool,
     /// Distance walked along the platform's x axis since reset (m).
     pub distance_m: f64,
     /// Platform pitch (about y) and roll (about x) at this step (rad).
@@ -74,4 +80,24 @@ pub struct StepInfo {
     pub platform_roll_rad: f64,
     /// The robot fell at this step.
     pub fell: bool,
+}
+
+impl StepInfo {
+    /// The info of a robot standing still at t = 0 on `foot`, nothing measured yet.
+    pub fn standing(foot: Foot) -> StepInfo {
+        StepInfo {
+            time_s: 0.0,
+            phase: SupportPhase::Double,
+            support_foot: foot,
+            measured_cop_m: [0.0; 2],
+            desired_cop_m: [0.0; 2],
+            cop_error_m: 0.0,
+            swing_load_fraction: 0.0,
+            physical_single_support: false,
+            distance_m: 0.0,
+            platform_pitch_rad: 0.0,
+            platform_roll_rad: 0.0,
+            fell: false,
+        }
+    }
 }

@@ -4,6 +4,8 @@
 pub mod config;
 pub mod env;
 pub mod layout;
+pub mod reward;
+pub mod target;
 
 pub use env::{BalanceEnv, EpisodeEnd, TaskError};
 pub use layout::{Foot, StepInfo, SupportPhase, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};

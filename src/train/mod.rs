@@ -3,7 +3,9 @@
 //! (learning curves, Table 1).
 //!
 //! - [`Method`]: `hrl` (DDPG from the pretrained actor), `model-based` (the hierarchical-GP
-//!   controller of `fit-hgp`), `ddpg` (DDPG from a random actor), `nominal` (zero action).
+//!   controller of `fit-hgp`), `ddpg` (DDPG from a random actor), `feedback` (integral CoP
+//!   feedback on the ankles, `control::feedback`, learning nothing), `nominal` (zero
+//!   action).
 //! - [`trial`]: runs one trial episode by episode through [`crate::control::run_episode`],
 //!   checkpointing its whole state every N episodes.
 //! - [`record`]: the per-episode record and CoP samples, and their CSV files.
@@ -15,26 +17,37 @@
 //!   random start position drawn from the episode's seed) and ends at a fall, at the
 //!   platform's end or time limit, or after `train.max_steps_per_episode` control steps.
 //!   After a fall the next episode starts the robot at a new random position.
-//! - *Per-episode CoP error*: the mean, over the episode's single-support control steps, of
-//!   the Euclidean distance between measured and desired CoP (m). Episodes are training
-//!   episodes: DDPG methods act with their exploration noise, as in the paper's curves.
-//! - *Curve*: for each episode, the mean, minimum and maximum of the per-episode CoP error
-//!   over trials (episodes without a single-support step are left out of that episode).
-//! - *Steady-state error*: per trial, the mean per-episode CoP error over the last 10% of
-//!   the episodes (at least one episode); Table 1 gives its mean over trials (and min, max).
-//!   *Walking velocity* and *fall rate* are averaged over the same window.
-//! - *Settling episode*: the trial-mean curve is smoothed by a centred moving mean over
-//!   w = max(1, K/20) episodes; it is one past the last episode whose smoothed error lies
-//!   above steady-state × (1 + `train.settle_tolerance`) (0 if none does).
-//! - *On-line learning time*: the simulated robot time (s) of the episodes before the
-//!   settling episode, mean over trials (the paper's robot would spend that long walking);
-//!   the wall-clock time of the same episodes is reported beside it. Not defined for
-//!   `nominal`, which does not learn.
+//! - *Per-episode CoP error*: the mean, over the episode's physical single-support control
+//!   steps (gait clock single support and the swing foot carrying less than
+//!   `task.single_support_max_swing_load` of the FSR load), of the Euclidean distance
+//!   between measured and desired CoP (m). The same mean over the gait clock's
+//!   single-support steps is reported beside it, with the number of steps each counts.
+//! - *Evaluation*: before the first training episode, every `train.eval_every` episodes and
+//!   after the last, `train.eval_episodes` greedy episodes (no exploration noise, no
+//!   learning) on seeds shared by every method and every evaluation ([`trial`]). Training
+//!   episodes act with exploration noise, as in the paper's curves.
+//! - *Curve*: for each evaluation, the mean, minimum and maximum over trials of the
+//!   per-trial mean evaluation error (the learning curves; training episodes are the faint
+//!   second line).
+//! - *Steady-state error*: per trial, the mean error of its final evaluation; Table 1 gives
+//!   its mean over trials (and min, max), with *walking velocity* and *fall rate* over the
+//!   same episodes, and *learned − nominal* paired by trial (the same seeds) with a 95% t
+//!   interval over trials. A run without evaluations (`train.eval_episodes = 0`) falls
+//!   back to the last 10% of its training episodes.
+//! - *Settling episode*: the training episodes done at the first evaluation from which
+//!   the trial-mean evaluation curve stays at or below its final value × (1 +
+//!   `train.settle_tolerance`). (Without evaluations: the training curve smoothed over
+//!   max(1, K/20) episodes, one past the last episode above steady state × (1 + tolerance).)
+//! - *On-line learning time*: the simulated robot time (s) of the training episodes before
+//!   the settling episode, mean over trials (the paper's robot would spend that long
+//!   walking); the wall-clock time of the same episodes is reported beside it. Not defined
+//!   for `nominal` and `feedback`, which do not learn.
 //!
 //! Seeds: trial k of method m on stage s uses `derive_seed(seed, [TRAIN, s, m, k])`;
 //! episode e of that trial resets from `derive_seed(trial_seed, [EPISODE, e])`, and the
-//! agent draws from `rng_for(trial_seed, [AGENT])`. Trials share nothing, so results do not
-//! depend on `--threads`.
+//! agent draws from `rng_for(trial_seed, [AGENT])`. Evaluation episode j of trial k on
+//! stage s resets from `derive_seed(seed, [EVAL, s, k, j])`, whatever the method. Trials
+//! share nothing, so results do not depend on `--threads`.
 
 pub mod figures;
 pub mod record;
@@ -68,15 +81,17 @@ pub enum Method {
     Hrl,
     ModelBased,
     Ddpg,
+    Feedback,
     Nominal,
 }
 
 impl Method {
     /// Every method, in the order of plots and tables.
-    pub const ALL: [Method; 4] = [
+    pub const ALL: [Method; 5] = [
         Method::Hrl,
         Method::ModelBased,
         Method::Ddpg,
+        Method::Feedback,
         Method::Nominal,
     ];
 
@@ -85,6 +100,7 @@ impl Method {
             Method::Hrl => "hrl",
             Method::ModelBased => "model-based",
             Method::Ddpg => "ddpg",
+            Method::Feedback => "feedback",
             Method::Nominal => "nominal",
         }
     }
@@ -96,12 +112,13 @@ impl Method {
             Method::ModelBased => 1,
             Method::Ddpg => 2,
             Method::Nominal => 3,
+            Method::Feedback => 4,
         }
     }
 
     /// Whether the method changes its behaviour on-line (learning time is defined).
     pub fn learns(self) -> bool {
-        self != Method::Nominal
+        !matches!(self, Method::Nominal | Method::Feedback)
     }
 
     /// Whether the method is a DDPG agent (has a policy file and a full checkpoint).
@@ -118,7 +135,7 @@ impl std::fmt::Display for Method {
 
 /// An unknown method name.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown method {0:?}: expected hrl, model-based, ddpg or nominal")]
+#[error("unknown method {0:?}: expected hrl, model-based, ddpg, feedback or nominal")]
 pub struct UnknownMethod(pub String);
 
 impl FromStr for Method {

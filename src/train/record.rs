@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use super::TrainError;
 use crate::control::{EpisodeStats, StepObserver};
-use crate::task::{Foot, StepInfo, SupportPhase};
+use crate::task::{Foot, StepInfo};
 
 /// One training episode of one trial.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -17,8 +17,15 @@ pub struct EpisodeRecord {
     pub trial: usize,
     /// 0-based episode index within the trial.
     pub episode: usize,
-    /// Mean single-support CoP error (m); `None` without a single-support step.
+    /// Mean CoP error over the physical single-support steps (m): the headline; `None`
+    /// without such a step.
     pub mean_ss_cop_error_m: Option<f64>,
+    /// Mean CoP error over the gait clock's single-support steps (m); `None` without one.
+    pub mean_clock_ss_cop_error_m: Option<f64>,
+    /// Control steps the headline counts (physical single support).
+    pub ss_steps: usize,
+    /// Control steps in the gait clock's single support.
+    pub clock_ss_steps: usize,
     /// Sum of rewards.
     #[serde(rename = "return")]
     pub episode_return: f64,
@@ -36,11 +43,24 @@ pub struct EpisodeRecord {
 }
 
 /// The CSV header of `episodes.csv`.
-pub const EPISODES_HEADER: &str = "trial,episode,mean_ss_cop_error_m,return,falls,distance_m,\
-velocity_m_s,wall_time_s,steps,sim_time_s";
+pub const EPISODES_HEADER: &str = "trial,episode,mean_ss_cop_error_m,mean_clock_ss_cop_error_m,\
+ss_steps,clock_ss_steps,return,falls,distance_m,velocity_m_s,wall_time_s,steps,sim_time_s";
 
 /// Number of f64 columns in [`EpisodeRecord::to_row`].
-pub const RECORD_COLUMNS: usize = 10;
+pub const RECORD_COLUMNS: usize = 13;
+
+/// -1 for a missing error: checkpoints hold finite numbers only.
+fn opt_row(v: Option<f64>) -> f64 {
+    v.unwrap_or(-1.0)
+}
+
+fn row_opt(v: f64) -> Option<f64> {
+    (v >= 0.0).then_some(v)
+}
+
+fn opt_csv(v: Option<f64>) -> String {
+    v.map_or(String::new(), |e| e.to_string())
+}
 
 impl EpisodeRecord {
     pub fn new(trial: usize, episode: usize, stats: &EpisodeStats, wall_time_s: f64) -> Self {
@@ -48,6 +68,9 @@ impl EpisodeRecord {
             trial,
             episode,
             mean_ss_cop_error_m: stats.mean_ss_cop_error_m,
+            mean_clock_ss_cop_error_m: stats.mean_clock_ss_cop_error_m,
+            ss_steps: stats.ss_steps,
+            clock_ss_steps: stats.clock_ss_steps,
             episode_return: stats.total_reward,
             falls: u32::from(stats.fell),
             distance_m: stats.distance_m,
@@ -58,12 +81,15 @@ impl EpisodeRecord {
         }
     }
 
-    /// The record as f64s (-1 for a missing CoP error: checkpoints hold finite numbers only).
+    /// The record as f64s.
     pub fn to_row(&self) -> [f64; RECORD_COLUMNS] {
         [
             self.trial as f64,
             self.episode as f64,
-            self.mean_ss_cop_error_m.unwrap_or(-1.0),
+            opt_row(self.mean_ss_cop_error_m),
+            opt_row(self.mean_clock_ss_cop_error_m),
+            self.ss_steps as f64,
+            self.clock_ss_steps as f64,
             self.episode_return,
             f64::from(self.falls),
             self.distance_m,
@@ -78,26 +104,29 @@ impl EpisodeRecord {
         EpisodeRecord {
             trial: row[0] as usize,
             episode: row[1] as usize,
-            mean_ss_cop_error_m: (row[2] >= 0.0).then_some(row[2]),
-            episode_return: row[3],
-            falls: row[4] as u32,
-            distance_m: row[5],
-            velocity_m_s: row[6],
-            wall_time_s: row[7],
-            steps: row[8] as usize,
-            sim_time_s: row[9],
+            mean_ss_cop_error_m: row_opt(row[2]),
+            mean_clock_ss_cop_error_m: row_opt(row[3]),
+            ss_steps: row[4] as usize,
+            clock_ss_steps: row[5] as usize,
+            episode_return: row[6],
+            falls: row[7] as u32,
+            distance_m: row[8],
+            velocity_m_s: row[9],
+            wall_time_s: row[10],
+            steps: row[11] as usize,
+            sim_time_s: row[12],
         }
     }
 
     fn csv_line(&self) -> String {
-        let err = self
-            .mean_ss_cop_error_m
-            .map_or(String::new(), |e| e.to_string());
         format!(
-            "{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
             self.trial,
             self.episode,
-            err,
+            opt_csv(self.mean_ss_cop_error_m),
+            opt_csv(self.mean_clock_ss_cop_error_m),
+            self.ss_steps,
+            self.clock_ss_steps,
             self.episode_return,
             self.falls,
             self.distance_m,
@@ -109,20 +138,161 @@ impl EpisodeRecord {
     }
 }
 
+/// One greedy evaluation episode (no exploration, no learning) of a trial's controller as
+/// it was after `after_episodes` training episodes. Its seed depends on the stage, the
+/// trial index and `eval_episode` only, so every method (and the nominal gait) is judged on
+/// the same episodes, at every evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EvalRecord {
+    pub trial: usize,
+    /// Training episodes done when the evaluation ran (0: before any).
+    pub after_episodes: usize,
+    /// 0-based index of the evaluation episode.
+    pub eval_episode: usize,
+    /// The episode's measurements (`wall_time_s` is not kept: evaluations are
+    /// deterministic, bit for bit).
+    #[serde(flatten)]
+    pub episode: EvalEpisode,
+}
+
+/// What one evaluation episode measured (the fields of [`EpisodeRecord`] that do not
+/// depend on the wall clock).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EvalEpisode {
+    pub mean_ss_cop_error_m: Option<f64>,
+    pub mean_clock_ss_cop_error_m: Option<f64>,
+    pub ss_steps: usize,
+    pub clock_ss_steps: usize,
+    #[serde(rename = "return")]
+    pub episode_return: f64,
+    pub falls: u32,
+    pub distance_m: f64,
+    pub velocity_m_s: f64,
+    pub steps: usize,
+    pub sim_time_s: f64,
+}
+
+/// The CSV header of `evaluations.csv`.
+pub const EVALUATIONS_HEADER: &str = "trial,after_episodes,eval_episode,mean_ss_cop_error_m,\
+mean_clock_ss_cop_error_m,ss_steps,clock_ss_steps,return,falls,distance_m,velocity_m_s,steps,\
+sim_time_s";
+
+/// Number of f64 columns in [`EvalRecord::to_row`].
+pub const EVAL_COLUMNS: usize = 13;
+
+impl EvalRecord {
+    pub fn new(trial: usize, after_episodes: usize, eval_episode: usize, stats: &EpisodeStats) -> Self {
+        EvalRecord {
+            trial,
+            after_episodes,
+            eval_episode,
+            episode: EvalEpisode {
+                mean_ss_cop_error_m: stats.mean_ss_cop_error_m,
+                mean_clock_ss_cop_error_m: stats.mean_clock_ss_cop_error_m,
+                ss_steps: stats.ss_steps,
+                clock_ss_steps: stats.clock_ss_steps,
+                episode_return: stats.total_reward,
+                falls: u32::from(stats.fell),
+                distance_m: stats.distance_m,
+                velocity_m_s: stats.velocity_m_s,
+                steps: stats.steps,
+                sim_time_s: stats.time_s,
+            },
+        }
+    }
+
+    pub fn to_row(&self) -> [f64; EVAL_COLUMNS] {
+        let e = &self.episode;
+        [
+            self.trial as f64,
+            self.after_episodes as f64,
+            self.eval_episode as f64,
+            opt_row(e.mean_ss_cop_error_m),
+            opt_row(e.mean_clock_ss_cop_error_m),
+            e.ss_steps as f64,
+            e.clock_ss_steps as f64,
+            e.episode_return,
+            f64::from(e.falls),
+            e.distance_m,
+            e.velocity_m_s,
+            e.steps as f64,
+            e.sim_time_s,
+        ]
+    }
+
+    pub fn from_row(row: &[f64]) -> EvalRecord {
+        EvalRecord {
+            trial: row[0] as usize,
+            after_episodes: row[1] as usize,
+            eval_episode: row[2] as usize,
+            episode: EvalEpisode {
+                mean_ss_cop_error_m: row_opt(row[3]),
+                mean_clock_ss_cop_error_m: row_opt(row[4]),
+                ss_steps: row[5] as usize,
+                clock_ss_steps: row[6] as usize,
+                episode_return: row[7],
+                falls: row[8] as u32,
+                distance_m: row[9],
+                velocity_m_s: row[10],
+                steps: row[11] as usize,
+                sim_time_s: row[12],
+            },
+        }
+    }
+
+    fn csv_line(&self) -> String {
+        let e = &self.episode;
+        format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            self.trial,
+            self.after_episodes,
+            self.eval_episode,
+            opt_csv(e.mean_ss_cop_error_m),
+            opt_csv(e.mean_clock_ss_cop_error_m),
+            e.ss_steps,
+            e.clock_ss_steps,
+            e.episode_return,
+            e.falls,
+            e.distance_m,
+            e.velocity_m_s,
+            e.steps,
+            e.sim_time_s
+        )
+    }
+}
+
 /// Writes `episodes.csv` atomically (records in the given order).
 pub fn write_episodes_csv(path: &Path, records: &[EpisodeRecord]) -> Result<(), TrainError> {
+    write_csv(path, EPISODES_HEADER, records.iter().map(EpisodeRecord::csv_line))
+}
+
+/// Writes `evaluations.csv` atomically (records in the given order).
+pub fn write_evaluations_csv(path: &Path, records: &[EvalRecord]) -> Result<(), TrainError> {
+    write_csv(path, EVALUATIONS_HEADER, records.iter().map(EvalRecord::csv_line))
+}
+
+fn write_csv(
+    path: &Path,
+    header: &str,
+    lines: impl Iterator<Item = String>,
+) -> Result<(), TrainError> {
     crate::artifact::write_atomic(path, |w| {
-        writeln!(w, "{EPISODES_HEADER}")?;
-        for r in records {
-            writeln!(w, "{}", r.csv_line())?;
+        writeln!(w, "{header}")?;
+        for line in lines {
+            writeln!(w, "{line}")?;
         }
         Ok(())
     })?;
     Ok(())
 }
 
-/// Reads an `episodes.csv` written by [`write_episodes_csv`].
-pub fn read_episodes_csv(path: &Path) -> Result<Vec<EpisodeRecord>, TrainError> {
+/// Reads the rows of a CSV written by [`write_csv`]: `optional` columns may be empty
+/// (read as -1).
+fn read_rows<const N: usize>(
+    path: &Path,
+    header: &str,
+    optional: &[usize],
+) -> Result<Vec<[f64; N]>, TrainError> {
     let bytes = crate::artifact::read_bytes(path)?;
     let fail = |line: usize, message: String| TrainError::Records {
         path: path.display().to_string(),
@@ -130,21 +300,18 @@ pub fn read_episodes_csv(path: &Path) -> Result<Vec<EpisodeRecord>, TrainError> 
     };
     let text = String::from_utf8(bytes).map_err(|_| fail(1, "not UTF-8 text".into()))?;
     let mut lines = text.lines();
-    if lines.next().map(str::trim) != Some(EPISODES_HEADER) {
-        return Err(fail(1, format!("header is not {EPISODES_HEADER:?}")));
+    if lines.next().map(str::trim) != Some(header) {
+        return Err(fail(1, format!("header is not {header:?}")));
     }
-    let mut records = Vec::new();
+    let mut rows = Vec::new();
     for (i, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        if fields.len() != RECORD_COLUMNS {
-            return Err(fail(
-                i + 2,
-                format!("{} fields, expected {RECORD_COLUMNS}", fields.len()),
-            ));
+        if fields.len() != N {
+            return Err(fail(i + 2, format!("{} fields, expected {N}", fields.len())));
         }
-        let mut row = [0.0; RECORD_COLUMNS];
+        let mut row = [0.0; N];
         for (k, f) in fields.iter().enumerate() {
-            row[k] = if k == 2 && f.is_empty() {
+            row[k] = if optional.contains(&k) && f.is_empty() {
                 -1.0
             } else {
                 f.parse::<f64>()
@@ -153,12 +320,28 @@ pub fn read_episodes_csv(path: &Path) -> Result<Vec<EpisodeRecord>, TrainError> 
                     .ok_or_else(|| fail(i + 2, format!("field {} is {f:?}", k + 1)))?
             };
         }
-        records.push(EpisodeRecord::from_row(&row));
+        rows.push(row);
     }
-    Ok(records)
+    Ok(rows)
 }
 
-/// A measured CoP during single support (m, in the support foot's frame).
+/// Reads an `episodes.csv` written by [`write_episodes_csv`].
+pub fn read_episodes_csv(path: &Path) -> Result<Vec<EpisodeRecord>, TrainError> {
+    Ok(read_rows::<RECORD_COLUMNS>(path, EPISODES_HEADER, &[2, 3])?
+        .iter()
+        .map(|row| EpisodeRecord::from_row(row))
+        .collect())
+}
+
+/// Reads an `evaluations.csv` written by [`write_evaluations_csv`].
+pub fn read_evaluations_csv(path: &Path) -> Result<Vec<EvalRecord>, TrainError> {
+    Ok(read_rows::<EVAL_COLUMNS>(path, EVALUATIONS_HEADER, &[3, 4])?
+        .iter()
+        .map(|row| EvalRecord::from_row(row))
+        .collect())
+}
+
+/// A measured CoP during physical single support (m, in the support foot's frame).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CopSample {
     pub foot: Foot,
@@ -188,7 +371,7 @@ impl CopSample {
     }
 }
 
-/// Collects the single-support CoP of an episode, per foot.
+/// Collects the physical single-support CoP of an episode, per foot.
 #[derive(Debug, Default)]
 pub struct CopCollector {
     pub left: Vec<CopSample>,
@@ -197,7 +380,7 @@ pub struct CopCollector {
 
 impl<E: ?Sized> StepObserver<E> for CopCollector {
     fn on_step(&mut self, _env: &E, info: &StepInfo) -> Result<(), crate::control::ControlError> {
-        if info.phase != SupportPhase::Single || info.fell {
+        if !info.physical_single_support || info.fell {
             return Ok(());
         }
         let s = CopSample {
@@ -264,6 +447,9 @@ mod tests {
                 trial: 1,
                 episode: 0,
                 mean_ss_cop_error_m: Some(0.1 + 0.2),
+                mean_clock_ss_cop_error_m: Some(0.7),
+                ss_steps: 12,
+                clock_ss_steps: 15,
                 episode_return: -3.25e-7,
                 falls: 1,
                 distance_m: 1.0 / 3.0,
@@ -280,6 +466,29 @@ mod tests {
         ];
         write_episodes_csv(&path, &records).unwrap();
         assert_eq!(read_episodes_csv(&path).unwrap(), records);
+        let evals = vec![
+            EvalRecord {
+                trial: 2,
+                after_episodes: 5,
+                eval_episode: 1,
+                episode: EvalEpisode {
+                    mean_ss_cop_error_m: Some(1.0 / 7.0),
+                    mean_clock_ss_cop_error_m: None,
+                    ss_steps: 3,
+                    clock_ss_steps: 4,
+                    episode_return: 0.1,
+                    falls: 0,
+                    distance_m: 0.2,
+                    velocity_m_s: 0.3,
+                    steps: 9,
+                    sim_time_s: 0.18,
+                },
+            },
+            EvalRecord::from_row(&[0.0; EVAL_COLUMNS]),
+        ];
+        let eval_path = dir.path().join("evaluations.csv");
+        write_evaluations_csv(&eval_path, &evals).unwrap();
+        assert_eq!(read_evaluations_csv(&eval_path).unwrap(), evals);
         std::fs::write(&path, "trial,episode\n1,2\n").unwrap();
         assert!(read_episodes_csv(&path).is_err());
     }

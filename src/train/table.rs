@@ -1,12 +1,14 @@
-//! Aggregation over trials: the learning curve of a method and its Table 1 row (definitions
-//! in the module doc of [`super`]).
+//! Aggregation over trials: the learning curves of a method (greedy evaluations, and the
+//! training episodes) and its Table 1 row (definitions in the module doc of [`super`]).
 
 use std::io::Write;
 use std::path::Path;
 
 use serde::Serialize;
 
-use super::record::EpisodeRecord;
+use std::collections::BTreeMap;
+
+use super::record::{EpisodeRecord, EvalRecord};
 use super::{Method, TrainError};
 
 /// Mean, min and max of the per-episode CoP error over trials, per episode.
@@ -71,9 +73,12 @@ pub fn curve(records: &[EpisodeRecord]) -> Curve {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Table1Row {
     pub method: String,
+    /// `evaluation` (greedy evaluations, the default) or `training` (the last 10% of the
+    /// training episodes, when the run made no evaluations).
+    pub source: String,
     pub trials: usize,
     pub episodes: usize,
-    /// Episodes in the steady-state window (last 10%).
+    /// Episodes per evaluation (`evaluation`) or in the steady-state window (`training`).
     pub steady_window: usize,
     /// Settling episode (None for a method that does not learn or has no curve).
     pub learning_episodes: Option<usize>,
@@ -81,17 +86,229 @@ pub struct Table1Row {
     pub online_learning_time_sim_s: Option<f64>,
     /// Wall-clock time before settling, mean over trials (s).
     pub online_learning_time_wall_s: Option<f64>,
-    /// Mean over trials of the per-trial steady-state error (m).
+    /// Mean over trials of the per-trial steady-state physical single-support error (m).
     pub steady_state_error_m: Option<f64>,
     pub steady_state_error_min_m: Option<f64>,
     pub steady_state_error_max_m: Option<f64>,
-    /// Mean walking velocity over the window (m/s).
+    /// The same over the gait clock's single-support steps (m).
+    pub steady_state_clock_error_m: Option<f64>,
+    /// Share of the steps the headline counts (physical single support), and the gait
+    /// clock's single-support share, over the same episodes.
+    pub ss_share: Option<f64>,
+    pub clock_ss_share: Option<f64>,
+    /// Learned − nominal steady-state error, paired by trial (same evaluation seeds), mean
+    /// over trials (m) and the half-width of its 95% t interval (m; None below 2 trials).
+    pub vs_nominal_m: Option<f64>,
+    pub vs_nominal_ci95_m: Option<f64>,
+    /// The first evaluation's error (before any training), mean over trials (m).
+    pub first_eval_error_m: Option<f64>,
+    /// Mean walking velocity over the same episodes (m/s).
     pub walking_velocity_m_s: Option<f64>,
-    /// Falls per episode over the window.
+    /// Falls per episode over the same episodes.
     pub fall_rate: Option<f64>,
 }
 
-/// Table 1's row for `method` from its records; `settle_tolerance` as in the module doc.
+/// One evaluation of one trial: means over its evaluation episodes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EvalPoint {
+    pub error_m: Option<f64>,
+    pub clock_error_m: Option<f64>,
+    pub ss_steps: usize,
+    pub clock_ss_steps: usize,
+    pub steps: usize,
+    pub falls: f64,
+    pub velocity_m_s: f64,
+    pub episodes: usize,
+}
+
+/// Per trial, its evaluations by `after_episodes`.
+pub fn eval_points(evals: &[EvalRecord]) -> BTreeMap<usize, BTreeMap<usize, EvalPoint>> {
+    let mut groups: BTreeMap<usize, BTreeMap<usize, Vec<&EvalRecord>>> = BTreeMap::new();
+    for e in evals {
+        groups
+            .entry(e.trial)
+            .or_default()
+            .entry(e.after_episodes)
+            .or_default()
+            .push(e);
+    }
+    groups
+        .into_iter()
+        .map(|(trial, by_after)| {
+            let points = by_after
+                .into_iter()
+                .map(|(after, v)| {
+                    let point = EvalPoint {
+                        error_m: mean(v.iter().filter_map(|e| e.episode.mean_ss_cop_error_m)),
+                        clock_error_m: mean(
+                            v.iter().filter_map(|e| e.episode.mean_clock_ss_cop_error_m),
+                        ),
+                        ss_steps: v.iter().map(|e| e.episode.ss_steps).sum(),
+                        clock_ss_steps: v.iter().map(|e| e.episode.clock_ss_steps).sum(),
+                        steps: v.iter().map(|e| e.episode.steps).sum(),
+                        falls: mean(v.iter().map(|e| f64::from(e.episode.falls))).unwrap_or(0.0),
+                        velocity_m_s: mean(v.iter().map(|e| e.episode.velocity_m_s))
+                            .unwrap_or(0.0),
+                        episodes: v.len(),
+                    };
+                    (after, point)
+                })
+                .collect();
+            (trial, points)
+        })
+        .collect()
+}
+
+/// The evaluation curve over trials: x = training episodes done, mean/min/max of the
+/// per-trial evaluation error.
+pub fn eval_curve(evals: &[EvalRecord]) -> Curve {
+    let mut by_after: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
+    for points in eval_points(evals).values() {
+        for (&after, p) in points {
+            if let Some(e) = p.error_m {
+                by_after.entry(after).or_default().push(e);
+            }
+        }
+    }
+    let mut c = Curve {
+        episode: Vec::new(),
+        mean: Vec::new(),
+        min: Vec::new(),
+        max: Vec::new(),
+    };
+    for (after, v) in by_after {
+        c.episode.push(after as f64);
+        c.mean.push(v.iter().sum::<f64>() / v.len() as f64);
+        c.min.push(v.iter().copied().fold(f64::INFINITY, f64::min));
+        c.max.push(v.iter().copied().fold(f64::NEG_INFINITY, f64::max));
+    }
+    c
+}
+
+/// The 97.5% quantile of Student's t with `df` degrees of freedom (two-sided 95%).
+pub fn t_975(df: usize) -> f64 {
+    const TABLE: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
+        2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
+        2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+    ];
+    match df {
+        0 => f64::INFINITY,
+        d if d <= 30 => TABLE[d - 1],
+        d if d <= 60 => 2.042 - (d - 30) as f64 * (2.042 - 2.000) / 30.0,
+        _ => 1.96,
+    }
+}
+
+/// Mean and 95% half-width of paired differences (None below 2 pairs for the width).
+pub fn paired_interval(diffs: &[f64]) -> (Option<f64>, Option<f64>) {
+    let n = diffs.len();
+    let m = mean(diffs.iter().copied());
+    let half = (n >= 2).then(|| {
+        let mu = m.expect("n >= 2");
+        let var = diffs.iter().map(|d| (d - mu).powi(2)).sum::<f64>() / (n - 1) as f64;
+        t_975(n - 1) * (var / n as f64).sqrt()
+    });
+    (m, half)
+}
+
+/// The final evaluation of each trial that has one.
+fn final_points(evals: &[EvalRecord]) -> BTreeMap<usize, EvalPoint> {
+    eval_points(evals)
+        .into_iter()
+        .filter_map(|(t, points)| points.into_iter().next_back().map(|(_, p)| (t, p)))
+        .collect()
+}
+
+/// Table 1's row from the greedy evaluations: the final evaluation of every trial, paired
+/// by trial with `nominal` (the nominal gait's evaluations on the same seeds) if given.
+pub fn table1_row_from_evaluations(
+    method: Method,
+    records: &[EpisodeRecord],
+    evals: &[EvalRecord],
+    nominal: Option<&[EvalRecord]>,
+    settle_tolerance: f64,
+) -> Table1Row {
+    let trials = by_trial(records);
+    let episodes = trials.iter().map(Vec::len).max().unwrap_or(0);
+    let finals = final_points(evals);
+    let errors: Vec<f64> = finals.values().filter_map(|p| p.error_m).collect();
+    let fold = |f: fn(f64, f64) -> f64, init: f64| {
+        (!errors.is_empty()).then(|| errors.iter().copied().fold(init, f))
+    };
+    let steps: usize = finals.values().map(|p| p.steps).sum();
+    let share = |n: usize| (steps > 0).then(|| n as f64 / steps as f64);
+    let (vs_nominal_m, vs_nominal_ci95_m) = match nominal {
+        Some(nominal) => {
+            let base = final_points(nominal);
+            let diffs: Vec<f64> = finals
+                .iter()
+                .filter_map(|(t, p)| Some(p.error_m? - base.get(t)?.error_m?))
+                .collect();
+            if diffs.is_empty() {
+                (None, None)
+            } else {
+                paired_interval(&diffs)
+            }
+        }
+        None => (None, None),
+    };
+    let first = mean(
+        eval_points(evals)
+            .values()
+            .filter_map(|points| points.get(&0).and_then(|p| p.error_m)),
+    );
+    let mut learning = (None, None, None);
+    let curve = eval_curve(evals);
+    if let (true, Some(&last)) = (method.learns(), curve.mean.last()) {
+        let threshold = last * (1.0 + settle_tolerance);
+        // The first evaluation from which the trial-mean curve stays within the band.
+        let from = curve
+            .mean
+            .iter()
+            .rposition(|&v| v > threshold)
+            .map_or(0, |i| i + 1)
+            .min(curve.mean.len() - 1);
+        let settle = curve.episode[from] as usize;
+        let before = |f: fn(&EpisodeRecord) -> f64| {
+            mean(trials.iter().map(|t| {
+                t.iter()
+                    .filter(|r| r.episode < settle)
+                    .map(|r| f(r))
+                    .sum::<f64>()
+            }))
+        };
+        learning = (
+            Some(settle),
+            before(|r| r.sim_time_s),
+            before(|r| r.wall_time_s),
+        );
+    }
+    Table1Row {
+        method: method.name().to_string(),
+        source: "evaluation".into(),
+        trials: finals.len(),
+        episodes,
+        steady_window: finals.values().map(|p| p.episodes).max().unwrap_or(0),
+        learning_episodes: learning.0,
+        online_learning_time_sim_s: learning.1,
+        online_learning_time_wall_s: learning.2,
+        steady_state_error_m: mean(errors.iter().copied()),
+        steady_state_error_min_m: fold(f64::min, f64::INFINITY),
+        steady_state_error_max_m: fold(f64::max, f64::NEG_INFINITY),
+        steady_state_clock_error_m: mean(finals.values().filter_map(|p| p.clock_error_m)),
+        ss_share: share(finals.values().map(|p| p.ss_steps).sum()),
+        clock_ss_share: share(finals.values().map(|p| p.clock_ss_steps).sum()),
+        vs_nominal_m,
+        vs_nominal_ci95_m,
+        first_eval_error_m: first,
+        walking_velocity_m_s: mean(finals.values().map(|p| p.velocity_m_s)),
+        fall_rate: mean(finals.values().map(|p| p.falls)),
+    }
+}
+
+/// Table 1's row for `method` from its training records alone (a run without
+/// evaluations); `settle_tolerance` as in the module doc.
 pub fn table1_row(method: Method, records: &[EpisodeRecord], settle_tolerance: f64) -> Table1Row {
     let trials = by_trial(records);
     let episodes = trials.iter().map(Vec::len).max().unwrap_or(0);
@@ -152,8 +369,20 @@ pub fn table1_row(method: Method, records: &[EpisodeRecord], settle_tolerance: f
     let fold = |f: fn(f64, f64) -> f64, init: f64| {
         (!per_trial_error.is_empty()).then(|| per_trial_error.iter().copied().fold(init, f))
     };
+    let steps: usize = trials
+        .iter()
+        .flat_map(|t| tail(t).into_iter().map(|r| r.steps))
+        .sum();
+    let share = |f: fn(&EpisodeRecord) -> usize| {
+        let n: usize = trials
+            .iter()
+            .flat_map(|t| tail(t).into_iter().map(|r| f(&r)))
+            .sum();
+        (steps > 0).then(|| n as f64 / steps as f64)
+    };
     Table1Row {
         method: method.name().to_string(),
+        source: "training".into(),
         trials: trials.len(),
         episodes,
         steady_window: window,
@@ -163,14 +392,23 @@ pub fn table1_row(method: Method, records: &[EpisodeRecord], settle_tolerance: f
         steady_state_error_m: steady,
         steady_state_error_min_m: fold(f64::min, f64::INFINITY),
         steady_state_error_max_m: fold(f64::max, f64::NEG_INFINITY),
+        steady_state_clock_error_m: mean(trials.iter().filter_map(|t| {
+            mean(tail(t).iter().filter_map(|r| r.mean_clock_ss_cop_error_m))
+        })),
+        ss_share: share(|r| r.ss_steps),
+        clock_ss_share: share(|r| r.clock_ss_steps),
+        vs_nominal_m: None,
+        vs_nominal_ci95_m: None,
+        first_eval_error_m: None,
         walking_velocity_m_s: velocity,
         fall_rate,
     }
 }
 
-const TABLE1_HEADER: &str = "method,trials,episodes,steady_window,learning_episodes,\
+const TABLE1_HEADER: &str = "method,source,trials,episodes,steady_window,learning_episodes,\
 online_learning_time_sim_s,online_learning_time_wall_s,steady_state_error_m,\
-steady_state_error_min_m,steady_state_error_max_m,walking_velocity_m_s,fall_rate";
+steady_state_error_min_m,steady_state_error_max_m,steady_state_clock_error_m,ss_share,\
+clock_ss_share,vs_nominal_m,vs_nominal_ci95_m,first_eval_error_m,walking_velocity_m_s,fall_rate";
 
 fn opt<T: ToString>(v: Option<T>) -> String {
     v.map_or(String::new(), |v| v.to_string())
@@ -181,62 +419,95 @@ pub fn write_table1(csv: &Path, md: &Path, rows: &[Table1Row]) -> Result<(), Tra
     crate::artifact::write_atomic(csv, |w| {
         writeln!(w, "{TABLE1_HEADER}")?;
         for r in rows {
-            writeln!(
-                w,
-                "{},{},{},{},{},{},{},{},{},{},{},{}",
-                r.method,
-                r.trials,
-                r.episodes,
-                r.steady_window,
+            let fields = [
+                r.method.clone(),
+                r.source.clone(),
+                r.trials.to_string(),
+                r.episodes.to_string(),
+                r.steady_window.to_string(),
                 opt(r.learning_episodes),
                 opt(r.online_learning_time_sim_s),
                 opt(r.online_learning_time_wall_s),
                 opt(r.steady_state_error_m),
                 opt(r.steady_state_error_min_m),
                 opt(r.steady_state_error_max_m),
+                opt(r.steady_state_clock_error_m),
+                opt(r.ss_share),
+                opt(r.clock_ss_share),
+                opt(r.vs_nominal_m),
+                opt(r.vs_nominal_ci95_m),
+                opt(r.first_eval_error_m),
                 opt(r.walking_velocity_m_s),
-                opt(r.fall_rate)
-            )?;
+                opt(r.fall_rate),
+            ];
+            writeln!(w, "{}", fields.join(","))?;
         }
         Ok(())
     })?;
+    crate::artifact::write_atomic(md, |w| write_table1_md(w, rows))?;
+    Ok(())
+}
+
+/// Table 1 as Markdown (also printed by `report.md`).
+pub fn write_table1_md(w: &mut dyn Write, rows: &[Table1Row]) -> std::io::Result<()> {
     let f = |v: Option<f64>, scale: f64, digits: usize| {
         v.map_or("–".to_string(), |v| format!("{:.*}", digits, v * scale))
     };
-    crate::artifact::write_atomic(md, |w| {
+    let pm = |m: Option<f64>, h: Option<f64>| match (m, h) {
+        (Some(m), Some(h)) => format!("{m:+.4} ± {h:.4}"),
+        (Some(m), None) => format!("{m:+.4}"),
+        _ => "–".into(),
+    };
+    writeln!(
+        w,
+        "| method | trials | episodes | steady-state CoP error (m) [min, max over trials] | \
+         learned − nominal (m, 95% CI) | gait-clock error (m) | physical / clock \
+         single-support share | first evaluation (m) | learning episodes | on-line learning \
+         time (simulated min) | wall time to settle (s) | walking velocity (m/s) | falls per \
+         episode |"
+    )?;
+    writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|---|---|")?;
+    for r in rows {
         writeln!(
             w,
-            "| method | trials | episodes | on-line learning time (simulated min) | \
-             learning episodes | wall time to settle (s) | steady-state CoP error (m) \
-             [min, max over trials] | walking velocity (m/s) | falls per episode |"
+            "| {} | {} | {} | {} [{}, {}] | {} | {} | {} / {} | {} | {} | {} | {} | {} | {} |",
+            r.method,
+            r.trials,
+            r.episodes,
+            f(r.steady_state_error_m, 1.0, 4),
+            f(r.steady_state_error_min_m, 1.0, 4),
+            f(r.steady_state_error_max_m, 1.0, 4),
+            pm(r.vs_nominal_m, r.vs_nominal_ci95_m),
+            f(r.steady_state_clock_error_m, 1.0, 4),
+            f(r.ss_share, 1.0, 2),
+            f(r.clock_ss_share, 1.0, 2),
+            f(r.first_eval_error_m, 1.0, 4),
+            opt(r.learning_episodes),
+            f(r.online_learning_time_sim_s, 1.0 / 60.0, 1),
+            f(r.online_learning_time_wall_s, 1.0, 1),
+            f(r.walking_velocity_m_s, 1.0, 4),
+            f(r.fall_rate, 1.0, 2)
         )?;
-        writeln!(w, "|---|---|---|---|---|---|---|---|---|")?;
-        for r in rows {
-            writeln!(
-                w,
-                "| {} | {} | {} | {} | {} | {} | {} [{}, {}] | {} | {} |",
-                r.method,
-                r.trials,
-                r.episodes,
-                f(r.online_learning_time_sim_s, 1.0 / 60.0, 1),
-                opt(r.learning_episodes),
-                f(r.online_learning_time_wall_s, 1.0, 1),
-                f(r.steady_state_error_m, 1.0, 4),
-                f(r.steady_state_error_min_m, 1.0, 4),
-                f(r.steady_state_error_max_m, 1.0, 4),
-                f(r.walking_velocity_m_s, 1.0, 4),
-                f(r.fall_rate, 1.0, 2)
-            )?;
-        }
+    }
+    let source = rows.first().map_or("evaluation", |r| r.source.as_str());
+    if source == "evaluation" {
         writeln!(
             w,
-            "\nSteady state: the last {} of {} episodes (10%). Definitions: module doc of \
+            "\nErrors over physical single support (the swing foot unloaded), from the final \
+             greedy evaluation of every trial ({} episodes each, the same seeds for every \
+             method); learned − nominal is paired by trial. Definitions: module doc of \
              `naohrl::train`.",
+            rows.first().map_or(0, |r| r.steady_window)
+        )
+    } else {
+        writeln!(
+            w,
+            "\nNo evaluations in this run: steady state is the last {} of {} training \
+             episodes (10%). Definitions: module doc of `naohrl::train`.",
             rows.first().map_or(0, |r| r.steady_window),
             rows.first().map_or(0, |r| r.episodes)
         )
-    })?;
-    Ok(())
+    }
 }
 
 #[cfg(test)]
@@ -248,6 +519,9 @@ mod tests {
             trial,
             episode,
             mean_ss_cop_error_m: Some(err),
+            mean_clock_ss_cop_error_m: Some(err + 0.01),
+            ss_steps: 4,
+            clock_ss_steps: 5,
             episode_return: 0.0,
             falls: 0,
             distance_m: 1.0,

@@ -1,10 +1,17 @@
 //! One trial: episodes in order through [`run_episode`], the records they leave, and the
 //! trial checkpoint (`checkpoint/trial{k}.safetensors`).
 //!
+//! Greedy evaluations: before the first training episode, every `eval_every` episodes and
+//! after the last, `eval_episodes` episodes of a [`Controller::frozen`] copy of the
+//! trial's controller (no exploration, no learning) on the plan's evaluation seeds, which
+//! are the same for every method. An evaluation changes no learner state and uses the
+//! environment only through `reset`, so the training episodes are the same bit for bit
+//! with or without evaluations.
+//!
 //! A checkpoint holds everything the rest of the trial depends on: the DDPG agent whole
 //! (networks, targets, Adam states, replay buffer, its random generator, counters; see
-//! [`Ddpg::write_into`]), the episode records so far and the CoP samples of the first and
-//! latest episode. Episode seeds are derived from the trial seed and the episode index and
+//! [`Ddpg::write_into`]), the episode and evaluation records so far and the CoP samples of
+//! the first and latest episode. Episode seeds are derived from the trial seed and the episode index and
 //! the environment is rebuilt by every `reset`, so a trial resumed from a checkpoint is
 //! bit-identical to one that never stopped. The non-DDPG controllers (`nominal`,
 //! `model-based`) are rebuilt from their files on resume; a model-based controller that
@@ -13,7 +20,9 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use super::record::{CopCollector, CopSample, EpisodeRecord, RECORD_COLUMNS};
+use super::record::{
+    CopCollector, CopSample, EpisodeRecord, EvalRecord, EVAL_COLUMNS, RECORD_COLUMNS,
+};
 use super::TrainError;
 use crate::control::{run_episode, ControlError, Controller};
 use crate::nn::io::{TensorReader, TensorWriter};
@@ -26,7 +35,8 @@ pub const STREAM_EPISODE: u64 = 0;
 pub const STREAM_AGENT: u64 = 1;
 
 /// The checkpoint's `train.format` metadata.
-pub const TRIAL_CHECKPOINT_FORMAT: &str = "naohrl-train-trial-v1";
+/// v2: physical and gait-clock single-support columns, evaluation records.
+pub const TRIAL_CHECKPOINT_FORMAT: &str = "naohrl-train-trial-v2";
 
 /// DDPG as a [`Controller`] for training: acts with its exploration noise and learns from
 /// every step.
@@ -40,10 +50,18 @@ impl Controller for DdpgController {
         self.name.clone()
     }
 
-    fn act(&mut self, observation: &[f64]) -> Result<Vec<f64>, ControlError> {
+    fn act(&mut self, observation: &[f64], _info: &StepInfo) -> Result<Vec<f64>, ControlError> {
         self.agent.act(observation).map_err(|e| ControlError::Act {
             name: self.name.clone(),
             message: e.to_string(),
+        })
+    }
+
+    /// The actor alone, run greedily.
+    fn frozen(&self) -> Box<dyn Controller> {
+        Box::new(crate::control::PolicyController {
+            name: self.name.clone(),
+            actor: self.agent.actor().clone(),
         })
     }
 
@@ -83,6 +101,13 @@ impl TrialController {
         }
     }
 
+    fn frozen(&self) -> Box<dyn Controller> {
+        match self {
+            TrialController::Ddpg(c) => c.frozen(),
+            TrialController::Other(c) => c.frozen(),
+        }
+    }
+
     pub fn agent(&self) -> Option<&Ddpg> {
         match self {
             TrialController::Ddpg(c) => Some(&c.agent),
@@ -95,6 +120,8 @@ impl TrialController {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct TrialState {
     pub records: Vec<EpisodeRecord>,
+    /// Greedy evaluations so far, in order.
+    pub evaluations: Vec<EvalRecord>,
     /// CoP samples of episode 0.
     pub first_cop: Vec<CopSample>,
     /// CoP samples of the latest episode.
@@ -124,9 +151,29 @@ pub struct TrialPlan {
     pub fingerprint: String,
     /// CoP samples kept per foot and episode.
     pub cop_samples_per_foot: usize,
+    /// Greedy evaluations.
+    pub eval: EvalPlan,
     /// Test hook: stop (without a checkpoint) once this many episodes are done, as an
     /// interrupted run would.
     pub interrupt_after: Option<usize>,
+}
+
+/// When and on which seeds a trial is evaluated (module doc).
+#[derive(Debug, Clone, Default)]
+pub struct EvalPlan {
+    /// Evaluate every this many training episodes (0: only before the first and after the
+    /// last).
+    pub every: usize,
+    /// One seed per evaluation episode (empty: no evaluations).
+    pub seeds: Vec<u64>,
+}
+
+impl EvalPlan {
+    /// Whether an evaluation is due after `done` of `episodes` training episodes.
+    pub fn due(&self, done: usize, episodes: usize) -> bool {
+        !self.seeds.is_empty()
+            && (done == 0 || done == episodes || (self.every > 0 && done % self.every == 0))
+    }
 }
 
 /// How a trial ended.
@@ -154,6 +201,9 @@ pub fn run_trial<E>(
 where
     E: Env<Info = StepInfo> + ?Sized,
 {
+    if plan.eval.due(0, plan.episodes) && state.episodes_done() == 0 && state.evaluations.is_empty() {
+        evaluate(env, &controller, plan, 0, &mut state)?;
+    }
     while state.episodes_done() < plan.episodes {
         if plan.interrupt_after == Some(state.episodes_done()) {
             return Ok(TrialOutcome {
@@ -181,6 +231,9 @@ where
         on_episode(&record);
         state.records.push(record);
         let done = state.episodes_done();
+        if plan.eval.due(done, plan.episodes) {
+            evaluate(env, &controller, plan, done, &mut state)?;
+        }
         let due = plan.checkpoint_interval > 0 && done % plan.checkpoint_interval == 0;
         if due || done == plan.episodes {
             write_checkpoint(&plan.checkpoint_path, plan, &state, controller.agent())?;
@@ -191,6 +244,27 @@ where
         controller,
         interrupted: false,
     })
+}
+
+/// The greedy evaluation after `done` training episodes (module doc).
+fn evaluate<E>(
+    env: &mut E,
+    controller: &TrialController,
+    plan: &TrialPlan,
+    done: usize,
+    state: &mut TrialState,
+) -> Result<(), TrainError>
+where
+    E: Env<Info = StepInfo> + ?Sized,
+{
+    for (j, &seed) in plan.eval.seeds.iter().enumerate() {
+        let mut greedy = controller.frozen();
+        let stats = run_episode(env, greedy.as_mut(), seed, plan.max_steps, &mut ())?;
+        state
+            .evaluations
+            .push(EvalRecord::new(plan.trial, done, j, &stats));
+    }
+    Ok(())
 }
 
 fn put_rows<const N: usize>(w: &mut TensorWriter, name: &str, rows: &[[f64; N]]) {
@@ -234,6 +308,8 @@ pub fn write_checkpoint(
     w.put_meta("train.has_agent", agent.is_some().to_string());
     let rows: Vec<[f64; RECORD_COLUMNS]> = state.records.iter().map(|r| r.to_row()).collect();
     put_rows(&mut w, "train.records", &rows);
+    let evals: Vec<[f64; EVAL_COLUMNS]> = state.evaluations.iter().map(|r| r.to_row()).collect();
+    put_rows(&mut w, "train.evaluations", &evals);
     let cop = |v: &[CopSample]| v.iter().map(|s| s.to_row()).collect::<Vec<_>>();
     put_rows(&mut w, "train.first_cop", &cop(&state.first_cop));
     put_rows(&mut w, "train.last_cop", &cop(&state.last_cop));
@@ -289,8 +365,16 @@ pub fn read_checkpoint(
             .map(|row| CopSample::from_row(row))
             .collect())
     };
+    let evaluations: Vec<EvalRecord> = get_rows(&r, "train.evaluations", EVAL_COLUMNS)?
+        .iter()
+        .map(|row| EvalRecord::from_row(row))
+        .collect();
+    if evaluations.iter().any(|e| e.trial != plan.trial || e.after_episodes > done) {
+        return Err(fail("evaluation records are inconsistent".into()));
+    }
     let state = TrialState {
         records,
+        evaluations,
         first_cop: cop("train.first_cop")?,
         last_cop: cop("train.last_cop")?,
     };

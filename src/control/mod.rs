@@ -2,7 +2,16 @@
 //! episode loop shared by `rollout`, `train` and `eval-robustness`.
 //!
 //! `--controller` specs: `nominal` (the gait alone: zero action), `policy:FILE` (an actor
-//! file from `pretrain` or `train`), `hgp:DIR` (the model-based controller of `fit-hgp`).
+//! file from `pretrain` or `train`), `hgp:DIR` (the model-based controller of `fit-hgp`),
+//! `feedback:GAINS` (the CoP feedback baseline with the `[feedback]` gains named GAINS,
+//! e.g. a stage: [`feedback`]).
+//!
+//! The episode loop measures the CoP error two ways: over the physical single-support
+//! steps (the headline: gait clock single *and* the swing foot unloaded, `task::target`) and
+//! over the gait clock's single-support steps (beside it), with the number of steps each
+//! counts.
+
+pub mod feedback;
 
 use std::path::PathBuf;
 use std::str::FromStr;
@@ -15,7 +24,7 @@ use crate::task::{StepInfo, SupportPhase, ACTION_BOUND_RAD, ACTION_DIM, STATE_DI
 
 #[derive(Debug, thiserror::Error)]
 pub enum ControlError {
-    #[error("malformed controller spec {0:?}: expected nominal, policy:FILE or hgp:DIR")]
+    #[error("malformed controller spec {0:?}: expected nominal, policy:FILE, hgp:DIR or feedback:GAINS")]
     Spec(String),
     #[error("controller {name} produced an invalid action: {message}")]
     Act { name: String, message: String },
@@ -33,6 +42,8 @@ pub enum ControllerSpec {
     Nominal,
     Policy(PathBuf),
     Hgp(PathBuf),
+    /// The feedback baseline with the gains `[feedback.gains.NAME]`.
+    Feedback(String),
 }
 
 impl FromStr for ControllerSpec {
@@ -46,6 +57,9 @@ impl FromStr for ControllerSpec {
         match s.split_once(':') {
             Some(("policy", path)) if !path.is_empty() => Ok(ControllerSpec::Policy(path.into())),
             Some(("hgp", dir)) if !dir.is_empty() => Ok(ControllerSpec::Hgp(dir.into())),
+            Some(("feedback", gains)) if !gains.trim().is_empty() => {
+                Ok(ControllerSpec::Feedback(gains.trim().to_string()))
+            }
             _ => Err(ControlError::Spec(s.to_string())),
         }
     }
@@ -57,6 +71,7 @@ impl std::fmt::Display for ControllerSpec {
             ControllerSpec::Nominal => write!(f, "nominal"),
             ControllerSpec::Policy(p) => write!(f, "policy:{}", p.display()),
             ControllerSpec::Hgp(p) => write!(f, "hgp:{}", p.display()),
+            ControllerSpec::Feedback(g) => write!(f, "feedback:{g}"),
         }
     }
 }
@@ -64,8 +79,15 @@ impl std::fmt::Display for ControllerSpec {
 /// Maps an observation to an action; may learn from the transitions it sees.
 pub trait Controller: Send {
     fn name(&self) -> String;
-    /// The action for `observation` (exploitation: no exploration noise).
-    fn act(&mut self, observation: &[f64]) -> Result<Vec<f64>, ControlError>;
+    /// Called by [`run_episode`] after `reset`, before the first action: controllers with
+    /// per-episode state (an integrator, a held action) start afresh here.
+    fn begin_episode(&mut self) {}
+    /// The action for `observation`, with the environment's diagnostics of the same
+    /// instant (support foot, desired CoP). Learners act with their exploration here.
+    fn act(&mut self, observation: &[f64], info: &StepInfo) -> Result<Vec<f64>, ControlError>;
+    /// A copy in the current state that acts greedily (no exploration) and learns nothing:
+    /// what an evaluation episode runs, so that it changes no learner state.
+    fn frozen(&self) -> Box<dyn Controller>;
     /// Called after every step with the transition; online learners update here.
     fn observe(
         &mut self,
@@ -98,8 +120,14 @@ impl Controller for NominalController {
         "nominal".into()
     }
 
-    fn act(&mut self, _observation: &[f64]) -> Result<Vec<f64>, ControlError> {
+    fn act(&mut self, _observation: &[f64], _info: &StepInfo) -> Result<Vec<f64>, ControlError> {
         Ok(vec![0.0; self.action_dim])
+    }
+
+    fn frozen(&self) -> Box<dyn Controller> {
+        Box::new(NominalController {
+            action_dim: self.action_dim,
+        })
     }
 }
 
@@ -123,13 +151,37 @@ pub enum LoadedController {
     Nominal,
     Policy(Box<PolicyController>),
     Hgp(Box<HgpController>),
+    Feedback(Box<feedback::FeedbackController>),
 }
 
 impl LoadedController {
-    /// Loads `spec`; `seed` names the model-based controller's random stream.
-    pub fn load(spec: &ControllerSpec, seed: u64) -> Result<Self, ControllerLoadError> {
+    /// Loads `spec`; `seed` names the model-based controller's random stream; the feedback
+    /// baseline takes its gains from `feedback` and its target and action mode from `task`.
+    pub fn load(
+        spec: &ControllerSpec,
+        seed: u64,
+        feedback: &feedback::FeedbackConfig,
+        task: &crate::task::config::TaskConfig,
+    ) -> Result<Self, ControllerLoadError> {
         match spec {
             ControllerSpec::Nominal => Ok(LoadedController::Nominal),
+            ControllerSpec::Feedback(name) => {
+                let gains = feedback.gains(name).ok_or_else(|| ControllerLoadError::Invalid {
+                    name: spec.to_string(),
+                    message: format!(
+                        "no gains named {name:?} in [feedback.gains] (have: {})",
+                        feedback.gain_names().join(", ")
+                    ),
+                })?;
+                Ok(LoadedController::Feedback(Box::new(
+                    feedback::FeedbackController::with_limit(
+                        name,
+                        gains,
+                        feedback.max_offset_rad,
+                        task,
+                    ),
+                )))
+            }
             ControllerSpec::Policy(path) => {
                 if !path.exists() {
                     return Err(ControllerLoadError::Missing { path: path.clone() });
@@ -165,6 +217,7 @@ impl LoadedController {
             }),
             LoadedController::Policy(policy) => Box::new(PolicyController::clone(policy)),
             LoadedController::Hgp(hgp) => Box::new(HgpController::clone(hgp)),
+            LoadedController::Feedback(f) => Box::new(feedback::FeedbackController::clone(f)),
         }
     }
 }
@@ -200,11 +253,15 @@ impl Controller for PolicyController {
         self.name.clone()
     }
 
-    fn act(&mut self, observation: &[f64]) -> Result<Vec<f64>, ControlError> {
+    fn act(&mut self, observation: &[f64], _info: &StepInfo) -> Result<Vec<f64>, ControlError> {
         self.actor.act(observation).map_err(|e| ControlError::Act {
             name: self.name.clone(),
             message: e.to_string(),
         })
+    }
+
+    fn frozen(&self) -> Box<dyn Controller> {
+        Box::new(self.clone())
     }
 }
 
@@ -214,6 +271,8 @@ impl Controller for PolicyController {
 pub struct HgpController {
     pub name: String,
     pub inner: crate::hgp::ModelBasedController,
+    /// Off in a [`Controller::frozen`] copy: transitions are not added to the model.
+    pub learning: bool,
 }
 
 impl HgpController {
@@ -226,7 +285,11 @@ impl HgpController {
                 message: e.to_string(),
             }
         })?;
-        Ok(HgpController { name, inner })
+        Ok(HgpController {
+            name,
+            inner,
+            learning: true,
+        })
     }
 }
 
@@ -235,8 +298,19 @@ impl Controller for HgpController {
         self.name.clone()
     }
 
-    fn act(&mut self, observation: &[f64]) -> Result<Vec<f64>, ControlError> {
-        Ok(self.inner.act(observation))
+    fn begin_episode(&mut self) {
+        // A held action belongs to its episode.
+        self.inner.end_episode();
+    }
+
+    fn act(&mut self, observation: &[f64], info: &StepInfo) -> Result<Vec<f64>, ControlError> {
+        Ok(self.inner.act(observation, info.support_foot))
+    }
+
+    fn frozen(&self) -> Box<dyn Controller> {
+        let mut copy = self.clone();
+        copy.learning = false;
+        Box::new(copy)
     }
 
     fn learn(
@@ -259,6 +333,9 @@ impl Controller for HgpController {
         action: &[f64],
         next_observation: &[f64],
     ) -> Result<(), ControlError> {
+        if !self.learning {
+            return Ok(());
+        }
         self.inner
             .observe(observation, action, next_observation)
             .map_err(|e| ControlError::Learn {
@@ -279,8 +356,16 @@ pub struct EpisodeStats {
     pub distance_m: f64,
     /// Simulated duration (s).
     pub time_s: f64,
-    /// Mean CoP error over the single-support control steps (m); `None` if there were none.
+    /// Mean CoP error over the physical single-support control steps (m): the headline
+    /// metric; `None` if there were none.
     pub mean_ss_cop_error_m: Option<f64>,
+    /// Mean CoP error over the gait clock's single-support steps (m), physically single or
+    /// not; `None` if there were none.
+    pub mean_clock_ss_cop_error_m: Option<f64>,
+    /// Control steps the headline counts (physical single support).
+    pub ss_steps: usize,
+    /// Control steps in the gait clock's single support.
+    pub clock_ss_steps: usize,
     /// distance / time (m/s).
     pub velocity_m_s: f64,
 }
@@ -315,6 +400,8 @@ where
     O: StepObserver<E> + ?Sized,
 {
     let mut observation = env.reset(seed);
+    let mut info = env.last_info();
+    controller.begin_episode();
     observer.on_reset(env)?;
     let mut stats = EpisodeStats {
         steps: 0,
@@ -323,31 +410,42 @@ where
         distance_m: 0.0,
         time_s: 0.0,
         mean_ss_cop_error_m: None,
+        mean_clock_ss_cop_error_m: None,
+        ss_steps: 0,
+        clock_ss_steps: 0,
         velocity_m_s: 0.0,
     };
-    let (mut ss_error_sum, mut ss_steps) = (0.0, 0usize);
+    let (mut ss_error_sum, mut clock_error_sum) = (0.0, 0.0);
     while stats.steps < max_steps {
-        let action = controller.act(&observation)?;
+        let action = controller.act(&observation, &info)?;
         let step = env.step(&action)?;
         controller.learn(&observation, &action, &step)?;
         observer.on_step(env, &step.info)?;
         stats.steps += 1;
         stats.total_reward += step.reward;
         if step.info.phase == SupportPhase::Single {
+            clock_error_sum += step.info.cop_error_m;
+            stats.clock_ss_steps += 1;
+        }
+        if step.info.physical_single_support {
             ss_error_sum += step.info.cop_error_m;
-            ss_steps += 1;
+            stats.ss_steps += 1;
         }
         stats.distance_m = step.info.distance_m;
         stats.time_s = step.info.time_s;
         stats.fell = step.terminated;
         let done = step.done();
         observation = step.observation;
+        info = step.info;
         if done {
             break;
         }
     }
-    if ss_steps > 0 {
-        stats.mean_ss_cop_error_m = Some(ss_error_sum / ss_steps as f64);
+    if stats.ss_steps > 0 {
+        stats.mean_ss_cop_error_m = Some(ss_error_sum / stats.ss_steps as f64);
+    }
+    if stats.clock_ss_steps > 0 {
+        stats.mean_clock_ss_cop_error_m = Some(clock_error_sum / stats.clock_ss_steps as f64);
     }
     if stats.time_s > 0.0 {
         stats.velocity_m_s = stats.distance_m / stats.time_s;

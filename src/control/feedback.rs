@@ -1,0 +1,268 @@
+//! The classical baseline `feedback`: integral CoP feedback on the ankles, on the same
+//! action space as the learners, learning nothing. It is the yardstick that tells how much
+//! of the CoP error the action space can remove.
+//!
+//! On every physical single-support step (`task::target`) the support foot's CoP error
+//! e = measured − desired (m, its ankle frame) is integrated into two offsets,
+//!
+//! o_pitch ← clamp(o_pitch + k_pitch·e_x),  o_roll ← clamp(o_roll + k_roll·e_y),
+//!
+//! applied to both ankle pitches and both ankle rolls; other steps hold the offsets (there
+//! the CoP moves between the feet by design). The offsets start at 0 in every episode and
+//! are clamped to ±`feedback.max_offset_rad` (anti-windup). With `task.action_mode =
+//! "per-step"` the action is the offset itself; with `accumulated` it is the offset's
+//! change, so that the servo target is the same.
+//!
+//! Signs, measured: a negative ankle-pitch offset moves the CoP forward, so k_pitch > 0
+//! pulls a CoP that lies behind the target (e_x < 0) forward. The gains per stage come from
+//! `naohrl sweep-feedback` (README, "The feedback baseline").
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use super::{ControlError, Controller};
+use crate::config::ConfigError;
+use crate::task::config::{ActionMode, TaskConfig};
+use crate::task::{StepInfo, ACTION_BOUND_RAD, ACTION_DIM};
+
+/// Ankle joints in the action vector (`task::layout::JOINT_NAMES`).
+pub const ANKLE_PITCH: [usize; 2] = [3, 8];
+pub const ANKLE_ROLL: [usize; 2] = [4, 9];
+
+/// One set of integral gains.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeedbackGains {
+    /// Ankle-pitch offset added per control step per metre of CoP x error (rad/(m·step)).
+    pub pitch_rad_per_m_step: f64,
+    /// Ankle-roll offset added per control step per metre of CoP y error (rad/(m·step)).
+    pub roll_rad_per_m_step: f64,
+}
+
+/// `[feedback]`: the baseline's gains by name (one per stage by default) and the sweep
+/// that chooses them.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct FeedbackConfig {
+    /// Gains by name; `feedback:NAME` runs them, and `train --method feedback` on a stage
+    /// uses the stage's name (defaults: every stage 0.02 rad/(m·step) pitch, 0 roll; the
+    /// shipped configs set the values `naohrl sweep-feedback` chose).
+    pub gains: BTreeMap<String, FeedbackGains>,
+    /// Clamp of each integrated offset (rad, ≤ 0.1, the action bound; default 0.1).
+    pub max_offset_rad: f64,
+    /// `naohrl sweep-feedback`: pitch gains tried (rad/(m·step)).
+    pub sweep_pitch_rad_per_m_step: Vec<f64>,
+    /// `naohrl sweep-feedback`: roll gains tried (rad/(m·step)).
+    pub sweep_roll_rad_per_m_step: Vec<f64>,
+    /// `naohrl sweep-feedback`: greedy episodes per gain pair (the evaluation seeds of
+    /// `train`, trial 0, 1, …; default 6).
+    pub sweep_episodes: usize,
+}
+
+impl Default for FeedbackConfig {
+    fn default() -> Self {
+        let gains = FeedbackGains {
+            pitch_rad_per_m_step: 0.02,
+            roll_rad_per_m_step: 0.0,
+        };
+        FeedbackConfig {
+            gains: ["uphill", "downhill", "rotating"]
+                .iter()
+                .map(|s| (s.to_string(), gains))
+                .collect(),
+            max_offset_rad: ACTION_BOUND_RAD,
+            sweep_pitch_rad_per_m_step: vec![0.0, 0.005, 0.01, 0.02, 0.04, 0.08],
+            sweep_roll_rad_per_m_step: vec![-0.02, 0.0, 0.02],
+            sweep_episodes: 6,
+        }
+    }
+}
+
+impl FeedbackConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let finite = |v: f64| v.is_finite() && v.abs() <= 10.0;
+        for (name, g) in &self.gains {
+            if !(finite(g.pitch_rad_per_m_step) && finite(g.roll_rad_per_m_step)) {
+                return Err(ConfigError::invalid(
+                    format!("feedback.gains.{name}"),
+                    "gains must be finite, within ±10 rad/(m·step)",
+                ));
+            }
+        }
+        if !(self.max_offset_rad > 0.0 && self.max_offset_rad <= ACTION_BOUND_RAD) {
+            return Err(ConfigError::invalid(
+                "feedback.max_offset_rad",
+                format!("{} must be in (0, {ACTION_BOUND_RAD}] rad", self.max_offset_rad),
+            ));
+        }
+        for (key, v) in [
+            ("feedback.sweep_pitch_rad_per_m_step", &self.sweep_pitch_rad_per_m_step),
+            ("feedback.sweep_roll_rad_per_m_step", &self.sweep_roll_rad_per_m_step),
+        ] {
+            if v.is_empty() || !v.iter().all(|&g| finite(g)) {
+                return Err(ConfigError::invalid(
+                    key,
+                    "needs at least one finite gain within ±10 rad/(m·step)",
+                ));
+            }
+        }
+        if self.sweep_episodes == 0 {
+            return Err(ConfigError::invalid(
+                "feedback.sweep_episodes",
+                "must be at least 1",
+            ));
+        }
+        Ok(())
+    }
+
+    pub fn gains(&self, name: &str) -> Option<FeedbackGains> {
+        self.gains.get(name).copied()
+    }
+
+    pub fn gain_names(&self) -> Vec<String> {
+        self.gains.keys().cloned().collect()
+    }
+}
+
+/// The baseline controller (module doc).
+#[derive(Debug, Clone)]
+pub struct FeedbackController {
+    name: String,
+    gains: FeedbackGains,
+    max_offset_rad: f64,
+    increments: bool,
+    /// Integrated (pitch, roll) offsets (rad) and what the environment holds now.
+    offset: [f64; 2],
+    applied: [f64; 2],
+}
+
+impl FeedbackController {
+    pub fn new(name: &str, gains: FeedbackGains, task: &TaskConfig) -> FeedbackController {
+        Self::with_limit(name, gains, ACTION_BOUND_RAD, task)
+    }
+
+    pub fn with_limit(
+        name: &str,
+        gains: FeedbackGains,
+        max_offset_rad: f64,
+        task: &TaskConfig,
+    ) -> FeedbackController {
+        FeedbackController {
+            name: format!("feedback:{name}"),
+            gains,
+            max_offset_rad: max_offset_rad.min(ACTION_BOUND_RAD),
+            increments: task.action_mode == ActionMode::Accumulated,
+            offset: [0.0; 2],
+            applied: [0.0; 2],
+        }
+    }
+
+    /// The integrated (pitch, roll) offsets (rad).
+    pub fn offsets_rad(&self) -> [f64; 2] {
+        self.offset
+    }
+}
+
+impl Controller for FeedbackController {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    fn begin_episode(&mut self) {
+        self.offset = [0.0; 2];
+        self.applied = [0.0; 2];
+    }
+
+    fn act(&mut self, _observation: &[f64], info: &StepInfo) -> Result<Vec<f64>, ControlError> {
+        if info.physical_single_support && !info.fell {
+            let e = [
+                info.measured_cop_m[0] - info.desired_cop_m[0],
+                info.measured_cop_m[1] - info.desired_cop_m[1],
+            ];
+            let lim = self.max_offset_rad;
+            self.offset[0] = (self.offset[0] + self.gains.pitch_rad_per_m_step * e[0]).clamp(-lim, lim);
+            self.offset[1] = (self.offset[1] + self.gains.roll_rad_per_m_step * e[1]).clamp(-lim, lim);
+        }
+        let out = if self.increments {
+            [self.offset[0] - self.applied[0], self.offset[1] - self.applied[1]]
+        } else {
+            self.offset
+        };
+        self.applied = self.offset;
+        let mut action = vec![0.0; ACTION_DIM];
+        for k in ANKLE_PITCH {
+            action[k] = out[0];
+        }
+        for k in ANKLE_ROLL {
+            action[k] = out[1];
+        }
+        Ok(action)
+    }
+
+    fn frozen(&self) -> Box<dyn Controller> {
+        Box::new(self.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::task::{Foot, SupportPhase};
+
+    fn info(error: [f64; 2], counted: bool) -> StepInfo {
+        StepInfo {
+            physical_single_support: counted,
+            phase: SupportPhase::Single,
+            measured_cop_m: [0.02 + error[0], 0.0044 + error[1]],
+            desired_cop_m: [0.02, 0.0044],
+            cop_error_m: error[0].hypot(error[1]),
+            ..StepInfo::standing(Foot::Left)
+        }
+    }
+
+    #[test]
+    fn offsets_integrate_the_counted_errors_clamp_and_restart_each_episode() {
+        let gains = FeedbackGains {
+            pitch_rad_per_m_step: 0.5,
+            roll_rad_per_m_step: -1.0,
+        };
+        let mut c = FeedbackController::new("test", gains, &TaskConfig::default());
+        let a = c.act(&[0.0; 12], &info([-0.02, 0.01], true)).unwrap();
+        assert!((a[3] + 0.01).abs() < 1e-15 && a[3] == a[8]);
+        assert!((a[4] + 0.01).abs() < 1e-15 && a[4] == a[9]);
+        assert!(a.iter().enumerate().all(|(k, v)| [3, 4, 8, 9].contains(&k) || *v == 0.0));
+        // An uncounted step holds the offsets.
+        let b = c.act(&[0.0; 12], &info([0.5, 0.5], false)).unwrap();
+        assert_eq!(a, b);
+        for _ in 0..100 {
+            c.act(&[0.0; 12], &info([-0.02, 0.0], true)).unwrap();
+        }
+        assert_eq!(c.offsets_rad()[0], -ACTION_BOUND_RAD);
+        c.begin_episode();
+        assert_eq!(c.offsets_rad(), [0.0; 2]);
+    }
+
+    #[test]
+    fn in_accumulated_mode_the_actions_sum_to_the_same_offset() {
+        let gains = FeedbackGains {
+            pitch_rad_per_m_step: 0.3,
+            roll_rad_per_m_step: 0.2,
+        };
+        let task = TaskConfig {
+            action_mode: ActionMode::Accumulated,
+            ..TaskConfig::default()
+        };
+        let mut per_step = FeedbackController::new("a", gains, &TaskConfig::default());
+        let mut summed = FeedbackController::new("b", gains, &task);
+        let mut sum = [0.0; 2];
+        for k in 0..20 {
+            let i = info([0.001 * k as f64 - 0.01, 0.003], k % 3 != 0);
+            let a = per_step.act(&[0.0; 12], &i).unwrap();
+            let d = summed.act(&[0.0; 12], &i).unwrap();
+            sum[0] += d[3];
+            sum[1] += d[4];
+            assert!((sum[0] - a[3]).abs() < 1e-15 && (sum[1] - a[4]).abs() < 1e-15);
+        }
+    }
+}
