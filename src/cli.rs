@@ -65,6 +65,8 @@ pub enum Command {
     Merge(commands::merge::Args),
     /// Run a controller on a platform and report each episode.
     Rollout(commands::rollout::Args),
+    /// Choose the feedback baseline's gains for a stage from a small grid.
+    SweepFeedback(commands::sweep_feedback::Args),
     /// Performance figures.
     Bench(commands::bench::Args),
 }
@@ -130,6 +132,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Run(a) => commands::run::execute(&ctx, a),
         Command::Merge(a) => commands::merge::execute(&ctx, a),
         Command::Rollout(a) => commands::rollout::execute(&ctx, a),
+        Command::SweepFeedback(a) => commands::sweep_feedback::execute(&ctx, a),
         Command::Bench(a) => commands::bench::execute(&ctx, a),
     }
 }

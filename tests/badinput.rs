@@ -630,7 +630,7 @@ fn corpus() -> Vec<Case> {
             2,
             &[
                 "unknown method \"sac\"",
-                "hrl, model-based, ddpg or nominal",
+                "hrl, model-based, ddpg, feedback or nominal",
             ],
         ),
         case(
@@ -677,7 +677,7 @@ fn corpus() -> Vec<Case> {
             "unknown controller spec",
             &["rollout", "--controller", "foo:bar"],
             2,
-            &["foo:bar", "policy:FILE or hgp:DIR"],
+            &["foo:bar", "hgp:DIR or feedback:GAINS"],
         ),
         case(
             "unknown bench",

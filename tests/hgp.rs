@@ -57,6 +57,10 @@ fn linear_system(n: usize, seed: u64) -> Transitions {
     t
 }
 
+/// The desired-CoP offset that puts the target at the ankle, (0, 0), for either foot:
+/// the linear system's CoP is spread around 0.
+const AT_ANKLE: [f64; 2] = [-0.020_15, -0.0044];
+
 fn small_config() -> HgpConfig {
     HgpConfig {
         max_transitions: 300,
@@ -75,7 +79,7 @@ fn small_config() -> HgpConfig {
 /// One fit of the linear system, shared by the tests below.
 fn linear_fit() -> &'static HgpFit {
     static FIT: OnceLock<HgpFit> = OnceLock::new();
-    FIT.get_or_init(|| fit_hgp(&linear_system(340, 1), &small_config(), 7).expect("fit"))
+    FIT.get_or_init(|| fit_hgp(&linear_system(340, 1), &small_config(), AT_ANKLE, 7).expect("fit"))
 }
 
 #[test]
@@ -117,11 +121,11 @@ fn bad_datasets_give_clear_errors() {
         action_dim: ACTION_DIM,
         ..Default::default()
     };
-    let err = fit_hgp(&empty, &config, 1).unwrap_err().to_string();
+    let err = fit_hgp(&empty, &config, AT_ANKLE, 1).unwrap_err().to_string();
     assert!(err.contains("no transitions"), "{err}");
     let mut t = linear_system(30, 2);
     t.next_states[5 * STATE_DIM + 3] = f64::NAN;
-    let err = fit_hgp(&t, &config, 1).unwrap_err().to_string();
+    let err = fit_hgp(&t, &config, AT_ANKLE, 1).unwrap_err().to_string();
     assert!(err.contains("transition 5"), "{err}");
 }
 
@@ -154,15 +158,15 @@ fn artifact_round_trips_and_the_controller_acts_and_learns() {
     }
 
     let mut controller = ModelBasedController::new(loaded, 3);
-    let action = controller.act(&state);
+    let action = controller.act(&state, Foot::Left);
     assert!((action[0] - (-0.05)).abs() <= 0.02 + 1e-9, "{action:?}");
     assert!((action[5] - 0.04).abs() <= 0.02 + 1e-9, "{action:?}");
-    assert_eq!(controller.act(&[f64::NAN; 12]), vec![0.0; ACTION_DIM]);
+    assert_eq!(controller.act(&[f64::NAN; 12], Foot::Left), vec![0.0; ACTION_DIM]);
     // Feed transitions of the true system: layer 2 is refitted every 5.
     let before = controller.design_points();
     let mut s = state.clone();
     for _ in 0..10 {
-        let a = controller.act(&s);
+        let a = controller.act(&s, Foot::Left);
         let mut next = s.clone();
         next[0] += GAIN * a[0];
         next[1] += GAIN * a[5];
@@ -180,19 +184,19 @@ fn artifact_round_trips_and_the_controller_acts_and_learns() {
     config.decide_every = 3;
     artifact::save(&hgp_dir, fit, &config).unwrap();
     let mut holding = ModelBasedController::new(artifact::load(&hgp_dir).unwrap(), 3);
-    let first = holding.act(&state);
+    let first = holding.act(&state, Foot::Left);
     let far = vec![0.0; 12];
-    assert_eq!(holding.act(&far), first);
-    assert_eq!(holding.act(&far), first);
-    let fresh = ModelBasedController::new(artifact::load(&hgp_dir).unwrap(), 3).act(&far);
+    assert_eq!(holding.act(&far, Foot::Left), first);
+    assert_eq!(holding.act(&far, Foot::Left), first);
+    let fresh = ModelBasedController::new(artifact::load(&hgp_dir).unwrap(), 3).act(&far, Foot::Left);
     assert_ne!(
         first, fresh,
         "the test needs states with different best actions"
     );
-    assert_eq!(holding.act(&far), fresh);
-    holding.act(&far);
+    assert_eq!(holding.act(&far, Foot::Left), fresh);
+    holding.act(&far, Foot::Left);
     holding.end_episode();
-    assert_eq!(holding.act(&state), first);
+    assert_eq!(holding.act(&state, Foot::Left), first);
 
     // A damaged array file is refused.
     std::fs::write(hgp_dir.join(artifact::ARRAYS_FILE), b"garbage").unwrap();
@@ -223,7 +227,7 @@ fn fit_is_bit_identical_whatever_the_thread_count() {
             .num_threads(threads)
             .build()
             .unwrap()
-            .install(|| fit_hgp(&t, &config, 5).unwrap())
+            .install(|| fit_hgp(&t, &config, AT_ANKLE, 5).unwrap())
     };
     let (one, three) = (fit_with(1), fit_with(3));
     assert_eq!(

@@ -23,6 +23,7 @@ fn write_table(t: &TestDir, rows: usize) {
                     mean_rad,
                     std_rad: vec![0.01; 10],
                     expected_cost: 0.5,
+                    support_foot: naohrl::task::Foot::Left,
                 }
             })
             .collect(),

@@ -9,9 +9,11 @@ use std::process::{Command, Stdio};
 use crate::util::{Output, TestDir};
 
 /// Small networks, short episodes (as tests/train.rs).
-const TRAIN: [&str; 20] = [
+const TRAIN: [&str; 22] = [
     "--set",
-    "train.max_steps_per_episode=80",
+    "train.max_steps_per_episode=120",
+    "--set",
+    "train.eval_episodes=2",
     "--set",
     "ddpg.actor_hidden=[16,16]",
     "--set",
@@ -180,6 +182,13 @@ fn three_shards_merged_give_the_unsharded_bits_and_bad_sets_are_refused() {
 
     let compare = |t: &TestDir| {
         let (a, b) = (whole.join("run"), t.join("run"));
+        // Evaluations are deterministic, bit for bit, with no wall-clock column.
+        let evals = "train/uphill/ddpg/evaluations.csv";
+        assert_eq!(
+            std::fs::read(a.join(evals)).unwrap(),
+            std::fs::read(b.join(evals)).unwrap(),
+            "{evals}"
+        );
         for csv in ["train/uphill/ddpg/episodes.csv", "train/uphill/table1.csv"] {
             assert_eq!(
                 without_wall_time(&a.join(csv)),
@@ -293,7 +302,7 @@ fn three_shards_merged_give_the_unsharded_bits_and_bad_sets_are_refused() {
 /// The quick config without its slowest method (model-based).
 const QUICK_CHEAP: [&str; 4] = [
     "--set",
-    "train.methods=[\"hrl\", \"ddpg\", \"nominal\"]",
+    "train.methods=[\"hrl\", \"ddpg\", \"feedback\", \"nominal\"]",
     "--set",
     "robustness.controllers=[\"nominal\", \"hrl\"]",
 ];

@@ -11,10 +11,13 @@ use naohrl::task::{ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
 
 use crate::util::{Output, TestDir};
 
-/// Small networks and short episodes (80 control steps reach single support).
-const TINY: [&str; 14] = [
+/// Small networks and short episodes (120 control steps reach physical single support),
+/// two greedy evaluation episodes per evaluation.
+const TINY: [&str; 16] = [
     "--set",
-    "train.max_steps_per_episode=80",
+    "train.max_steps_per_episode=120",
+    "--set",
+    "train.eval_episodes=2",
     "--set",
     "ddpg.actor_hidden=[16,16]",
     "--set",
@@ -60,7 +63,7 @@ fn episodes_csv_without_wall_time(path: &Path) -> String {
     text.lines()
         .map(|l| {
             let mut f: Vec<&str> = l.split(',').collect();
-            f.remove(7); // wall_time_s
+            f.remove(10); // wall_time_s
             f.join(",")
         })
         .collect::<Vec<_>>()
@@ -76,7 +79,7 @@ fn a_tiny_train_of_each_method_writes_all_its_outputs() {
         STATE_DIM,
         &[16, 16],
     );
-    for method in ["nominal", "ddpg", "hrl"] {
+    for method in ["nominal", "feedback", "ddpg", "hrl"] {
         let out = train(
             &t,
             &[
@@ -100,17 +103,30 @@ fn a_tiny_train_of_each_method_writes_all_its_outputs() {
         assert_eq!(lines.len(), 5, "4 episodes and a summary: {}", out.stdout);
         assert!(lines[..4]
             .iter()
-            .all(|v| v["method"] == method && v["steps"] == 80));
+            .all(|v| v["method"] == method && v["steps"] == 120));
         let summary = &lines[4];
         assert_eq!(summary["summary"], true);
-        assert!(summary["table1"]["steady_state_error_m"].as_f64().unwrap() > 0.0);
+        let table1 = &summary["table1"];
+        assert_eq!(table1["source"], "evaluation");
+        // The physical error counts fewer steps than the gait clock's.
+        assert!(table1["steady_state_error_m"].as_f64().unwrap() > 0.0, "{table1}");
+        assert!(table1["steady_state_clock_error_m"].as_f64().unwrap() > 0.0);
+        let (ss, clock) = (
+            table1["ss_share"].as_f64().unwrap(),
+            table1["clock_ss_share"].as_f64().unwrap(),
+        );
+        assert!(0.0 < ss && ss < clock && clock < 1.0, "{ss} {clock}");
 
         let dir = t.join(&format!("run/train/uphill/{method}"));
         let csv = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
         assert_eq!(csv.lines().count(), 5, "{csv}");
         assert!(csv.starts_with(
-            "trial,episode,mean_ss_cop_error_m,return,falls,distance_m,velocity_m_s,wall_time_s"
+            "trial,episode,mean_ss_cop_error_m,mean_clock_ss_cop_error_m,ss_steps,clock_ss_steps"
         ));
+        // Evaluations before the first and after the last episode, 2 episodes each, per
+        // trial.
+        let evals = std::fs::read_to_string(dir.join("evaluations.csv")).unwrap();
+        assert_eq!(evals.lines().count(), 1 + 2 * 2 * 2, "{evals}");
         for file in [
             "learning_curve.svg",
             "cop_first_last.svg",
@@ -132,7 +148,7 @@ fn a_tiny_train_of_each_method_writes_all_its_outputs() {
                 .join(format!("checkpoint/trial{k}.safetensors"))
                 .exists());
         }
-        let has_policy = method != "nominal";
+        let has_policy = method == "ddpg" || method == "hrl";
         assert_eq!(
             dir.join("policy.safetensors").exists(),
             has_policy,
@@ -157,11 +173,24 @@ fn a_tiny_train_of_each_method_writes_all_its_outputs() {
         .skip(1)
         .map(|l| l.split(',').next().unwrap())
         .collect();
-    assert_eq!(methods, ["hrl", "ddpg", "nominal"], "{table}");
+    assert_eq!(methods, ["hrl", "ddpg", "feedback", "nominal"], "{table}");
+    // Learners are paired with the nominal gait on the same evaluation seeds; the
+    // nominal row has no difference to itself.
+    for line in table.lines().skip(1) {
+        let fields: Vec<&str> = line.split(',').collect();
+        let vs_nominal = fields[14];
+        assert_eq!(vs_nominal.is_empty(), fields[0] == "nominal", "{line}");
+    }
     let md = std::fs::read_to_string(stage.join("table1.md")).unwrap();
     assert!(md.contains("| hrl |") && md.contains("| nominal |"), "{md}");
     let svg = std::fs::read_to_string(stage.join("learning_curve.svg")).unwrap();
-    for name in ["hrl (2 trials)", "ddpg (2 trials)", "nominal (2 trials)"] {
+    for name in [
+        "hrl (2 trials",
+        "ddpg (2 trials",
+        "feedback (2 trials",
+        "nominal (2 trials",
+        "hrl training episodes",
+    ] {
         assert!(svg.contains(name), "{name} missing from the stage curve");
     }
 

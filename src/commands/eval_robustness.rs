@@ -51,12 +51,14 @@ const TRAIN_METHODS: [&str; 4] = ["hrl", "model-based", "ddpg", "nominal"];
 pub struct RobustnessConfig {
     /// Grids to run: `uphill`, `downhill`, `rotating`, `rotating-both` (default all four).
     pub grids: Vec<GridKind>,
-    /// Controllers to evaluate, by name (default `nominal`, `hrl`, `model-based`).
+    /// Controllers to evaluate, by name (default `nominal`, `feedback`, `hrl`,
+    /// `model-based`).
     pub controllers: Vec<String>,
     /// Controller spec per name, `{stage}` replaced by the grid's training stage, relative
     /// paths from the run directory (defaults: `hrl` and `ddpg` =
     /// `policy:train/{stage}/<name>/policy.safetensors`, `model-based` =
-    /// `hgp:hgp`, the `fit-hgp` model, which adapts on-line afresh in every round).
+    /// `hgp:hgp`, the `fit-hgp` model, which adapts on-line afresh in every round;
+    /// `feedback` = `feedback:{stage}`, the baseline with the stage's gains).
     pub controller_specs: BTreeMap<String, String>,
     /// Rounds per cell (the paper: 100; default 100). Every round has its own seed.
     pub rounds: usize,
@@ -93,10 +95,13 @@ impl Default for RobustnessConfig {
             ("hrl", "policy:train/{stage}/hrl/policy.safetensors"),
             ("ddpg", "policy:train/{stage}/ddpg/policy.safetensors"),
             ("model-based", "hgp:hgp"),
+            ("feedback", "feedback:{stage}"),
         ];
         RobustnessConfig {
             grids: GridKind::ALL.to_vec(),
-            controllers: vec!["nominal".into(), "hrl".into(), "model-based".into()],
+            controllers: ["nominal", "feedback", "hrl", "model-based"]
+                .map(String::from)
+                .to_vec(),
             controller_specs: specs
                 .iter()
                 .map(|(k, v)| (k.to_string(), v.to_string()))
@@ -394,14 +399,15 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         ctx.threads,
         dir.display()
     ));
+    // The paper's rounds start every oscillation at phase 0 (angle 0, rising), whatever
+    // the training episodes do.
+    let task = crate::task::config::TaskConfig {
+        platform_phase: crate::task::config::PlatformPhase::Zero,
+        ..config.task.clone()
+    };
     let make_env = || {
-        BalanceEnv::new(
-            &config.sim,
-            &config.gait,
-            &config.task,
-            grids[0].cells[0].platform,
-        )
-        .map_err(|e| e.to_string())
+        BalanceEnv::new(&config.sim, &config.gait, &task, grids[0].cells[0].platform)
+            .map_err(|e| e.to_string())
     };
     let pool = ctx.pool()?;
     let mut grid_summaries = Vec::new();

@@ -13,6 +13,7 @@ pub mod merge;
 pub mod pretrain;
 pub mod rollout;
 pub mod run;
+pub mod sweep_feedback;
 pub mod train;
 
 use std::path::{Path, PathBuf};

@@ -192,13 +192,18 @@ fn default_normalizer(env: &BalanceEnv) -> anyhow::Result<Normalizer<f32>> {
 /// The evaluation plan of trial `trial` on `stage`: its seeds depend on the stage, the
 /// trial index and the episode index only, so every method meets the same episodes.
 pub fn eval_plan(c: &crate::config::Config, stage: Stage, trial: usize) -> EvalPlan {
-    let stage_index = Stage::ALL.iter().position(|&s| s == stage).unwrap_or(0) as u64;
     EvalPlan {
         every: c.train.eval_every,
-        seeds: (0..c.train.eval_episodes)
-            .map(|j| derive_seed(c.seed, &[stream::EVAL, stage_index, trial as u64, j as u64]))
-            .collect(),
+        seeds: eval_plan_seeds(c, stage, trial, c.train.eval_episodes),
     }
+}
+
+/// The first `n` evaluation seeds of trial `trial` on `stage`.
+pub fn eval_plan_seeds(c: &crate::config::Config, stage: Stage, trial: usize, n: usize) -> Vec<u64> {
+    let stage_index = Stage::ALL.iter().position(|&s| s == stage).unwrap_or(0) as u64;
+    (0..n)
+        .map(|j| derive_seed(c.seed, &[stream::EVAL, stage_index, trial as u64, j as u64]))
+        .collect()
 }
 
 /// A hash of everything a trial's results depend on (so `--resume` refuses a checkpoint of

@@ -72,8 +72,8 @@ impl Default for FeedbackConfig {
                 .map(|s| (s.to_string(), gains))
                 .collect(),
             max_offset_rad: ACTION_BOUND_RAD,
-            sweep_pitch_rad_per_m_step: vec![0.0, 0.005, 0.01, 0.02, 0.04, 0.08],
-            sweep_roll_rad_per_m_step: vec![-0.02, 0.0, 0.02],
+            sweep_pitch_rad_per_m_step: vec![0.0, 0.01, 0.02, 0.04, 0.08, 0.16, 0.32],
+            sweep_roll_rad_per_m_step: vec![-0.04, 0.0, 0.04],
             sweep_episodes: 6,
         }
     }

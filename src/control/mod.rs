@@ -459,34 +459,41 @@ mod tests {
 
     #[test]
     fn controller_specs_parse_and_print_back() {
-        for s in ["nominal", "policy:runs/a.safetensors", "hgp:runs/x/hgp"] {
+        for s in [
+            "nominal",
+            "policy:runs/a.safetensors",
+            "hgp:runs/x/hgp",
+            "feedback:uphill",
+        ] {
             assert_eq!(s.parse::<ControllerSpec>().unwrap().to_string(), s);
         }
-        for bad in ["", "policy:", "hgp", "random", "policy"] {
+        for bad in ["", "policy:", "hgp", "random", "policy", "feedback", "feedback:"] {
             assert!(bad.parse::<ControllerSpec>().is_err(), "{bad:?}");
         }
     }
 
     #[test]
     fn loaded_controllers_report_missing_and_invalid_artifacts_and_instances_act_as_loaded() {
+        let (fb, task) = (feedback::FeedbackConfig::default(), crate::task::config::TaskConfig::default());
+        let info = StepInfo::standing(crate::task::Foot::Left);
         let tmp = tempfile::tempdir().unwrap();
         // Missing artifacts name their path: the policy file, the hgp directory.
         let file = tmp.path().join("none.safetensors");
-        match LoadedController::load(&ControllerSpec::Policy(file.clone()), 1) {
+        match LoadedController::load(&ControllerSpec::Policy(file.clone()), 1, &fb, &task) {
             Err(ControllerLoadError::Missing { path }) => assert_eq!(path, file),
             other => panic!("missing policy: {:?}", other.err()),
         }
         let dir = tmp.path().join("hgp");
         std::fs::create_dir(&dir).unwrap(); // a directory without its model file
-        match LoadedController::load(&ControllerSpec::Hgp(dir.clone()), 1) {
+        match LoadedController::load(&ControllerSpec::Hgp(dir.clone()), 1, &fb, &task) {
             Err(ControllerLoadError::Missing { path }) => assert_eq!(path, dir),
             other => panic!("missing hgp model: {:?}", other.err()),
         }
         // Nominal: the zero action.
-        let nominal = LoadedController::load(&ControllerSpec::Nominal, 1).unwrap();
+        let nominal = LoadedController::load(&ControllerSpec::Nominal, 1, &fb, &task).unwrap();
         let mut c = nominal.instantiate();
         assert_eq!(c.name(), "nominal");
-        assert_eq!(c.act(&[0.1; STATE_DIM]).unwrap(), vec![0.0; ACTION_DIM]);
+        assert_eq!(c.act(&[0.1; STATE_DIM], &info).unwrap(), vec![0.0; ACTION_DIM]);
         // An actor of another state dimension is invalid, named after its file.
         let mut rng = crate::seeding::rng_for(4, &[]);
         let wrong = tmp.path().join("wrong.safetensors");
@@ -500,7 +507,7 @@ mod tests {
         .unwrap()
         .save(&wrong, &[])
         .unwrap();
-        match LoadedController::load(&ControllerSpec::Policy(wrong.clone()), 1) {
+        match LoadedController::load(&ControllerSpec::Policy(wrong.clone()), 1, &fb, &task) {
             Err(e @ ControllerLoadError::Invalid { .. }) => assert!(
                 e.to_string()
                     .starts_with(&format!("controller policy:{}: ", wrong.display())),
@@ -519,14 +526,14 @@ mod tests {
         .unwrap();
         let good = tmp.path().join("good.safetensors");
         actor.save(&good, &[]).unwrap();
-        let loaded = LoadedController::load(&ControllerSpec::Policy(good.clone()), 1).unwrap();
+        let loaded = LoadedController::load(&ControllerSpec::Policy(good.clone()), 1, &fb, &task).unwrap();
         let obs: Vec<f64> = (0..STATE_DIM).map(|i| 0.01 * i as f64).collect();
         let mut first = loaded.instantiate();
         assert_eq!(first.name(), format!("policy:{}", good.display()));
         let expected = actor.clone().act(&obs).unwrap();
-        assert_eq!(first.act(&obs).unwrap(), expected);
+        assert_eq!(first.act(&obs, &info).unwrap(), expected);
         let mut renamed = loaded.with_policy_name("hrl").instantiate();
         assert_eq!(renamed.name(), "hrl");
-        assert_eq!(renamed.act(&obs).unwrap(), expected);
+        assert_eq!(renamed.act(&obs, &info).unwrap(), expected);
     }
 }
