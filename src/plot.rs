@@ -244,9 +244,16 @@ pub fn band_plot_with_faint(
 ) -> Result<(), PlotError> {
     for (_, c) in faint {
         if c.y.len() != c.x.len() {
-            return Err(bad(axes, format!("faint line {:?}: y and x differ in length", c.name)));
+            return Err(bad(
+                axes,
+                format!("faint line {:?}: y and x differ in length", c.name),
+            ));
         }
-        check_finite(axes, &format!("faint line {:?}", c.name), c.x.iter().chain(&c.y))?;
+        check_finite(
+            axes,
+            &format!("faint line {:?}", c.name),
+            c.x.iter().chain(&c.y),
+        )?;
     }
     if series.is_empty() || series.iter().any(|s| s.x.is_empty()) {
         return Err(bad(axes, "no data to plot"));

@@ -121,7 +121,9 @@ fn bad_datasets_give_clear_errors() {
         action_dim: ACTION_DIM,
         ..Default::default()
     };
-    let err = fit_hgp(&empty, &config, AT_ANKLE, 1).unwrap_err().to_string();
+    let err = fit_hgp(&empty, &config, AT_ANKLE, 1)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("no transitions"), "{err}");
     let mut t = linear_system(30, 2);
     t.next_states[5 * STATE_DIM + 3] = f64::NAN;
@@ -161,7 +163,10 @@ fn artifact_round_trips_and_the_controller_acts_and_learns() {
     let action = controller.act(&state, Foot::Left);
     assert!((action[0] - (-0.05)).abs() <= 0.02 + 1e-9, "{action:?}");
     assert!((action[5] - 0.04).abs() <= 0.02 + 1e-9, "{action:?}");
-    assert_eq!(controller.act(&[f64::NAN; 12], Foot::Left), vec![0.0; ACTION_DIM]);
+    assert_eq!(
+        controller.act(&[f64::NAN; 12], Foot::Left),
+        vec![0.0; ACTION_DIM]
+    );
     // Feed transitions of the true system: layer 2 is refitted every 5.
     let before = controller.design_points();
     let mut s = state.clone();
@@ -188,7 +193,8 @@ fn artifact_round_trips_and_the_controller_acts_and_learns() {
     let far = vec![0.0; 12];
     assert_eq!(holding.act(&far, Foot::Left), first);
     assert_eq!(holding.act(&far, Foot::Left), first);
-    let fresh = ModelBasedController::new(artifact::load(&hgp_dir).unwrap(), 3).act(&far, Foot::Left);
+    let fresh =
+        ModelBasedController::new(artifact::load(&hgp_dir).unwrap(), 3).act(&far, Foot::Left);
     assert_ne!(
         first, fresh,
         "the test needs states with different best actions"
@@ -236,4 +242,73 @@ fn fit_is_bit_identical_whatever_the_thread_count() {
     );
     assert_eq!(one.table, three.table);
     assert_eq!(one.holdout, three.holdout);
+}
+
+/// The linear system with its CoP spread around the sensor centre of the support foot
+/// (the desired point with no offset), half the samples on each foot.
+fn linear_system_at_sensor_centre(n: usize, seed: u64) -> Transitions {
+    let mut t = linear_system(n, seed);
+    for i in 0..n {
+        let foot = if i % 2 == 0 { Foot::Left } else { Foot::Right };
+        let centre = naohrl::task::target::desired_cop_m(foot, [0.0; 2]);
+        for (k, c) in centre.iter().enumerate() {
+            t.states[i * STATE_DIM + k] += c;
+            t.next_states[i * STATE_DIM + k] += c;
+        }
+        t.support_foot[i] = foot;
+    }
+    t
+}
+
+#[test]
+fn the_cost_aims_at_each_support_foots_desired_point_and_the_controller_moves_toward_it() {
+    use naohrl::task::target::desired_cop_m;
+    let fit = fit_hgp(
+        &linear_system_at_sensor_centre(340, 3),
+        &small_config(),
+        [0.0; 2],
+        7,
+    )
+    .unwrap();
+    let model = &fit.model;
+    for foot in [Foot::Left, Foot::Right] {
+        let target = desired_cop_m(foot, [0.0; 2]);
+        let cost = model.cost.for_foot(foot);
+        assert_eq!(cost.cost(target), 0.0, "{foot:?}");
+        // The other foot's point is 8.8 mm away in y: not free.
+        let other = desired_cop_m(
+            if foot == Foot::Left {
+                Foot::Right
+            } else {
+                Foot::Left
+            },
+            [0.0; 2],
+        );
+        assert!(cost.cost(other) > 0.1, "{foot:?}");
+    }
+    // The action table names each representative state's foot.
+    assert!(fit.table.rows.iter().any(|r| r.support_foot == Foot::Left));
+    assert!(fit.table.rows.iter().any(|r| r.support_foot == Foot::Right));
+    // A state whose CoP lies 8 mm behind and 4 mm outside the target: the chosen action
+    // moves the predicted CoP toward the target, on either foot.
+    let dir = tempfile::tempdir().unwrap();
+    artifact::save(&dir.path().join("hgp"), &fit, &small_config()).unwrap();
+    for foot in [Foot::Left, Foot::Right] {
+        let target = desired_cop_m(foot, [0.0; 2]);
+        let outward = if foot == Foot::Left { 0.004 } else { -0.004 };
+        let mut state = vec![0.0; STATE_DIM];
+        state[0] = target[0] - 0.008;
+        state[1] = target[1] + outward;
+        let mut controller =
+            ModelBasedController::new(artifact::load(&dir.path().join("hgp")).unwrap(), 1);
+        let action = controller.act(&state, foot);
+        let predicted = |a: &[f64]| model.predict_next_cop(&state, &[a.to_vec()])[0].0;
+        let distance = |p: [f64; 2]| (p[0] - target[0]).hypot(p[1] - target[1]);
+        let (moved, idle) = (predicted(&action), predicted(&[0.0; ACTION_DIM]));
+        assert!(
+            distance(moved) < distance(idle) - 0.004,
+            "{foot:?}: {moved:?} is not nearer {target:?} than {idle:?}"
+        );
+        assert!(action[0] > 0.0, "x is behind: action 0 pushes it forward");
+    }
 }

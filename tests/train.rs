@@ -33,8 +33,17 @@ const TINY: [&str; 16] = [
 ];
 
 fn train(t: &TestDir, extra: &[&str]) -> Output {
+    train_with(t, &[], extra)
+}
+
+/// As [`train`], with more `--set` overrides after the tiny ones (a `--set` after the
+/// subcommand would replace the global list).
+fn train_with(t: &TestDir, sets: &[&str], extra: &[&str]) -> Output {
     let mut args = vec!["--run-dir", "run"];
     args.extend(TINY);
+    for set in sets {
+        args.extend(["--set", set]);
+    }
     args.push("train");
     args.extend(extra);
     let out = t.naohrl(&args);
@@ -109,7 +118,10 @@ fn a_tiny_train_of_each_method_writes_all_its_outputs() {
         let table1 = &summary["table1"];
         assert_eq!(table1["source"], "evaluation");
         // The physical error counts fewer steps than the gait clock's.
-        assert!(table1["steady_state_error_m"].as_f64().unwrap() > 0.0, "{table1}");
+        assert!(
+            table1["steady_state_error_m"].as_f64().unwrap() > 0.0,
+            "{table1}"
+        );
         assert!(table1["steady_state_clock_error_m"].as_f64().unwrap() > 0.0);
         let (ss, clock) = (
             table1["ss_share"].as_f64().unwrap(),
@@ -367,4 +379,83 @@ fn bad_input_exits_2_and_says_what_to_do() {
     assert_eq!(out.status, 2, "{}", out.stderr);
     assert!(out.stderr.contains("train.methods"), "{}", out.stderr);
     assert!(!t.join("run/train/uphill/hrl/episodes.csv").exists());
+}
+
+#[test]
+fn evaluations_change_no_learner_state_and_feedback_is_thread_count_independent() {
+    let common = [
+        "--stage",
+        "uphill",
+        "--method",
+        "ddpg",
+        "--episodes",
+        "3",
+        "--trials",
+        "2",
+    ];
+    let (with, without) = (TestDir::new(), TestDir::new());
+    assert_eq!(
+        train_with(&with, &["train.eval_every=1"], &common).status,
+        0
+    );
+    let out = train_with(&without, &["train.eval_episodes=0"], &common);
+    assert_eq!(out.status, 0, "{}", out.stderr);
+    let (a, b) = (
+        with.join("run/train/uphill/ddpg"),
+        without.join("run/train/uphill/ddpg"),
+    );
+    // Evaluations before and after every episode, 2 episodes each, 2 trials.
+    let evals = std::fs::read_to_string(a.join("evaluations.csv")).unwrap();
+    assert_eq!(evals.lines().count(), 1 + 4 * 2 * 2, "{evals}");
+    assert_eq!(
+        episodes_csv_without_wall_time(&a.join("episodes.csv")),
+        episodes_csv_without_wall_time(&b.join("episodes.csv"))
+    );
+    for file in ["policy_trial0.safetensors", "policy_trial1.safetensors"] {
+        assert_eq!(
+            std::fs::read(a.join(file)).unwrap(),
+            std::fs::read(b.join(file)).unwrap(),
+            "{file}"
+        );
+    }
+    // Without evaluations Table 1 says it comes from the training episodes.
+    let table = std::fs::read_to_string(without.join("run/train/uphill/table1.csv")).unwrap();
+    assert!(
+        table.lines().nth(1).unwrap().starts_with("ddpg,training,"),
+        "{table}"
+    );
+
+    // The feedback baseline: the same bits whatever the thread count.
+    let runs: Vec<TestDir> = ["1", "2"]
+        .iter()
+        .map(|threads| {
+            let t = TestDir::new();
+            let out = train(
+                &t,
+                &[
+                    "--threads",
+                    threads,
+                    "--stage",
+                    "uphill",
+                    "--method",
+                    "feedback",
+                    "--episodes",
+                    "2",
+                    "--trials",
+                    "3",
+                ],
+            );
+            assert_eq!(out.status, 0, "{}", out.stderr);
+            t
+        })
+        .collect();
+    let dir = |t: &TestDir| t.join("run/train/uphill/feedback");
+    assert_eq!(
+        std::fs::read(dir(&runs[0]).join("evaluations.csv")).unwrap(),
+        std::fs::read(dir(&runs[1]).join("evaluations.csv")).unwrap()
+    );
+    assert_eq!(
+        episodes_csv_without_wall_time(&dir(&runs[0]).join("episodes.csv")),
+        episodes_csv_without_wall_time(&dir(&runs[1]).join("episodes.csv"))
+    );
 }

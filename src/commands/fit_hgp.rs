@@ -96,7 +96,14 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
     ));
     let fit = ctx
         .pool()?
-        .install(|| fit_hgp(&transitions, hgp, ctx.config.task.desired_cop_offset_m, ctx.config.seed))
+        .install(|| {
+            fit_hgp(
+                &transitions,
+                hgp,
+                ctx.config.task.desired_cop_offset_m,
+                ctx.config.seed,
+            )
+        })
         .context("fitting the hierarchical GP")?;
     for (layer, reports) in [(1, &fit.layer1_reports), (2, &fit.layer2_reports)] {
         for (k, r) in reports.iter().enumerate() {

@@ -89,8 +89,7 @@ fn load_train(
             read_episodes_csv(&path.join("episodes.csv")).map_err(|e| e.to_string())?;
         let evals_path = path.join(train::EVALUATIONS_FILE);
         if evals_path.exists() {
-            evaluations
-                .extend(read_evaluations_csv(&evals_path).map_err(|e| e.to_string())?);
+            evaluations.extend(read_evaluations_csv(&evals_path).map_err(|e| e.to_string())?);
         }
         if let Some(r) = shard_records
             .iter()

@@ -68,7 +68,8 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             roll_rad_per_m_step: roll,
         };
         let mut env = BalanceEnv::new(&c.sim, &c.gait, &c.task, platform)?;
-        let mut controller = FeedbackController::with_limit("sweep", gains, f.max_offset_rad, &c.task);
+        let mut controller =
+            FeedbackController::with_limit("sweep", gains, f.max_offset_rad, &c.task);
         let (mut errors, mut clock, mut falls, mut distance) = (Vec::new(), Vec::new(), 0, 0.0);
         for &seed in &seeds {
             let s = run_episode(&mut env, &mut controller, seed, max_steps, &mut ())?;

@@ -33,8 +33,8 @@ use crate::train::record::{
     write_evaluations_csv, EpisodeRecord, EvalRecord,
 };
 use crate::train::trial::{
-    read_checkpoint, run_trial, DdpgController, EvalPlan, TrialController, TrialPlan,
-    TrialState, STREAM_AGENT,
+    read_checkpoint, run_trial, DdpgController, EvalPlan, TrialController, TrialPlan, TrialState,
+    STREAM_AGENT,
 };
 use crate::train::{figures, table, Method};
 
@@ -199,7 +199,12 @@ pub fn eval_plan(c: &crate::config::Config, stage: Stage, trial: usize) -> EvalP
 }
 
 /// The first `n` evaluation seeds of trial `trial` on `stage`.
-pub fn eval_plan_seeds(c: &crate::config::Config, stage: Stage, trial: usize, n: usize) -> Vec<u64> {
+pub fn eval_plan_seeds(
+    c: &crate::config::Config,
+    stage: Stage,
+    trial: usize,
+    n: usize,
+) -> Vec<u64> {
     let stage_index = Stage::ALL.iter().position(|&s| s == stage).unwrap_or(0) as u64;
     (0..n)
         .map(|j| derive_seed(c.seed, &[stream::EVAL, stage_index, trial as u64, j as u64]))

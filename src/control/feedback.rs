@@ -93,12 +93,21 @@ impl FeedbackConfig {
         if !(self.max_offset_rad > 0.0 && self.max_offset_rad <= ACTION_BOUND_RAD) {
             return Err(ConfigError::invalid(
                 "feedback.max_offset_rad",
-                format!("{} must be in (0, {ACTION_BOUND_RAD}] rad", self.max_offset_rad),
+                format!(
+                    "{} must be in (0, {ACTION_BOUND_RAD}] rad",
+                    self.max_offset_rad
+                ),
             ));
         }
         for (key, v) in [
-            ("feedback.sweep_pitch_rad_per_m_step", &self.sweep_pitch_rad_per_m_step),
-            ("feedback.sweep_roll_rad_per_m_step", &self.sweep_roll_rad_per_m_step),
+            (
+                "feedback.sweep_pitch_rad_per_m_step",
+                &self.sweep_pitch_rad_per_m_step,
+            ),
+            (
+                "feedback.sweep_roll_rad_per_m_step",
+                &self.sweep_roll_rad_per_m_step,
+            ),
         ] {
             if v.is_empty() || !v.iter().all(|&g| finite(g)) {
                 return Err(ConfigError::invalid(
@@ -181,11 +190,16 @@ impl Controller for FeedbackController {
                 info.measured_cop_m[1] - info.desired_cop_m[1],
             ];
             let lim = self.max_offset_rad;
-            self.offset[0] = (self.offset[0] + self.gains.pitch_rad_per_m_step * e[0]).clamp(-lim, lim);
-            self.offset[1] = (self.offset[1] + self.gains.roll_rad_per_m_step * e[1]).clamp(-lim, lim);
+            self.offset[0] =
+                (self.offset[0] + self.gains.pitch_rad_per_m_step * e[0]).clamp(-lim, lim);
+            self.offset[1] =
+                (self.offset[1] + self.gains.roll_rad_per_m_step * e[1]).clamp(-lim, lim);
         }
         let out = if self.increments {
-            [self.offset[0] - self.applied[0], self.offset[1] - self.applied[1]]
+            [
+                self.offset[0] - self.applied[0],
+                self.offset[1] - self.applied[1],
+            ]
         } else {
             self.offset
         };
@@ -231,7 +245,10 @@ mod tests {
         let a = c.act(&[0.0; 12], &info([-0.02, 0.01], true)).unwrap();
         assert!((a[3] + 0.01).abs() < 1e-15 && a[3] == a[8]);
         assert!((a[4] + 0.01).abs() < 1e-15 && a[4] == a[9]);
-        assert!(a.iter().enumerate().all(|(k, v)| [3, 4, 8, 9].contains(&k) || *v == 0.0));
+        assert!(a
+            .iter()
+            .enumerate()
+            .all(|(k, v)| [3, 4, 8, 9].contains(&k) || *v == 0.0));
         // An uncounted step holds the offsets.
         let b = c.act(&[0.0; 12], &info([0.5, 0.5], false)).unwrap();
         assert_eq!(a, b);

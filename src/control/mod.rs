@@ -24,7 +24,9 @@ use crate::task::{StepInfo, SupportPhase, ACTION_BOUND_RAD, ACTION_DIM, STATE_DI
 
 #[derive(Debug, thiserror::Error)]
 pub enum ControlError {
-    #[error("malformed controller spec {0:?}: expected nominal, policy:FILE, hgp:DIR or feedback:GAINS")]
+    #[error(
+        "malformed controller spec {0:?}: expected nominal, policy:FILE, hgp:DIR or feedback:GAINS"
+    )]
     Spec(String),
     #[error("controller {name} produced an invalid action: {message}")]
     Act { name: String, message: String },
@@ -166,13 +168,15 @@ impl LoadedController {
         match spec {
             ControllerSpec::Nominal => Ok(LoadedController::Nominal),
             ControllerSpec::Feedback(name) => {
-                let gains = feedback.gains(name).ok_or_else(|| ControllerLoadError::Invalid {
-                    name: spec.to_string(),
-                    message: format!(
-                        "no gains named {name:?} in [feedback.gains] (have: {})",
-                        feedback.gain_names().join(", ")
-                    ),
-                })?;
+                let gains = feedback
+                    .gains(name)
+                    .ok_or_else(|| ControllerLoadError::Invalid {
+                        name: spec.to_string(),
+                        message: format!(
+                            "no gains named {name:?} in [feedback.gains] (have: {})",
+                            feedback.gain_names().join(", ")
+                        ),
+                    })?;
                 Ok(LoadedController::Feedback(Box::new(
                     feedback::FeedbackController::with_limit(
                         name,
@@ -467,14 +471,25 @@ mod tests {
         ] {
             assert_eq!(s.parse::<ControllerSpec>().unwrap().to_string(), s);
         }
-        for bad in ["", "policy:", "hgp", "random", "policy", "feedback", "feedback:"] {
+        for bad in [
+            "",
+            "policy:",
+            "hgp",
+            "random",
+            "policy",
+            "feedback",
+            "feedback:",
+        ] {
             assert!(bad.parse::<ControllerSpec>().is_err(), "{bad:?}");
         }
     }
 
     #[test]
     fn loaded_controllers_report_missing_and_invalid_artifacts_and_instances_act_as_loaded() {
-        let (fb, task) = (feedback::FeedbackConfig::default(), crate::task::config::TaskConfig::default());
+        let (fb, task) = (
+            feedback::FeedbackConfig::default(),
+            crate::task::config::TaskConfig::default(),
+        );
         let info = StepInfo::standing(crate::task::Foot::Left);
         let tmp = tempfile::tempdir().unwrap();
         // Missing artifacts name their path: the policy file, the hgp directory.
@@ -493,7 +508,10 @@ mod tests {
         let nominal = LoadedController::load(&ControllerSpec::Nominal, 1, &fb, &task).unwrap();
         let mut c = nominal.instantiate();
         assert_eq!(c.name(), "nominal");
-        assert_eq!(c.act(&[0.1; STATE_DIM], &info).unwrap(), vec![0.0; ACTION_DIM]);
+        assert_eq!(
+            c.act(&[0.1; STATE_DIM], &info).unwrap(),
+            vec![0.0; ACTION_DIM]
+        );
         // An actor of another state dimension is invalid, named after its file.
         let mut rng = crate::seeding::rng_for(4, &[]);
         let wrong = tmp.path().join("wrong.safetensors");
@@ -526,7 +544,8 @@ mod tests {
         .unwrap();
         let good = tmp.path().join("good.safetensors");
         actor.save(&good, &[]).unwrap();
-        let loaded = LoadedController::load(&ControllerSpec::Policy(good.clone()), 1, &fb, &task).unwrap();
+        let loaded =
+            LoadedController::load(&ControllerSpec::Policy(good.clone()), 1, &fb, &task).unwrap();
         let obs: Vec<f64> = (0..STATE_DIM).map(|i| 0.01 * i as f64).collect();
         let mut first = loaded.instantiate();
         assert_eq!(first.name(), format!("policy:{}", good.display()));

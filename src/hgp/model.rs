@@ -15,8 +15,8 @@
 use faer::Mat;
 
 use super::cost::CopCost;
-use crate::task::Foot;
 use crate::gp::{GpError, GpModel};
+use crate::task::Foot;
 
 /// CoP coordinates in the state vector (task::layout: CoP x, y first).
 pub const COP_DIMS: [usize; 2] = [0, 1];

@@ -26,8 +26,8 @@ use crate::sim::sensors::Sensors;
 use crate::sim::world::{FallReason, World};
 use crate::sim::{PlatformSpec, SimError};
 use crate::task::config::{ActionMode, PlatformPhase, TaskConfig};
-use crate::task::target::{desired_cop_m, is_physical_single_support, swing_load_fraction};
 use crate::task::layout::{ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
+use crate::task::target::{desired_cop_m, is_physical_single_support, swing_load_fraction};
 use crate::task::{Foot, StepInfo};
 use rand::RngExt;
 
@@ -445,5 +445,33 @@ mod tests {
             .unwrap()
             .q[2];
         assert!((target - gait - 0.25).abs() < 1e-9, "{target} {gait}");
+    }
+
+    #[test]
+    fn a_random_platform_phase_comes_from_the_seed_and_leaves_static_platforms_alone() {
+        let spec: PlatformSpec = "sine-pitch:7@0.013".parse().unwrap();
+        let random = TaskConfig {
+            platform_phase: PlatformPhase::Random,
+            ..TaskConfig::default()
+        };
+        let start_angle = |task: &TaskConfig, spec: PlatformSpec, seed: u64| {
+            let mut env =
+                BalanceEnv::new(&SimConfig::default(), &GaitConfig::default(), task, spec).unwrap();
+            env.reset(seed);
+            env.world().commanded_platform_angles_rad().0
+        };
+        // Phase zero: one control period after angle 0, still below 0.05°.
+        let zero = start_angle(&TaskConfig::default(), spec, 1);
+        assert!(zero.abs() < 0.05f64.to_radians(), "{zero}");
+        let (a, b) = (start_angle(&random, spec, 1), start_angle(&random, spec, 2));
+        assert_eq!(
+            a,
+            start_angle(&random, spec, 1),
+            "the same seed, the same phase"
+        );
+        assert_ne!(a, b);
+        assert!(a.abs() <= 7f64.to_radians() + 1e-12 && b.abs() <= 7f64.to_radians() + 1e-12);
+        let slope: PlatformSpec = "pitch:7".parse().unwrap();
+        assert_eq!(start_angle(&random, slope, 1), 7f64.to_radians());
     }
 }

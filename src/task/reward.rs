@@ -70,7 +70,12 @@ mod tests {
             let grid: Vec<f64> = (0..=8000).map(|i| i as f64 * 1e-5).collect(); // 0–8 cm
             for w in grid.windows(2) {
                 let (near, far) = (reward(&task, &info(w[0])), reward(&task, &info(w[1])));
-                assert!(near >= far, "bonus {bonus}: r({}) = {near} < r({}) = {far}", w[0], w[1]);
+                assert!(
+                    near >= far,
+                    "bonus {bonus}: r({}) = {near} < r({}) = {far}",
+                    w[0],
+                    w[1]
+                );
             }
             // Continuous at the radius with no bonus: 5 mm and 5.01 mm pay about the same.
             if bonus == 0.0 {

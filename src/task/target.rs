@@ -106,11 +106,26 @@ mod tests {
         assert_eq!(count(&swing_free), clock);
         // The threshold is a share of the summed load: 1 N of 52 N passes at 2%, 2 N not.
         let light = [[13.0; 4], [0.25; 4]];
-        assert!(is_physical_single_support(SupportPhase::Single, Foot::Left, &light, 0.02));
+        assert!(is_physical_single_support(
+            SupportPhase::Single,
+            Foot::Left,
+            &light,
+            0.02
+        ));
         let heavier = [[13.0; 4], [0.5; 4]];
-        assert!(!is_physical_single_support(SupportPhase::Single, Foot::Left, &heavier, 0.02));
+        assert!(!is_physical_single_support(
+            SupportPhase::Single,
+            Foot::Left,
+            &heavier,
+            0.02
+        ));
         // Nothing loaded (in the air) is no support.
-        assert!(!is_physical_single_support(SupportPhase::Single, Foot::Left, &[[0.0; 4]; 2], 0.02));
+        assert!(!is_physical_single_support(
+            SupportPhase::Single,
+            Foot::Left,
+            &[[0.0; 4]; 2],
+            0.02
+        ));
         assert_eq!(swing_load_fraction(Foot::Left, &[[0.0; 4]; 2]), 0.0);
     }
 }

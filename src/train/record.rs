@@ -181,7 +181,12 @@ sim_time_s";
 pub const EVAL_COLUMNS: usize = 13;
 
 impl EvalRecord {
-    pub fn new(trial: usize, after_episodes: usize, eval_episode: usize, stats: &EpisodeStats) -> Self {
+    pub fn new(
+        trial: usize,
+        after_episodes: usize,
+        eval_episode: usize,
+        stats: &EpisodeStats,
+    ) -> Self {
         EvalRecord {
             trial,
             after_episodes,
@@ -263,12 +268,20 @@ impl EvalRecord {
 
 /// Writes `episodes.csv` atomically (records in the given order).
 pub fn write_episodes_csv(path: &Path, records: &[EpisodeRecord]) -> Result<(), TrainError> {
-    write_csv(path, EPISODES_HEADER, records.iter().map(EpisodeRecord::csv_line))
+    write_csv(
+        path,
+        EPISODES_HEADER,
+        records.iter().map(EpisodeRecord::csv_line),
+    )
 }
 
 /// Writes `evaluations.csv` atomically (records in the given order).
 pub fn write_evaluations_csv(path: &Path, records: &[EvalRecord]) -> Result<(), TrainError> {
-    write_csv(path, EVALUATIONS_HEADER, records.iter().map(EvalRecord::csv_line))
+    write_csv(
+        path,
+        EVALUATIONS_HEADER,
+        records.iter().map(EvalRecord::csv_line),
+    )
 }
 
 fn write_csv(
@@ -307,7 +320,10 @@ fn read_rows<const N: usize>(
     for (i, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
         if fields.len() != N {
-            return Err(fail(i + 2, format!("{} fields, expected {N}", fields.len())));
+            return Err(fail(
+                i + 2,
+                format!("{} fields, expected {N}", fields.len()),
+            ));
         }
         let mut row = [0.0; N];
         for (k, f) in fields.iter().enumerate() {
@@ -335,10 +351,12 @@ pub fn read_episodes_csv(path: &Path) -> Result<Vec<EpisodeRecord>, TrainError> 
 
 /// Reads an `evaluations.csv` written by [`write_evaluations_csv`].
 pub fn read_evaluations_csv(path: &Path) -> Result<Vec<EvalRecord>, TrainError> {
-    Ok(read_rows::<EVAL_COLUMNS>(path, EVALUATIONS_HEADER, &[3, 4])?
-        .iter()
-        .map(|row| EvalRecord::from_row(row))
-        .collect())
+    Ok(
+        read_rows::<EVAL_COLUMNS>(path, EVALUATIONS_HEADER, &[3, 4])?
+            .iter()
+            .map(|row| EvalRecord::from_row(row))
+            .collect(),
+    )
 }
 
 /// A measured CoP during physical single support (m, in the support foot's frame).

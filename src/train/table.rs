@@ -147,8 +147,7 @@ pub fn eval_points(evals: &[EvalRecord]) -> BTreeMap<usize, BTreeMap<usize, Eval
                         clock_ss_steps: v.iter().map(|e| e.episode.clock_ss_steps).sum(),
                         steps: v.iter().map(|e| e.episode.steps).sum(),
                         falls: mean(v.iter().map(|e| f64::from(e.episode.falls))).unwrap_or(0.0),
-                        velocity_m_s: mean(v.iter().map(|e| e.episode.velocity_m_s))
-                            .unwrap_or(0.0),
+                        velocity_m_s: mean(v.iter().map(|e| e.episode.velocity_m_s)).unwrap_or(0.0),
                         episodes: v.len(),
                     };
                     (after, point)
@@ -180,7 +179,8 @@ pub fn eval_curve(evals: &[EvalRecord]) -> Curve {
         c.episode.push(after as f64);
         c.mean.push(v.iter().sum::<f64>() / v.len() as f64);
         c.min.push(v.iter().copied().fold(f64::INFINITY, f64::min));
-        c.max.push(v.iter().copied().fold(f64::NEG_INFINITY, f64::max));
+        c.max
+            .push(v.iter().copied().fold(f64::NEG_INFINITY, f64::max));
     }
     c
 }
@@ -188,9 +188,9 @@ pub fn eval_curve(evals: &[EvalRecord]) -> Curve {
 /// The 97.5% quantile of Student's t with `df` degrees of freedom (two-sided 95%).
 pub fn t_975(df: usize) -> f64 {
     const TABLE: [f64; 30] = [
-        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
-        2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
-        2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
     ];
     match df {
         0 => f64::INFINITY,
@@ -392,9 +392,11 @@ pub fn table1_row(method: Method, records: &[EpisodeRecord], settle_tolerance: f
         steady_state_error_m: steady,
         steady_state_error_min_m: fold(f64::min, f64::INFINITY),
         steady_state_error_max_m: fold(f64::max, f64::NEG_INFINITY),
-        steady_state_clock_error_m: mean(trials.iter().filter_map(|t| {
-            mean(tail(t).iter().filter_map(|r| r.mean_clock_ss_cop_error_m))
-        })),
+        steady_state_clock_error_m: mean(
+            trials
+                .iter()
+                .filter_map(|t| mean(tail(t).iter().filter_map(|r| r.mean_clock_ss_cop_error_m))),
+        ),
         ss_share: share(|r| r.ss_steps),
         clock_ss_share: share(|r| r.clock_ss_steps),
         vs_nominal_m: None,
@@ -513,6 +515,7 @@ pub fn write_table1_md(w: &mut dyn Write, rows: &[Table1Row]) -> std::io::Result
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::train::record::EvalRecord;
 
     fn rec(trial: usize, episode: usize, err: f64) -> EpisodeRecord {
         EpisodeRecord {
@@ -564,5 +567,60 @@ mod tests {
         assert_eq!(c.episode.len(), 20);
         assert!((c.mean[0] - 0.04).abs() < 1e-15);
         assert_eq!((c.min[19], c.max[19]), (0.01, 0.03));
+    }
+
+    fn eval(trial: usize, after: usize, j: usize, err: f64) -> EvalRecord {
+        let mut r = EvalRecord::from_row(&[0.0; crate::train::record::EVAL_COLUMNS]);
+        r.trial = trial;
+        r.after_episodes = after;
+        r.eval_episode = j;
+        r.episode.mean_ss_cop_error_m = Some(err);
+        r.episode.ss_steps = 3;
+        r.episode.clock_ss_steps = 5;
+        r.episode.steps = 10;
+        r
+    }
+
+    #[test]
+    fn table1_from_evaluations_pairs_with_nominal_and_settles_on_the_evaluation_curve() {
+        // 3 trials, evaluations after 0, 5, 10, 15 episodes, 2 episodes each: the learner
+        // falls from 0.04 to 0.02 + 0.001·trial by episode 10; the nominal gait is flat at
+        // 0.03 + 0.002·trial.
+        let (mut learned, mut nominal, mut records) = (Vec::new(), Vec::new(), Vec::new());
+        for t in 0..3 {
+            for after in [0, 5, 10, 15] {
+                let target = 0.02 + 0.001 * t as f64;
+                let e = match after {
+                    0 => 0.04,
+                    5 => 0.03,
+                    _ => target,
+                };
+                for j in 0..2 {
+                    learned.push(eval(t, after, j, e));
+                    nominal.push(eval(t, after, j, 0.03 + 0.002 * t as f64));
+                }
+            }
+            for e in 0..15 {
+                records.push(rec(t, e, 0.05));
+            }
+        }
+        let row = table1_row_from_evaluations(Method::Hrl, &records, &learned, Some(&nominal), 0.1);
+        assert_eq!(row.source, "evaluation");
+        assert_eq!((row.trials, row.episodes, row.steady_window), (3, 15, 2));
+        assert!((row.steady_state_error_m.unwrap() - 0.021).abs() < 1e-12);
+        assert_eq!(row.steady_state_error_min_m, Some(0.02));
+        assert!((row.first_eval_error_m.unwrap() - 0.04).abs() < 1e-12);
+        // Differences −0.010, −0.011, −0.012: mean −0.011, sd 0.001, t(2) = 4.303.
+        assert!((row.vs_nominal_m.unwrap() + 0.011).abs() < 1e-12);
+        let half = 4.303 * 0.001 / 3f64.sqrt();
+        assert!((row.vs_nominal_ci95_m.unwrap() - half).abs() < 1e-9);
+        assert_eq!((row.ss_share, row.clock_ss_share), (Some(0.3), Some(0.5)));
+        // Within 10% of the final 0.021 from the evaluation after 10 episodes on.
+        assert_eq!(row.learning_episodes, Some(10));
+        assert!((row.online_learning_time_sim_s.unwrap() - 20.0).abs() < 1e-12);
+        let flat = table1_row_from_evaluations(Method::Feedback, &records, &nominal, None, 0.1);
+        assert_eq!((flat.learning_episodes, flat.vs_nominal_m), (None, None));
+        assert_eq!(t_975(1), 12.706);
+        assert_eq!(paired_interval(&[0.5]), (Some(0.5), None));
     }
 }

@@ -201,7 +201,8 @@ pub fn run_trial<E>(
 where
     E: Env<Info = StepInfo> + ?Sized,
 {
-    if plan.eval.due(0, plan.episodes) && state.episodes_done() == 0 && state.evaluations.is_empty() {
+    if plan.eval.due(0, plan.episodes) && state.episodes_done() == 0 && state.evaluations.is_empty()
+    {
         evaluate(env, &controller, plan, 0, &mut state)?;
     }
     while state.episodes_done() < plan.episodes {
@@ -369,7 +370,10 @@ pub fn read_checkpoint(
         .iter()
         .map(|row| EvalRecord::from_row(row))
         .collect();
-    if evaluations.iter().any(|e| e.trial != plan.trial || e.after_episodes > done) {
+    if evaluations
+        .iter()
+        .any(|e| e.trial != plan.trial || e.after_episodes > done)
+    {
         return Err(fail("evaluation records are inconsistent".into()));
     }
     let state = TrialState {
