@@ -133,8 +133,9 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     });
     ctx.emit(&summary, || {
         let cm = |v: Option<f64>| v.map_or("–".into(), |v| format!("{:.2}", v * 100.0));
-        let mut text = format!(
-            "| pitch gain | roll gain | error (cm) | gait-clock error (cm) | falls |\n|---|---|---|---|---|\n"
+        let mut text = String::from(
+            "| pitch gain | roll gain | error (cm) | gait-clock error (cm) | falls |\n\
+             |---|---|---|---|---|\n",
         );
         for r in &rows {
             text.push_str(&format!(
