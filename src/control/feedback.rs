@@ -9,9 +9,10 @@
 //!
 //! applied to both ankle pitches and both ankle rolls; other steps hold the offsets (there
 //! the CoP moves between the feet by design). The offsets start at 0 in every episode and
-//! are clamped to ±`feedback.max_offset_rad` (anti-windup). With `task.action_mode =
-//! "per-step"` the action is the offset itself; with `accumulated` it is the offset's
-//! change, so that the servo target is the same.
+//! are clamped to ±`feedback.max_offset_rad` (anti-windup). The action is whatever moves
+//! the environment's offset to the integrated one under `task.action_mode`
+//! ([`ActionMode::action_for`]): the offset itself per step, its change when accumulated,
+//! so that the servo target is the same in every mode.
 //!
 //! Signs, measured: a negative ankle-pitch offset moves the CoP forward, so k_pitch > 0
 //! pulls a CoP that lies behind the target (e_x < 0) forward. The gains per stage come from
@@ -140,7 +141,8 @@ pub struct FeedbackController {
     name: String,
     gains: FeedbackGains,
     max_offset_rad: f64,
-    increments: bool,
+    mode: ActionMode,
+    beta: f64,
     /// Integrated (pitch, roll) offsets (rad) and what the environment holds now.
     offset: [f64; 2],
     applied: [f64; 2],
@@ -161,7 +163,8 @@ impl FeedbackController {
             name: format!("feedback:{name}"),
             gains,
             max_offset_rad: max_offset_rad.min(ACTION_BOUND_RAD),
-            increments: task.action_mode == ActionMode::Accumulated,
+            mode: task.action_mode,
+            beta: task.action_lowpass_beta,
             offset: [0.0; 2],
             applied: [0.0; 2],
         }
@@ -195,14 +198,10 @@ impl Controller for FeedbackController {
             self.offset[1] =
                 (self.offset[1] + self.gains.roll_rad_per_m_step * e[1]).clamp(-lim, lim);
         }
-        let out = if self.increments {
-            [
-                self.offset[0] - self.applied[0],
-                self.offset[1] - self.applied[1],
-            ]
-        } else {
-            self.offset
-        };
+        let out = [
+            self.mode.action_for(self.applied[0], self.offset[0], self.beta),
+            self.mode.action_for(self.applied[1], self.offset[1], self.beta),
+        ];
         self.applied = self.offset;
         let mut action = vec![0.0; ACTION_DIM];
         for k in ANKLE_PITCH {
@@ -261,25 +260,30 @@ mod tests {
     }
 
     #[test]
-    fn in_accumulated_mode_the_actions_sum_to_the_same_offset() {
+    fn in_every_action_mode_the_environment_holds_the_same_offset() {
         let gains = FeedbackGains {
             pitch_rad_per_m_step: 0.3,
             roll_rad_per_m_step: 0.2,
         };
-        let task = TaskConfig {
-            action_mode: ActionMode::Accumulated,
-            ..TaskConfig::default()
-        };
         let mut per_step = FeedbackController::new("a", gains, &TaskConfig::default());
-        let mut summed = FeedbackController::new("b", gains, &task);
-        let mut sum = [0.0; 2];
-        for k in 0..20 {
-            let i = info([0.001 * k as f64 - 0.01, 0.003], k % 3 != 0);
-            let a = per_step.act(&[0.0; 12], &i).unwrap();
-            let d = summed.act(&[0.0; 12], &i).unwrap();
-            sum[0] += d[3];
-            sum[1] += d[4];
-            assert!((sum[0] - a[3]).abs() < 1e-15 && (sum[1] - a[4]).abs() < 1e-15);
+        for mode in [ActionMode::Accumulated, ActionMode::LowPass] {
+            let task = TaskConfig {
+                action_mode: mode,
+                ..TaskConfig::default()
+            };
+            per_step.begin_episode();
+            let mut other = FeedbackController::new("b", gains, &task);
+            // The environment's offsets of ankle pitch and roll under `mode`.
+            let mut held = [0.0; 2];
+            for k in 0..20 {
+                let i = info([0.001 * k as f64 - 0.01, 0.003], k % 3 != 0);
+                let a = per_step.act(&[0.0; 12], &i).unwrap();
+                let d = other.act(&[0.0; 12], &i).unwrap();
+                for (h, idx) in held.iter_mut().zip([3, 4]) {
+                    *h = mode.next_offset(*h, d[idx], task.action_lowpass_beta, 0.3);
+                }
+                assert!((held[0] - a[3]).abs() < 1e-15 && (held[1] - a[4]).abs() < 1e-15);
+            }
         }
     }
 }

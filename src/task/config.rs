@@ -17,11 +17,38 @@ use crate::config::ConfigError;
 /// - `accumulated`: target(t) = gait(t) + Σ_{k≤t} a_k, the sum clamped to
 ///   ±`offset_limit_rad`. Unbounded persistence with small actions, at the cost of drift
 ///   under exploration and a transition that depends on the hidden sum.
+/// - `low-pass`: target(t) = gait(t) + o_t with o_t = (1 − β)·o_{t−1} + a_t, clamped to
+///   ±`offset_limit_rad` (β = `action_lowpass_beta`). A constant action a holds the
+///   offset a/β, so a small action bound reaches a lean a slope needs; white exploration
+///   noise is averaged over about 1/β steps instead of shaking the joints every step; and
+///   the offset decays back to the gait when the actions stop. β = 1 is `per-step`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ActionMode {
     PerStep,
     Accumulated,
+    LowPass,
+}
+
+impl ActionMode {
+    /// The offset after applying `action` (already clipped) to `offset`.
+    pub fn next_offset(self, offset: f64, action: f64, beta: f64, limit: f64) -> f64 {
+        match self {
+            ActionMode::PerStep => action,
+            ActionMode::Accumulated => (offset + action).clamp(-limit, limit),
+            ActionMode::LowPass => ((1.0 - beta) * offset + action).clamp(-limit, limit),
+        }
+    }
+
+    /// The action that moves `offset` to `desired` (a controller that plans offsets, like
+    /// the feedback baseline, acts through this).
+    pub fn action_for(self, offset: f64, desired: f64, beta: f64) -> f64 {
+        match self {
+            ActionMode::PerStep => desired,
+            ActionMode::Accumulated => desired - offset,
+            ActionMode::LowPass => desired - (1.0 - beta) * offset,
+        }
+    }
 }
 
 /// Where a sinusoidal platform starts its cycle at `reset`.
@@ -44,8 +71,12 @@ pub enum PlatformPhase {
 pub struct TaskConfig {
     /// How actions combine with the gait (default "per-step"; see [`ActionMode`]).
     pub action_mode: ActionMode,
-    /// Clamp of the accumulated offset per joint (rad, default 0.3; `accumulated` only).
+    /// Clamp of the accumulated or low-pass offset per joint (rad, default 0.3;
+    /// `accumulated` and `low-pass` only).
     pub offset_limit_rad: f64,
+    /// β of the `low-pass` mode: o ← (1 − β)·o + a (in (0, 1], default 0.2: a constant
+    /// action holds 5× itself, the offset's time constant is 5 control steps = 0.1 s).
+    pub action_lowpass_beta: f64,
     /// Episode time limit (s, default 40): reaching it truncates the episode.
     pub max_episode_s: f64,
     /// The episode is truncated when the front toe comes this close to the platform's
@@ -89,6 +120,7 @@ impl Default for TaskConfig {
         TaskConfig {
             action_mode: ActionMode::PerStep,
             offset_limit_rad: 0.3,
+            action_lowpass_beta: 0.2,
             max_episode_s: 40.0,
             end_margin_m: 0.02,
             fall_reward: -10.0,
@@ -120,6 +152,12 @@ impl TaskConfig {
             }
         };
         check("task.offset_limit_rad", self.offset_limit_rad, true)?;
+        if !(self.action_lowpass_beta > 0.0 && self.action_lowpass_beta <= 1.0) {
+            return Err(ConfigError::invalid(
+                "task.action_lowpass_beta",
+                format!("{} must be in (0, 1]", self.action_lowpass_beta),
+            ));
+        }
         check("task.max_episode_s", self.max_episode_s, true)?;
         check("task.end_margin_m", self.end_margin_m, false)?;
         check("task.stable_radius_m", self.stable_radius_m, false)?;
@@ -161,5 +199,33 @@ impl TaskConfig {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_low_pass_offset_has_the_first_order_step_response() {
+        // A unit step of action: o_t = (1 − (1 − β)^t) / β, settling at 1/β.
+        let beta = 0.2;
+        let mut o = 0.0;
+        for t in 1..=60 {
+            o = ActionMode::LowPass.next_offset(o, 0.01, beta, 1.0);
+            let expected = 0.01 * (1.0 - (1.0f64 - beta).powi(t)) / beta;
+            assert!((o - expected).abs() < 1e-15, "step {t}: {o} vs {expected}");
+        }
+        assert!((o - 0.05).abs() < 1e-7);
+        // Clamped at the limit; decays by (1 − β) per step once the action stops.
+        let high = ActionMode::LowPass.next_offset(0.29, 0.1, beta, 0.3);
+        assert_eq!(high, 0.3);
+        assert!((ActionMode::LowPass.next_offset(0.1, 0.0, beta, 0.3) - 0.08).abs() < 1e-15);
+        // β = 1 is per-step; action_for inverts next_offset in every mode.
+        assert_eq!(ActionMode::LowPass.next_offset(0.07, 0.02, 1.0, 0.3), 0.02);
+        for mode in [ActionMode::PerStep, ActionMode::Accumulated, ActionMode::LowPass] {
+            let a = mode.action_for(0.04, 0.05, beta);
+            assert!((mode.next_offset(0.04, a, beta, 0.3) - 0.05).abs() < 1e-15, "{mode:?}");
+        }
     }
 }

@@ -25,7 +25,9 @@ use crate::sim::model::RobotModel;
 use crate::sim::sensors::Sensors;
 use crate::sim::world::{FallReason, World};
 use crate::sim::{PlatformSpec, SimError};
-use crate::task::config::{ActionMode, PlatformPhase, TaskConfig};
+use crate::task::config::{PlatformPhase, TaskConfig};
+#[cfg(test)]
+use crate::task::config::ActionMode;
 use crate::task::layout::{ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
 use crate::task::target::{desired_cop_m, is_physical_single_support, swing_load_fraction};
 use crate::task::{Foot, StepInfo};
@@ -341,14 +343,13 @@ impl Env for BalanceEnv {
             .iter()
             .map(|a| a.clamp(-ACTION_BOUND_RAD, ACTION_BOUND_RAD))
             .collect();
-        match self.task.action_mode {
-            ActionMode::PerStep => self.offset.copy_from_slice(&clipped),
-            ActionMode::Accumulated => {
-                let lim = self.task.offset_limit_rad;
-                for k in 0..ACTION_DIM {
-                    self.offset[k] = (self.offset[k] + clipped[k]).clamp(-lim, lim);
-                }
-            }
+        let (mode, beta, lim) = (
+            self.task.action_mode,
+            self.task.action_lowpass_beta,
+            self.task.offset_limit_rad,
+        );
+        for k in 0..ACTION_DIM {
+            self.offset[k] = mode.next_offset(self.offset[k], clipped[k], beta, lim);
         }
         if let Err(e) = self.advance() {
             self.done = true;
