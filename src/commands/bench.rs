@@ -1,4 +1,5 @@
-//! naohrl bench: the performance figures (sim, gp, nn), printed last as one line each.
+//! naohrl bench: the performance figures (sim, gp, nn, train), printed last as one line
+//! each.
 
 /// What to benchmark.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -6,6 +7,7 @@ pub enum BenchTarget {
     Sim,
     Gp,
     Nn,
+    Train,
 }
 
 /// Arguments of `naohrl bench`.
@@ -20,5 +22,6 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
         BenchTarget::Sim => super::bench_sim::execute(ctx),
         BenchTarget::Gp => super::bench_gp::execute(ctx),
         BenchTarget::Nn => super::bench_nn::execute(ctx),
+        BenchTarget::Train => super::bench_train::execute(ctx),
     }
 }

@@ -15,7 +15,7 @@ const STEPS: usize = 3000;
 
 /// CPU time of the calling thread (s), from /proc (Linux); `None` elsewhere. On a shared
 /// machine the wall clock includes time spent waiting for a core; CPU time does not.
-fn thread_cpu_s() -> Option<f64> {
+pub fn thread_cpu_s() -> Option<f64> {
     let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
     // Fields after the command name (which is in parentheses): utime is the 12th, stime
     // the 13th, in clock ticks (100 per second on Linux).

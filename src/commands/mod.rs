@@ -6,6 +6,7 @@ pub mod bench;
 pub mod bench_gp;
 pub mod bench_nn;
 pub mod bench_sim;
+pub mod bench_train;
 pub mod collect;
 pub mod eval_robustness;
 pub mod fit_hgp;

@@ -180,7 +180,7 @@ pub fn make_model_based_controller(
 
 /// Observation scaling of a DDPG agent without a pretrained actor: CoP about 0 with a 2 cm
 /// scale, joints about the gait's standing posture with a 0.1 rad scale.
-fn default_normalizer(env: &BalanceEnv) -> anyhow::Result<Normalizer<f32>> {
+pub fn default_normalizer(env: &BalanceEnv) -> anyhow::Result<Normalizer<f32>> {
     let mut mean = vec![0.0; STATE_DIM];
     mean[2..].copy_from_slice(env.gait_targets());
     let mut std = vec![0.1; STATE_DIM];

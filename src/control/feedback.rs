@@ -199,8 +199,10 @@ impl Controller for FeedbackController {
                 (self.offset[1] + self.gains.roll_rad_per_m_step * e[1]).clamp(-lim, lim);
         }
         let out = [
-            self.mode.action_for(self.applied[0], self.offset[0], self.beta),
-            self.mode.action_for(self.applied[1], self.offset[1], self.beta),
+            self.mode
+                .action_for(self.applied[0], self.offset[0], self.beta),
+            self.mode
+                .action_for(self.applied[1], self.offset[1], self.beta),
         ];
         self.applied = self.offset;
         let mut action = vec![0.0; ACTION_DIM];

@@ -223,9 +223,16 @@ mod tests {
         assert!((ActionMode::LowPass.next_offset(0.1, 0.0, beta, 0.3) - 0.08).abs() < 1e-15);
         // β = 1 is per-step; action_for inverts next_offset in every mode.
         assert_eq!(ActionMode::LowPass.next_offset(0.07, 0.02, 1.0, 0.3), 0.02);
-        for mode in [ActionMode::PerStep, ActionMode::Accumulated, ActionMode::LowPass] {
+        for mode in [
+            ActionMode::PerStep,
+            ActionMode::Accumulated,
+            ActionMode::LowPass,
+        ] {
             let a = mode.action_for(0.04, 0.05, beta);
-            assert!((mode.next_offset(0.04, a, beta, 0.3) - 0.05).abs() < 1e-15, "{mode:?}");
+            assert!(
+                (mode.next_offset(0.04, a, beta, 0.3) - 0.05).abs() < 1e-15,
+                "{mode:?}"
+            );
         }
     }
 }

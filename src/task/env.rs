@@ -25,9 +25,9 @@ use crate::sim::model::RobotModel;
 use crate::sim::sensors::Sensors;
 use crate::sim::world::{FallReason, World};
 use crate::sim::{PlatformSpec, SimError};
-use crate::task::config::{PlatformPhase, TaskConfig};
 #[cfg(test)]
 use crate::task::config::ActionMode;
+use crate::task::config::{PlatformPhase, TaskConfig};
 use crate::task::layout::{ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
 use crate::task::target::{desired_cop_m, is_physical_single_support, swing_load_fraction};
 use crate::task::{Foot, StepInfo};
