@@ -89,6 +89,13 @@ impl CommonArgs {
             .run_dir
             .clone()
             .unwrap_or_else(|| PathBuf::from("runs").join(&config.name));
+        if run_dir.exists() && !run_dir.is_dir() {
+            return Err(commands::UsageError::Invalid(format!(
+                "--run-dir {} is a file, not a directory (name a directory, or a path that does not exist yet)",
+                run_dir.display()
+            ))
+            .into());
+        }
         Ok(Ctx {
             config,
             config_path: self.config.clone(),

@@ -704,6 +704,50 @@ fn corpus() -> Vec<Case> {
             2,
             &["'-1'", "--seed"],
         ),
+        // Used to be accepted, then run for ever with no output (issue #18).
+        case(
+            "physics rate far too high",
+            &["--set", "sim.physics_hz=100000", "--set", "sim.control_hz=50", "rollout"],
+            2,
+            &["sim.physics_hz", "100000", "[50, 5000]"],
+        ),
+        case(
+            "physics rate 1e9",
+            &["--set", "sim.physics_hz=1e9", "rollout"],
+            2,
+            &["sim.physics_hz", "[50, 5000]"],
+        ),
+        case(
+            "control rate too high",
+            &["--set", "sim.physics_hz=5000", "--set", "sim.control_hz=2500", "rollout"],
+            2,
+            &["sim.control_hz", "[1, 1000]"],
+        ),
+        // Used to exit 1 as a failure to write, after reading the config.
+        case(
+            "--run-dir naming a file",
+            &["--run-dir", "run/dataset.mcap", "collect"],
+            2,
+            &["--run-dir run/dataset.mcap", "not a directory"],
+        ),
+        case(
+            "rollout --speed 0",
+            &["rollout", "--live", "127.0.0.1:0", "--speed", "0"],
+            2,
+            &["--speed", "positive"],
+        ),
+        case(
+            "rollout --speed without --live",
+            &["rollout", "--speed", "2"],
+            2,
+            &["--live"],
+        ),
+        case(
+            "rollout --live with a bad address",
+            &["rollout", "--live", "localhost"],
+            2,
+            &["--live", "localhost"],
+        ),
         case(
             "rollout --episodes 0",
             &["rollout", "--episodes", "0"],

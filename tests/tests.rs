@@ -5,6 +5,7 @@ mod cli;
 mod collect;
 mod hgp;
 mod nn;
+mod recording;
 mod robustness;
 mod run;
 mod shard;

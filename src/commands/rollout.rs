@@ -1,8 +1,10 @@
 //! naohrl rollout: runs a controller on a platform and reports each episode (distance
 //! walked, fell, mean single-support CoP error, walking velocity); optionally records the
-//! first episode as MCAP for Foxglove. Episodes run in parallel, each with its own seed
-//! derived from the run seed, so results do not depend on `--threads`.
+//! first episode as MCAP for Foxglove (`--record`) and serves it live over the Foxglove
+//! WebSocket protocol at real time (`--live`, `--speed`). Episodes run in parallel, each
+//! with its own seed derived from the run seed, so results do not depend on `--threads`.
 
+use std::net::SocketAddr;
 use std::path::PathBuf;
 
 use anyhow::Context;
@@ -13,7 +15,8 @@ use crate::commands::{Ctx, UsageError};
 use crate::control::{
     run_episode, ControlError, Controller, ControllerSpec, LoadedController, StepObserver,
 };
-use crate::recording::EpisodeRecorder;
+use crate::recording::live::LiveView;
+use crate::recording::{EpisodeRecorder, SceneModel, Topics};
 use crate::seeding::{derive_seed, stream};
 use crate::sim::PlatformSpec;
 use crate::task::{BalanceEnv, EpisodeEnd, StepInfo};
@@ -32,6 +35,14 @@ pub struct Args {
     /// Record the (first) episode to this MCAP file.
     #[arg(long)]
     pub record: Option<PathBuf>,
+    /// Serve the (first) episode live to the Foxglove app over its WebSocket protocol on
+    /// ADDR (default 127.0.0.1:8765; port 0 picks a free one). The episode starts when a
+    /// client subscribes, runs at real time (see --speed), and the server stops with it.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub live: Option<SocketAddr>,
+    /// With --live: simulated seconds per wall-clock second (default 1: real time).
+    #[arg(long, requires = "live", default_value_t = 1.0)]
+    pub speed: f64,
 }
 
 /// One episode's result.
@@ -61,32 +72,43 @@ pub fn make_env(ctx: &Ctx, platform: PlatformSpec) -> anyhow::Result<BalanceEnv>
         .map_err(|e| UsageError::Invalid(e.to_string()).into())
 }
 
-/// Feeds every state of the episode to the recorder.
-struct RecordingObserver<'a>(&'a mut EpisodeRecorder);
+/// Publishes every state of the episode on its topics (to the recording and the live
+/// view, whichever are attached), held to the live view's clock if there is one.
+pub struct Publisher<'a> {
+    pub topics: &'a Topics,
+    pub live: Option<&'a mut LiveView>,
+}
 
-impl StepObserver<BalanceEnv> for RecordingObserver<'_> {
-    fn on_reset(&mut self, env: &BalanceEnv) -> Result<(), ControlError> {
-        self.0
-            .record(env, env.info())
-            .map_err(|e| ControlError::Observer(e.to_string()))
-    }
-
-    fn on_step(&mut self, env: &BalanceEnv, info: &StepInfo) -> Result<(), ControlError> {
-        self.0
-            .record(env, info)
-            .map_err(|e| ControlError::Observer(e.to_string()))
+impl Publisher<'_> {
+    fn publish(&mut self, env: &BalanceEnv, info: &StepInfo) -> Result<(), ControlError> {
+        if let Some(live) = self.live.as_deref_mut() {
+            live.pace(info.time_s)
+                .map_err(|e| ControlError::Observer(e.to_string()))?;
+        }
+        self.topics.publish(env, info);
+        Ok(())
     }
 }
 
-/// Runs one episode of `controller`, recording it if asked.
+impl StepObserver<BalanceEnv> for Publisher<'_> {
+    fn on_reset(&mut self, env: &BalanceEnv) -> Result<(), ControlError> {
+        self.publish(env, env.info())
+    }
+
+    fn on_step(&mut self, env: &BalanceEnv, info: &StepInfo) -> Result<(), ControlError> {
+        self.publish(env, info)
+    }
+}
+
+/// Runs one episode of `controller`, publishing it if asked.
 pub fn controlled_episode(
     env: &mut BalanceEnv,
     controller: &mut dyn Controller,
     seed: u64,
-    recorder: Option<&mut EpisodeRecorder>,
+    publisher: Option<&mut Publisher>,
 ) -> anyhow::Result<EpisodeReport> {
-    let stats = match recorder {
-        Some(r) => run_episode(env, controller, seed, usize::MAX, &mut RecordingObserver(r))?,
+    let stats = match publisher {
+        Some(p) => run_episode(env, controller, seed, usize::MAX, p)?,
         None => run_episode(env, controller, seed, usize::MAX, &mut ())?,
     };
     Ok(EpisodeReport {
@@ -121,6 +143,13 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     if args.episodes == 0 {
         return Err(UsageError::Invalid("--episodes must be at least 1".into()).into());
     }
+    if !(args.speed.is_finite() && args.speed > 0.0) {
+        return Err(UsageError::Invalid(format!(
+            "--speed {} must be a positive finite number (1 = real time)",
+            args.speed
+        ))
+        .into());
+    }
     let spec: ControllerSpec = args
         .controller
         .parse()
@@ -147,16 +176,47 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     // Build one env first so that config and model errors surface before any work.
     let mut first_env = make_env(ctx, platform)?;
     let seed_of = |episode: usize| derive_seed(ctx.config.seed, &[stream::ROLLOUT, episode as u64]);
-    let mut recorder = match &args.record {
-        Some(_) => Some(EpisodeRecorder::new()?),
-        None => None,
+    let topics = match args.record.is_some() || args.live.is_some() {
+        true => Some(Topics::new(SceneModel::load(&ctx.config.sim)?)?),
+        false => None,
     };
-    let first = controlled_episode(
-        &mut first_env,
-        loaded.instantiate().as_mut(),
-        seed_of(0),
-        recorder.as_mut(),
-    )?;
+    let recorder = match (&topics, &args.record) {
+        (Some(topics), Some(_)) => Some(EpisodeRecorder::new(topics)?),
+        _ => None,
+    };
+    let mut live = match (&topics, args.live) {
+        (Some(topics), Some(addr)) => {
+            let live = LiveView::start(topics, addr, args.speed)?;
+            ctx.log(format!(
+                "live view on ws://{} (Foxglove: Open connection, Foxglove WebSocket); \
+                 the episode starts when a client subscribes",
+                live.addr()
+            ));
+            Some(live)
+        }
+        _ => None,
+    };
+    let first = (|| {
+        if let Some(live) = &live {
+            live.wait_for_client()?;
+            ctx.log("client subscribed: running the episode");
+        }
+        let mut publisher = topics.as_ref().map(|topics| Publisher {
+            topics,
+            live: live.as_mut(),
+        });
+        controlled_episode(
+            &mut first_env,
+            loaded.instantiate().as_mut(),
+            seed_of(0),
+            publisher.as_mut(),
+        )
+    })();
+    // The server stops with the episode, whether it ended, failed or was interrupted.
+    if let Some(live) = live {
+        live.stop();
+    }
+    let first = first?;
     if let (Some(rec), Some(path)) = (recorder, &args.record) {
         rec.finish(path)
             .with_context(|| format!("writing the recording {}", path.display()))?;

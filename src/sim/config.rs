@@ -108,6 +108,24 @@ fn non_negative(key: &str, value: f64) -> Result<(), ConfigError> {
     }
 }
 
+/// Accepted physics rates (Hz): below, a step is too long for stable contacts; above,
+/// an episode takes hours (100 Hz runs about 40 simulated seconds per second here, so
+/// 1e5 Hz would take ~10 min per simulated second).
+pub const PHYSICS_HZ_RANGE: (f64, f64) = (50.0, 5000.0);
+/// Accepted control rates (Hz).
+pub const CONTROL_HZ_RANGE: (f64, f64) = (1.0, 1000.0);
+
+fn within(key: &str, value: f64, (lo, hi): (f64, f64)) -> Result<(), ConfigError> {
+    if (lo..=hi).contains(&value) {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(
+            key,
+            format!("{value} Hz is outside the supported range [{lo}, {hi}] Hz"),
+        ))
+    }
+}
+
 impl SimConfig {
     /// Physics substeps per control step.
     pub fn substeps(&self) -> usize {
@@ -125,6 +143,8 @@ impl SimConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         positive("sim.physics_hz", self.physics_hz)?;
         positive("sim.control_hz", self.control_hz)?;
+        within("sim.physics_hz", self.physics_hz, PHYSICS_HZ_RANGE)?;
+        within("sim.control_hz", self.control_hz, CONTROL_HZ_RANGE)?;
         if self.control_hz > self.physics_hz {
             return Err(ConfigError::invalid(
                 "sim.control_hz",
