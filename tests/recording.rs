@@ -40,7 +40,7 @@ fn defined_messages(schema: &[u8]) -> BTreeSet<String> {
 #[test]
 fn a_recorded_scene_and_tf_decode_with_the_official_schemas_and_name_every_link() {
     let t = TestDir::new();
-    let mut args = vec!["rollout", "--platform", "sine-pitch:7@0.25", "--record", "ep.mcap"];
+    let mut args = vec!["--json", "rollout", "--platform", "sine-pitch:7@0.25", "--record", "ep.mcap"];
     args.extend(SHORT);
     let out = t.naohrl(&args);
     assert_eq!(out.status, 0, "{}", out.stderr);
@@ -100,8 +100,12 @@ fn a_recorded_scene_and_tf_decode_with_the_official_schemas_and_name_every_link(
     }
     let topics: Vec<&str> = counts.keys().map(String::as_str).collect();
     assert_eq!(topics, ["/cop", "/fsr", "/joints", "/platform", "/scene", "/tf"]);
-    // The reset and 50 control steps, on every topic.
-    assert!(counts.values().all(|&c| c == 51), "{counts:?}");
+    // The reset and every control step, on every topic.
+    let episode: serde_json::Value =
+        serde_json::from_str(out.stdout.lines().next().unwrap()).unwrap();
+    let steps = episode["steps"].as_u64().unwrap() as usize;
+    assert!(steps >= 40, "{episode}");
+    assert!(counts.values().all(|&c| c == steps + 1), "{counts:?}, {steps} steps");
 }
 
 #[test]
@@ -193,9 +197,11 @@ fn a_live_client_gets_the_channels_and_the_scene_and_the_server_exits_with_the_e
     ws.send(tungstenite::Message::text(subscribe.to_string())).unwrap();
 
     // Scene messages until the server closes the connection at the episode's end.
-    let mut scenes = 0;
+    let (mut scenes, mut times) = (0, 0);
     loop {
         match ws.read() {
+            // Time (opcode 2): the simulated time of the step, sent to every client.
+            Ok(tungstenite::Message::Binary(data)) if data[0] == 2 => times += 1,
             Ok(tungstenite::Message::Binary(data)) => {
                 // Message data: opcode 1, subscription id (u32), log time (u64), payload.
                 assert_eq!(data[0], 1);
@@ -216,6 +222,7 @@ fn a_live_client_gets_the_channels_and_the_scene_and_the_server_exits_with_the_e
         }
     }
     assert!(scenes >= 1, "no /scene message");
+    assert!(times >= 1, "no time message");
 
     let status = loop {
         if let Some(status) = child.try_wait().unwrap() {
@@ -232,7 +239,7 @@ fn a_live_client_gets_the_channels_and_the_scene_and_the_server_exits_with_the_e
     let mut stdout = String::new();
     std::io::Read::read_to_string(&mut child.stdout.take().unwrap(), &mut stdout).unwrap();
     assert!(stdout.contains("\"summary\":true"), "{stdout}");
-    eprintln!("live view: {scenes} /scene messages");
+    eprintln!("live view: {scenes} /scene messages, {times} time messages");
 }
 
 /// The layout shipped in `assets/` shows topics and fields that recordings have.
