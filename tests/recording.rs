@@ -190,11 +190,17 @@ fn a_live_client_gets_the_channels_and_the_scene_and_the_server_exits_with_the_e
     }
     let topics: Vec<&str> = channels.keys().map(String::as_str).collect();
     assert_eq!(topics, ["/cop", "/fsr", "/joints", "/platform", "/scene", "/tf"]);
-    let subscribe = serde_json::json!({
-        "op": "subscribe",
-        "subscriptions": [{"id": 7, "channelId": channels["/scene"]}],
-    });
+    // Subscribe to every channel; subscription id k + 1 for the k-th topic (sorted).
+    let subscriptions: Vec<serde_json::Value> = channels
+        .values()
+        .enumerate()
+        .map(|(k, id)| serde_json::json!({"id": k + 1, "channelId": id}))
+        .collect();
+    let scene_subscription = 1 + topics.iter().position(|t| *t == "/scene").unwrap() as u32;
+    let subscribe = serde_json::json!({"op": "subscribe", "subscriptions": subscriptions});
     ws.send(tungstenite::Message::text(subscribe.to_string())).unwrap();
+    let started = Instant::now();
+    let mut per_subscription: BTreeMap<u32, usize> = BTreeMap::new();
 
     // Scene messages until the server closes the connection at the episode's end.
     let (mut scenes, mut times) = (0, 0);
@@ -205,10 +211,13 @@ fn a_live_client_gets_the_channels_and_the_scene_and_the_server_exits_with_the_e
             Ok(tungstenite::Message::Binary(data)) => {
                 // Message data: opcode 1, subscription id (u32), log time (u64), payload.
                 assert_eq!(data[0], 1);
-                assert_eq!(u32::from_le_bytes(data[1..5].try_into().unwrap()), 7);
-                let scene = SceneUpdate::decode(&data[13..]).unwrap();
-                assert_eq!(scene.entities.len(), 15);
-                scenes += 1;
+                let subscription = u32::from_le_bytes(data[1..5].try_into().unwrap());
+                *per_subscription.entry(subscription).or_default() += 1;
+                if subscription == scene_subscription {
+                    let scene = SceneUpdate::decode(&data[13..]).unwrap();
+                    assert_eq!(scene.entities.len(), 15);
+                    scenes += 1;
+                }
             }
             Ok(tungstenite::Message::Close(_)) => {}
             Ok(_) => {}
@@ -239,7 +248,12 @@ fn a_live_client_gets_the_channels_and_the_scene_and_the_server_exits_with_the_e
     let mut stdout = String::new();
     std::io::Read::read_to_string(&mut child.stdout.take().unwrap(), &mut stdout).unwrap();
     assert!(stdout.contains("\"summary\":true"), "{stdout}");
-    eprintln!("live view: {scenes} /scene messages, {times} time messages");
+    let total: usize = per_subscription.values().sum();
+    eprintln!(
+        "live view: {scenes} /scene messages, {times} time messages, {total} messages on {} topics in {:.2} s",
+        per_subscription.len(),
+        started.elapsed().as_secs_f64()
+    );
 }
 
 /// The layout shipped in `assets/` shows topics and fields that recordings have.
