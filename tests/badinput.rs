@@ -707,7 +707,13 @@ fn corpus() -> Vec<Case> {
         // Used to be accepted, then run for ever with no output (issue #18).
         case(
             "physics rate far too high",
-            &["--set", "sim.physics_hz=100000", "--set", "sim.control_hz=50", "rollout"],
+            &[
+                "--set",
+                "sim.physics_hz=100000",
+                "--set",
+                "sim.control_hz=50",
+                "rollout",
+            ],
             2,
             &["sim.physics_hz", "100000", "[50, 5000]"],
         ),
@@ -719,7 +725,13 @@ fn corpus() -> Vec<Case> {
         ),
         case(
             "control rate too high",
-            &["--set", "sim.physics_hz=5000", "--set", "sim.control_hz=2500", "rollout"],
+            &[
+                "--set",
+                "sim.physics_hz=5000",
+                "--set",
+                "sim.control_hz=2500",
+                "rollout",
+            ],
             2,
             &["sim.control_hz", "[1, 1000]"],
         ),

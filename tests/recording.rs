@@ -21,7 +21,11 @@ use crate::util::TestDir;
 const SHORT: [&str; 2] = ["--set", "task.max_episode_s=1"];
 
 fn urdf_links() -> BTreeSet<String> {
-    RobotModel::load("").unwrap().link_names.into_iter().collect()
+    RobotModel::load("")
+        .unwrap()
+        .link_names
+        .into_iter()
+        .collect()
 }
 
 /// The message types a protobuf schema record (a `FileDescriptorSet`) defines.
@@ -40,7 +44,14 @@ fn defined_messages(schema: &[u8]) -> BTreeSet<String> {
 #[test]
 fn a_recorded_scene_and_tf_decode_with_the_official_schemas_and_name_every_link() {
     let t = TestDir::new();
-    let mut args = vec!["--json", "rollout", "--platform", "sine-pitch:7@0.25", "--record", "ep.mcap"];
+    let mut args = vec![
+        "--json",
+        "rollout",
+        "--platform",
+        "sine-pitch:7@0.25",
+        "--record",
+        "ep.mcap",
+    ];
     args.extend(SHORT);
     let out = t.naohrl(&args);
     assert_eq!(out.status, 0, "{}", out.stderr);
@@ -56,11 +67,20 @@ fn a_recorded_scene_and_tf_decode_with_the_official_schemas_and_name_every_link(
         match topic.as_str() {
             "/tf" => {
                 assert_eq!(schema.name, "foxglove.FrameTransforms");
-                assert_eq!((schema.encoding.as_str(), message.channel.message_encoding.as_str()), ("protobuf", "protobuf"));
+                assert_eq!(
+                    (
+                        schema.encoding.as_str(),
+                        message.channel.message_encoding.as_str()
+                    ),
+                    ("protobuf", "protobuf")
+                );
                 assert!(defined_messages(&schema.data).contains("foxglove.FrameTransforms"));
                 let tf = FrameTransforms::decode(&message.data[..]).unwrap();
-                let children: BTreeSet<String> =
-                    tf.transforms.iter().map(|t| t.child_frame_id.clone()).collect();
+                let children: BTreeSet<String> = tf
+                    .transforms
+                    .iter()
+                    .map(|t| t.child_frame_id.clone())
+                    .collect();
                 assert!(children.is_superset(&links), "{children:?}");
                 assert!(children.contains("platform"));
                 assert!(tf.transforms.iter().all(|t| t.parent_frame_id == "world"));
@@ -76,7 +96,11 @@ fn a_recorded_scene_and_tf_decode_with_the_official_schemas_and_name_every_link(
                     scene.entities.iter().map(|e| e.frame_id.clone()).collect();
                 assert!(frames.is_superset(&links), "{frames:?}");
                 for link in &links {
-                    let e = scene.entities.iter().find(|e| e.id == format!("link/{link}")).unwrap();
+                    let e = scene
+                        .entities
+                        .iter()
+                        .find(|e| e.id == format!("link/{link}"))
+                        .unwrap();
                     let primitives = e.cubes.len() + e.cylinders.len() + e.spheres.len();
                     assert!(primitives > 0, "link {link} draws nothing");
                     assert!(e.frame_locked);
@@ -88,7 +112,11 @@ fn a_recorded_scene_and_tf_decode_with_the_official_schemas_and_name_every_link(
                 assert_eq!(cop.spheres.len(), 2);
                 assert!(["LFoot", "RFoot"].contains(&cop.frame_id.as_str()));
                 for foot in ["LFoot", "RFoot"] {
-                    let fsr = scene.entities.iter().find(|e| e.id == format!("fsr/{foot}")).unwrap();
+                    let fsr = scene
+                        .entities
+                        .iter()
+                        .find(|e| e.id == format!("fsr/{foot}"))
+                        .unwrap();
                     assert_eq!(fsr.arrows.len(), 4);
                 }
             }
@@ -99,13 +127,19 @@ fn a_recorded_scene_and_tf_decode_with_the_official_schemas_and_name_every_link(
         }
     }
     let topics: Vec<&str> = counts.keys().map(String::as_str).collect();
-    assert_eq!(topics, ["/cop", "/fsr", "/joints", "/platform", "/scene", "/tf"]);
+    assert_eq!(
+        topics,
+        ["/cop", "/fsr", "/joints", "/platform", "/scene", "/tf"]
+    );
     // The reset and every control step, on every topic.
     let episode: serde_json::Value =
         serde_json::from_str(out.stdout.lines().next().unwrap()).unwrap();
     let steps = episode["steps"].as_u64().unwrap() as usize;
     assert!(steps >= 40, "{episode}");
-    assert!(counts.values().all(|&c| c == steps + 1), "{counts:?}, {steps} steps");
+    assert!(
+        counts.values().all(|&c| c == steps + 1),
+        "{counts:?}, {steps} steps"
+    );
 }
 
 #[test]
@@ -167,9 +201,12 @@ fn a_live_client_gets_the_channels_and_the_scene_and_the_server_exits_with_the_e
 
     let stream = TcpStream::connect(&addr).unwrap();
     // Bounds every read below: a server that never closes fails the test, not hangs it.
-    stream.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_secs(30)))
+        .unwrap();
     let mut request =
-        tungstenite::client::IntoClientRequest::into_client_request(format!("ws://{addr}")).unwrap();
+        tungstenite::client::IntoClientRequest::into_client_request(format!("ws://{addr}"))
+            .unwrap();
     request
         .headers_mut()
         .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
@@ -183,13 +220,19 @@ fn a_live_client_gets_the_channels_and_the_scene_and_the_server_exits_with_the_e
             let value: serde_json::Value = serde_json::from_str(&text).unwrap();
             if value["op"] == "advertise" {
                 for c in value["channels"].as_array().unwrap() {
-                    channels.insert(c["topic"].as_str().unwrap().into(), c["id"].as_u64().unwrap());
+                    channels.insert(
+                        c["topic"].as_str().unwrap().into(),
+                        c["id"].as_u64().unwrap(),
+                    );
                 }
             }
         }
     }
     let topics: Vec<&str> = channels.keys().map(String::as_str).collect();
-    assert_eq!(topics, ["/cop", "/fsr", "/joints", "/platform", "/scene", "/tf"]);
+    assert_eq!(
+        topics,
+        ["/cop", "/fsr", "/joints", "/platform", "/scene", "/tf"]
+    );
     // Subscribe to every channel; subscription id k + 1 for the k-th topic (sorted).
     let subscriptions: Vec<serde_json::Value> = channels
         .values()
@@ -198,7 +241,8 @@ fn a_live_client_gets_the_channels_and_the_scene_and_the_server_exits_with_the_e
         .collect();
     let scene_subscription = 1 + topics.iter().position(|t| *t == "/scene").unwrap() as u32;
     let subscribe = serde_json::json!({"op": "subscribe", "subscriptions": subscriptions});
-    ws.send(tungstenite::Message::text(subscribe.to_string())).unwrap();
+    ws.send(tungstenite::Message::text(subscribe.to_string()))
+        .unwrap();
     let started = Instant::now();
     let mut per_subscription: BTreeMap<u32, usize> = BTreeMap::new();
 
@@ -222,7 +266,12 @@ fn a_live_client_gets_the_channels_and_the_scene_and_the_server_exits_with_the_e
             Ok(tungstenite::Message::Close(_)) => {}
             Ok(_) => {}
             Err(tungstenite::Error::ConnectionClosed | tungstenite::Error::AlreadyClosed) => break,
-            Err(tungstenite::Error::Io(e)) if e.kind() != std::io::ErrorKind::WouldBlock && e.kind() != std::io::ErrorKind::TimedOut => break,
+            Err(tungstenite::Error::Io(e))
+                if e.kind() != std::io::ErrorKind::WouldBlock
+                    && e.kind() != std::io::ErrorKind::TimedOut =>
+            {
+                break
+            }
             Err(tungstenite::Error::Protocol(_)) => break,
             Err(e) => {
                 child.kill().ok();
@@ -266,7 +315,11 @@ fn the_foxglove_layout_shows_the_scene_and_plots_recorded_fields() {
     .unwrap();
     let layout: serde_json::Value = serde_json::from_str(&text).unwrap();
     let panels = layout["configById"].as_object().unwrap();
-    let three_d = panels.iter().find(|(id, _)| id.starts_with("3D!")).unwrap().1;
+    let three_d = panels
+        .iter()
+        .find(|(id, _)| id.starts_with("3D!"))
+        .unwrap()
+        .1;
     assert_eq!(three_d["topics"]["/scene"]["visible"], true);
     let plotted: BTreeSet<&str> = panels
         .iter()
@@ -282,7 +335,9 @@ fn the_foxglove_layout_shows_the_scene_and_plots_recorded_fields() {
     for path in plotted {
         let (topic, field) = path.split_once('.').unwrap();
         assert!(
-            topics.iter().any(|(t, fields)| *t == topic && fields.contains(&field)),
+            topics
+                .iter()
+                .any(|(t, fields)| *t == topic && fields.contains(&field)),
             "{path} is not a recorded field"
         );
     }

@@ -71,7 +71,9 @@ fn interrupt_flag() -> Result<Arc<AtomicBool>, LiveError> {
                         eprintln!("interrupted again: exiting");
                         std::process::exit(130);
                     }
-                    eprintln!("interrupted: stopping the live episode (Ctrl-C again exits at once)");
+                    eprintln!(
+                        "interrupted: stopping the live episode (Ctrl-C again exits at once)"
+                    );
                 }
             })
         })

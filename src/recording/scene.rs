@@ -49,9 +49,19 @@ pub enum SceneError {
 /// A primitive of a link's visual geometry, posed in the link frame.
 #[derive(Debug, Clone)]
 enum Shape {
-    Cube { pose: Pose, size: [f64; 3] },
-    Cylinder { pose: Pose, radius: f64, length: f64 },
-    Sphere { pose: Pose, radius: f64 },
+    Cube {
+        pose: Pose,
+        size: [f64; 3],
+    },
+    Cylinder {
+        pose: Pose,
+        radius: f64,
+        length: f64,
+    },
+    Sphere {
+        pose: Pose,
+        radius: f64,
+    },
 }
 
 /// What the scene draws that does not change during an episode: each link's geometry and
@@ -105,8 +115,8 @@ fn urdf_pose(origin: &urdf_rs::Pose) -> Pose {
 
 /// The pose `offset_z` along `base`'s z axis.
 fn shifted_z(base: &Pose, offset_z: f64) -> Pose {
-    let p = base.position.clone().unwrap_or_default();
-    let o = base.orientation.clone().unwrap_or(Quaternion {
+    let p = base.position.unwrap_or_default();
+    let o = base.orientation.unwrap_or(Quaternion {
         x: 0.0,
         y: 0.0,
         z: 0.0,
@@ -134,7 +144,11 @@ impl SceneModel {
         Self::from_urdf_str(&text, &sim.urdf, sim)
     }
 
-    pub fn from_urdf_str(text: &str, origin: &str, sim: &SimConfig) -> Result<SceneModel, SceneError> {
+    pub fn from_urdf_str(
+        text: &str,
+        origin: &str,
+        sim: &SimConfig,
+    ) -> Result<SceneModel, SceneError> {
         let robot = urdf_rs::read_from_string(text).map_err(|e| SceneError::Urdf {
             origin: origin.to_string(),
             message: format!("not a valid URDF: {e}"),
@@ -147,7 +161,9 @@ impl SceneModel {
                 for visual in &link.visual {
                     let pose = urdf_pose(&visual.origin);
                     match &visual.geometry {
-                        urdf_rs::Geometry::Box { size } => shapes.push(Shape::Cube { pose, size: **size }),
+                        urdf_rs::Geometry::Box { size } => {
+                            shapes.push(Shape::Cube { pose, size: **size })
+                        }
                         urdf_rs::Geometry::Cylinder { radius, length } => {
                             shapes.push(Shape::Cylinder {
                                 pose,
@@ -230,7 +246,7 @@ impl SceneModel {
             for shape in shapes {
                 match shape {
                     Shape::Cube { pose, size } => e.cubes.push(CubePrimitive {
-                        pose: Some(pose.clone()),
+                        pose: Some(*pose),
                         size: vector(*size),
                         color: body,
                     }),
@@ -239,14 +255,14 @@ impl SceneModel {
                         radius,
                         length,
                     } => e.cylinders.push(CylinderPrimitive {
-                        pose: Some(pose.clone()),
+                        pose: Some(*pose),
                         size: vector([2.0 * radius, 2.0 * radius, *length]),
                         bottom_scale: 1.0,
                         top_scale: 1.0,
                         color: body,
                     }),
                     Shape::Sphere { pose, radius } => e.spheres.push(SpherePrimitive {
-                        pose: Some(pose.clone()),
+                        pose: Some(*pose),
                         size: vector([2.0 * radius; 3]),
                         color: color(0.45, 0.48, 0.55, 1.0),
                     }),
@@ -267,12 +283,17 @@ impl SceneModel {
         let mut cop = entity("cop".into(), support);
         let sphere = |xy: [f64; 2], c: Option<Color>| SpherePrimitive {
             // Slightly above the sole so that the spheres are not hidden in the platform.
-            pose: pose([xy[0], xy[1], sole_z + COP_DIAMETER_M / 2.0], [0.0, 0.0, 0.0, 1.0]),
+            pose: pose(
+                [xy[0], xy[1], sole_z + COP_DIAMETER_M / 2.0],
+                [0.0, 0.0, 0.0, 1.0],
+            ),
             size: vector([COP_DIAMETER_M; 3]),
             color: c,
         };
-        cop.spheres.push(sphere(info.measured_cop_m, color(0.9, 0.1, 0.1, 1.0)));
-        cop.spheres.push(sphere(info.desired_cop_m, color(0.1, 0.8, 0.2, 1.0)));
+        cop.spheres
+            .push(sphere(info.measured_cop_m, color(0.9, 0.1, 0.1, 1.0)));
+        cop.spheres
+            .push(sphere(info.desired_cop_m, color(0.1, 0.8, 0.2, 1.0)));
         cop.metadata.push(KeyValuePair {
             key: "error_m".into(),
             value: format!("{:.4}", info.cop_error_m),
@@ -281,7 +302,12 @@ impl SceneModel {
 
         // Identity orientation points an arrow along +x; a quarter turn about y points it
         // up the foot's z axis.
-        let up = [0.0, -std::f64::consts::FRAC_1_SQRT_2, 0.0, std::f64::consts::FRAC_1_SQRT_2];
+        let up = [
+            0.0,
+            -std::f64::consts::FRAC_1_SQRT_2,
+            0.0,
+            std::f64::consts::FRAC_1_SQRT_2,
+        ];
         for (f, foot) in [Foot::Left, Foot::Right].into_iter().enumerate() {
             let frame = foot_frame(foot);
             let mut e = entity(format!("fsr/{frame}"), frame);

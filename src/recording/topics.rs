@@ -38,8 +38,15 @@ fn object_schema(title: &str, fields: &[(&str, &str)]) -> String {
     json!({"title": title, "type": "object", "properties": props}).to_string()
 }
 
-/// naohrl's own topics: (topic, schema name, fields).
-const OWN_TOPICS: [(&str, &str, &[(&str, &str)]); 4] = [
+/// A topic of naohrl's own: (topic, schema name, (field, kind) pairs).
+type OwnTopic = (
+    &'static str,
+    &'static str,
+    &'static [(&'static str, &'static str)],
+);
+
+/// naohrl's own topics.
+const OWN_TOPICS: [OwnTopic; 4] = [
     (
         "/joints",
         "naohrl.JointState",

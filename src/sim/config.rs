@@ -15,9 +15,10 @@ pub struct SimConfig {
     /// Physics rate (Hz, default 100). With 8 Gauss-Seidel iterations, 100 Hz stands,
     /// walks and fails like 200 Hz with 4 (same falls and distances, CoP errors within
     /// 0.15 cm over the six platforms of `naohrl rollout`, 5–10 episodes each) at half
-    /// the cost; 100 Hz with 4 iterations falls on flat.
+    /// the cost; 100 Hz with 4 iterations falls on flat. Accepted range: 50–5000 Hz.
     pub physics_hz: f64,
-    /// Control rate (Hz, default 50): one `step(action)` per control period.
+    /// Control rate (Hz, default 50): one `step(action)` per control period. Accepted
+    /// range: 1–1000 Hz.
     pub control_hz: f64,
     /// Solver iterations (substeps) per physics step (default 1). Each one rebuilds and
     /// factors the multibody's mass matrix, most of the step's cost: at 200 Hz, 1 substep
@@ -108,9 +109,9 @@ fn non_negative(key: &str, value: f64) -> Result<(), ConfigError> {
     }
 }
 
-/// Accepted physics rates (Hz): below, a step is too long for stable contacts; above,
-/// an episode takes hours (100 Hz runs about 40 simulated seconds per second here, so
-/// 1e5 Hz would take ~10 min per simulated second).
+/// Accepted physics rates (Hz): below, a step is too long for stable contacts; above, an
+/// episode crawls (100 Hz runs a 34 s episode in 0.33 s here, so 1e5 Hz would take about
+/// 6 min per episode and 1e9 Hz weeks, with no output meanwhile).
 pub const PHYSICS_HZ_RANGE: (f64, f64) = (50.0, 5000.0);
 /// Accepted control rates (Hz).
 pub const CONTROL_HZ_RANGE: (f64, f64) = (1.0, 1000.0);
