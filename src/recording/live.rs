@@ -26,7 +26,7 @@ pub enum LiveError {
         addr: SocketAddr,
         source: foxglove::FoxgloveError,
     },
-    #[error("interrupted (Ctrl-C): the live episode was stopped")]
+    #[error("interrupted (Ctrl-C): the live view was stopped")]
     Interrupted,
     #[error("cannot watch for Ctrl-C: {0}")]
     Signal(std::io::Error),
