@@ -134,4 +134,51 @@ mod tests {
         assert_eq!(counts.len(), 6, "{counts:?}");
         assert!(counts.values().all(|&c| c == 6), "{counts:?}");
     }
+
+    /// The scene's geometry sits where the physics has it: at the reset on a flat
+    /// platform, each foot's sole box (visual origin composed with the link's pose from
+    /// `/tf`) rests on the platform's top face (z = 0).
+    #[test]
+    fn the_feet_of_the_scene_rest_on_the_platform() {
+        use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+        let sim = SimConfig::default();
+        let mut env = BalanceEnv::new(
+            &sim,
+            &GaitConfig::default(),
+            &TaskConfig::default(),
+            "flat".parse().unwrap(),
+        )
+        .unwrap();
+        env.reset(1);
+        let model = SceneModel::load(&sim).unwrap();
+        let scene = model.update(env.info(), env.fsr_readings());
+        let poses: BTreeMap<&str, crate::sim::world::Pose64> = env
+            .model()
+            .link_names
+            .iter()
+            .map(String::as_str)
+            .zip(env.world().link_poses())
+            .collect();
+        for foot in ["LFoot", "RFoot"] {
+            let entity = scene
+                .entities
+                .iter()
+                .find(|e| e.id == format!("link/{foot}"))
+                .unwrap();
+            assert_eq!(entity.frame_id, foot);
+            let cube = entity.cubes[0];
+            let link = poses[foot];
+            let q = UnitQuaternion::from_quaternion(Quaternion::new(
+                link.quaternion[3],
+                link.quaternion[0],
+                link.quaternion[1],
+                link.quaternion[2],
+            ));
+            let p = cube.pose.unwrap().position.unwrap();
+            let centre = Vector3::from(link.translation) + q * Vector3::new(p.x, p.y, p.z);
+            let half_height = cube.size.unwrap().z / 2.0;
+            let bottom = centre.z - half_height;
+            assert!(bottom.abs() < 0.002, "{foot} sole at z = {bottom} m");
+        }
+    }
 }
