@@ -178,6 +178,8 @@ fn a_live_client_gets_the_channels_and_the_scene_and_the_server_exits_with_the_e
     let mut child = Command::new(env!("CARGO_BIN_EXE_naohrl"))
         .args(["--json", "rollout", "--platform", "sine-pitch:7@0.25"])
         .args(["--live", "127.0.0.1:0", "--speed", "5"])
+        // Both sinks at once: the file gets the same topics as the client.
+        .args(["--record", "live.mcap"])
         .args(SHORT)
         .current_dir(t.path())
         .stdout(Stdio::piped())
@@ -297,6 +299,12 @@ fn a_live_client_gets_the_channels_and_the_scene_and_the_server_exits_with_the_e
     let mut stdout = String::new();
     std::io::Read::read_to_string(&mut child.stdout.take().unwrap(), &mut stdout).unwrap();
     assert!(stdout.contains("\"summary\":true"), "{stdout}");
+    let bytes = std::fs::read(t.join("live.mcap")).unwrap();
+    let recorded: BTreeSet<String> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap().channel.topic.clone())
+        .collect();
+    assert_eq!(recorded.len(), 6, "{recorded:?}");
     let total: usize = per_subscription.values().sum();
     eprintln!(
         "live view: {scenes} /scene messages, {times} time messages, {total} messages on {} topics in {:.2} s",
