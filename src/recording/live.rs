@@ -34,6 +34,9 @@ pub enum LiveError {
 
 /// Longest sleep between two checks of the Ctrl-C flag.
 const POLL: Duration = Duration::from_millis(20);
+/// How long the server stays up after the episode: stopping drops the messages still
+/// queued for a client, the last frames of the episode (a fall, say).
+const LINGER: Duration = Duration::from_millis(250);
 
 /// Set by the first Ctrl-C once [`interrupt_flag`] has installed the handler.
 static INTERRUPTED: OnceLock<Arc<AtomicBool>> = OnceLock::new();
@@ -167,8 +170,12 @@ impl LiveView {
         Ok(())
     }
 
-    /// Closes every connection and stops the server.
+    /// Closes every connection and stops the server (after [`LINGER`], unless
+    /// interrupted).
     pub fn stop(self) {
+        if !self.interrupted.load(Ordering::SeqCst) {
+            std::thread::sleep(LINGER);
+        }
         self.server.stop().wait_blocking();
     }
 }
