@@ -64,6 +64,11 @@ pub struct TrainConfig {
     /// pretrained actor knows, so by default it explores with its noise from the start.
     /// Default 0.
     pub hrl_random_steps: usize,
+    /// `hrl` starts with the collected dataset (`dataset.mcap`, whose rewards the
+    /// environment computed with this `[task]`) in its replay buffer, so that its critic
+    /// warms up (`ddpg.actor_delay_updates`) on what is known before the actor moves.
+    /// Default false (the paper's HRL starts with an empty buffer).
+    pub hrl_prefill_replay: bool,
     /// CoP samples kept per foot for the first and last episode (the paper shows 100).
     /// Default 100.
     pub cop_samples_per_foot: usize,
@@ -90,6 +95,7 @@ impl Default for TrainConfig {
             max_steps_per_episode: 0,
             methods: Method::ALL.iter().map(|m| m.name().to_string()).collect(),
             hrl_random_steps: 0,
+            hrl_prefill_replay: false,
             cop_samples_per_foot: 100,
             settle_tolerance: 0.1,
             eval_every: 5,
@@ -189,6 +195,24 @@ pub fn default_normalizer(env: &BalanceEnv) -> anyhow::Result<Normalizer<f32>> {
     Ok(Normalizer::new(&mean, &std)?)
 }
 
+/// Stores every transition of `t` in the agent's replay buffer (in dataset order; the
+/// buffer keeps the newest when it is smaller).
+pub fn prefill_replay(
+    agent: &mut Ddpg,
+    t: &crate::dataset::Transitions,
+) -> Result<(), crate::rl::RlError> {
+    for i in 0..t.len() {
+        agent.store(
+            t.state(i),
+            t.action(i),
+            t.rewards[i],
+            t.next_state(i),
+            t.terminated[i],
+        )?;
+    }
+    Ok(())
+}
+
 /// The evaluation plan of trial `trial` on `stage`: its seeds depend on the stage, the
 /// trial index and the episode index only, so every method meets the same episodes.
 pub fn eval_plan(c: &crate::config::Config, stage: Stage, trial: usize) -> EvalPlan {
@@ -220,6 +244,7 @@ fn fingerprint(ctx: &Ctx, stage: Stage, method: Method, max_steps: usize) -> Str
         "platform": c.stages.platform(stage).to_string(), "sim": c.sim, "gait": c.gait,
         "task": c.task, "ddpg": c.ddpg, "max_steps": max_steps,
         "cop_samples": c.train.cop_samples_per_foot, "hrl_random_steps": c.train.hrl_random_steps,
+        "hrl_prefill_replay": c.train.hrl_prefill_replay,
         "feedback": c.feedback, "eval_every": c.train.eval_every,
         "eval_episodes": c.train.eval_episodes,
     })
@@ -282,6 +307,16 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         }
         _ => None,
     };
+    let prefill =
+        match method {
+            Method::Hrl if c.train.hrl_prefill_replay => {
+                let path = ctx.require("dataset.mcap", "naohrl collect")?;
+                Some(crate::dataset::read_transitions(&path).map_err(|e| {
+                    usage(format!("{}: {e} (rerun `naohrl collect`)", path.display()))
+                })?)
+            }
+            _ => None,
+        };
     let new_agent = |seed: u64| -> anyhow::Result<Ddpg> {
         let rng = rng_for(seed, &[STREAM_AGENT]);
         let agent = match &pretrained {
@@ -294,13 +329,18 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
                 rng,
             ),
         };
-        agent.map_err(|e| match &pretrained {
+        let mut agent = agent.map_err(|e| match &pretrained {
             Some(_) => usage(format!(
                 "cannot start hrl from {}: {e} (rerun `naohrl pretrain` with this config)",
                 ctx.path(PRETRAINED_ACTOR_FILE).display()
             )),
             None => usage(format!("cannot set up DDPG for {method}: {e}")),
-        })
+        })?;
+        if let Some(t) = &prefill {
+            prefill_replay(&mut agent, t)
+                .map_err(|e| usage(format!("cannot prefill the replay buffer: {e}")))?;
+        }
+        Ok(agent)
     };
     let hgp_dir = ctx.path("hgp");
     let new_controller = |seed: u64| -> anyhow::Result<TrialController> {

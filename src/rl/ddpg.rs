@@ -205,6 +205,11 @@ impl Ddpg {
         self.updates
     }
 
+    /// The replay buffer.
+    pub fn replay(&self) -> &ReplayBuffer {
+        &self.replay
+    }
+
     pub fn replay_len(&self) -> usize {
         self.replay.len()
     }
@@ -233,6 +238,28 @@ impl Ddpg {
     pub fn act_greedy(&mut self, obs: &[f64]) -> Result<Vec<f64>, RlError> {
         check_len("observation", obs, self.obs_dim)?;
         Ok(self.actor.act(obs)?)
+    }
+
+    /// Stores a transition collected elsewhere (e.g. an off-line dataset) in the replay
+    /// buffer, without counting it as an environment step or updating: learning then
+    /// starts from what is known.
+    pub fn store(
+        &mut self,
+        obs: &[f64],
+        action: &[f64],
+        reward: f64,
+        next_obs: &[f64],
+        terminated: bool,
+    ) -> Result<(), RlError> {
+        check_len("observation", obs, self.obs_dim)?;
+        check_len("next observation", next_obs, self.obs_dim)?;
+        check_len("action", action, self.action_dim)?;
+        check_finite("observation", obs)?;
+        check_finite("next observation", next_obs)?;
+        check_finite("action", action)?;
+        check_finite("reward", &[reward])?;
+        self.replay.push(obs, action, reward, next_obs, terminated);
+        Ok(())
     }
 
     /// Stores a transition and runs `updates_per_step` updates once `learning_starts`

@@ -319,3 +319,48 @@ fn actor_loss_is_reported_only_once_the_actor_learns() {
         "actor loss after the warm-up: {loss:?}"
     );
 }
+
+#[test]
+fn a_prefilled_buffer_holds_the_stored_transitions_and_counts_no_step() {
+    let config = DdpgConfig {
+        actor_hidden: vec![8],
+        critic_hidden: vec![8],
+        learning_starts: 4,
+        batch_size: 4,
+        ..DdpgConfig::default()
+    };
+    let mut agent = Ddpg::new(config, Normalizer::identity(3), 1, 2.0, rng_for(1, &[])).unwrap();
+    for i in 0..20 {
+        let v = i as f64;
+        agent
+            .store(
+                &[v, -v, 0.5],
+                &[0.01 * v],
+                100.0 + v,
+                &[v + 1.0, 0.0, 0.0],
+                i == 7,
+            )
+            .unwrap();
+    }
+    assert!(agent
+        .store(&[0.0; 2], &[0.0], 0.0, &[0.0; 3], false)
+        .is_err());
+    assert!(agent
+        .store(&[0.0; 3], &[0.0], f64::NAN, &[0.0; 3], false)
+        .is_err());
+    assert_eq!(
+        (agent.replay_len(), agent.env_steps(), agent.updates()),
+        (20, 0, 0)
+    );
+    // Every sampled row is one of the stored transitions, whole.
+    let mut batch = super::replay::Batch::default();
+    agent.replay().sample(16, &mut rng_for(2, &[]), &mut batch);
+    for k in 0..batch.len {
+        let v = batch.obs[3 * k];
+        assert_eq!(batch.obs[3 * k + 1], -v);
+        assert_eq!(batch.reward[k], 100.0 + v);
+        assert_eq!(batch.action[k], (0.01 * f64::from(v)) as f32);
+        assert_eq!(batch.next_obs[3 * k], v + 1.0);
+        assert_eq!(batch.terminated[k], if v == 7.0 { 1.0 } else { 0.0 });
+    }
+}
