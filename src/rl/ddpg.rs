@@ -10,6 +10,11 @@
 //!    before that the actor is not evaluated);
 //! 4. θ' ← τ θ + (1 − τ) θ' for both targets.
 //!
+//! TD3 options (`ddpg.twin_critics`, `ddpg.target_noise_std`, `ddpg.actor_update_every`):
+//! a second critic, y = r + γ (1 − terminated) min(Q1', Q2')(s', ã) with ã the target
+//! action plus clipped noise, both critics regressed to y, the actor (through Q1) and all
+//! targets updated every k-th update. Off, the update is the one above, bit for bit.
+//!
 //! The agent's whole state (four networks, two Adam states, replay buffer, its random
 //! generator and counters) is written to one safetensors checkpoint and restored bit for
 //! bit: see [`Ddpg::write_into`].
@@ -69,6 +74,8 @@ pub struct Ddpg {
     critic_target: Critic<f32>,
     actor_opt: Adam<f32>,
     critic_opt: Adam<f32>,
+    /// The second critic, its target and optimiser (`ddpg.twin_critics`).
+    twin: Option<Box<TwinCritic>>,
     replay: ReplayBuffer,
     rng: Rng,
     /// Environment steps observed.
@@ -82,6 +89,31 @@ pub struct Ddpg {
     /// Scratch: μ(s) over the minibatch and ∂L/∂a for the actor step.
     policy_actions: Vec<f32>,
     action_grad: Vec<f32>,
+}
+
+/// TD3's second critic.
+#[derive(Debug, Clone)]
+struct TwinCritic {
+    critic: Critic<f32>,
+    target: Critic<f32>,
+    opt: Adam<f32>,
+}
+
+/// y_k = r_k + γ (1 − terminated_k) min(q1_k, q2_k) (q2 absent: q1): the bootstrapped
+/// targets of one minibatch.
+pub fn bootstrap_targets(
+    reward: &[f32],
+    terminated: &[f32],
+    next_q1: &[f32],
+    next_q2: Option<&[f32]>,
+    gamma: f32,
+    out: &mut Vec<f32>,
+) {
+    out.clear();
+    out.extend((0..reward.len()).map(|k| {
+        let q = next_q2.map_or(next_q1[k], |q2| next_q1[k].min(q2[k]));
+        reward[k] + gamma * (1.0 - terminated[k]) * q
+    }));
 }
 
 fn check_finite(what: &'static str, values: &[f64]) -> Result<(), RlError> {
@@ -161,6 +193,23 @@ impl Ddpg {
         };
         let actor_opt = Adam::new(adam(config.actor_lr), actor.net.num_params())?;
         let critic_opt = Adam::new(adam(config.critic_lr), critic.net.num_params())?;
+        let twin = if config.twin_critics {
+            let critic = Critic::new(
+                actor.norm.clone(),
+                &config.critic_hidden,
+                action_dim,
+                bound,
+                &mut rng,
+            )?;
+            let opt = Adam::new(adam(config.critic_lr), critic.net.num_params())?;
+            Some(Box::new(TwinCritic {
+                target: critic.clone(),
+                critic,
+                opt,
+            }))
+        } else {
+            None
+        };
         let replay = ReplayBuffer::new(config.replay_capacity, obs_dim, action_dim);
         Ok(Ddpg {
             actor_target: actor.clone(),
@@ -169,6 +218,7 @@ impl Ddpg {
             critic,
             actor_opt,
             critic_opt,
+            twin,
             replay,
             rng,
             obs_dim,
@@ -302,14 +352,41 @@ impl Ddpg {
         let batch = &self.batch;
         let gamma = self.config.gamma as f32;
 
-        // 1. Targets from the target networks.
+        // 1. Targets from the target networks (TD3: smoothed target action, the smaller
+        //    of the two target critics).
         let next_action = self.actor_target.forward(&batch.next_obs, n)?;
+        self.policy_actions.clear();
+        self.policy_actions.extend_from_slice(next_action);
+        if self.config.target_noise_std > 0.0 {
+            let b = self.action_bound;
+            let (sigma, clip) = (
+                self.config.target_noise_std * b,
+                self.config.target_noise_clip * b,
+            );
+            for a in self.policy_actions.iter_mut() {
+                let e: f64 = self.rng.sample(StandardNormal);
+                *a = (f64::from(*a) + (sigma * e).clamp(-clip, clip)).clamp(-b, b) as f32;
+            }
+        }
         let next_q = self
             .critic_target
-            .forward(&batch.next_obs, next_action, n)?;
-        self.target.clear();
-        self.target.extend(
-            (0..n).map(|k| batch.reward[k] + gamma * (1.0 - batch.terminated[k]) * next_q[k]),
+            .forward(&batch.next_obs, &self.policy_actions, n)?
+            .to_vec();
+        let next_q2 = match &mut self.twin {
+            Some(t) => Some(
+                t.target
+                    .forward(&batch.next_obs, &self.policy_actions, n)?
+                    .to_vec(),
+            ),
+            None => None,
+        };
+        bootstrap_targets(
+            &batch.reward,
+            &batch.terminated,
+            &next_q,
+            next_q2.as_deref(),
+            gamma,
+            &mut self.target,
         );
 
         // 2. Critic step.
@@ -326,12 +403,24 @@ impl Ddpg {
         self.critic.backward(&self.grad)?;
         let (p, g) = self.critic.net.params_and_grads_mut();
         self.critic_opt.step(p, g)?;
+        if let Some(t) = &mut self.twin {
+            let q2 = t.critic.forward(&batch.obs, &batch.action, n)?;
+            self.grad.clear();
+            self.grad
+                .extend((0..n).map(|k| 2.0 * (q2[k] - self.target[k]) * inv_n));
+            t.critic.backward(&self.grad)?;
+            let (p, g) = t.critic.net.params_and_grads_mut();
+            t.opt.step(p, g)?;
+        }
 
         // 3. Actor step through ∂Q/∂a of the updated critic, plus the action penalty
         //    λ·mean_d (a_d/b)², once the critic has had its head start (before that the
         //    actor is not evaluated at all).
         let mut actor_loss = None;
-        if self.updates >= self.config.actor_delay_updates {
+        let every = self.config.actor_update_every as u64;
+        let policy_turn = self.updates >= self.config.actor_delay_updates
+            && (self.updates - self.config.actor_delay_updates) % every == 0;
+        if policy_turn {
             let action = self.actor.forward(&batch.obs, n)?;
             self.policy_actions.clear();
             self.policy_actions.extend_from_slice(action);
@@ -361,10 +450,15 @@ impl Ddpg {
             actor_loss = Some(loss);
         }
 
-        // 4. Targets follow.
-        let tau = self.config.tau as f32;
-        self.actor_target.soft_update_from(&self.actor, tau)?;
-        self.critic_target.soft_update_from(&self.critic, tau)?;
+        // 4. Targets follow (with a delayed policy, on its turns only, as in TD3).
+        if every == 1 || self.updates % every == 0 {
+            let tau = self.config.tau as f32;
+            self.actor_target.soft_update_from(&self.actor, tau)?;
+            self.critic_target.soft_update_from(&self.critic, tau)?;
+            if let Some(t) = &mut self.twin {
+                t.target.soft_update_from(&t.critic, tau)?;
+            }
+        }
         self.updates += 1;
         Ok(UpdateStats {
             critic_loss: critic_loss / n as f64,
@@ -391,6 +485,11 @@ impl Ddpg {
         self.critic_target.write_into(w, "critic_target.");
         self.actor_opt.write_into(w, "actor_opt.");
         self.critic_opt.write_into(w, "critic_opt.");
+        if let Some(t) = &self.twin {
+            t.critic.write_into(w, "critic2.");
+            t.target.write_into(w, "critic2_target.");
+            t.opt.write_into(w, "critic2_opt.");
+        }
         self.replay.write_into(w);
         w.put_meta("env_steps", self.env_steps.to_string());
         w.put_meta("updates", self.updates.to_string());
@@ -427,6 +526,21 @@ impl Ddpg {
         }
         let actor_opt = Adam::read_from(r, "actor_opt.", actor.net.num_params())?;
         let critic_opt = Adam::read_from(r, "critic_opt.", critic.net.num_params())?;
+        let twin = if config.twin_critics {
+            let c2 = Critic::read_from(r, "critic2.", obs_dim)?;
+            let t2 = Critic::read_from(r, "critic2_target.", obs_dim)?;
+            if c2.net.spec() != critic.net.spec() || t2.net.spec() != critic.net.spec() {
+                return Err(NnError::format(r.source(), "the twin critics differ in shape").into());
+            }
+            let opt = Adam::read_from(r, "critic2_opt.", c2.net.num_params())?;
+            Some(Box::new(TwinCritic {
+                critic: c2,
+                target: t2,
+                opt,
+            }))
+        } else {
+            None
+        };
         let replay = ReplayBuffer::read_from(r, obs_dim, action_dim)?;
         let bad = |what: &str| NnError::format(r.source(), format!("metadata {what} is malformed"));
         let seed_hex = r.meta("rng.seed")?;
@@ -453,6 +567,7 @@ impl Ddpg {
             critic_target,
             actor_opt,
             critic_opt,
+            twin,
             replay,
             rng,
             env_steps: r.meta_parse("env_steps")?,
@@ -487,6 +602,15 @@ impl Ddpg {
             && bits(self.critic_target.net.params()) == bits(other.critic_target.net.params())
             && self.actor_opt == other.actor_opt
             && self.critic_opt == other.critic_opt
+            && match (&self.twin, &other.twin) {
+                (Some(a), Some(b)) => {
+                    bits(a.critic.net.params()) == bits(b.critic.net.params())
+                        && bits(a.target.net.params()) == bits(b.target.net.params())
+                        && a.opt == b.opt
+                }
+                (None, None) => true,
+                _ => false,
+            }
             && self.replay == other.replay
             && self.rng == other.rng
             && self.env_steps == other.env_steps

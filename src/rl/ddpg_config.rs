@@ -75,6 +75,19 @@ pub struct DdpgConfig {
     /// most the environment's 0.1). Used by `pretrain` and `train`; a tighter bound keeps
     /// a policy whose critic is still wrong from tipping the robot over.
     pub action_bound_rad: f64,
+    /// TD3's clipped double Q (Fujimoto et al. 2018): two critics, the target takes the
+    /// smaller of their target values, the actor follows the first. Counters the
+    /// over-estimated ∂Q/∂a that drives a DDPG actor to its bounds (default false: the
+    /// paper's DDPG).
+    pub twin_critics: bool,
+    /// TD3's target policy smoothing: N(0, σ²) noise, σ = this × the action bound, clipped
+    /// to ±`target_noise_clip` × the bound, on the target action (default 0: none).
+    pub target_noise_std: f64,
+    /// Clip of the target-action noise, fraction of the action bound (default 0.5).
+    pub target_noise_clip: f64,
+    /// Actor and target updates every this many critic updates (TD3's delayed policy
+    /// update: 2; default 1).
+    pub actor_update_every: usize,
 }
 
 impl Default for DdpgConfig {
@@ -98,6 +111,10 @@ impl Default for DdpgConfig {
             actor_delay_updates: 0,
             action_l2: 0.0,
             action_bound_rad: crate::task::layout::ACTION_BOUND_RAD,
+            twin_critics: false,
+            target_noise_std: 0.0,
+            target_noise_clip: 0.5,
+            actor_update_every: 1,
         }
     }
 }
@@ -157,6 +174,21 @@ impl DdpgConfig {
             "updates_per_step",
             "must be at least 1",
         )?;
+        check(
+            self.actor_update_every >= 1,
+            "actor_update_every",
+            "must be at least 1",
+        )?;
+        for (k, v) in [
+            ("target_noise_std", self.target_noise_std),
+            ("target_noise_clip", self.target_noise_clip),
+        ] {
+            check(
+                v.is_finite() && (0.0..=10.0).contains(&v),
+                k,
+                &format!("{v} must be a fraction of the action bound in [0, 10]"),
+            )?;
+        }
         let env_bound = crate::task::layout::ACTION_BOUND_RAD;
         check(
             self.action_bound_rad > 0.0 && self.action_bound_rad <= env_bound,

@@ -118,9 +118,34 @@ fn run(
 
 #[test]
 fn checkpoint_and_resume_continue_bit_identically() {
+    checkpoint_and_resume_with(tiny_config());
+}
+
+#[test]
+fn td3_checkpoint_and_resume_continue_bit_identically() {
+    checkpoint_and_resume_with(DdpgConfig {
+        twin_critics: true,
+        target_noise_std: 0.2,
+        actor_update_every: 2,
+        ..tiny_config()
+    });
+}
+
+#[test]
+fn twin_critic_targets_take_the_minimum_and_stop_at_a_terminal_state() {
+    let mut out = Vec::new();
+    let (reward, terminated) = ([1.0f32, -2.0, 0.5], [0.0f32, 0.0, 1.0]);
+    let (q1, q2) = ([10.0f32, -3.0, 7.0], [4.0f32, 5.0, -1.0]);
+    super::ddpg::bootstrap_targets(&reward, &terminated, &q1, Some(&q2), 0.5, &mut out);
+    assert_eq!(out, vec![1.0 + 0.5 * 4.0, -2.0 + 0.5 * -3.0, 0.5]);
+    super::ddpg::bootstrap_targets(&reward, &terminated, &q1, None, 0.5, &mut out);
+    assert_eq!(out, vec![1.0 + 0.5 * 10.0, -2.0 + 0.5 * -3.0, 0.5]);
+}
+
+fn checkpoint_and_resume_with(config: DdpgConfig) {
     let make = || {
         Ddpg::new(
-            tiny_config(),
+            config.clone(),
             Normalizer::identity(3),
             1,
             2.0,
@@ -199,6 +224,7 @@ pub fn pendulum_config() -> DdpgConfig {
         actor_delay_updates: 0,
         action_l2: 0.0,
         action_bound_rad: 0.1,
+        ..DdpgConfig::default()
     }
 }
 
