@@ -459,3 +459,43 @@ fn evaluations_change_no_learner_state_and_feedback_is_thread_count_independent(
         episodes_csv_without_wall_time(&dir(&runs[1]).join("episodes.csv"))
     );
 }
+
+#[test]
+fn train_serves_trial_0_live_and_changes_nothing() {
+    let common = [
+        "--stage",
+        "uphill",
+        "--method",
+        "feedback",
+        "--episodes",
+        "2",
+        "--trials",
+        "2",
+    ];
+    let (watched, plain) = (TestDir::new(), TestDir::new());
+    let mut args = vec![
+        "--live",
+        "127.0.0.1:0",
+        "--live-every",
+        "1",
+        "--speed",
+        "50",
+    ];
+    args.extend(common);
+    let out = train(&watched, &args);
+    assert_eq!(out.status, 0, "{}", out.stderr);
+    assert!(
+        out.stderr.contains("live view on ws://127.0.0.1:"),
+        "{}",
+        out.stderr
+    );
+    assert_eq!(train(&plain, &common).status, 0);
+    let csv =
+        |t: &TestDir| std::fs::read(t.join("run/train/uphill/feedback/evaluations.csv")).unwrap();
+    assert_eq!(csv(&watched), csv(&plain));
+    let mut args = vec!["--live-every", "0", "--live", "127.0.0.1:0"];
+    args.extend(common);
+    let out = train(&watched, &args);
+    assert_eq!(out.status, 2, "{}", out.stderr);
+    assert!(out.stderr.contains("--live-every"), "{}", out.stderr);
+}

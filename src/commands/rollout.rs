@@ -92,6 +92,9 @@ impl Publisher<'_> {
 
 impl StepObserver<BalanceEnv> for Publisher<'_> {
     fn on_reset(&mut self, env: &BalanceEnv) -> Result<(), ControlError> {
+        if let Some(live) = self.live.as_deref_mut() {
+            live.restart_clock();
+        }
         self.publish(env, env.info())
     }
 

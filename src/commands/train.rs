@@ -166,6 +166,19 @@ pub struct Args {
     /// shards with `naohrl merge`.
     #[arg(long, value_name = "I/N")]
     pub shard: Option<crate::shard::ShardSpec>,
+    /// Serve trial 0's training episodes live to the Foxglove app (every --live-every-th,
+    /// at --speed) over its WebSocket protocol on ADDR (default 127.0.0.1:8765; port 0
+    /// picks a free one). Watching changes nothing in the results; Ctrl-C stops training
+    /// (continue with --resume).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub live: Option<std::net::SocketAddr>,
+    /// With --live: show every this many training episodes (default 10).
+    #[arg(long, requires = "live", default_value_t = 10)]
+    pub live_every: usize,
+    /// With --live: simulated seconds per wall-clock second of the shown episodes (default
+    /// 1: real time).
+    #[arg(long, requires = "live", default_value_t = 1.0)]
+    pub speed: f64,
 }
 
 fn usage(message: String) -> anyhow::Error {
@@ -416,6 +429,31 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         }
         progress.advance(1, || format!("trial {} episode {}", r.trial, r.episode + 1));
     };
+    if args.live.is_some()
+        && (args.live_every == 0 || !(args.speed > 0.0 && args.speed.is_finite()))
+    {
+        return Err(usage(
+            "--live-every must be at least 1 and --speed a number > 0".into(),
+        ));
+    }
+    let topics = match args.live {
+        Some(_) => Some(crate::recording::topics::Topics::new(
+            crate::recording::scene::SceneModel::load(&c.sim)?,
+        )?),
+        None => None,
+    };
+    let live = match (&topics, args.live) {
+        (Some(topics), Some(addr)) => {
+            let view = crate::recording::live::LiveView::start(topics, addr, args.speed)?;
+            ctx.log(format!(
+                "live view on ws://{} (Foxglove: Open connection, Foxglove WebSocket): trial                  0, every {} episodes",
+                view.addr(),
+                args.live_every
+            ));
+            Some(std::sync::Mutex::new(view))
+        }
+        _ => None,
+    };
     let run_one = |plan: &TrialPlan| -> anyhow::Result<_> {
         let mut env = BalanceEnv::new(&c.sim, &c.gait, &c.task, platform)?;
         let resumed = if args.resume && plan.checkpoint_path.exists() {
@@ -441,14 +479,43 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             None => (TrialState::default(), new_controller(plan.seed)?),
         };
         progress.advance(state.episodes_done() as u64, String::new);
-        run_trial(&mut env, state, controller, plan, &on_episode)
-            .with_context(|| format!("{method} on {stage}, trial {}", plan.trial))
+        let watched = match (&topics, &live) {
+            (Some(topics), Some(view)) if plan.trial == 0 => Some((topics, view)),
+            _ => None,
+        };
+        match watched {
+            Some((topics, view)) => {
+                let mut view = view.lock().expect("only trial 0 uses the live view");
+                let mut publisher = super::rollout::Publisher {
+                    topics,
+                    live: Some(&mut view),
+                };
+                let watch = crate::train::trial::EpisodeWatch {
+                    every: args.live_every,
+                    observer: &mut publisher,
+                };
+                crate::train::trial::run_trial_watched(
+                    &mut env,
+                    state,
+                    controller,
+                    plan,
+                    &on_episode,
+                    Some(watch),
+                )
+            }
+            None => run_trial(&mut env, state, controller, plan, &on_episode),
+        }
+        .with_context(|| format!("{method} on {stage}, trial {}", plan.trial))
     };
     let pool = ctx.pool()?;
     let outcomes = pool
         .install(|| plans.par_iter().map(run_one).collect::<Vec<_>>())
         .into_iter()
-        .collect::<anyhow::Result<Vec<_>>>()?;
+        .collect::<Vec<_>>();
+    if let Some(view) = live {
+        view.into_inner().expect("trials are done").stop();
+    }
+    let outcomes = outcomes.into_iter().collect::<anyhow::Result<Vec<_>>>()?;
     if outcomes.iter().any(|o| o.interrupted) {
         progress.finish("interrupted");
         anyhow::bail!(

@@ -153,6 +153,11 @@ impl LiveView {
         Ok(())
     }
 
+    /// Restarts the clock: the next [`LiveView::pace`] (an episode's reset) starts it anew.
+    pub fn restart_clock(&mut self) {
+        self.start = None;
+    }
+
     /// Sleeps until the wall clock catches up with simulated time `time_s` (the first call,
     /// at the reset, starts the clock), then tells the clients the time.
     pub fn pace(&mut self, time_s: f64) -> Result<(), LiveError> {

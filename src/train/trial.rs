@@ -24,7 +24,7 @@ use super::record::{
     CopCollector, CopSample, EpisodeRecord, EvalRecord, EVAL_COLUMNS, RECORD_COLUMNS,
 };
 use super::TrainError;
-use crate::control::{run_episode, ControlError, Controller};
+use crate::control::{run_episode, ControlError, Controller, StepObserver};
 use crate::nn::io::{TensorReader, TensorWriter};
 use crate::rl::{Ddpg, Env, Step};
 use crate::seeding::derive_seed;
@@ -189,14 +189,54 @@ pub fn episode_seed(trial_seed: u64, episode: usize) -> u64 {
     derive_seed(trial_seed, &[STREAM_EPISODE, episode as u64])
 }
 
+/// An extra observer of some of a trial's training episodes (e.g. the live view): it sees
+/// episode e when `every` divides e.
+pub struct EpisodeWatch<'a, E: ?Sized> {
+    pub every: usize,
+    pub observer: &'a mut dyn StepObserver<E>,
+}
+
+/// The CoP collector and a watcher, side by side.
+struct Both<'a, E: ?Sized> {
+    cop: &'a mut CopCollector,
+    other: &'a mut dyn StepObserver<E>,
+}
+
+impl<E: ?Sized> StepObserver<E> for Both<'_, E> {
+    fn on_reset(&mut self, env: &E) -> Result<(), ControlError> {
+        self.other.on_reset(env)
+    }
+
+    fn on_step(&mut self, env: &E, info: &StepInfo) -> Result<(), ControlError> {
+        StepObserver::<E>::on_step(self.cop, env, info)?;
+        self.other.on_step(env, info)
+    }
+}
+
 /// Runs the remaining episodes of a trial, checkpointing as planned; `on_episode` sees each
 /// record as it is made (from the trial's thread).
 pub fn run_trial<E>(
+    env: &mut E,
+    state: TrialState,
+    controller: TrialController,
+    plan: &TrialPlan,
+    on_episode: &(dyn Fn(&EpisodeRecord) + Sync),
+) -> Result<TrialOutcome, TrainError>
+where
+    E: Env<Info = StepInfo> + ?Sized,
+{
+    run_trial_watched(env, state, controller, plan, on_episode, None)
+}
+
+/// As [`run_trial`], with `watch` shown every `watch.every`-th training episode (it changes
+/// nothing in the trial).
+pub fn run_trial_watched<E>(
     env: &mut E,
     mut state: TrialState,
     mut controller: TrialController,
     plan: &TrialPlan,
     on_episode: &(dyn Fn(&EpisodeRecord) + Sync),
+    mut watch: Option<EpisodeWatch<'_, E>>,
 ) -> Result<TrialOutcome, TrainError>
 where
     E: Env<Info = StepInfo> + ?Sized,
@@ -216,13 +256,17 @@ where
         let episode = state.episodes_done();
         let mut cop = CopCollector::default();
         let start = Instant::now();
-        let stats = run_episode(
-            env,
-            controller.as_dyn(),
-            episode_seed(plan.seed, episode),
-            plan.max_steps,
-            &mut cop,
-        )?;
+        let seed = episode_seed(plan.seed, episode);
+        let stats = match watch.as_mut() {
+            Some(w) if episode % w.every.max(1) == 0 => {
+                let mut both = Both {
+                    cop: &mut cop,
+                    other: &mut *w.observer,
+                };
+                run_episode(env, controller.as_dyn(), seed, plan.max_steps, &mut both)?
+            }
+            _ => run_episode(env, controller.as_dyn(), seed, plan.max_steps, &mut cop)?,
+        };
         let record = EpisodeRecord::new(plan.trial, episode, &stats, start.elapsed().as_secs_f64());
         let samples = cop.subsample(plan.cop_samples_per_foot);
         if episode == 0 {
