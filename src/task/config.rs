@@ -113,6 +113,11 @@ pub struct TaskConfig {
     /// Where a sinusoidal platform starts its cycle at reset (default "zero"; see
     /// [`PlatformPhase`]).
     pub platform_phase: PlatformPhase,
+    /// Joints the action moves (names from `task::layout::JOINT_NAMES`; default all ten,
+    /// the paper's action space). The action stays 10-d; the components of the other
+    /// joints are ignored (their offset is 0). A narrower set is a departure from the
+    /// paper: the feedback baseline moves the four ankle joints only.
+    pub active_joints: Vec<String>,
 }
 
 impl Default for TaskConfig {
@@ -132,11 +137,20 @@ impl Default for TaskConfig {
             desired_cop_offset_m: [0.0, 0.0],
             single_support_max_swing_load: 0.02,
             platform_phase: PlatformPhase::Zero,
+            active_joints: crate::task::layout::JOINT_NAMES
+                .iter()
+                .map(|j| j.to_string())
+                .collect(),
         }
     }
 }
 
 impl TaskConfig {
+    /// Per joint (`JOINT_NAMES` order): whether the action moves it.
+    pub fn active_mask(&self) -> [bool; crate::task::layout::ACTION_DIM] {
+        crate::task::layout::JOINT_NAMES.map(|j| self.active_joints.iter().any(|a| a == j))
+    }
+
     pub fn validate(&self) -> Result<(), ConfigError> {
         let check = |key: &str, v: f64, positive: bool| {
             if !v.is_finite() || (positive && v <= 0.0) || v < 0.0 {
@@ -178,6 +192,23 @@ impl TaskConfig {
             return Err(ConfigError::invalid(
                 "task.single_support_max_swing_load",
                 format!("{share} must be a share of the load in (0, 0.5]"),
+            ));
+        }
+        for joint in &self.active_joints {
+            if !crate::task::layout::JOINT_NAMES.contains(&joint.as_str()) {
+                return Err(ConfigError::invalid(
+                    "task.active_joints",
+                    format!(
+                        "{joint:?} is not a joint: expected some of {}",
+                        crate::task::layout::JOINT_NAMES.join(", ")
+                    ),
+                ));
+            }
+        }
+        if self.active_joints.is_empty() {
+            return Err(ConfigError::invalid(
+                "task.active_joints",
+                "needs at least one joint",
             ));
         }
         if !self

@@ -339,9 +339,17 @@ impl Env for BalanceEnv {
         if self.done {
             return Err(EnvError::EpisodeOver);
         }
+        let active = self.task.active_mask();
         let clipped: Vec<f64> = action
             .iter()
-            .map(|a| a.clamp(-ACTION_BOUND_RAD, ACTION_BOUND_RAD))
+            .zip(active)
+            .map(|(a, on)| {
+                if on {
+                    a.clamp(-ACTION_BOUND_RAD, ACTION_BOUND_RAD)
+                } else {
+                    0.0
+                }
+            })
             .collect();
         let (mode, beta, lim) = (
             self.task.action_mode,
@@ -474,5 +482,34 @@ mod tests {
         assert!(a.abs() <= 7f64.to_radians() + 1e-12 && b.abs() <= 7f64.to_radians() + 1e-12);
         let slope: PlatformSpec = "pitch:7".parse().unwrap();
         assert_eq!(start_angle(&random, slope, 1), 7f64.to_radians());
+    }
+
+    #[test]
+    fn inactive_joints_ignore_their_action() {
+        let task = TaskConfig {
+            active_joints: vec!["LAnklePitch".into(), "RAnklePitch".into()],
+            ..TaskConfig::default()
+        };
+        let mut env = BalanceEnv::new(
+            &SimConfig::default(),
+            &GaitConfig::default(),
+            &task,
+            PlatformSpec::FLAT,
+        )
+        .unwrap();
+        env.step(&[0.05; 10]).unwrap();
+        let expected: Vec<f64> = (0..10)
+            .map(|k| if k == 3 || k == 8 { 0.05 } else { 0.0 })
+            .collect();
+        assert_eq!(env.offset.to_vec(), expected);
+        let bad = TaskConfig {
+            active_joints: vec!["LElbow".into()],
+            ..TaskConfig::default()
+        };
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("task.active_joints"));
     }
 }
