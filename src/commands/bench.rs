@@ -1,10 +1,12 @@
-//! naohrl bench: the performance figures (sim, gp, nn), printed last as one line each.
+//! naohrl bench: the performance figures (sim, gp, hgp, nn), printed last as one line each.
 
 /// What to benchmark.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum BenchTarget {
     Sim,
     Gp,
+    /// The model-based controller's decision (batched against the reference path).
+    Hgp,
     Nn,
 }
 
@@ -19,6 +21,7 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
     match args.target {
         BenchTarget::Sim => super::bench_sim::execute(ctx),
         BenchTarget::Gp => super::bench_gp::execute(ctx),
+        BenchTarget::Hgp => super::bench_hgp::execute(ctx),
         BenchTarget::Nn => super::bench_nn::execute(ctx),
     }
 }

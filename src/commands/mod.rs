@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod bench_gp;
+pub mod bench_hgp;
 pub mod bench_nn;
 pub mod bench_sim;
 pub mod collect;

@@ -290,6 +290,21 @@ impl ExactGp {
         self.y.len()
     }
 
+    /// Training inputs divided by the length scales (normalised units), n×d.
+    pub(crate) fn scaled_inputs(&self) -> &Mat<f64> {
+        &self.z
+    }
+
+    /// The lower Cholesky factor L of K_y.
+    pub(crate) fn factor_l(&self) -> MatRef<'_, f64> {
+        self.l.as_ref()
+    }
+
+    /// α = K_y⁻¹ y.
+    pub(crate) fn alpha(&self) -> &[f64] {
+        &self.alpha
+    }
+
     /// The log marginal likelihood of the training data, from the stored factor.
     pub fn log_marginal_likelihood(&self) -> f64 {
         let n = self.y.len();

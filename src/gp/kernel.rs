@@ -166,6 +166,39 @@ fn exp_of_dot_products(col: &mut [f64], sq_rows: &[f64], sq_col: f64, sf2: f64) 
     });
 }
 
+/// As [`exp_of_dot_products`] with a factor per row instead of σ_f²: the action half of a
+/// factorised SE-ARD cross-covariance, `col[i] = row_factor[i] · exp(-½ |z_i - z_j|²)`,
+/// where `row_factor` holds σ_f² times the state half (see `hgp::batch`).
+pub(crate) fn exp_of_dot_products_scaled(
+    col: &mut [f64],
+    sq_rows: &[f64],
+    sq_col: f64,
+    row_factor: &[f64],
+) {
+    struct Op<'a> {
+        col: &'a mut [f64],
+        sq_rows: &'a [f64],
+        sq_col: f64,
+        row_factor: &'a [f64],
+    }
+    impl pulp::WithSimd for Op<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) {
+            for ((k, &sq_i), &f_i) in self.col.iter_mut().zip(self.sq_rows).zip(self.row_factor) {
+                let r2 = (sq_i + self.sq_col - 2.0 * *k).max(0.0);
+                *k = f_i * exp_nonpositive(-0.5 * r2);
+            }
+        }
+    }
+    pulp::Arch::new().dispatch(Op {
+        col,
+        sq_rows,
+        sq_col,
+        row_factor,
+    });
+}
+
 /// exp(x) for x ≤ 0, branch-free so that loops over it vectorise: x = k ln 2 + r with
 /// |r| ≤ ½ ln 2, exp(r) by its Taylor series to degree 13 (truncation < 1e-17), times 2^k
 /// built in the exponent bits. Relative error within a few ulp; exactly 1 at 0; 0 below

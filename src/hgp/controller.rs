@@ -17,7 +17,8 @@ use super::action_table::ActionTable;
 use super::artifact::{load, LoadedHgp};
 use super::config::HgpConfig;
 use super::model::{HierarchicalGp, COP_DIMS};
-use super::search::{search_action, SearchSettings};
+use super::batch::StateEvaluator;
+use super::search::{rows_to_vecs, search_action, SearchResult, SearchSettings};
 use super::HgpError;
 use crate::seeding::{rng_for, stream, Rng};
 use crate::task::Foot;
@@ -27,6 +28,16 @@ use crate::task::Foot;
 struct OnlinePoint {
     x: Vec<f64>,
     dcop: [f64; 2],
+}
+
+/// How a search evaluates its candidates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EvalPath {
+    /// [`StateEvaluator`]: the state half of the kernel once, each batch in one solve.
+    Batched,
+    /// [`HierarchicalGp::expected_costs`]: the generic GP prediction (the baseline of
+    /// `bench hgp` and of the tests).
+    Reference,
 }
 
 /// Algorithm 1 on a fitted hierarchical GP.
@@ -53,21 +64,32 @@ impl ModelBasedController {
     /// A controller on a loaded artifact. `seed` names its random stream (unused by the
     /// default online search, which is deterministic).
     pub fn new(loaded: LoadedHgp, seed: u64) -> ModelBasedController {
+        Self::from_parts(loaded.model, loaded.table, loaded.config, seed)
+    }
+
+    /// A controller on a fitted model and its action table (`fit_hgp`'s output), with the
+    /// `[hgp]` config it was fitted with.
+    pub fn from_parts(
+        model: HierarchicalGp,
+        table: ActionTable,
+        config: HgpConfig,
+        seed: u64,
+    ) -> ModelBasedController {
         let search = SearchSettings {
-            range_rad: loaded.config.search_range_rad(),
-            levels: loaded.config.action_levels,
-            sweeps: loaded.config.online_sweeps,
+            range_rad: config.search_range_rad(),
+            levels: config.action_levels,
+            sweeps: config.online_sweeps,
             cem_iterations: 0,
             cem_population: 1,
             cem_elites: 1,
         };
         ModelBasedController {
-            base_x: loaded.model.layer2_x.clone(),
-            base_y: loaded.model.layer2_y.clone(),
-            base_noise: loaded.model.layer2_noise.clone(),
-            model: loaded.model,
-            table: loaded.table,
-            config: loaded.config,
+            base_x: model.layer2_x.clone(),
+            base_y: model.layer2_y.clone(),
+            base_noise: model.layer2_noise.clone(),
+            model,
+            table,
+            config,
             search,
             online: VecDeque::new(),
             since_refit: 0,
@@ -132,18 +154,37 @@ impl ModelBasedController {
                 return held.clone();
             }
         }
-        let warm = self.warm_start(state, foot);
-        let model = &self.model;
-        let r = search_action(
-            |acts| model.expected_costs(state, foot, acts),
-            ad,
-            &self.search,
-            warm.as_deref(),
-            &mut self.rng,
-        );
+        let r = self.decide(state, foot, EvalPath::Batched);
         self.held_action = Some(r.best_rad.clone());
         self.steps_since_search = 1;
         r.best_rad
+    }
+
+    /// One search for `state` (finite, the model's width) with the chosen evaluation path;
+    /// changes nothing but the random stream (which the default search does not use).
+    pub fn decide(&mut self, state: &[f64], foot: Foot, path: EvalPath) -> SearchResult {
+        let ad = self.model.action_dim;
+        let warm = self.warm_start(state, foot);
+        let model = &self.model;
+        match path {
+            EvalPath::Batched => {
+                let evaluator = StateEvaluator::new(model, state, foot);
+                search_action(
+                    |acts| evaluator.expected_costs(acts),
+                    ad,
+                    &self.search,
+                    warm.as_deref(),
+                    &mut self.rng,
+                )
+            }
+            EvalPath::Reference => search_action(
+                |acts| model.expected_costs(state, foot, &rows_to_vecs(acts)),
+                ad,
+                &self.search,
+                warm.as_deref(),
+                &mut self.rng,
+            ),
+        }
     }
 
     /// Forgets the held action: the next `act` searches afresh.

@@ -8,6 +8,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::action_table::{ActionTable, ActionTableRow};
+use super::batch::StateEvaluator;
 use super::config::HgpConfig;
 use super::cost::CopCost;
 use super::model::{HierarchicalGp, COP_DIMS};
@@ -352,8 +353,9 @@ pub fn fit_hgp(
         .enumerate()
         .map(|(i, s)| {
             let mut r = rng_for(seed, &[stream::FIT_HGP, 5, i as u64]);
+            let evaluator = StateEvaluator::new(&model, s, rep_feet[i]);
             search_action(
-                |acts| model.expected_costs(s, rep_feet[i], acts),
+                |acts| evaluator.expected_costs(acts),
                 ad,
                 &search,
                 None,

@@ -5,10 +5,12 @@
 //! - [`fit`]: the `fit-hgp` pipeline on [`crate::dataset::Transitions`].
 //! - [`cost`]: the saturating cost and its closed-form expectation.
 //! - [`search`]: the discrete action search.
+//! - [`batch`]: the fast evaluation of a batch of candidate actions at one state.
 //! - [`action_table`]: the action table CSV (read by `pretrain`).
 
 pub mod action_table;
 pub mod artifact;
+pub mod batch;
 pub mod config;
 pub mod controller;
 pub mod cost;
@@ -16,7 +18,8 @@ pub mod fit;
 pub mod model;
 pub mod search;
 
-pub use controller::ModelBasedController;
+pub use batch::StateEvaluator;
+pub use controller::{EvalPath, ModelBasedController};
 pub use fit::{fit_hgp, HgpFit, OutputAccuracy};
 pub use model::HierarchicalGp;
 

@@ -9,8 +9,11 @@
 //!
 //! The last iteration's elites give the Gaussian N(μ_A, σ_A) of the action table (the
 //! reduced action range); the best action seen is returned too. All candidates of a step
-//! are evaluated in one batch (one GP prediction call).
+//! are evaluated in one batch: one call of the evaluator with a matrix of actions, which
+//! [`super::batch::StateEvaluator`] answers with one cross-covariance product and one
+//! triangular solve.
 
+use faer::{Mat, MatRef};
 use rand::RngExt;
 
 /// Search effort.
@@ -75,25 +78,38 @@ fn values(levels_idx: &[usize], levels: usize, range_rad: f64) -> Vec<f64> {
         .collect()
 }
 
-/// Searches for the least-cost action. `evaluate` maps a batch of actions (rad) to their
-/// expected costs.
+/// The actions of a batch of level vectors, one row each (rad).
+fn action_rows(cands: &[Vec<usize>], action_dim: usize, levels: usize, range_rad: f64) -> Mat<f64> {
+    Mat::from_fn(cands.len(), action_dim, |i, j| {
+        level_value(cands[i][j], levels, range_rad)
+    })
+}
+
+/// `evaluate` for the reference path: a batch as one `Vec` per action.
+pub fn rows_to_vecs(actions: MatRef<'_, f64>) -> Vec<Vec<f64>> {
+    (0..actions.nrows())
+        .map(|i| (0..actions.ncols()).map(|j| actions[(i, j)]).collect())
+        .collect()
+}
+
+/// Searches for the least-cost action. `evaluate` maps a batch of actions (rad, one per
+/// row) to their expected costs.
 pub fn search_action<F>(
-    evaluate: F,
+    mut evaluate: F,
     action_dim: usize,
     settings: &SearchSettings,
     warm_start_rad: Option<&[f64]>,
     rng: &mut crate::seeding::Rng,
 ) -> SearchResult
 where
-    F: Fn(&[Vec<f64>]) -> Vec<f64>,
+    F: FnMut(MatRef<'_, f64>) -> Vec<f64>,
 {
     let (levels, range) = (settings.levels, settings.range_rad);
     let mid = levels / 2;
     let mut evaluations = 0;
     let mut eval = |cands: &[Vec<usize>]| -> Vec<f64> {
         evaluations += cands.len();
-        let acts: Vec<Vec<f64>> = cands.iter().map(|c| values(c, levels, range)).collect();
-        evaluate(&acts)
+        evaluate(action_rows(cands, action_dim, levels, range).as_ref())
             .into_iter()
             .map(|c| if c.is_finite() { c } else { f64::INFINITY })
             .collect()
@@ -191,14 +207,21 @@ where
                 .sqrt()
         })
         .collect();
-    let mean_cost = evaluate(std::slice::from_ref(&mean_rad))[0];
+    let best_rad = values(&best.1, levels, range);
+    // A single elite (no cross-entropy step) is the best action: its cost is known.
+    let (mean_cost, extra) = if mean_rad == best_rad {
+        (best.0, 0)
+    } else {
+        let row = Mat::from_fn(1, action_dim, |_, j| mean_rad[j]);
+        (evaluate(row.as_ref())[0], 1)
+    };
     SearchResult {
-        best_rad: values(&best.1, levels, range),
+        best_rad,
         best_cost: best.0,
         mean_rad,
         std_rad,
         mean_cost,
-        evaluations: evaluations + 1,
+        evaluations: evaluations + extra,
     }
 }
 
@@ -222,8 +245,9 @@ mod tests {
     #[test]
     fn finds_the_minimum_of_a_separable_quadratic_on_the_grid() {
         let target = [0.06, -0.02, 0.0, 0.1, -0.1, 0.04, -0.08, 0.02, 0.0, -0.04];
-        let f = |acts: &[Vec<f64>]| -> Vec<f64> {
-            acts.iter()
+        let f = |acts: MatRef<'_, f64>| -> Vec<f64> {
+            rows_to_vecs(acts)
+                .iter()
                 .map(|a| a.iter().zip(&target).map(|(x, t)| (x - t).powi(2)).sum())
                 .collect()
         };

@@ -1,0 +1,271 @@
+//! naohrl bench hgp: the model-based controller's decision (its on-line action search) on
+//! one core, the batched evaluation ([`crate::hgp::batch`]) against the reference path
+//! (the generic GP prediction per batch, what the controller ran before), in the same
+//! invocation, on the same states and model: decisions per second of each, their ratio,
+//! and whether they chose the same actions (largest expected-cost difference beside it).
+//! The same for `fit-hgp`'s full search (coordinate descent and cross-entropy) per state.
+//!
+//! The model: `fit_hgp` on synthetic transitions (a smooth nonlinear 12-d state, 10-d
+//! action system) with the config's layer-2 sizes (`[hgp] representative_states` ×
+//! (`candidate_actions` + 1) design points), then `max_online_points` on-line transitions
+//! added as the controller adds them, so D2 has the size it has in a long trial. Layer 1 is
+//! fitted on few transitions: only its normalisation and the action table enter a decision.
+//! Times are thread CPU time (best of several rounds).
+
+use std::time::Instant;
+
+use anyhow::Context;
+use rand::RngExt;
+use rand_distr::{Distribution, StandardNormal};
+use serde_json::json;
+
+use crate::dataset::Transitions;
+use crate::hgp::config::HgpConfig;
+use crate::hgp::controller::EvalPath;
+use crate::hgp::search::{level_value, rows_to_vecs, search_action, SearchSettings};
+use crate::hgp::{fit_hgp, ModelBasedController, StateEvaluator};
+use crate::seeding::{rng_for, stream, Rng};
+use crate::task::layout::{Foot, ACTION_DIM, STATE_DIM};
+
+/// Half-width of the synthetic actions (rad), the range `fit-hgp` resolves on real data.
+const RANGE_RAD: f64 = 0.03;
+/// States a decision is timed on.
+const STATES: usize = 40;
+const ROUNDS: usize = 3;
+const ROUND_S: f64 = 1.0;
+
+/// A synthetic state near the gait's: CoP within ±1.5 cm, joints within ±0.3 rad.
+fn random_state(rng: &mut Rng) -> Vec<f64> {
+    let mut s = vec![0.0; STATE_DIM];
+    s[0] = rng.random_range(-0.015..0.015);
+    s[1] = rng.random_range(-0.015..0.015);
+    for v in s.iter_mut().skip(2) {
+        *v = rng.random_range(-0.3..0.3);
+    }
+    s
+}
+
+/// s' for (s, a): the CoP moves nonlinearly with two hip and ankle actions and relaxes
+/// towards the joints' posture; joints move by their action; small noise.
+fn step(s: &[f64], a: &[f64], rng: &mut Rng) -> Vec<f64> {
+    let mut next = s.to_vec();
+    let e0: f64 = StandardNormal.sample(rng);
+    let e1: f64 = StandardNormal.sample(rng);
+    next[0] += 0.3 * a[1] + 0.1 * (20.0 * a[3]).tanh() * 0.03 - 0.2 * s[0] * s[3].abs()
+        + 3e-4 * e0;
+    next[1] += 0.3 * a[5] - 0.2 * a[0] * (1.0 + s[2]) + 0.1 * s[1] * s[6] + 3e-4 * e1;
+    for j in 0..ACTION_DIM {
+        next[2 + j] += a[j];
+    }
+    next
+}
+
+fn synthetic(n: usize, rng: &mut Rng) -> Transitions {
+    let mut t = Transitions {
+        state_dim: STATE_DIM,
+        action_dim: ACTION_DIM,
+        ..Default::default()
+    };
+    for i in 0..n {
+        let s = random_state(rng);
+        let a: Vec<f64> = (0..ACTION_DIM)
+            .map(|_| level_value(rng.random_range(0..11), 11, RANGE_RAD))
+            .collect();
+        let next = step(&s, &a, rng);
+        t.states.extend(&s);
+        t.actions.extend(&a);
+        t.next_states.extend(&next);
+        t.rewards.push(0.0);
+        t.terminated.push(false);
+        t.truncated.push(false);
+        t.episode.push(0);
+        t.step.push(i as u32);
+        t.time_s.push(0.02 * i as f64);
+        t.platform_pitch_rad.push(0.0);
+        t.support_foot.push(if i % 2 == 0 { Foot::Left } else { Foot::Right });
+    }
+    t
+}
+
+/// CPU time of the calling thread (ns), where Linux reports it.
+fn thread_cpu_ns() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    text.split_whitespace().next()?.parse().ok()
+}
+
+/// Best time (s) of one call of `f` (which runs `per_call` decisions): rounds of at least
+/// `ROUND_S`.
+fn time_per_call(mut f: impl FnMut()) -> f64 {
+    f();
+    let mut best = f64::INFINITY;
+    for _ in 0..ROUNDS {
+        let start = Instant::now();
+        let cpu_start = thread_cpu_ns();
+        let mut calls = 0u64;
+        loop {
+            f();
+            calls += 1;
+            let used = match (cpu_start, thread_cpu_ns()) {
+                (Some(a), Some(b)) => (b - a) as f64 * 1e-9,
+                _ => start.elapsed().as_secs_f64(),
+            };
+            if used >= ROUND_S {
+                best = best.min(used / calls as f64);
+                break;
+            }
+        }
+    }
+    best
+}
+
+pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
+    let seed = ctx.config.seed;
+    let config = HgpConfig {
+        max_transitions: 600,
+        action_range_rad: RANGE_RAD,
+        ..ctx.config.hgp.clone()
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .context("one-thread pool")?;
+    let mut rng = rng_for(seed, &[stream::BENCH, 0x4847]);
+    let data = synthetic(700, &mut rng);
+    let start = Instant::now();
+    let fit = pool
+        .install(|| fit_hgp(&data, &config, ctx.config.task.desired_cop_offset_m, seed))
+        .context("fitting the bench model")?;
+    let fit_s = start.elapsed().as_secs_f64();
+    let mut controller =
+        ModelBasedController::from_parts(fit.model.clone(), fit.table.clone(), config.clone(), seed);
+    // On-line transitions as a trial adds them, until D2 holds its cap.
+    let online = synthetic(config.max_online_points, &mut rng);
+    let start = Instant::now();
+    pool.install(|| -> anyhow::Result<()> {
+        for i in 0..online.len() {
+            controller.observe(online.state(i), online.action(i), online.next_state(i))?;
+        }
+        controller.refit()?;
+        Ok(())
+    })?;
+    let online_s = start.elapsed().as_secs_f64();
+    let n = controller.design_points();
+    let states: Vec<(Vec<f64>, Foot)> = (0..STATES)
+        .map(|i| {
+            let foot = if i % 2 == 0 { Foot::Left } else { Foot::Right };
+            (random_state(&mut rng), foot)
+        })
+        .collect();
+
+    // The controller's decision, both paths: same actions?
+    let (mut same, mut max_diff, mut evaluations) = (0, 0.0f64, 0);
+    pool.install(|| {
+        for (s, foot) in &states {
+            let a = controller.clone().decide(s, *foot, EvalPath::Reference);
+            let b = controller.clone().decide(s, *foot, EvalPath::Batched);
+            same += usize::from(a.best_rad == b.best_rad);
+            max_diff = max_diff.max((a.best_cost - b.best_cost).abs());
+            evaluations = b.evaluations;
+        }
+    });
+    let time_path = |path: EvalPath| {
+        let mut c = controller.clone();
+        pool.install(|| {
+            time_per_call(|| {
+                for (s, foot) in &states {
+                    std::hint::black_box(c.decide(s, *foot, path));
+                }
+            })
+        }) / STATES as f64
+    };
+    let reference_s = time_path(EvalPath::Reference);
+    let batched_s = time_path(EvalPath::Batched);
+    let ratio = reference_s / batched_s;
+    let line = json!({
+        "bench": "hgp_decision", "design_points": n, "candidates_per_decision": evaluations,
+        "online_sweeps": config.online_sweeps,
+        "reference_decisions_per_s": 1.0 / reference_s,
+        "batched_decisions_per_s": 1.0 / batched_s,
+        "reference_ms": reference_s * 1e3, "batched_ms": batched_s * 1e3,
+        "ratio": ratio, "same_actions": same, "states": STATES,
+        "max_cost_diff": max_diff, "fit_s": fit_s, "online_s": online_s,
+    });
+    ctx.emit(&line, || {
+        format!(
+            "model-based decision (one core, D2 = {n} points, {evaluations} candidates, \
+             online_sweeps {}): reference {:.1} decisions/s ({:.2} ms), batched {:.1} \
+             decisions/s ({:.3} ms): {ratio:.1}x; same action on {same}/{STATES} states, \
+             largest expected-cost difference {max_diff:.1e}",
+            config.online_sweeps,
+            1.0 / reference_s,
+            reference_s * 1e3,
+            1.0 / batched_s,
+            batched_s * 1e3,
+        )
+    });
+
+    // fit-hgp's full search per representative state, both paths.
+    let search = SearchSettings::from_config(&config);
+    let model = &controller.model().clone();
+    let full = |path: EvalPath, s: &[f64], foot: Foot| {
+        let mut r = rng_for(seed, &[stream::BENCH, 0x5345]);
+        match path {
+            EvalPath::Batched => {
+                let e = StateEvaluator::new(model, s, foot);
+                search_action(|a| e.expected_costs(a), ACTION_DIM, &search, None, &mut r)
+            }
+            EvalPath::Reference => search_action(
+                |a| model.expected_costs(s, foot, &rows_to_vecs(a)),
+                ACTION_DIM,
+                &search,
+                None,
+                &mut r,
+            ),
+        }
+    };
+    let few = &states[..8];
+    let (mut full_same, mut full_evals) = (0, 0);
+    pool.install(|| {
+        for (s, foot) in few {
+            let a = full(EvalPath::Reference, s, *foot);
+            let b = full(EvalPath::Batched, s, *foot);
+            full_same += usize::from(a.best_rad == b.best_rad && a.mean_rad == b.mean_rad);
+            full_evals = b.evaluations;
+        }
+    });
+    let time_full = |path: EvalPath| {
+        pool.install(|| {
+            time_per_call(|| {
+                for (s, foot) in few {
+                    std::hint::black_box(full(path, s, *foot));
+                }
+            })
+        }) / few.len() as f64
+    };
+    let full_ref = time_full(EvalPath::Reference);
+    let full_batched = time_full(EvalPath::Batched);
+    let full_line = json!({
+        "bench": "hgp_full_search", "design_points": n, "candidates_per_search": full_evals,
+        "reference_ms": full_ref * 1e3, "batched_ms": full_batched * 1e3,
+        "ratio": full_ref / full_batched, "same_result": full_same, "states": few.len(),
+    });
+    ctx.emit(&full_line, || {
+        format!(
+            "fit-hgp search per state ({full_evals} candidates): reference {:.1} ms, batched \
+             {:.1} ms: {:.1}x; same result on {full_same}/{}",
+            full_ref * 1e3,
+            full_batched * 1e3,
+            full_ref / full_batched,
+            few.len()
+        )
+    });
+    let summary = json!({ "summary": "bench hgp", "decision": line, "full_search": full_line });
+    ctx.emit(&summary, || {
+        format!(
+            "bench hgp: decision {:.0} -> {:.0} per s ({ratio:.1}x)",
+            1.0 / reference_s,
+            1.0 / batched_s
+        )
+    });
+    Ok(())
+}
