@@ -312,3 +312,73 @@ fn the_cost_aims_at_each_support_foots_desired_point_and_the_controller_moves_to
         assert!(action[0] > 0.0, "x is behind: action 0 pushes it forward");
     }
 }
+
+/// The fast path of the action search used to be the generic GP prediction per batch
+/// (`HierarchicalGp::expected_costs`): the batched evaluator must give the same costs, the
+/// screened one the same least cost at the same index, and the controller's search the
+/// same action, on a fitted model with on-line points and random states and candidates.
+#[test]
+fn batched_evaluation_equals_one_at_a_time_and_the_search_chooses_the_same_action() {
+    use naohrl::hgp::{EvalPath, StateEvaluator};
+    let fit = linear_fit();
+    let mut controller = ModelBasedController::from_parts(
+        fit.model.clone(),
+        fit.table.clone(),
+        small_config(),
+        3,
+    );
+    let extra = linear_system(40, 11);
+    for i in 0..extra.len() {
+        controller
+            .observe(extra.state(i), extra.action(i), extra.next_state(i))
+            .unwrap();
+    }
+    let model = controller.model();
+    assert!(model.layer2_x.nrows() > naohrl::hgp::batch::SCREEN_POINTS);
+    let mut rng = rng_for(21, &[1]);
+    for trial in 0..6 {
+        let state = linear_system(1, 100 + trial).states;
+        let foot = if trial % 2 == 0 { Foot::Left } else { Foot::Right };
+        let m = 37;
+        // Random candidates, half on the search grid and half anywhere in range.
+        let actions = faer::Mat::from_fn(m, ACTION_DIM, |i, _| {
+            if i % 2 == 0 {
+                level_value(rng.random_range(0..11), 11, 0.1)
+            } else {
+                rng.random_range(-0.1..0.1)
+            }
+        });
+        let evaluator = StateEvaluator::new(model, &state, foot);
+        let batched = evaluator.expected_costs(actions.as_ref());
+        let screened = evaluator.screened_costs(actions.as_ref());
+        let single: Vec<f64> = (0..m)
+            .map(|i| {
+                let a: Vec<f64> = (0..ACTION_DIM).map(|j| actions[(i, j)]).collect();
+                model.expected_costs(&state, foot, &[a])[0]
+            })
+            .collect();
+        for i in 0..m {
+            assert!(
+                (batched[i] - single[i]).abs() < 1e-12,
+                "candidate {i}: batched {} vs one at a time {}",
+                batched[i],
+                single[i]
+            );
+            // A screened cost is exact or a lower bound.
+            assert!(screened[i] <= single[i] + 1e-12, "candidate {i}");
+        }
+        let argmin = |c: &[f64]| {
+            (0..c.len())
+                .min_by(|&a, &b| c[a].total_cmp(&c[b]))
+                .unwrap()
+        };
+        let (best, best_screened) = (argmin(&single), argmin(&screened));
+        assert_eq!(best, best_screened);
+        assert!((screened[best] - single[best]).abs() < 1e-12);
+        // The controller's search: same action, same cost.
+        let r = controller.clone().decide(&state, foot, EvalPath::Reference);
+        let b = controller.clone().decide(&state, foot, EvalPath::Batched);
+        assert_eq!(r.best_rad, b.best_rad);
+        assert!((r.best_cost - b.best_cost).abs() < 1e-12);
+    }
+}

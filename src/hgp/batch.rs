@@ -16,6 +16,17 @@
 //! tests hold them to 1e-12 on the expected cost). The per-decision cost is one pass over
 //! the n×d training inputs plus, per batch, an n×m×(action dim) product and the n²m/2
 //! triangular solve; no allocation per candidate.
+//!
+//! The controller only needs the least expected cost of a batch, so it calls
+//! [`StateEvaluator::screened_costs`]: the exact variance needs the n²m/2 solve, but an
+//! upper bound on it needs only a subset S of the training points (conditioning on more
+//! data never raises a GP's posterior variance: var_all ≤ var_S). With the exact mean and
+//! latent variance in [0, var_S], each candidate's expected cost lies in a closed-form
+//! interval [lo, hi]; only the candidates with lo ≤ min hi can be the batch's least, and only
+//! they get the full solve. The others report their lower bound, which exceeds the batch's
+//! least exact cost, so a search picks the same action (ties aside) at a fraction of the
+//! work. S: the [`SCREEN_POINTS`] training points with the largest state half of the kernel
+//! (the nearest in state, which carry most of the candidates' covariance).
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
@@ -25,6 +36,15 @@ use super::model::{HierarchicalGp, COP_DIMS};
 use crate::gp::kernel::{exp_of_dot_products_scaled, row_sq_norms};
 use crate::gp::{linalg, ExactGp, OutputGp};
 use crate::task::Foot;
+
+/// Size of the screening subset S (module doc).
+pub const SCREEN_POINTS: usize = 128;
+
+/// The screening subset of one output: its rows and the factor of its K_y block.
+struct Screen {
+    rows: Vec<usize>,
+    l: Mat<f64>,
+}
 
 /// One layer-2 output with the state half of its kernel evaluated.
 struct OutputPart<'m> {
@@ -39,6 +59,8 @@ struct OutputPart<'m> {
     inv_lengthscale: Vec<f64>,
     target_mean: f64,
     target_std: f64,
+    /// `None`: the subset block did not factor (then every candidate is exact).
+    screen: Option<Screen>,
 }
 
 /// Evaluates the expected cost of batches of actions at one state (module doc).
@@ -79,11 +101,13 @@ impl<'m> StateEvaluator<'m> {
                         *r += (zi - zj) * (zi - zj);
                     }
                 }
-                let state_factor = r2
+                let state_factor: Vec<f64> = r2
                     .iter()
                     .map(|&r| sf2 * crate::gp::kernel::exp_nonpositive(-0.5 * r))
                     .collect();
+                let screen = screen_subset(gp, &state_factor);
                 Some(OutputPart {
+                    screen,
                     gp,
                     state_factor,
                     train_sq: row_sq_norms(z.as_ref().subcols(sd, ad)),
@@ -135,9 +159,108 @@ impl<'m> StateEvaluator<'m> {
     }
 }
 
+/// The [`SCREEN_POINTS`] rows with the largest state factor and the Cholesky factor of
+/// their K_y block (same kernel, noise and jitter as the full factor).
+fn screen_subset(gp: &ExactGp, state_factor: &[f64]) -> Option<Screen> {
+    let n = state_factor.len();
+    if n <= SCREEN_POINTS {
+        return None;
+    }
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| state_factor[b].total_cmp(&state_factor[a]).then(a.cmp(&b)));
+    let mut rows = order[..SCREEN_POINTS].to_vec();
+    rows.sort_unstable();
+    let zs = crate::gp::sparse::select_rows(gp.scaled_inputs().as_ref(), &rows);
+    let kf = gp.hyper.gram_lower_scaled(zs.as_ref());
+    let sn2 = gp.hyper.noise_var();
+    let shift: Vec<f64> = rows
+        .iter()
+        .map(|&i| sn2 + gp.extra_noise.get(i).copied().unwrap_or(0.0) + gp.jitter)
+        .collect();
+    let chol = linalg::cholesky_shifted(kf.as_ref(), &shift).ok()?;
+    // A subset that needed jitter of its own is no longer a marginal of the full model.
+    (chol.jitter == 0.0).then_some(Screen { rows, l: chol.l })
+}
+
+/// max and min over t in [t_lo, t_hi] of g(t) = √(σ²/t) exp(-d²/(2t)), one CoP
+/// coordinate's factor of 1 - E[c] (t = σ_e² + predictive variance; g rises up to t = d²
+/// and falls after it).
+fn factor_range(s2: f64, d2: f64, t_lo: f64, t_hi: f64) -> (f64, f64) {
+    let g = |t: f64| (s2 / t).sqrt() * libm::exp(-0.5 * d2 / t);
+    let peak = g(d2.clamp(t_lo, t_hi));
+    (peak, g(t_lo).min(g(t_hi)))
+}
+
+impl StateEvaluator<'_> {
+    /// As [`Self::expected_costs`] for the candidates that can be the batch's least
+    /// (module doc); every other candidate gets a lower bound on its cost that exceeds the
+    /// batch's least exact cost. The least entry is exact and at the same index as in
+    /// [`Self::expected_costs`] (ties within 1e-12 aside).
+    pub fn screened_costs(&self, actions: MatRef<'_, f64>) -> Vec<f64> {
+        let m = actions.nrows();
+        let Some(parts) = &self.parts else {
+            return self.expected_costs(actions);
+        };
+        if m <= 1 {
+            return self.expected_costs(actions);
+        }
+        let sd = self.model.state_dim;
+        let s2 = self.cost.sigma_m * self.cost.sigma_m;
+        let mut ks = Vec::with_capacity(2);
+        let mut mean = [vec![0.0; m], vec![0.0; m]];
+        let mut upper = [vec![0.0; m], vec![0.0; m]];
+        for (c, part) in parts.iter().enumerate() {
+            let k = part.cross(actions, sd);
+            part.mean_into(&k, &mut mean[c]);
+            part.var_upper_into(&k, &mut upper[c]);
+            ks.push(k);
+        }
+        let mut lo = vec![0.0; m];
+        let mut min_hi = f64::INFINITY;
+        for j in 0..m {
+            let (mut max_prod, mut min_prod) = (1.0, 1.0);
+            for c in 0..2 {
+                let d = self.state[COP_DIMS[c]] + mean[c][j] - self.cost.target_m[c];
+                let t_lo = s2 + self.model.obs_noise_var[c];
+                let t_hi = t_lo + upper[c][j];
+                let (g_max, g_min) = factor_range(s2, d * d, t_lo, t_hi);
+                max_prod *= g_max;
+                min_prod *= g_min;
+            }
+            lo[j] = 1.0 - max_prod;
+            min_hi = min_hi.min(1.0 - min_prod);
+        }
+        let keep: Vec<usize> = (0..m).filter(|&j| lo[j] <= min_hi + 1e-12).collect();
+        let mut var = [vec![0.0; keep.len()], vec![0.0; keep.len()]];
+        for (c, part) in parts.iter().enumerate() {
+            let k = &ks[c];
+            let mut kk = Mat::from_fn(k.nrows(), keep.len(), |i, r| k[(i, keep[r])]);
+            part.exact_var_into(kk.as_mut(), &mut var[c]);
+        }
+        let mut out = lo;
+        for (r, &j) in keep.iter().enumerate() {
+            let mut mu = [0.0; 2];
+            let mut v = [0.0; 2];
+            for c in 0..2 {
+                mu[c] = self.state[COP_DIMS[c]] + mean[c][j];
+                v[c] = var[c][r] + self.model.obs_noise_var[c];
+            }
+            out[j] = self.cost.expected_diag(mu, v);
+        }
+        out
+    }
+}
+
 impl OutputPart<'_> {
     /// Raw-unit predictive mean and latent variance of the CoP change for every candidate.
     fn predict(&self, actions: MatRef<'_, f64>, sd: usize, mean: &mut [f64], var: &mut [f64]) {
+        let mut k = self.cross(actions, sd);
+        self.mean_into(&k, mean);
+        self.exact_var_into(k.as_mut(), var);
+    }
+
+    /// K*ᵀ (n×m) for the candidates in the rows of `actions`.
+    fn cross(&self, actions: MatRef<'_, f64>, sd: usize) -> Mat<f64> {
         let (m, ad) = (actions.nrows(), actions.ncols());
         let z = self.gp.scaled_inputs();
         let n = z.nrows();
@@ -163,6 +286,12 @@ impl OutputPart<'_> {
                 &self.state_factor,
             );
         }
+        k
+    }
+
+    /// Raw-unit means K*ᵀα.
+    fn mean_into(&self, k: &Mat<f64>, mean: &mut [f64]) {
+        let m = k.ncols();
         let mut mean_col = Mat::<f64>::zeros(m, 1);
         matmul(
             mean_col.as_mut(),
@@ -172,14 +301,39 @@ impl OutputPart<'_> {
             1.0,
             Par::Seq,
         );
-        // One solve of all m columns: v = L⁻¹K*, var = σ_f² - |v|².
+        for (j, mu) in mean.iter_mut().enumerate() {
+            *mu = mean_col[(j, 0)] * self.target_std + self.target_mean;
+        }
+    }
+
+    /// Raw-unit latent variances from K*ᵀ (overwritten): one solve of all its columns,
+    /// v = L⁻¹K*, var = σ_f² - |v|².
+    fn exact_var_into(&self, mut k: faer::MatMut<'_, f64>, var: &mut [f64]) {
         linalg::solve_lower(self.gp.factor_l(), k.as_mut());
         let sf2 = self.gp.hyper.signal_var();
         let s2 = self.target_std * self.target_std;
-        for j in 0..m {
-            let q: f64 = k.col_as_slice(j).iter().map(|v| v * v).sum();
-            var[j] = (sf2 - q).max(0.0) * s2;
-            mean[j] = mean_col[(j, 0)] * self.target_std + self.target_mean;
+        for (j, v) in var.iter_mut().enumerate() {
+            let q: f64 = (0..k.nrows()).map(|i| k[(i, j)] * k[(i, j)]).sum();
+            *v = (sf2 - q).max(0.0) * s2;
+        }
+    }
+
+    /// Raw-unit upper bounds on the latent variances from the subset S (module doc);
+    /// the prior variance σ_f² without a subset.
+    fn var_upper_into(&self, k: &Mat<f64>, var: &mut [f64]) {
+        let sf2 = self.gp.hyper.signal_var();
+        let s2 = self.target_std * self.target_std;
+        let Some(screen) = &self.screen else {
+            var.fill(sf2 * s2);
+            return;
+        };
+        let m = k.ncols();
+        let mut ks = Mat::from_fn(screen.rows.len(), m, |r, j| k[(screen.rows[r], j)]);
+        linalg::solve_lower(screen.l.as_ref(), ks.as_mut());
+        for (j, v) in var.iter_mut().enumerate() {
+            let q: f64 = ks.col_as_slice(j).iter().map(|v| v * v).sum();
+            // Slack for rounding: a bound a little loose is still a bound.
+            *v = ((sf2 - q).max(0.0) + 1e-9 * sf2) * s2;
         }
     }
 }

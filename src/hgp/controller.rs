@@ -170,7 +170,7 @@ impl ModelBasedController {
             EvalPath::Batched => {
                 let evaluator = StateEvaluator::new(model, state, foot);
                 search_action(
-                    |acts| evaluator.expected_costs(acts),
+                    |acts| evaluator.screened_costs(acts),
                     ad,
                     &self.search,
                     warm.as_deref(),
