@@ -382,3 +382,113 @@ fn batched_evaluation_equals_one_at_a_time_and_the_search_chooses_the_same_actio
         assert!((r.best_cost - b.best_cost).abs() < 1e-12);
     }
 }
+
+/// The changed system of the on-line tests: the CoP now moves half as far per rad of
+/// action 0 and drifts 2 mm forward per step (a tilted platform pushing it).
+fn changed_system(n: usize, seed: u64) -> Transitions {
+    let mut t = linear_system(n, seed);
+    for i in 0..n {
+        let a0 = t.actions[i * ACTION_DIM];
+        t.next_states[i * STATE_DIM] += -0.5 * GAIN * a0 + 0.002;
+    }
+    t
+}
+
+/// Root-mean-square error of the predicted next CoP x on transitions.
+fn cop_rmse(model: &naohrl::hgp::HierarchicalGp, t: &Transitions) -> f64 {
+    let se: f64 = (0..t.len())
+        .map(|i| {
+            let p = model.predict_next_cop(t.state(i), &[t.action(i).to_vec()])[0].0;
+            (p[0] - t.next_state(i)[0]).powi(2)
+        })
+        .sum();
+    (se / t.len() as f64).sqrt()
+}
+
+/// The controller used to keep the newest 500 transitions and never refit its
+/// hyperparameters, so it did not learn across episodes: a refit on transitions of a
+/// changed environment must lower the model's error there.
+#[test]
+fn a_refit_on_a_changed_environment_lowers_the_error_there() {
+    let fit = linear_fit();
+    let config = HgpConfig {
+        refit_every_episodes: 2,
+        ..small_config()
+    };
+    let mut c = ModelBasedController::from_parts(fit.model.clone(), fit.table.clone(), config, 3);
+    let holdout = changed_system(80, 31);
+    let before = cop_rmse(c.model(), &holdout);
+    let new = changed_system(160, 32);
+    for episode in 0..2 {
+        c.begin_episode().unwrap();
+        for i in episode * 80..(episode + 1) * 80 {
+            c.observe(new.state(i), new.action(i), new.next_state(i))
+                .unwrap();
+        }
+    }
+    assert_eq!(c.hyper_refits(), 0, "the refit waits for the next episode");
+    let fixed = cop_rmse(c.model(), &holdout);
+    c.begin_episode().unwrap();
+    assert_eq!(c.hyper_refits(), 1);
+    let after = cop_rmse(c.model(), &holdout);
+    assert!(
+        after < 0.5 * before && after <= fixed * 1.05,
+        "hold-out RMSE before {before:.2e}, after the fixed refits {fixed:.2e}, after the \
+         hyperparameter refit {after:.2e}"
+    );
+}
+
+/// The on-line data span the trial but stay within `max_online_points`; the state
+/// checkpointed mid-trial resumes to the same controller bit for bit.
+#[test]
+fn online_memory_stays_bounded_over_a_long_trial_and_a_checkpoint_resumes_it() {
+    let fit = linear_fit();
+    let config = HgpConfig {
+        max_online_points: 30,
+        refit_every: 7,
+        refit_every_episodes: 10,
+        ..small_config()
+    };
+    let base = fit.model.layer2_x.nrows();
+    let mut c =
+        ModelBasedController::from_parts(fit.model.clone(), fit.table.clone(), config.clone(), 3);
+    let data = linear_system(100 * 8, 41);
+    let mut resumed: Option<ModelBasedController> = None;
+    for episode in 0..100 {
+        c.begin_episode().unwrap();
+        if let Some(r) = resumed.as_mut() {
+            r.begin_episode().unwrap();
+        }
+        for i in episode * 8..(episode + 1) * 8 {
+            let (s, a, n) = (data.state(i), data.action(i), data.next_state(i));
+            let act = c.act(s, Foot::Left);
+            c.observe(s, a, n).unwrap();
+            if let Some(r) = resumed.as_mut() {
+                assert_eq!(r.act(s, Foot::Left), act, "episode {episode}");
+                r.observe(s, a, n).unwrap();
+            }
+            assert!(c.online().len() <= 30);
+            assert!(c.design_points() <= base + 30);
+        }
+        if episode == 54 {
+            // What a trial checkpoint holds, through JSON, into a controller made afresh.
+            let json = serde_json::to_string(&c.checkpoint()).unwrap();
+            let mut r = ModelBasedController::from_parts(
+                fit.model.clone(),
+                fit.table.clone(),
+                config.clone(),
+                3,
+            );
+            r.restore(&serde_json::from_str(&json).unwrap()).unwrap();
+            assert_eq!(r.checkpoint(), c.checkpoint());
+            resumed = Some(r);
+        }
+    }
+    c.begin_episode().unwrap();
+    assert_eq!(c.online().len(), 30);
+    assert_eq!(c.online().seen(), 800);
+    assert_eq!(c.hyper_refits(), 10);
+    let mut r = resumed.unwrap();
+    r.begin_episode().unwrap();
+    assert_eq!(r.checkpoint(), c.checkpoint());
+}

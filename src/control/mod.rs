@@ -99,6 +99,16 @@ pub trait Controller: Send {
     ) -> Result<(), ControlError> {
         Ok(())
     }
+    /// The on-line state a trial checkpoint must hold to resume this controller bit for bit
+    /// (`None`: nothing beyond what the controller is rebuilt from, or a DDPG agent, which
+    /// the checkpoint holds whole).
+    fn checkpoint_state(&self) -> Option<serde_json::Value> {
+        None
+    }
+    /// Puts a controller rebuilt from its files into a [`Controller::checkpoint_state`].
+    fn restore_state(&mut self, _state: &serde_json::Value) -> Result<(), ControlError> {
+        Ok(())
+    }
     /// Called by [`run_episode`] after every step with the whole step (reward, terminated,
     /// truncated): learners that need the reward (DDPG) override this one. The default
     /// forwards to [`Controller::observe`].
@@ -277,6 +287,8 @@ pub struct HgpController {
     pub inner: crate::hgp::ModelBasedController,
     /// Off in a [`Controller::frozen`] copy: transitions are not added to the model.
     pub learning: bool,
+    /// A refit at an episode start failed; reported by the next `act`.
+    pending_error: Option<String>,
 }
 
 impl HgpController {
@@ -293,6 +305,7 @@ impl HgpController {
             name,
             inner,
             learning: true,
+            pending_error: None,
         })
     }
 }
@@ -303,12 +316,40 @@ impl Controller for HgpController {
     }
 
     fn begin_episode(&mut self) {
-        // A held action belongs to its episode.
-        self.inner.end_episode();
+        if self.learning {
+            // Counts the episode before and refits on schedule (the new model acts from
+            // this episode on); also forgets the held action.
+            if let Err(e) = self.inner.begin_episode() {
+                self.pending_error = Some(e.to_string());
+            }
+        } else {
+            // A held action belongs to its episode.
+            self.inner.end_episode();
+        }
     }
 
     fn act(&mut self, observation: &[f64], info: &StepInfo) -> Result<Vec<f64>, ControlError> {
+        if let Some(message) = self.pending_error.take() {
+            return Err(ControlError::Learn {
+                name: self.name.clone(),
+                message,
+            });
+        }
         Ok(self.inner.act(observation, info.support_foot))
+    }
+
+    fn checkpoint_state(&self) -> Option<serde_json::Value> {
+        serde_json::to_value(self.inner.checkpoint()).ok()
+    }
+
+    fn restore_state(&mut self, state: &serde_json::Value) -> Result<(), ControlError> {
+        let fail = |message: String| ControlError::Learn {
+            name: self.name.clone(),
+            message: format!("cannot restore from the checkpoint: {message}"),
+        };
+        let c: crate::hgp::controller::Checkpoint =
+            serde_json::from_value(state.clone()).map_err(|e| fail(e.to_string()))?;
+        self.inner.restore(&c).map_err(|e| fail(e.to_string()))
     }
 
     fn frozen(&self) -> Box<dyn Controller> {

@@ -277,6 +277,54 @@ impl GpModel {
         })
     }
 
+    /// Exact GPs with stored normalisation and hyperparameters factored on data (raw
+    /// units): the model [`GpModel::refit_exact`] or [`GpModel::fit`] made on these data
+    /// with them, bit for bit (what a checkpoint restores).
+    pub fn exact_from_stored(
+        stored: &StoredModel,
+        x: MatRef<'_, f64>,
+        y: MatRef<'_, f64>,
+        extra_noise: MatRef<'_, f64>,
+    ) -> Result<GpModel, GpError> {
+        let d = x.ncols();
+        if stored.input.mean.len() != d
+            || stored.input.std.len() != d
+            || stored.target.mean.len() != y.ncols()
+            || stored.target.std.len() != y.ncols()
+            || stored.outputs.len() != y.ncols()
+            || stored.outputs.iter().any(|o| o.hyper.dim() != d)
+        {
+            return Err(GpError::Dimension {
+                what: "stored model against its data".into(),
+                expected: d,
+                got: stored.input.mean.len(),
+            });
+        }
+        check_raw(x, y, Some(extra_noise))?;
+        let xn = stored.input.apply(x);
+        let yn = stored.target.apply(y);
+        let n = x.nrows();
+        let outputs: Result<Vec<OutputGp>, GpError> = (0..y.ncols())
+            .into_par_iter()
+            .map(|k| {
+                let yk: Vec<f64> = (0..n).map(|i| yn[(i, k)]).collect();
+                let s2 = stored.target.std[k] * stored.target.std[k];
+                let vk: Vec<f64> = (0..n).map(|i| extra_noise[(i, k)] / s2).collect();
+                Ok(OutputGp::Exact(ExactGp::fit(
+                    xn.as_ref(),
+                    &yk,
+                    Some(&vk),
+                    stored.outputs[k].hyper.clone(),
+                )?))
+            })
+            .collect();
+        Ok(GpModel {
+            input: stored.input.clone(),
+            target: stored.target.clone(),
+            outputs: outputs?,
+        })
+    }
+
     pub fn input_dim(&self) -> usize {
         self.input.mean.len()
     }

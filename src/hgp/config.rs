@@ -48,8 +48,14 @@ pub struct HgpConfig {
     pub cem_elites: usize,
     /// Model-based controller: refit layer 2 after this many new transitions. Default 50.
     pub refit_every: usize,
-    /// Model-based controller: newest transitions kept in D2 (oldest dropped). Default 500.
+    /// Model-based controller: on-line transitions kept for D2 over the whole trial, a
+    /// diversity-preserving subset (when full, the older of the two closest points is
+    /// dropped). Default 500.
     pub max_online_points: usize,
+    /// Model-based controller: refit layer 2 with its hyperparameters on D2 and the on-line
+    /// transitions every this many learning episodes (the new model acts from the next
+    /// episode on); 0: never (fixed hyperparameters). Default 5.
+    pub refit_every_episodes: usize,
     /// Model-based controller: coordinate-descent sweeps per control step (warm-started at
     /// the action table). Default 1.
     pub online_sweeps: usize,
@@ -79,6 +85,7 @@ impl Default for HgpConfig {
             cem_elites: 8,
             refit_every: 50,
             max_online_points: 500,
+            refit_every_episodes: 5,
             online_sweeps: 1,
         }
     }

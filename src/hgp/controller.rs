@@ -1,34 +1,38 @@
 //! The model-based controller (the paper's Algorithm 1, lines 5–12): at each control step
 //! choose the action of least expected cost under the transition model (layer 2), warm
 //! started at the action-table entry of the nearest representative state; store each new
-//! transition in D2 and refit layer 2 (fixed hyperparameters) every `refit_every` new
-//! transitions, keeping the newest `max_online_points` of them.
+//! transition in D2 and refit layer 2.
+//!
+//! On-line learning spans the trial (one controller object serves all its episodes): the
+//! transitions accumulate in an [`OnlinePool`] of at most `max_online_points`
+//! (diversity-preserving, not a sliding window); layer 2 is refactored on D2 ∪ pool with
+//! its hyperparameters fixed every `refit_every` transitions (cheap, within an episode),
+//! and refitted with its hyperparameters (the marginal likelihood maximised again) every
+//! `refit_every_episodes` learning episodes, at the start of the next one, so that the new
+//! model is used from the next episode on. [`Checkpoint`] is everything that changes on
+//! line, for a trial's checkpoint.
 //!
 //! Used by `train --method model-based` and `rollout --controller hgp:DIR`:
 //! `ModelBasedController::load(dir, seed)`, then `act(state, support_foot)` and
 //! `observe(state, action, next_state)` per step. It is `Send`.
 
-use std::collections::VecDeque;
 use std::path::Path;
 
 use faer::Mat;
+use serde::{Deserialize, Serialize};
 
 use super::action_table::ActionTable;
 use super::artifact::{load, LoadedHgp};
 use super::config::HgpConfig;
 use super::model::{HierarchicalGp, COP_DIMS};
+use super::online::{OnlinePoint, OnlinePool};
+use crate::gp::model::{from_row_major, to_row_major, StoredModel};
+use crate::gp::GpModel;
 use super::batch::StateEvaluator;
 use super::search::{rows_to_vecs, search_action, SearchResult, SearchSettings};
 use super::HgpError;
 use crate::seeding::{rng_for, stream, Rng};
 use crate::task::Foot;
-
-/// One online transition for D2: input [s, a], CoP change.
-#[derive(Debug, Clone)]
-struct OnlinePoint {
-    x: Vec<f64>,
-    dcop: [f64; 2],
-}
 
 /// How a search evaluates its candidates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -51,9 +55,16 @@ pub struct ModelBasedController {
     base_x: Mat<f64>,
     base_y: Mat<f64>,
     base_noise: Mat<f64>,
-    online: VecDeque<OnlinePoint>,
+    /// Column scales of the pool's distance (layer 2's input std as fitted).
+    base_scale: Vec<f64>,
+    online: OnlinePool,
     since_refit: usize,
     refits: usize,
+    /// Hyperparameter refits done, learning episodes finished, transitions observed in the
+    /// current episode (an episode with none does not count: evaluations).
+    hyper_refits: usize,
+    episodes: usize,
+    episode_steps: usize,
     /// Steps since the last search and the action it chose (held for `decide_every`).
     steps_since_search: usize,
     held_action: Option<Vec<f64>>,
@@ -84,6 +95,8 @@ impl ModelBasedController {
             cem_elites: 1,
         };
         ModelBasedController {
+            online: OnlinePool::new(config.max_online_points, &model.layer2.input.std),
+            base_scale: model.layer2.input.std.clone(),
             base_x: model.layer2_x.clone(),
             base_y: model.layer2_y.clone(),
             base_noise: model.layer2_noise.clone(),
@@ -91,9 +104,11 @@ impl ModelBasedController {
             table,
             config,
             search,
-            online: VecDeque::new(),
             since_refit: 0,
             refits: 0,
+            hyper_refits: 0,
+            episodes: 0,
+            episode_steps: 0,
             steps_since_search: 0,
             held_action: None,
             rng: rng_for(seed, &[stream::TRAIN, 0x4847_5000]),
@@ -112,6 +127,16 @@ impl ModelBasedController {
     /// Layer-2 refits done so far.
     pub fn refits(&self) -> usize {
         self.refits
+    }
+
+    /// Hyperparameter refits of layer 2 done so far.
+    pub fn hyper_refits(&self) -> usize {
+        self.hyper_refits
+    }
+
+    /// The on-line transitions kept.
+    pub fn online(&self) -> &OnlinePool {
+        &self.online
     }
 
     /// Points in D2 now (fitted design points plus online transitions in the model).
@@ -193,6 +218,24 @@ impl ModelBasedController {
         self.steps_since_search = 0;
     }
 
+    /// Starts an episode: forgets the held action and, if the episode before observed
+    /// transitions, counts it; every `refit_every_episodes` counted episodes layer 2 is
+    /// refitted with its hyperparameters (module doc). Call once per episode, before its
+    /// first `act`.
+    pub fn begin_episode(&mut self) -> Result<(), HgpError> {
+        self.end_episode();
+        if self.episode_steps == 0 {
+            return Ok(());
+        }
+        self.episode_steps = 0;
+        self.episodes += 1;
+        let every = self.config.refit_every_episodes;
+        if every > 0 && self.episodes % every == 0 && !self.online.is_empty() {
+            self.refit_hyperparameters()?;
+        }
+        Ok(())
+    }
+
     /// Stores a transition in D2 (Algorithm 1, lines 10–11); refits layer 2 every
     /// `refit_every` transitions. Transitions with wrong sizes or non-finite values are
     /// ignored.
@@ -211,29 +254,61 @@ impl ModelBasedController {
         {
             return Ok(());
         }
-        self.online.push_back(OnlinePoint {
+        self.online.insert(OnlinePoint {
             x: state.iter().chain(action).copied().collect(),
             dcop: [
                 next_state[COP_DIMS[0]] - state[COP_DIMS[0]],
                 next_state[COP_DIMS[1]] - state[COP_DIMS[1]],
             ],
         });
-        while self.online.len() > self.config.max_online_points {
-            self.online.pop_front();
-        }
         self.since_refit += 1;
+        self.episode_steps += 1;
         if self.since_refit >= self.config.refit_every {
             self.refit()?;
         }
         Ok(())
     }
 
-    /// Refits layer 2 on D2 ∪ D_new now.
+    /// Refits layer 2 on D2 ∪ D_new now (fixed hyperparameters).
     pub fn refit(&mut self) -> Result<(), HgpError> {
+        let (x, y, noise) = self.design_data();
+        self.model.refit_layer2(x, y, noise)?;
+        self.since_refit = 0;
+        self.refits += 1;
+        Ok(())
+    }
+
+    /// Refits layer 2 on D2 ∪ D_new now, hyperparameters and normalisation included (the
+    /// marginal likelihood maximised from the data-driven start, as `fit-hgp` does).
+    pub fn refit_hyperparameters(&mut self) -> Result<(), HgpError> {
+        let (x, y, noise) = self.design_data();
+        let mut settings = self.config.model_settings();
+        // Layer 2 stays exact (as fitted): the search reuses its Cholesky factor.
+        settings.max_exact_points = usize::MAX;
+        let mut rng = rng_for(self.hyper_refits as u64, &[stream::TRAIN, 0x4847_5001]);
+        let (layer2, _) = GpModel::fit(
+            x.as_ref(),
+            y.as_ref(),
+            Some(noise.as_ref()),
+            &settings,
+            &mut rng,
+        )?;
+        self.model.layer2 = layer2;
+        self.model.layer2_x = x;
+        self.model.layer2_y = y;
+        self.model.layer2_noise = noise;
+        self.since_refit = 0;
+        self.refits += 1;
+        self.hyper_refits += 1;
+        Ok(())
+    }
+
+    /// D2 ∪ D_new: the fitted design points, then the pool's transitions.
+    fn design_data(&self) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
         let nb = self.base_x.nrows();
         let n = nb + self.online.len();
         let width = self.base_x.ncols();
-        let online: Vec<&OnlinePoint> = self.online.iter().collect();
+        let online = self.online.points();
         let x = Mat::from_fn(n, width, |i, j| {
             if i < nb {
                 self.base_x[(i, j)]
@@ -257,11 +332,89 @@ impl ModelBasedController {
                 self.model.obs_noise_var[c]
             }
         });
-        self.model.refit_layer2(x, y, noise)?;
-        self.since_refit = 0;
-        self.refits += 1;
+        (x, y, noise)
+    }
+
+    /// Everything that changed on line (module doc).
+    pub fn checkpoint(&self) -> Checkpoint {
+        let m = &self.model;
+        Checkpoint {
+            online: self.online.points().to_vec(),
+            online_seen: self.online.seen(),
+            since_refit: self.since_refit,
+            refits: self.refits,
+            hyper_refits: self.hyper_refits,
+            episodes: self.episodes,
+            episode_steps: self.episode_steps,
+            steps_since_search: self.steps_since_search,
+            held_action: self.held_action.clone(),
+            layer2: m.layer2.stored(),
+            layer2_x: to_row_major(m.layer2_x.as_ref()),
+            layer2_y: to_row_major(m.layer2_y.as_ref()),
+            layer2_noise: to_row_major(m.layer2_noise.as_ref()),
+        }
+    }
+
+    /// Puts the controller (freshly made from the same artifact) into the checkpointed
+    /// state: layer 2 is refactored on its stored design data with its stored
+    /// hyperparameters and normalisation, which gives the same factor bit for bit.
+    pub fn restore(&mut self, c: &Checkpoint) -> Result<(), HgpError> {
+        let width = self.model.state_dim + self.model.action_dim;
+        let bad = |message: &str| HgpError::Data(format!("controller checkpoint: {message}"));
+        if c.layer2_x.len() % width != 0
+            || c.layer2_y.len() != 2 * (c.layer2_x.len() / width)
+            || c.layer2_noise.len() != c.layer2_y.len()
+            || c.online.iter().any(|p| p.x.len() != width)
+            || c.held_action
+                .as_ref()
+                .is_some_and(|a| a.len() != self.model.action_dim)
+        {
+            return Err(bad("arrays of the wrong size"));
+        }
+        let n = c.layer2_x.len() / width;
+        let x = from_row_major(n, width, &c.layer2_x);
+        let y = from_row_major(n, 2, &c.layer2_y);
+        let noise = from_row_major(n, 2, &c.layer2_noise);
+        let layer2 = GpModel::exact_from_stored(&c.layer2, x.as_ref(), y.as_ref(), noise.as_ref())?;
+        self.model.layer2 = layer2;
+        self.model.layer2_x = x;
+        self.model.layer2_y = y;
+        self.model.layer2_noise = noise;
+        self.online = OnlinePool::from_points(
+            self.config.max_online_points,
+            &self.base_scale,
+            c.online.clone(),
+            c.online_seen,
+        );
+        self.since_refit = c.since_refit;
+        self.refits = c.refits;
+        self.hyper_refits = c.hyper_refits;
+        self.episodes = c.episodes;
+        self.episode_steps = c.episode_steps;
+        self.steps_since_search = c.steps_since_search;
+        self.held_action = c.held_action.clone();
         Ok(())
     }
+}
+
+/// The on-line state of a [`ModelBasedController`] (its random stream is not in it: the
+/// on-line search draws nothing from it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    pub online: Vec<OnlinePoint>,
+    pub online_seen: u64,
+    pub since_refit: usize,
+    pub refits: usize,
+    pub hyper_refits: usize,
+    pub episodes: usize,
+    pub episode_steps: usize,
+    pub steps_since_search: usize,
+    pub held_action: Option<Vec<f64>>,
+    /// Layer 2's normalisation and hyperparameters, and its design data (row-major).
+    pub layer2: StoredModel,
+    pub layer2_x: Vec<f64>,
+    pub layer2_y: Vec<f64>,
+    pub layer2_noise: Vec<f64>,
 }
 
 #[cfg(test)]

@@ -5,6 +5,7 @@
 //! - [`fit`]: the `fit-hgp` pipeline on [`crate::dataset::Transitions`].
 //! - [`cost`]: the saturating cost and its closed-form expectation.
 //! - [`search`]: the discrete action search.
+//! - [`online`]: the controller's capped, diversity-preserving on-line data.
 //! - [`batch`]: the fast evaluation of a batch of candidate actions at one state.
 //! - [`action_table`]: the action table CSV (read by `pretrain`).
 
@@ -16,6 +17,7 @@ pub mod controller;
 pub mod cost;
 pub mod fit;
 pub mod model;
+pub mod online;
 pub mod search;
 
 pub use batch::StateEvaluator;

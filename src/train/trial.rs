@@ -13,9 +13,10 @@
 //! [`Ddpg::write_into`]), the episode and evaluation records so far and the CoP samples of
 //! the first and latest episode. Episode seeds are derived from the trial seed and the episode index and
 //! the environment is rebuilt by every `reset`, so a trial resumed from a checkpoint is
-//! bit-identical to one that never stopped. The non-DDPG controllers (`nominal`,
-//! `model-based`) are rebuilt from their files on resume; a model-based controller that
-//! adapts on-line restarts its adaptation (its state is not checkpointed).
+//! bit-identical to one that never stopped. The other controllers are rebuilt from their
+//! files on resume, then given back what they changed on line
+//! ([`Controller::checkpoint_state`], stored as JSON in `train.controller`: the
+//! model-based controller's on-line data, refit counters, layer 2 and held action).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -108,6 +109,13 @@ impl TrialController {
         }
     }
 
+    fn checkpoint_state(&self) -> Option<serde_json::Value> {
+        match self {
+            TrialController::Ddpg(_) => None,
+            TrialController::Other(c) => c.checkpoint_state(),
+        }
+    }
+
     pub fn agent(&self) -> Option<&Ddpg> {
         match self {
             TrialController::Ddpg(c) => Some(&c.agent),
@@ -126,6 +134,9 @@ pub struct TrialState {
     pub first_cop: Vec<CopSample>,
     /// CoP samples of the latest episode.
     pub last_cop: Vec<CopSample>,
+    /// The controller's on-line state at the checkpoint ([`Controller::checkpoint_state`]),
+    /// restored into the rebuilt controller when the trial resumes.
+    pub controller: Option<serde_json::Value>,
 }
 
 impl TrialState {
@@ -201,6 +212,9 @@ pub fn run_trial<E>(
 where
     E: Env<Info = StepInfo> + ?Sized,
 {
+    if let Some(saved) = &state.controller {
+        controller.as_dyn().restore_state(saved)?;
+    }
     if plan.eval.due(0, plan.episodes) && state.episodes_done() == 0 && state.evaluations.is_empty()
     {
         evaluate(env, &controller, plan, 0, &mut state)?;
@@ -237,6 +251,7 @@ where
         }
         let due = plan.checkpoint_interval > 0 && done % plan.checkpoint_interval == 0;
         if due || done == plan.episodes {
+            state.controller = controller.checkpoint_state();
             write_checkpoint(&plan.checkpoint_path, plan, &state, controller.agent())?;
         }
     }
@@ -314,6 +329,9 @@ pub fn write_checkpoint(
     let cop = |v: &[CopSample]| v.iter().map(|s| s.to_row()).collect::<Vec<_>>();
     put_rows(&mut w, "train.first_cop", &cop(&state.first_cop));
     put_rows(&mut w, "train.last_cop", &cop(&state.last_cop));
+    if let Some(c) = &state.controller {
+        w.put_meta("train.controller", c.to_string());
+    }
     let bytes = w.to_bytes()?;
     crate::artifact::write_bytes_atomic(path, &bytes)?;
     Ok(())
@@ -381,6 +399,13 @@ pub fn read_checkpoint(
         evaluations,
         first_cop: cop("train.first_cop")?,
         last_cop: cop("train.last_cop")?,
+        controller: match r.meta_opt("train.controller") {
+            Some(text) => Some(
+                serde_json::from_str(text)
+                    .map_err(|e| fail(format!("controller state: {e}")))?,
+            ),
+            None => None,
+        },
     };
     let agent = if r.meta("train.has_agent")? == "true" {
         Some(Ddpg::read_from(&r)?)
