@@ -459,3 +459,109 @@ fn evaluations_change_no_learner_state_and_feedback_is_thread_count_independent(
         episodes_csv_without_wall_time(&dir(&runs[1]).join("episodes.csv"))
     );
 }
+
+/// A tiny fitted `hgp/` in `run/`: a linear CoP response to actions 0 and 5 (synthetic
+/// transitions), refitting its hyperparameters every episode so that a resumed trial
+/// must restore a refitted layer 2 and a part-filled on-line pool.
+fn write_tiny_hgp(t: &TestDir) {
+    use naohrl::dataset::Transitions;
+    use naohrl::hgp::config::HgpConfig;
+    use naohrl::hgp::search::level_value;
+    use naohrl::task::layout::Foot;
+    use rand::RngExt;
+    let mut rng = rng_for(8, &[2]);
+    let mut d = Transitions {
+        state_dim: STATE_DIM,
+        action_dim: ACTION_DIM,
+        ..Default::default()
+    };
+    for i in 0..120 {
+        let s: Vec<f64> = (0..STATE_DIM)
+            .map(|j| {
+                if j < 2 {
+                    rng.random_range(-0.02..0.02)
+                } else {
+                    rng.random_range(-1.0..1.0)
+                }
+            })
+            .collect();
+        let a: Vec<f64> = (0..ACTION_DIM)
+            .map(|_| level_value(rng.random_range(0..7), 7, 0.03))
+            .collect();
+        let mut next = s.clone();
+        next[0] += 0.1 * a[0];
+        next[1] += 0.1 * a[5];
+        d.states.extend(&s);
+        d.actions.extend(&a);
+        d.next_states.extend(&next);
+        d.rewards.push(0.0);
+        d.terminated.push(false);
+        d.truncated.push(false);
+        d.episode.push(0);
+        d.step.push(i);
+        d.time_s.push(0.02 * i as f64);
+        d.platform_pitch_rad.push(0.0);
+        d.support_foot.push(if i % 2 == 0 { Foot::Left } else { Foot::Right });
+    }
+    let config = HgpConfig {
+        max_iters: 15,
+        representative_states: 3,
+        candidate_actions: 12,
+        action_levels: 7,
+        action_range_rad: 0.03,
+        search_sweeps: 1,
+        cem_iterations: 1,
+        cem_population: 8,
+        cem_elites: 2,
+        refit_every: 25,
+        max_online_points: 40,
+        refit_every_episodes: 1,
+        online_sweeps: 0,
+        ..Default::default()
+    };
+    let fit = naohrl::hgp::fit_hgp(&d, &config, [0.0; 2], 3).unwrap();
+    naohrl::hgp::artifact::save(&t.join("run/hgp"), &fit, &config).unwrap();
+}
+
+/// The model-based controller learns across a trial's episodes, and its on-line state
+/// used to be lost on resume (it was rebuilt from `hgp/`): the checkpoint now holds it.
+#[test]
+fn an_interrupted_model_based_run_resumed_gives_the_bits_of_an_uninterrupted_one() {
+    let whole = TestDir::new();
+    let parts = TestDir::new();
+    write_tiny_hgp(&whole);
+    write_tiny_hgp(&parts);
+    let common = [
+        "--stage",
+        "uphill",
+        "--method",
+        "model-based",
+        "--episodes",
+        "4",
+        "--trials",
+        "1",
+    ];
+    let out = train(&whole, &common);
+    assert_eq!(out.status, 0, "{}", out.stderr);
+    let mut args = vec!["--interrupt-after", "3"];
+    args.extend(common);
+    let out = train(&parts, &args);
+    assert_ne!(out.status, 0);
+    let mut args = vec!["--resume"];
+    args.extend(common);
+    let out = train(&parts, &args);
+    assert_eq!(out.status, 0, "{}", out.stderr);
+    assert!(out.stderr.contains("resuming"), "{}", out.stderr);
+    let (a, b) = (
+        whole.join("run/train/uphill/model-based"),
+        parts.join("run/train/uphill/model-based"),
+    );
+    assert_eq!(
+        episodes_csv_without_wall_time(&a.join("episodes.csv")),
+        episodes_csv_without_wall_time(&b.join("episodes.csv"))
+    );
+    assert_eq!(
+        std::fs::read(a.join("evaluations.csv")).unwrap(),
+        std::fs::read(b.join("evaluations.csv")).unwrap()
+    );
+}
