@@ -9,6 +9,14 @@
 //! hyperparameters returned maximise the likelihood of all N points; the subset only
 //! chooses where the search starts.
 //!
+//! The stall test ([`FitOptions::stall_window`]): with a window w > 1 a single short
+//! iteration does not stop the search while the LML still climbs over the last w. Measured
+//! on `bench gp`'s task at N = 2000 (one thread): w = 1 stops at LML 1418.1 in 2.7 s, w = 3
+//! at 1419.45 in 6.3 s, the converged optimum (1e-9 nats per point, from the warm start,
+//! without it, or from [`default_init`]) is 1419.52 — and all of them predict the held-out
+//! points equally well (RMSE 0.1222·std(y)): the last nat is not worth the time, so the
+//! default is 1.
+//!
 //! | option | default | meaning (normalised units: inputs and targets have unit variance) |
 //! |---|---|---|
 //! | `max_iters` | 100 | L-BFGS iterations (per stage) |
@@ -18,11 +26,15 @@
 //! | `lml_stall_per_point` | 1e-5 | stop when an iteration gains less than this LML / N (nats) |
 //! | `warm_start_points` | 500 | N ≥ 2× this: first fit on max(this, N / shrink) evenly spaced rows; 0: off |
 //! | `warm_start_shrink` | 2 | N / subset size of each warm-start stage |
+//! | `stall_window` | 1 | the stall test compares the LML with this many iterations back (module doc) |
 //! | initial values | [`data_init`]: ℓ_d by the median heuristic, σ_f² = mean y², σ_n² = σ_f²/10 | unless `init` is given |
 
 use std::sync::Mutex;
 
-use argmin::core::{CostFunction, Executor, Gradient, State};
+use argmin::core::{
+    CostFunction, Executor, Gradient, IterState, Problem as ArgminProblem, Solver, State,
+    TerminationReason, TerminationStatus, KV,
+};
 use argmin::solver::linesearch::MoreThuenteLineSearch;
 use argmin::solver::quasinewton::LBFGS;
 use faer::MatRef;
@@ -48,6 +60,10 @@ pub struct FitOptions {
     pub warm_start_points: usize,
     /// The warm-start subset has max(`warm_start_points`, N / this) rows (at least 2).
     pub warm_start_shrink: usize,
+    /// The stall test looks back this many iterations: stop when the LML gained over the
+    /// last `stall_window` iterations is below `stall_window · lml_stall_per_point · N`
+    /// (1: a single slow iteration stops it).
+    pub stall_window: usize,
 }
 
 impl Default for FitOptions {
@@ -61,6 +77,7 @@ impl Default for FitOptions {
             lml_stall_per_point: 1e-5,
             warm_start_points: 500,
             warm_start_shrink: 2,
+            stall_window: 1,
         }
     }
 }
@@ -226,6 +243,51 @@ impl Gradient for ProblemRef<'_, '_> {
     }
 }
 
+/// L-BFGS with a patient stall test: one iteration that gains little (a short line-search
+/// step) does not stop it while the LML still climbs over the last `window` iterations.
+struct Patient<S> {
+    inner: S,
+    window: usize,
+    /// Gain per iteration below which it has stalled (in the optimiser's cost, -LML/N).
+    tol: f64,
+    costs: Vec<f64>,
+}
+
+type Iter = IterState<Vec<f64>, Vec<f64>, (), (), (), f64>;
+
+impl<O, S> Solver<O, Iter> for Patient<S>
+where
+    S: Solver<O, Iter>,
+{
+    fn name(&self) -> &str {
+        "L-BFGS (patient stall test)"
+    }
+
+    fn init(&mut self, problem: &mut ArgminProblem<O>, state: Iter) -> Result<(Iter, Option<KV>), argmin::core::Error> {
+        self.inner.init(problem, state)
+    }
+
+    fn next_iter(&mut self, problem: &mut ArgminProblem<O>, state: Iter) -> Result<(Iter, Option<KV>), argmin::core::Error> {
+        self.inner.next_iter(problem, state)
+    }
+
+    fn terminate(&mut self, state: &Iter) -> TerminationStatus {
+        let inner = self.inner.terminate(state);
+        if inner.terminated() {
+            return inner;
+        }
+        self.costs.push(state.get_cost());
+        let k = self.costs.len();
+        if k > self.window {
+            let gain = self.costs[k - 1 - self.window] - self.costs[k - 1];
+            if gain.abs() < self.window as f64 * self.tol {
+                return TerminationStatus::Terminated(TerminationReason::SolverConverged);
+            }
+        }
+        TerminationStatus::NotTerminated
+    }
+}
+
 /// Fixed starting point for `d` normalised inputs (ℓ_d = √D, σ_f² = 1, σ_n² = 0.1).
 pub fn default_init(d: usize) -> SeArd {
     SeArd::new(&vec![(d as f64).sqrt(); d], 1.0, 0.1)
@@ -362,10 +424,17 @@ fn optimise(
             .last_error
             .unwrap_or_else(|| GpError::Hyperparameter("non-finite likelihood at start".into())));
     }
-    let solver = LBFGS::new(MoreThuenteLineSearch::new(), 7)
+    // The stall test is [`Patient`]'s; L-BFGS keeps only its gradient test.
+    let lbfgs = LBFGS::new(MoreThuenteLineSearch::new(), 7)
         .with_tolerance_grad(1e-6)
-        .and_then(|s| s.with_tolerance_cost(options.lml_stall_per_point))
+        .and_then(|s| s.with_tolerance_cost(0.0))
         .expect("valid tolerances");
+    let solver = Patient {
+        inner: lbfgs,
+        window: options.stall_window.max(1),
+        tol: options.lml_stall_per_point,
+        costs: Vec::new(),
+    };
     let outcome = Executor::new(ProblemRef(&problem), solver)
         .configure(|s| s.param(u0.clone()).max_iters(options.max_iters))
         .timer(false)
