@@ -150,6 +150,17 @@ pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
     })?;
     let online_s = start.elapsed().as_secs_f64();
     let n = controller.design_points();
+    // What learning adds per step: a refactor every `refit_every` transitions and a
+    // hyperparameter refit every `refit_every_episodes` episodes.
+    let (refit_s, hyper_s) = pool.install(|| -> anyhow::Result<(f64, f64)> {
+        let mut c = controller.clone();
+        let start = Instant::now();
+        c.refit()?;
+        let refit_s = start.elapsed().as_secs_f64();
+        let start = Instant::now();
+        c.refit_hyperparameters()?;
+        Ok((refit_s, start.elapsed().as_secs_f64()))
+    })?;
     let states: Vec<(Vec<f64>, Foot)> = (0..STATES)
         .map(|i| {
             let foot = if i % 2 == 0 { Foot::Left } else { Foot::Right };
@@ -189,18 +200,22 @@ pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
         "reference_ms": reference_s * 1e3, "batched_ms": batched_s * 1e3,
         "ratio": ratio, "same_actions": same, "states": STATES,
         "max_cost_diff": max_diff, "fit_s": fit_s, "online_s": online_s,
+        "refit_s": refit_s, "hyper_refit_s": hyper_s,
     });
     ctx.emit(&line, || {
         format!(
             "model-based decision (one core, D2 = {n} points, {evaluations} candidates, \
              online_sweeps {}): reference {:.1} decisions/s ({:.2} ms), batched {:.1} \
              decisions/s ({:.3} ms): {ratio:.1}x; same action on {same}/{STATES} states, \
-             largest expected-cost difference {max_diff:.1e}",
+             largest expected-cost difference {max_diff:.1e}; a layer-2 refactor {:.0} ms, \
+             a hyperparameter refit {:.2} s",
             config.online_sweeps,
             1.0 / reference_s,
             reference_s * 1e3,
             1.0 / batched_s,
             batched_s * 1e3,
+            refit_s * 1e3,
+            hyper_s,
         )
     });
 

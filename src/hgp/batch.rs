@@ -63,6 +63,76 @@ struct OutputPart<'m> {
     screen: Option<Screen>,
 }
 
+/// The action half of the kernel, exp(-½ (ζ_dk - z_id)²), for every level k of every
+/// action dimension d and every training row i, per layer-2 output: it does not depend on
+/// the state, so one table serves every decision until layer 2 changes. A candidate on
+/// the level grid then costs (action dim) products per training row instead of an
+/// exponential (the product of the factors equals the exponential of the sum to rounding).
+#[derive(Debug, Clone)]
+pub struct LevelTables {
+    levels: usize,
+    range_rad: f64,
+    /// Per output, per `d · levels + k`: one value per training row.
+    tables: Vec<Vec<Vec<f64>>>,
+}
+
+impl LevelTables {
+    /// The tables of `model`'s layer 2 for `levels` levels in [-range, range] (`None` if a
+    /// layer-2 output is not exact).
+    pub fn new(model: &HierarchicalGp, levels: usize, range_rad: f64) -> Option<LevelTables> {
+        let (sd, ad) = (model.state_dim, model.action_dim);
+        let norm = &model.layer2.input;
+        let tables = (0..COP_DIMS.len())
+            .map(|c| {
+                let OutputGp::Exact(gp) = model.layer2.outputs.get(c)? else {
+                    return None;
+                };
+                let z = gp.scaled_inputs();
+                let mut out = Vec::with_capacity(ad * levels);
+                for d in 0..ad {
+                    let inv = (-gp.hyper.log_lengthscales[sd + d]).exp();
+                    for k in 0..levels {
+                        let v = super::search::level_value(k, levels, range_rad);
+                        let zeta = (v - norm.mean[sd + d]) / norm.std[sd + d] * inv;
+                        out.push(
+                            z.col_as_slice(sd + d)
+                                .iter()
+                                .map(|&zi| {
+                                    crate::gp::kernel::exp_nonpositive(
+                                        -0.5 * (zi - zeta) * (zi - zeta),
+                                    )
+                                })
+                                .collect(),
+                        );
+                    }
+                }
+                Some(out)
+            })
+            .collect::<Option<Vec<_>>>()?;
+        Some(LevelTables {
+            levels,
+            range_rad,
+            tables,
+        })
+    }
+
+    /// The level index of every entry of `actions` (row-major), if all lie on the grid.
+    fn indices(&self, actions: MatRef<'_, f64>) -> Option<Vec<usize>> {
+        let mut out = Vec::with_capacity(actions.nrows() * actions.ncols());
+        for i in 0..actions.nrows() {
+            for j in 0..actions.ncols() {
+                let v = actions[(i, j)];
+                let k = super::search::nearest_level(v, self.levels, self.range_rad);
+                if super::search::level_value(k, self.levels, self.range_rad) != v {
+                    return None;
+                }
+                out.push(j * self.levels + k);
+            }
+        }
+        Some(out)
+    }
+}
+
 /// Evaluates the expected cost of batches of actions at one state (module doc).
 pub struct StateEvaluator<'m> {
     model: &'m HierarchicalGp,
@@ -71,12 +141,24 @@ pub struct StateEvaluator<'m> {
     /// `None`: a layer-2 output is not exact (a hand-made artifact); the reference is used.
     parts: Option<Vec<OutputPart<'m>>>,
     foot: Foot,
+    tables: Option<&'m LevelTables>,
 }
 
 impl<'m> StateEvaluator<'m> {
     /// The state half of the kernel for `state` (raw units, the model's state width), whose
     /// predicted step has support foot `foot`.
     pub fn new(model: &'m HierarchicalGp, state: &[f64], foot: Foot) -> StateEvaluator<'m> {
+        Self::with_tables(model, state, foot, None)
+    }
+
+    /// As [`Self::new`], with the action halves of candidates on the level grid looked up
+    /// in `tables` (made for this `model`'s layer 2).
+    pub fn with_tables(
+        model: &'m HierarchicalGp,
+        state: &[f64],
+        foot: Foot,
+        tables: Option<&'m LevelTables>,
+    ) -> StateEvaluator<'m> {
         let sd = model.state_dim;
         let ad = model.action_dim;
         let norm = &model.layer2.input;
@@ -125,7 +207,32 @@ impl<'m> StateEvaluator<'m> {
             cost: model.cost.for_foot(foot),
             parts,
             foot,
+            tables,
         }
+    }
+
+    /// K*ᵀ of output `c` for the candidates: from the level tables when every candidate
+    /// lies on their grid, else by one product.
+    fn cross(&self, c: usize, part: &OutputPart<'_>, actions: MatRef<'_, f64>) -> Mat<f64> {
+        if let Some(t) = self.tables {
+            if let Some(idx) = t.indices(actions) {
+                let (m, ad) = (actions.nrows(), actions.ncols());
+                let n = part.state_factor.len();
+                let table = &t.tables[c];
+                let mut k = Mat::<f64>::zeros(n, m);
+                for j in 0..m {
+                    let col = k.col_as_slice_mut(j);
+                    col.copy_from_slice(&part.state_factor);
+                    for &e in &idx[j * ad..(j + 1) * ad] {
+                        for (v, f) in col.iter_mut().zip(&table[e]) {
+                            *v *= f;
+                        }
+                    }
+                }
+                return k;
+            }
+        }
+        part.cross(actions, self.model.state_dim)
     }
 
     /// Expected costs of the actions in the rows of `actions` (m × action dim, rad).
@@ -143,7 +250,9 @@ impl<'m> StateEvaluator<'m> {
         let mut mean = [vec![0.0; m], vec![0.0; m]];
         let mut var = [vec![0.0; m], vec![0.0; m]];
         for (c, part) in parts.iter().enumerate() {
-            part.predict(actions, self.model.state_dim, &mut mean[c], &mut var[c]);
+            let mut k = self.cross(c, part, actions);
+            part.mean_into(&k, &mut mean[c]);
+            part.exact_var_into(k.as_mut(), &mut var[c]);
         }
         (0..m)
             .map(|i| {
@@ -204,13 +313,12 @@ impl StateEvaluator<'_> {
         if m <= 1 {
             return self.expected_costs(actions);
         }
-        let sd = self.model.state_dim;
         let s2 = self.cost.sigma_m * self.cost.sigma_m;
         let mut ks = Vec::with_capacity(2);
         let mut mean = [vec![0.0; m], vec![0.0; m]];
         let mut upper = [vec![0.0; m], vec![0.0; m]];
         for (c, part) in parts.iter().enumerate() {
-            let k = part.cross(actions, sd);
+            let k = self.cross(c, part, actions);
             part.mean_into(&k, &mut mean[c]);
             part.var_upper_into(&k, &mut upper[c]);
             ks.push(k);
@@ -252,13 +360,6 @@ impl StateEvaluator<'_> {
 }
 
 impl OutputPart<'_> {
-    /// Raw-unit predictive mean and latent variance of the CoP change for every candidate.
-    fn predict(&self, actions: MatRef<'_, f64>, sd: usize, mean: &mut [f64], var: &mut [f64]) {
-        let mut k = self.cross(actions, sd);
-        self.mean_into(&k, mean);
-        self.exact_var_into(k.as_mut(), var);
-    }
-
     /// K*ᵀ (n×m) for the candidates in the rows of `actions`.
     fn cross(&self, actions: MatRef<'_, f64>, sd: usize) -> Mat<f64> {
         let (m, ad) = (actions.nrows(), actions.ncols());

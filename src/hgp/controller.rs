@@ -28,7 +28,7 @@ use super::model::{HierarchicalGp, COP_DIMS};
 use super::online::{OnlinePoint, OnlinePool};
 use crate::gp::model::{from_row_major, to_row_major, StoredModel};
 use crate::gp::GpModel;
-use super::batch::StateEvaluator;
+use super::batch::{LevelTables, StateEvaluator};
 use super::search::{rows_to_vecs, search_action, SearchResult, SearchSettings};
 use super::HgpError;
 use crate::seeding::{rng_for, stream, Rng};
@@ -58,6 +58,8 @@ pub struct ModelBasedController {
     /// Column scales of the pool's distance (layer 2's input std as fitted).
     base_scale: Vec<f64>,
     online: OnlinePool,
+    /// Layer 2's action halves on the search grid (rebuilt whenever layer 2 changes).
+    tables: Option<LevelTables>,
     since_refit: usize,
     refits: usize,
     /// Hyperparameter refits done, learning episodes finished, transitions observed in the
@@ -94,7 +96,9 @@ impl ModelBasedController {
             cem_population: 1,
             cem_elites: 1,
         };
+        let tables = LevelTables::new(&model, search.levels, search.range_rad);
         ModelBasedController {
+            tables,
             online: OnlinePool::new(config.max_online_points, &model.layer2.input.std),
             base_scale: model.layer2.input.std.clone(),
             base_x: model.layer2_x.clone(),
@@ -193,7 +197,8 @@ impl ModelBasedController {
         let model = &self.model;
         match path {
             EvalPath::Batched => {
-                let evaluator = StateEvaluator::new(model, state, foot);
+                let evaluator =
+                    StateEvaluator::with_tables(model, state, foot, self.tables.as_ref());
                 search_action(
                     |acts| evaluator.screened_costs(acts),
                     ad,
@@ -273,6 +278,7 @@ impl ModelBasedController {
     pub fn refit(&mut self) -> Result<(), HgpError> {
         let (x, y, noise) = self.design_data();
         self.model.refit_layer2(x, y, noise)?;
+        self.rebuild_tables();
         self.since_refit = 0;
         self.refits += 1;
         Ok(())
@@ -297,10 +303,15 @@ impl ModelBasedController {
         self.model.layer2_x = x;
         self.model.layer2_y = y;
         self.model.layer2_noise = noise;
+        self.rebuild_tables();
         self.since_refit = 0;
         self.refits += 1;
         self.hyper_refits += 1;
         Ok(())
+    }
+
+    fn rebuild_tables(&mut self) {
+        self.tables = LevelTables::new(&self.model, self.search.levels, self.search.range_rad);
     }
 
     /// D2 ∪ D_new: the fitted design points, then the pool's transitions.
@@ -380,6 +391,7 @@ impl ModelBasedController {
         self.model.layer2_x = x;
         self.model.layer2_y = y;
         self.model.layer2_noise = noise;
+        self.rebuild_tables();
         self.online = OnlinePool::from_points(
             self.config.max_online_points,
             &self.base_scale,

@@ -8,7 +8,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::action_table::{ActionTable, ActionTableRow};
-use super::batch::StateEvaluator;
+use super::batch::{LevelTables, StateEvaluator};
 use super::config::HgpConfig;
 use super::cost::CopCost;
 use super::model::{HierarchicalGp, COP_DIMS};
@@ -347,13 +347,14 @@ pub fn fit_hgp(
 
     // Initial control inputs: one search per representative state, in parallel.
     let search = SearchSettings::from_config(config);
+    let tables = LevelTables::new(&model, search.levels, search.range_rad);
     let results: Vec<_> = model
         .representative_states
         .par_iter()
         .enumerate()
         .map(|(i, s)| {
             let mut r = rng_for(seed, &[stream::FIT_HGP, 5, i as u64]);
-            let evaluator = StateEvaluator::new(&model, s, rep_feet[i]);
+            let evaluator = StateEvaluator::with_tables(&model, s, rep_feet[i], tables.as_ref());
             search_action(
                 |acts| evaluator.expected_costs(acts),
                 ad,
