@@ -321,12 +321,8 @@ fn the_cost_aims_at_each_support_foots_desired_point_and_the_controller_moves_to
 fn batched_evaluation_equals_one_at_a_time_and_the_search_chooses_the_same_action() {
     use naohrl::hgp::{EvalPath, StateEvaluator};
     let fit = linear_fit();
-    let mut controller = ModelBasedController::from_parts(
-        fit.model.clone(),
-        fit.table.clone(),
-        small_config(),
-        3,
-    );
+    let mut controller =
+        ModelBasedController::from_parts(fit.model.clone(), fit.table.clone(), small_config(), 3);
     let extra = linear_system(40, 11);
     for i in 0..extra.len() {
         controller
@@ -338,7 +334,11 @@ fn batched_evaluation_equals_one_at_a_time_and_the_search_chooses_the_same_actio
     let mut rng = rng_for(21, &[1]);
     for trial in 0..6 {
         let state = linear_system(1, 100 + trial).states;
-        let foot = if trial % 2 == 0 { Foot::Left } else { Foot::Right };
+        let foot = if trial % 2 == 0 {
+            Foot::Left
+        } else {
+            Foot::Right
+        };
         let m = 37;
         // Random candidates, half on the search grid and half anywhere in range.
         let actions = faer::Mat::from_fn(m, ACTION_DIM, |i, _| {
@@ -350,7 +350,7 @@ fn batched_evaluation_equals_one_at_a_time_and_the_search_chooses_the_same_actio
         });
         let evaluator = StateEvaluator::new(model, &state, foot);
         let batched = evaluator.expected_costs(actions.as_ref());
-        let screened = evaluator.screened_costs(actions.as_ref());
+        let screened = evaluator.screened_costs(actions.as_ref(), f64::INFINITY);
         let single: Vec<f64> = (0..m)
             .map(|i| {
                 let a: Vec<f64> = (0..ACTION_DIM).map(|j| actions[(i, j)]).collect();
@@ -367,14 +367,14 @@ fn batched_evaluation_equals_one_at_a_time_and_the_search_chooses_the_same_actio
             // A screened cost is exact or a lower bound.
             assert!(screened[i] <= single[i] + 1e-12, "candidate {i}");
         }
-        let argmin = |c: &[f64]| {
-            (0..c.len())
-                .min_by(|&a, &b| c[a].total_cmp(&c[b]))
-                .unwrap()
-        };
+        let argmin = |c: &[f64]| (0..c.len()).min_by(|&a, &b| c[a].total_cmp(&c[b])).unwrap();
         let (best, best_screened) = (argmin(&single), argmin(&screened));
         assert_eq!(best, best_screened);
         assert!((screened[best] - single[best]).abs() < 1e-12);
+        // Against an incumbent no candidate beats, nothing need be exact but nothing beats it.
+        let incumbent = single[best] - 1e-6;
+        let pruned = evaluator.screened_costs(actions.as_ref(), incumbent);
+        assert!(pruned.iter().all(|&c| c > incumbent));
         // The controller's search: same action, same cost.
         let r = controller.clone().decide(&state, foot, EvalPath::Reference);
         let b = controller.clone().decide(&state, foot, EvalPath::Batched);

@@ -501,7 +501,8 @@ fn write_tiny_hgp(t: &TestDir) {
         d.step.push(i);
         d.time_s.push(0.02 * i as f64);
         d.platform_pitch_rad.push(0.0);
-        d.support_foot.push(if i % 2 == 0 { Foot::Left } else { Foot::Right });
+        d.support_foot
+            .push(if i % 2 == 0 { Foot::Left } else { Foot::Right });
     }
     let config = HgpConfig {
         max_iters: 15,

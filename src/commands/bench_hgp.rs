@@ -51,8 +51,7 @@ fn step(s: &[f64], a: &[f64], rng: &mut Rng) -> Vec<f64> {
     let mut next = s.to_vec();
     let e0: f64 = StandardNormal.sample(rng);
     let e1: f64 = StandardNormal.sample(rng);
-    next[0] += 0.3 * a[1] + 0.1 * (20.0 * a[3]).tanh() * 0.03 - 0.2 * s[0] * s[3].abs()
-        + 3e-4 * e0;
+    next[0] += 0.3 * a[1] + 0.1 * (20.0 * a[3]).tanh() * 0.03 - 0.2 * s[0] * s[3].abs() + 3e-4 * e0;
     next[1] += 0.3 * a[5] - 0.2 * a[0] * (1.0 + s[2]) + 0.1 * s[1] * s[6] + 3e-4 * e1;
     for j in 0..ACTION_DIM {
         next[2 + j] += a[j];
@@ -82,7 +81,8 @@ fn synthetic(n: usize, rng: &mut Rng) -> Transitions {
         t.step.push(i as u32);
         t.time_s.push(0.02 * i as f64);
         t.platform_pitch_rad.push(0.0);
-        t.support_foot.push(if i % 2 == 0 { Foot::Left } else { Foot::Right });
+        t.support_foot
+            .push(if i % 2 == 0 { Foot::Left } else { Foot::Right });
     }
     t
 }
@@ -136,8 +136,12 @@ pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
         .install(|| fit_hgp(&data, &config, ctx.config.task.desired_cop_offset_m, seed))
         .context("fitting the bench model")?;
     let fit_s = start.elapsed().as_secs_f64();
-    let mut controller =
-        ModelBasedController::from_parts(fit.model.clone(), fit.table.clone(), config.clone(), seed);
+    let mut controller = ModelBasedController::from_parts(
+        fit.model.clone(),
+        fit.table.clone(),
+        config.clone(),
+        seed,
+    );
     // On-line transitions as a trial adds them, until D2 holds its cap.
     let online = synthetic(config.max_online_points, &mut rng);
     let start = Instant::now();
@@ -227,10 +231,16 @@ pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
         match path {
             EvalPath::Batched => {
                 let e = StateEvaluator::new(model, s, foot);
-                search_action(|a| e.expected_costs(a), ACTION_DIM, &search, None, &mut r)
+                search_action(
+                    |a, _| e.expected_costs(a),
+                    ACTION_DIM,
+                    &search,
+                    None,
+                    &mut r,
+                )
             }
             EvalPath::Reference => search_action(
-                |a| model.expected_costs(s, foot, &rows_to_vecs(a)),
+                |a, _| model.expected_costs(s, foot, &rows_to_vecs(a)),
                 ACTION_DIM,
                 &search,
                 None,

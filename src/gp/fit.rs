@@ -263,11 +263,19 @@ where
         "L-BFGS (patient stall test)"
     }
 
-    fn init(&mut self, problem: &mut ArgminProblem<O>, state: Iter) -> Result<(Iter, Option<KV>), argmin::core::Error> {
+    fn init(
+        &mut self,
+        problem: &mut ArgminProblem<O>,
+        state: Iter,
+    ) -> Result<(Iter, Option<KV>), argmin::core::Error> {
         self.inner.init(problem, state)
     }
 
-    fn next_iter(&mut self, problem: &mut ArgminProblem<O>, state: Iter) -> Result<(Iter, Option<KV>), argmin::core::Error> {
+    fn next_iter(
+        &mut self,
+        problem: &mut ArgminProblem<O>,
+        state: Iter,
+    ) -> Result<(Iter, Option<KV>), argmin::core::Error> {
         self.inner.next_iter(problem, state)
     }
 

@@ -22,8 +22,8 @@
 //! upper bound on it needs only a subset S of the training points (conditioning on more
 //! data never raises a GP's posterior variance: var_all ≤ var_S). With the exact mean and
 //! latent variance in [0, var_S], each candidate's expected cost lies in a closed-form
-//! interval [lo, hi]; only the candidates with lo ≤ min hi can be the batch's least, and only
-//! they get the full solve. The others report their lower bound, which exceeds the batch's
+//! interval [lo, hi]; only the candidates with lo ≤ min hi (and below the search's incumbent,
+//! the least cost found before) can be the batch's least, and only they get the full solve. The others report their lower bound, which exceeds the batch's
 //! least exact cost, so a search picks the same action (ties aside) at a fraction of the
 //! work. S: the [`SCREEN_POINTS`] training points with the largest state half of the kernel
 //! (the nearest in state, which carry most of the candidates' covariance).
@@ -170,7 +170,12 @@ impl<'m> StateEvaluator<'m> {
                     OutputGp::Exact(gp) => gp,
                     OutputGp::Sparse(_) => return None,
                 };
-                let inv: Vec<f64> = gp.hyper.log_lengthscales.iter().map(|l| (-l).exp()).collect();
+                let inv: Vec<f64> = gp
+                    .hyper
+                    .log_lengthscales
+                    .iter()
+                    .map(|l| (-l).exp())
+                    .collect();
                 // The test point's scaled state, computed as the reference scales it.
                 let zs: Vec<f64> = (0..sd)
                     .map(|j| (state[j] - norm.mean[j]) / norm.std[j] * inv[j])
@@ -301,17 +306,18 @@ fn factor_range(s2: f64, d2: f64, t_lo: f64, t_hi: f64) -> (f64, f64) {
 }
 
 impl StateEvaluator<'_> {
-    /// As [`Self::expected_costs`] for the candidates that can be the batch's least
-    /// (module doc); every other candidate gets a lower bound on its cost that exceeds the
-    /// batch's least exact cost. The least entry is exact and at the same index as in
-    /// [`Self::expected_costs`] (ties within 1e-12 aside).
-    pub fn screened_costs(&self, actions: MatRef<'_, f64>) -> Vec<f64> {
+    /// As [`Self::expected_costs`] for the candidates that can be the batch's least and
+    /// beat `incumbent` (the least cost found before; infinite: none) (module doc); every
+    /// other candidate gets a lower bound on its cost that exceeds the batch's least exact
+    /// cost or the incumbent. Where the batch beats the incumbent, its least entry is exact
+    /// and at the same index as in [`Self::expected_costs`] (ties within 1e-12 aside).
+    pub fn screened_costs(&self, actions: MatRef<'_, f64>, incumbent: f64) -> Vec<f64> {
         let m = actions.nrows();
         let Some(parts) = &self.parts else {
             return self.expected_costs(actions);
         };
-        if m <= 1 {
-            return self.expected_costs(actions);
+        if m == 0 {
+            return Vec::new();
         }
         let s2 = self.cost.sigma_m * self.cost.sigma_m;
         let mut ks = Vec::with_capacity(2);
@@ -338,9 +344,13 @@ impl StateEvaluator<'_> {
             lo[j] = 1.0 - max_prod;
             min_hi = min_hi.min(1.0 - min_prod);
         }
-        let keep: Vec<usize> = (0..m).filter(|&j| lo[j] <= min_hi + 1e-12).collect();
+        let threshold = min_hi.min(incumbent);
+        let keep: Vec<usize> = (0..m).filter(|&j| lo[j] <= threshold + 1e-12).collect();
         let mut var = [vec![0.0; keep.len()], vec![0.0; keep.len()]];
         for (c, part) in parts.iter().enumerate() {
+            if keep.is_empty() {
+                break;
+            }
             let k = &ks[c];
             let mut kk = Mat::from_fn(k.nrows(), keep.len(), |i, r| k[(i, keep[r])]);
             part.exact_var_into(kk.as_mut(), &mut var[c]);

@@ -23,14 +23,14 @@ use serde::{Deserialize, Serialize};
 
 use super::action_table::ActionTable;
 use super::artifact::{load, LoadedHgp};
+use super::batch::{LevelTables, StateEvaluator};
 use super::config::HgpConfig;
 use super::model::{HierarchicalGp, COP_DIMS};
 use super::online::{OnlinePoint, OnlinePool};
-use crate::gp::model::{from_row_major, to_row_major, StoredModel};
-use crate::gp::GpModel;
-use super::batch::{LevelTables, StateEvaluator};
 use super::search::{rows_to_vecs, search_action, SearchResult, SearchSettings};
 use super::HgpError;
+use crate::gp::model::{from_row_major, to_row_major, StoredModel};
+use crate::gp::GpModel;
 use crate::seeding::{rng_for, stream, Rng};
 use crate::task::Foot;
 
@@ -200,7 +200,7 @@ impl ModelBasedController {
                 let evaluator =
                     StateEvaluator::with_tables(model, state, foot, self.tables.as_ref());
                 search_action(
-                    |acts| evaluator.screened_costs(acts),
+                    |acts, incumbent| evaluator.screened_costs(acts, incumbent),
                     ad,
                     &self.search,
                     warm.as_deref(),
@@ -208,7 +208,7 @@ impl ModelBasedController {
                 )
             }
             EvalPath::Reference => search_action(
-                |acts| model.expected_costs(state, foot, &rows_to_vecs(acts)),
+                |acts, _| model.expected_costs(state, foot, &rows_to_vecs(acts)),
                 ad,
                 &self.search,
                 warm.as_deref(),

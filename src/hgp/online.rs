@@ -45,7 +45,13 @@ impl OnlinePool {
             cap,
             inv_scale: scale
                 .iter()
-                .map(|s| if *s > 0.0 && s.is_finite() { 1.0 / s } else { 1.0 })
+                .map(|s| {
+                    if *s > 0.0 && s.is_finite() {
+                        1.0 / s
+                    } else {
+                        1.0
+                    }
+                })
                 .collect(),
             points: Vec::new(),
             nearest: Vec::new(),

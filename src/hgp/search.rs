@@ -93,7 +93,11 @@ pub fn rows_to_vecs(actions: MatRef<'_, f64>) -> Vec<Vec<f64>> {
 }
 
 /// Searches for the least-cost action. `evaluate` maps a batch of actions (rad, one per
-/// row) to their expected costs.
+/// row) and the least cost found so far (the incumbent; infinite while there is none or
+/// when every cost matters, as in the cross-entropy step) to their expected costs. It may
+/// answer a candidate that cannot beat the incumbent, or the batch's least, with a lower
+/// bound above them instead ([`super::batch::StateEvaluator::screened_costs`]): the search
+/// only compares costs with strict `<`, so it chooses the same action.
 pub fn search_action<F>(
     mut evaluate: F,
     action_dim: usize,
@@ -102,17 +106,20 @@ pub fn search_action<F>(
     rng: &mut crate::seeding::Rng,
 ) -> SearchResult
 where
-    F: FnMut(MatRef<'_, f64>) -> Vec<f64>,
+    F: FnMut(MatRef<'_, f64>, f64) -> Vec<f64>,
 {
     let (levels, range) = (settings.levels, settings.range_rad);
     let mid = levels / 2;
     let mut evaluations = 0;
-    let mut eval = |cands: &[Vec<usize>]| -> Vec<f64> {
+    let mut eval = |cands: &[Vec<usize>], incumbent: f64| -> Vec<f64> {
         evaluations += cands.len();
-        evaluate(action_rows(cands, action_dim, levels, range).as_ref())
-            .into_iter()
-            .map(|c| if c.is_finite() { c } else { f64::INFINITY })
-            .collect()
+        evaluate(
+            action_rows(cands, action_dim, levels, range).as_ref(),
+            incumbent,
+        )
+        .into_iter()
+        .map(|c| if c.is_finite() { c } else { f64::INFINITY })
+        .collect()
     };
     let mut best: (f64, Vec<usize>) = (f64::INFINITY, vec![mid; action_dim]);
     let consider = |best: &mut (f64, Vec<usize>), cands: &[Vec<usize>], costs: &[f64]| {
@@ -135,21 +142,23 @@ where
             cands.push(c);
         }
     }
-    let costs = eval(&cands);
+    let costs = eval(&cands, f64::INFINITY);
     consider(&mut best, &cands, &costs);
 
-    // 2. Coordinate descent.
+    // 2. Coordinate descent (the current best itself is not re-evaluated: it cannot
+    // strictly beat itself).
     for _ in 0..settings.sweeps {
         let before = best.1.clone();
         for d in 0..action_dim {
             let cands: Vec<Vec<usize>> = (0..levels)
+                .filter(|&k| k != best.1[d])
                 .map(|k| {
                     let mut c = best.1.clone();
                     c[d] = k;
                     c
                 })
                 .collect();
-            let costs = eval(&cands);
+            let costs = eval(&cands, best.0);
             consider(&mut best, &cands, &costs);
         }
         if best.1 == before {
@@ -171,7 +180,7 @@ where
         while pop.len() < settings.cem_population {
             pop.push(probs.iter().map(|p| sample_categorical(p, rng)).collect());
         }
-        let costs = eval(&pop);
+        let costs = eval(&pop, f64::INFINITY);
         consider(&mut best, &pop, &costs);
         let mut order: Vec<usize> = (0..pop.len()).collect();
         order.sort_by(|&a, &b| costs[a].total_cmp(&costs[b]).then(a.cmp(&b)));
@@ -213,7 +222,7 @@ where
         (best.0, 0)
     } else {
         let row = Mat::from_fn(1, action_dim, |_, j| mean_rad[j]);
-        (evaluate(row.as_ref())[0], 1)
+        (evaluate(row.as_ref(), f64::INFINITY)[0], 1)
     };
     SearchResult {
         best_rad,
@@ -245,7 +254,7 @@ mod tests {
     #[test]
     fn finds_the_minimum_of_a_separable_quadratic_on_the_grid() {
         let target = [0.06, -0.02, 0.0, 0.1, -0.1, 0.04, -0.08, 0.02, 0.0, -0.04];
-        let f = |acts: MatRef<'_, f64>| -> Vec<f64> {
+        let f = |acts: MatRef<'_, f64>, _incumbent: f64| -> Vec<f64> {
             rows_to_vecs(acts)
                 .iter()
                 .map(|a| a.iter().zip(&target).map(|(x, t)| (x - t).powi(2)).sum())

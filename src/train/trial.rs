@@ -401,8 +401,7 @@ pub fn read_checkpoint(
         last_cop: cop("train.last_cop")?,
         controller: match r.meta_opt("train.controller") {
             Some(text) => Some(
-                serde_json::from_str(text)
-                    .map_err(|e| fail(format!("controller state: {e}")))?,
+                serde_json::from_str(text).map_err(|e| fail(format!("controller state: {e}")))?,
             ),
             None => None,
         },
