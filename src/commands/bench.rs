@@ -1,13 +1,13 @@
-//! naohrl bench: the performance figures (sim, gp, hgp, nn), printed last as one line each.
+//! naohrl bench: the performance figures (sim, gp, nn, hgp), printed last as one line each.
 
 /// What to benchmark.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum BenchTarget {
     Sim,
     Gp,
+    Nn,
     /// The model-based controller's decision (batched against the reference path).
     Hgp,
-    Nn,
 }
 
 /// Arguments of `naohrl bench`.

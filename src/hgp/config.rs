@@ -60,8 +60,8 @@ pub struct HgpConfig {
     /// the action table). Default 1.
     pub online_sweeps: usize,
     /// Model-based controller: search a new action every this many control steps and hold
-    /// it in between (default 1: every step, as in Algorithm 1). One search costs tens of
-    /// milliseconds, so 5 (a 0.1 s decision period) is what makes the default run fit.
+    /// it in between (default 1: every step, as in Algorithm 1; `naohrl bench hgp` measures
+    /// a search at about 2 ms with `online_sweeps = 0`, 8.5 ms with 1).
     pub decide_every: usize,
 }
 
