@@ -312,3 +312,183 @@ fn the_cost_aims_at_each_support_foots_desired_point_and_the_controller_moves_to
         assert!(action[0] > 0.0, "x is behind: action 0 pushes it forward");
     }
 }
+
+/// The fast path of the action search used to be the generic GP prediction per batch
+/// (`HierarchicalGp::expected_costs`): the batched evaluator must give the same costs, the
+/// screened one the same least cost at the same index, and the controller's search the
+/// same action, on a fitted model with on-line points and random states and candidates.
+#[test]
+fn batched_evaluation_equals_one_at_a_time_and_the_search_chooses_the_same_action() {
+    use naohrl::hgp::{EvalPath, StateEvaluator};
+    let fit = linear_fit();
+    let mut controller =
+        ModelBasedController::from_parts(fit.model.clone(), fit.table.clone(), small_config(), 3);
+    let extra = linear_system(40, 11);
+    for i in 0..extra.len() {
+        controller
+            .observe(extra.state(i), extra.action(i), extra.next_state(i))
+            .unwrap();
+    }
+    let model = controller.model();
+    assert!(model.layer2_x.nrows() > naohrl::hgp::batch::SCREEN_POINTS);
+    let mut rng = rng_for(21, &[1]);
+    for trial in 0..6 {
+        let state = linear_system(1, 100 + trial).states;
+        let foot = if trial % 2 == 0 {
+            Foot::Left
+        } else {
+            Foot::Right
+        };
+        let m = 37;
+        // Random candidates, half on the search grid and half anywhere in range.
+        let actions = faer::Mat::from_fn(m, ACTION_DIM, |i, _| {
+            if i % 2 == 0 {
+                level_value(rng.random_range(0..11), 11, 0.1)
+            } else {
+                rng.random_range(-0.1..0.1)
+            }
+        });
+        let evaluator = StateEvaluator::new(model, &state, foot);
+        let batched = evaluator.expected_costs(actions.as_ref());
+        let screened = evaluator.screened_costs(actions.as_ref(), f64::INFINITY);
+        let single: Vec<f64> = (0..m)
+            .map(|i| {
+                let a: Vec<f64> = (0..ACTION_DIM).map(|j| actions[(i, j)]).collect();
+                model.expected_costs(&state, foot, &[a])[0]
+            })
+            .collect();
+        for i in 0..m {
+            assert!(
+                (batched[i] - single[i]).abs() < 1e-12,
+                "candidate {i}: batched {} vs one at a time {}",
+                batched[i],
+                single[i]
+            );
+            // A screened cost is exact or a lower bound.
+            assert!(screened[i] <= single[i] + 1e-12, "candidate {i}");
+        }
+        let argmin = |c: &[f64]| (0..c.len()).min_by(|&a, &b| c[a].total_cmp(&c[b])).unwrap();
+        let (best, best_screened) = (argmin(&single), argmin(&screened));
+        assert_eq!(best, best_screened);
+        assert!((screened[best] - single[best]).abs() < 1e-12);
+        // Against an incumbent no candidate beats, nothing need be exact but nothing beats it.
+        let incumbent = single[best] - 1e-6;
+        let pruned = evaluator.screened_costs(actions.as_ref(), incumbent);
+        assert!(pruned.iter().all(|&c| c > incumbent));
+        // The controller's search: same action, same cost.
+        let r = controller.clone().decide(&state, foot, EvalPath::Reference);
+        let b = controller.clone().decide(&state, foot, EvalPath::Batched);
+        assert_eq!(r.best_rad, b.best_rad);
+        assert!((r.best_cost - b.best_cost).abs() < 1e-12);
+    }
+}
+
+/// The changed system of the on-line tests: the CoP now moves half as far per rad of
+/// action 0 and drifts 2 mm forward per step (a tilted platform pushing it).
+fn changed_system(n: usize, seed: u64) -> Transitions {
+    let mut t = linear_system(n, seed);
+    for i in 0..n {
+        let a0 = t.actions[i * ACTION_DIM];
+        t.next_states[i * STATE_DIM] += -0.5 * GAIN * a0 + 0.002;
+    }
+    t
+}
+
+/// Root-mean-square error of the predicted next CoP x on transitions.
+fn cop_rmse(model: &naohrl::hgp::HierarchicalGp, t: &Transitions) -> f64 {
+    let se: f64 = (0..t.len())
+        .map(|i| {
+            let p = model.predict_next_cop(t.state(i), &[t.action(i).to_vec()])[0].0;
+            (p[0] - t.next_state(i)[0]).powi(2)
+        })
+        .sum();
+    (se / t.len() as f64).sqrt()
+}
+
+/// The controller used to keep the newest 500 transitions and never refit its
+/// hyperparameters, so it did not learn across episodes: a refit on transitions of a
+/// changed environment must lower the model's error there.
+#[test]
+fn a_refit_on_a_changed_environment_lowers_the_error_there() {
+    let fit = linear_fit();
+    let config = HgpConfig {
+        refit_every_episodes: 2,
+        ..small_config()
+    };
+    let mut c = ModelBasedController::from_parts(fit.model.clone(), fit.table.clone(), config, 3);
+    let holdout = changed_system(80, 31);
+    let before = cop_rmse(c.model(), &holdout);
+    let new = changed_system(160, 32);
+    for episode in 0..2 {
+        c.begin_episode().unwrap();
+        for i in episode * 80..(episode + 1) * 80 {
+            c.observe(new.state(i), new.action(i), new.next_state(i))
+                .unwrap();
+        }
+    }
+    assert_eq!(c.hyper_refits(), 0, "the refit waits for the next episode");
+    let fixed = cop_rmse(c.model(), &holdout);
+    c.begin_episode().unwrap();
+    assert_eq!(c.hyper_refits(), 1);
+    let after = cop_rmse(c.model(), &holdout);
+    assert!(
+        after < 0.5 * before && after <= fixed * 1.05,
+        "hold-out RMSE before {before:.2e}, after the fixed refits {fixed:.2e}, after the \
+         hyperparameter refit {after:.2e}"
+    );
+}
+
+/// The on-line data span the trial but stay within `max_online_points`; the state
+/// checkpointed mid-trial resumes to the same controller bit for bit.
+#[test]
+fn online_memory_stays_bounded_over_a_long_trial_and_a_checkpoint_resumes_it() {
+    let fit = linear_fit();
+    let config = HgpConfig {
+        max_online_points: 30,
+        refit_every: 7,
+        refit_every_episodes: 10,
+        ..small_config()
+    };
+    let base = fit.model.layer2_x.nrows();
+    let mut c =
+        ModelBasedController::from_parts(fit.model.clone(), fit.table.clone(), config.clone(), 3);
+    let data = linear_system(100 * 8, 41);
+    let mut resumed: Option<ModelBasedController> = None;
+    for episode in 0..100 {
+        c.begin_episode().unwrap();
+        if let Some(r) = resumed.as_mut() {
+            r.begin_episode().unwrap();
+        }
+        for i in episode * 8..(episode + 1) * 8 {
+            let (s, a, n) = (data.state(i), data.action(i), data.next_state(i));
+            let act = c.act(s, Foot::Left);
+            c.observe(s, a, n).unwrap();
+            if let Some(r) = resumed.as_mut() {
+                assert_eq!(r.act(s, Foot::Left), act, "episode {episode}");
+                r.observe(s, a, n).unwrap();
+            }
+            assert!(c.online().len() <= 30);
+            assert!(c.design_points() <= base + 30);
+        }
+        if episode == 54 {
+            // What a trial checkpoint holds, through JSON, into a controller made afresh.
+            let json = serde_json::to_string(&c.checkpoint()).unwrap();
+            let mut r = ModelBasedController::from_parts(
+                fit.model.clone(),
+                fit.table.clone(),
+                config.clone(),
+                3,
+            );
+            r.restore(&serde_json::from_str(&json).unwrap()).unwrap();
+            assert_eq!(r.checkpoint(), c.checkpoint());
+            resumed = Some(r);
+        }
+    }
+    c.begin_episode().unwrap();
+    assert_eq!(c.online().len(), 30);
+    assert_eq!(c.online().seen(), 800);
+    assert_eq!(c.hyper_refits(), 10);
+    let mut r = resumed.unwrap();
+    r.begin_episode().unwrap();
+    assert_eq!(r.checkpoint(), c.checkpoint());
+}

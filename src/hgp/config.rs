@@ -48,14 +48,20 @@ pub struct HgpConfig {
     pub cem_elites: usize,
     /// Model-based controller: refit layer 2 after this many new transitions. Default 50.
     pub refit_every: usize,
-    /// Model-based controller: newest transitions kept in D2 (oldest dropped). Default 500.
+    /// Model-based controller: on-line transitions kept for D2 over the whole trial, a
+    /// diversity-preserving subset (when full, the older of the two closest points is
+    /// dropped). Default 500.
     pub max_online_points: usize,
+    /// Model-based controller: refit layer 2 with its hyperparameters on D2 and the on-line
+    /// transitions every this many learning episodes (the new model acts from the next
+    /// episode on); 0: never (fixed hyperparameters). Default 5.
+    pub refit_every_episodes: usize,
     /// Model-based controller: coordinate-descent sweeps per control step (warm-started at
     /// the action table). Default 1.
     pub online_sweeps: usize,
     /// Model-based controller: search a new action every this many control steps and hold
-    /// it in between (default 1: every step, as in Algorithm 1). One search costs tens of
-    /// milliseconds, so 5 (a 0.1 s decision period) is what makes the default run fit.
+    /// it in between (default 1: every step, as in Algorithm 1; `naohrl bench hgp` measures
+    /// a search at about 2 ms with `online_sweeps = 0`, 8.5 ms with 1).
     pub decide_every: usize,
 }
 
@@ -79,6 +85,7 @@ impl Default for HgpConfig {
             cem_elites: 8,
             refit_every: 50,
             max_online_points: 500,
+            refit_every_episodes: 5,
             online_sweeps: 1,
         }
     }

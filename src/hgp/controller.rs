@@ -1,32 +1,47 @@
 //! The model-based controller (the paper's Algorithm 1, lines 5–12): at each control step
 //! choose the action of least expected cost under the transition model (layer 2), warm
 //! started at the action-table entry of the nearest representative state; store each new
-//! transition in D2 and refit layer 2 (fixed hyperparameters) every `refit_every` new
-//! transitions, keeping the newest `max_online_points` of them.
+//! transition in D2 and refit layer 2.
+//!
+//! On-line learning spans the trial (one controller object serves all its episodes): the
+//! transitions accumulate in an [`OnlinePool`] of at most `max_online_points`
+//! (diversity-preserving, not a sliding window); layer 2 is refactored on D2 ∪ pool with
+//! its hyperparameters fixed every `refit_every` transitions (cheap, within an episode),
+//! and refitted with its hyperparameters (the marginal likelihood maximised again) every
+//! `refit_every_episodes` learning episodes, at the start of the next one, so that the new
+//! model is used from the next episode on. [`Checkpoint`] is everything that changes on
+//! line, for a trial's checkpoint.
 //!
 //! Used by `train --method model-based` and `rollout --controller hgp:DIR`:
 //! `ModelBasedController::load(dir, seed)`, then `act(state, support_foot)` and
 //! `observe(state, action, next_state)` per step. It is `Send`.
 
-use std::collections::VecDeque;
 use std::path::Path;
 
 use faer::Mat;
+use serde::{Deserialize, Serialize};
 
 use super::action_table::ActionTable;
 use super::artifact::{load, LoadedHgp};
+use super::batch::{LevelTables, StateEvaluator};
 use super::config::HgpConfig;
 use super::model::{HierarchicalGp, COP_DIMS};
-use super::search::{search_action, SearchSettings};
+use super::online::{OnlinePoint, OnlinePool};
+use super::search::{rows_to_vecs, search_action, SearchResult, SearchSettings};
 use super::HgpError;
+use crate::gp::model::{from_row_major, to_row_major, StoredModel};
+use crate::gp::GpModel;
 use crate::seeding::{rng_for, stream, Rng};
 use crate::task::Foot;
 
-/// One online transition for D2: input [s, a], CoP change.
-#[derive(Debug, Clone)]
-struct OnlinePoint {
-    x: Vec<f64>,
-    dcop: [f64; 2],
+/// How a search evaluates its candidates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EvalPath {
+    /// [`StateEvaluator`]: the state half of the kernel once, each batch in one solve.
+    Batched,
+    /// [`HierarchicalGp::expected_costs`]: the generic GP prediction (the baseline of
+    /// `bench hgp` and of the tests).
+    Reference,
 }
 
 /// Algorithm 1 on a fitted hierarchical GP.
@@ -40,9 +55,18 @@ pub struct ModelBasedController {
     base_x: Mat<f64>,
     base_y: Mat<f64>,
     base_noise: Mat<f64>,
-    online: VecDeque<OnlinePoint>,
+    /// Column scales of the pool's distance (layer 2's input std as fitted).
+    base_scale: Vec<f64>,
+    online: OnlinePool,
+    /// Layer 2's action halves on the search grid (rebuilt whenever layer 2 changes).
+    tables: Option<LevelTables>,
     since_refit: usize,
     refits: usize,
+    /// Hyperparameter refits done, learning episodes finished, transitions observed in the
+    /// current episode (an episode with none does not count: evaluations).
+    hyper_refits: usize,
+    episodes: usize,
+    episode_steps: usize,
     /// Steps since the last search and the action it chose (held for `decide_every`).
     steps_since_search: usize,
     held_action: Option<Vec<f64>>,
@@ -53,25 +77,42 @@ impl ModelBasedController {
     /// A controller on a loaded artifact. `seed` names its random stream (unused by the
     /// default online search, which is deterministic).
     pub fn new(loaded: LoadedHgp, seed: u64) -> ModelBasedController {
+        Self::from_parts(loaded.model, loaded.table, loaded.config, seed)
+    }
+
+    /// A controller on a fitted model and its action table (`fit_hgp`'s output), with the
+    /// `[hgp]` config it was fitted with.
+    pub fn from_parts(
+        model: HierarchicalGp,
+        table: ActionTable,
+        config: HgpConfig,
+        seed: u64,
+    ) -> ModelBasedController {
         let search = SearchSettings {
-            range_rad: loaded.config.search_range_rad(),
-            levels: loaded.config.action_levels,
-            sweeps: loaded.config.online_sweeps,
+            range_rad: config.search_range_rad(),
+            levels: config.action_levels,
+            sweeps: config.online_sweeps,
             cem_iterations: 0,
             cem_population: 1,
             cem_elites: 1,
         };
+        let tables = LevelTables::new(&model, search.levels, search.range_rad);
         ModelBasedController {
-            base_x: loaded.model.layer2_x.clone(),
-            base_y: loaded.model.layer2_y.clone(),
-            base_noise: loaded.model.layer2_noise.clone(),
-            model: loaded.model,
-            table: loaded.table,
-            config: loaded.config,
+            tables,
+            online: OnlinePool::new(config.max_online_points, &model.layer2.input.std),
+            base_scale: model.layer2.input.std.clone(),
+            base_x: model.layer2_x.clone(),
+            base_y: model.layer2_y.clone(),
+            base_noise: model.layer2_noise.clone(),
+            model,
+            table,
+            config,
             search,
-            online: VecDeque::new(),
             since_refit: 0,
             refits: 0,
+            hyper_refits: 0,
+            episodes: 0,
+            episode_steps: 0,
             steps_since_search: 0,
             held_action: None,
             rng: rng_for(seed, &[stream::TRAIN, 0x4847_5000]),
@@ -90,6 +131,16 @@ impl ModelBasedController {
     /// Layer-2 refits done so far.
     pub fn refits(&self) -> usize {
         self.refits
+    }
+
+    /// Hyperparameter refits of layer 2 done so far.
+    pub fn hyper_refits(&self) -> usize {
+        self.hyper_refits
+    }
+
+    /// The on-line transitions kept.
+    pub fn online(&self) -> &OnlinePool {
+        &self.online
     }
 
     /// Points in D2 now (fitted design points plus online transitions in the model).
@@ -132,24 +183,62 @@ impl ModelBasedController {
                 return held.clone();
             }
         }
-        let warm = self.warm_start(state, foot);
-        let model = &self.model;
-        let r = search_action(
-            |acts| model.expected_costs(state, foot, acts),
-            ad,
-            &self.search,
-            warm.as_deref(),
-            &mut self.rng,
-        );
+        let r = self.decide(state, foot, EvalPath::Batched);
         self.held_action = Some(r.best_rad.clone());
         self.steps_since_search = 1;
         r.best_rad
+    }
+
+    /// One search for `state` (finite, the model's width) with the chosen evaluation path;
+    /// changes nothing but the random stream (which the default search does not use).
+    pub fn decide(&mut self, state: &[f64], foot: Foot, path: EvalPath) -> SearchResult {
+        let ad = self.model.action_dim;
+        let warm = self.warm_start(state, foot);
+        let model = &self.model;
+        match path {
+            EvalPath::Batched => {
+                let evaluator =
+                    StateEvaluator::with_tables(model, state, foot, self.tables.as_ref());
+                search_action(
+                    |acts, incumbent| evaluator.screened_costs(acts, incumbent),
+                    ad,
+                    &self.search,
+                    warm.as_deref(),
+                    &mut self.rng,
+                )
+            }
+            EvalPath::Reference => search_action(
+                |acts, _| model.expected_costs(state, foot, &rows_to_vecs(acts)),
+                ad,
+                &self.search,
+                warm.as_deref(),
+                &mut self.rng,
+            ),
+        }
     }
 
     /// Forgets the held action: the next `act` searches afresh.
     pub fn end_episode(&mut self) {
         self.held_action = None;
         self.steps_since_search = 0;
+    }
+
+    /// Starts an episode: forgets the held action and, if the episode before observed
+    /// transitions, counts it; every `refit_every_episodes` counted episodes layer 2 is
+    /// refitted with its hyperparameters (module doc). Call once per episode, before its
+    /// first `act`.
+    pub fn begin_episode(&mut self) -> Result<(), HgpError> {
+        self.end_episode();
+        if self.episode_steps == 0 {
+            return Ok(());
+        }
+        self.episode_steps = 0;
+        self.episodes += 1;
+        let every = self.config.refit_every_episodes;
+        if every > 0 && self.episodes % every == 0 && !self.online.is_empty() {
+            self.refit_hyperparameters()?;
+        }
+        Ok(())
     }
 
     /// Stores a transition in D2 (Algorithm 1, lines 10–11); refits layer 2 every
@@ -170,29 +259,67 @@ impl ModelBasedController {
         {
             return Ok(());
         }
-        self.online.push_back(OnlinePoint {
+        self.online.insert(OnlinePoint {
             x: state.iter().chain(action).copied().collect(),
             dcop: [
                 next_state[COP_DIMS[0]] - state[COP_DIMS[0]],
                 next_state[COP_DIMS[1]] - state[COP_DIMS[1]],
             ],
         });
-        while self.online.len() > self.config.max_online_points {
-            self.online.pop_front();
-        }
         self.since_refit += 1;
+        self.episode_steps += 1;
         if self.since_refit >= self.config.refit_every {
             self.refit()?;
         }
         Ok(())
     }
 
-    /// Refits layer 2 on D2 ∪ D_new now.
+    /// Refits layer 2 on D2 ∪ D_new now (fixed hyperparameters).
     pub fn refit(&mut self) -> Result<(), HgpError> {
+        let (x, y, noise) = self.design_data();
+        self.model.refit_layer2(x, y, noise)?;
+        self.rebuild_tables();
+        self.since_refit = 0;
+        self.refits += 1;
+        Ok(())
+    }
+
+    /// Refits layer 2 on D2 ∪ D_new now, hyperparameters and normalisation included (the
+    /// marginal likelihood maximised from the data-driven start, as `fit-hgp` does).
+    pub fn refit_hyperparameters(&mut self) -> Result<(), HgpError> {
+        let (x, y, noise) = self.design_data();
+        let mut settings = self.config.model_settings();
+        // Layer 2 stays exact (as fitted): the search reuses its Cholesky factor.
+        settings.max_exact_points = usize::MAX;
+        let mut rng = rng_for(self.hyper_refits as u64, &[stream::TRAIN, 0x4847_5001]);
+        let (layer2, _) = GpModel::fit(
+            x.as_ref(),
+            y.as_ref(),
+            Some(noise.as_ref()),
+            &settings,
+            &mut rng,
+        )?;
+        self.model.layer2 = layer2;
+        self.model.layer2_x = x;
+        self.model.layer2_y = y;
+        self.model.layer2_noise = noise;
+        self.rebuild_tables();
+        self.since_refit = 0;
+        self.refits += 1;
+        self.hyper_refits += 1;
+        Ok(())
+    }
+
+    fn rebuild_tables(&mut self) {
+        self.tables = LevelTables::new(&self.model, self.search.levels, self.search.range_rad);
+    }
+
+    /// D2 ∪ D_new: the fitted design points, then the pool's transitions.
+    fn design_data(&self) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
         let nb = self.base_x.nrows();
         let n = nb + self.online.len();
         let width = self.base_x.ncols();
-        let online: Vec<&OnlinePoint> = self.online.iter().collect();
+        let online = self.online.points();
         let x = Mat::from_fn(n, width, |i, j| {
             if i < nb {
                 self.base_x[(i, j)]
@@ -216,11 +343,90 @@ impl ModelBasedController {
                 self.model.obs_noise_var[c]
             }
         });
-        self.model.refit_layer2(x, y, noise)?;
-        self.since_refit = 0;
-        self.refits += 1;
+        (x, y, noise)
+    }
+
+    /// Everything that changed on line (module doc).
+    pub fn checkpoint(&self) -> Checkpoint {
+        let m = &self.model;
+        Checkpoint {
+            online: self.online.points().to_vec(),
+            online_seen: self.online.seen(),
+            since_refit: self.since_refit,
+            refits: self.refits,
+            hyper_refits: self.hyper_refits,
+            episodes: self.episodes,
+            episode_steps: self.episode_steps,
+            steps_since_search: self.steps_since_search,
+            held_action: self.held_action.clone(),
+            layer2: m.layer2.stored(),
+            layer2_x: to_row_major(m.layer2_x.as_ref()),
+            layer2_y: to_row_major(m.layer2_y.as_ref()),
+            layer2_noise: to_row_major(m.layer2_noise.as_ref()),
+        }
+    }
+
+    /// Puts the controller (freshly made from the same artifact) into the checkpointed
+    /// state: layer 2 is refactored on its stored design data with its stored
+    /// hyperparameters and normalisation, which gives the same factor bit for bit.
+    pub fn restore(&mut self, c: &Checkpoint) -> Result<(), HgpError> {
+        let width = self.model.state_dim + self.model.action_dim;
+        let bad = |message: &str| HgpError::Data(format!("controller checkpoint: {message}"));
+        if c.layer2_x.len() % width != 0
+            || c.layer2_y.len() != 2 * (c.layer2_x.len() / width)
+            || c.layer2_noise.len() != c.layer2_y.len()
+            || c.online.iter().any(|p| p.x.len() != width)
+            || c.held_action
+                .as_ref()
+                .is_some_and(|a| a.len() != self.model.action_dim)
+        {
+            return Err(bad("arrays of the wrong size"));
+        }
+        let n = c.layer2_x.len() / width;
+        let x = from_row_major(n, width, &c.layer2_x);
+        let y = from_row_major(n, 2, &c.layer2_y);
+        let noise = from_row_major(n, 2, &c.layer2_noise);
+        let layer2 = GpModel::exact_from_stored(&c.layer2, x.as_ref(), y.as_ref(), noise.as_ref())?;
+        self.model.layer2 = layer2;
+        self.model.layer2_x = x;
+        self.model.layer2_y = y;
+        self.model.layer2_noise = noise;
+        self.rebuild_tables();
+        self.online = OnlinePool::from_points(
+            self.config.max_online_points,
+            &self.base_scale,
+            c.online.clone(),
+            c.online_seen,
+        );
+        self.since_refit = c.since_refit;
+        self.refits = c.refits;
+        self.hyper_refits = c.hyper_refits;
+        self.episodes = c.episodes;
+        self.episode_steps = c.episode_steps;
+        self.steps_since_search = c.steps_since_search;
+        self.held_action = c.held_action.clone();
         Ok(())
     }
+}
+
+/// The on-line state of a [`ModelBasedController`] (its random stream is not in it: the
+/// on-line search draws nothing from it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    pub online: Vec<OnlinePoint>,
+    pub online_seen: u64,
+    pub since_refit: usize,
+    pub refits: usize,
+    pub hyper_refits: usize,
+    pub episodes: usize,
+    pub episode_steps: usize,
+    pub steps_since_search: usize,
+    pub held_action: Option<Vec<f64>>,
+    /// Layer 2's normalisation and hyperparameters, and its design data (row-major).
+    pub layer2: StoredModel,
+    pub layer2_x: Vec<f64>,
+    pub layer2_y: Vec<f64>,
+    pub layer2_noise: Vec<f64>,
 }
 
 #[cfg(test)]

@@ -5,18 +5,23 @@
 //! - [`fit`]: the `fit-hgp` pipeline on [`crate::dataset::Transitions`].
 //! - [`cost`]: the saturating cost and its closed-form expectation.
 //! - [`search`]: the discrete action search.
+//! - [`online`]: the controller's capped, diversity-preserving on-line data.
+//! - [`batch`]: the fast evaluation of a batch of candidate actions at one state.
 //! - [`action_table`]: the action table CSV (read by `pretrain`).
 
 pub mod action_table;
 pub mod artifact;
+pub mod batch;
 pub mod config;
 pub mod controller;
 pub mod cost;
 pub mod fit;
 pub mod model;
+pub mod online;
 pub mod search;
 
-pub use controller::ModelBasedController;
+pub use batch::StateEvaluator;
+pub use controller::{EvalPath, ModelBasedController};
 pub use fit::{fit_hgp, HgpFit, OutputAccuracy};
 pub use model::HierarchicalGp;
 

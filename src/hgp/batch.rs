@@ -1,0 +1,450 @@
+//! Batched evaluation of candidate actions for one state: the fast path of the action
+//! search (the controller's decision and `fit-hgp`'s initial control inputs).
+//!
+//! Layer 2 is an exact SE-ARD GP on inputs [s, a], whose kernel factorises:
+//! k([s,a],[s',a']) = σ_f² exp(-½ Σ_s) · exp(-½ Σ_a). For one decision the state s is fixed,
+//! so the state half against every training point, σ_f² exp(-½ |z_s - z_s,i|²), is computed
+//! once ([`StateEvaluator::new`]); a batch of m candidates then needs only
+//!
+//! - the action half: one n×m product of the training actions with the candidates (faer),
+//!   turned into kernel values in place, times the state half;
+//! - the mean K*ᵀα (one product) and the latent variance σ_f² - |L⁻¹K*|² per column, with
+//!   one triangular solve of all m columns against the stored factor L (never an inverse).
+//!
+//! What it computes is what [`HierarchicalGp::expected_costs`] computes (the reference, one
+//! kernel row at a time through the generic GP prediction); only the rounding differs (the
+//! tests hold them to 1e-12 on the expected cost). The per-decision cost is one pass over
+//! the n×d training inputs plus, per batch, an n×m×(action dim) product and the n²m/2
+//! triangular solve; no allocation per candidate.
+//!
+//! The controller only needs the least expected cost of a batch, so it calls
+//! [`StateEvaluator::screened_costs`]: the exact variance needs the n²m/2 solve, but an
+//! upper bound on it needs only a subset S of the training points (conditioning on more
+//! data never raises a GP's posterior variance: var_all ≤ var_S). With the exact mean and
+//! latent variance in [0, var_S], each candidate's expected cost lies in a closed-form
+//! interval [lo, hi]; only the candidates with lo ≤ min hi (and below the search's incumbent,
+//! the least cost found before) can be the batch's least, and only they get the full solve. The others report their lower bound, which exceeds the batch's
+//! least exact cost, so a search picks the same action (ties aside) at a fraction of the
+//! work. S: the [`SCREEN_POINTS`] training points with the largest state half of the kernel
+//! (the nearest in state, which carry most of the candidates' covariance).
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatRef, Par};
+
+use super::cost::SaturatingCost;
+use super::model::{HierarchicalGp, COP_DIMS};
+use crate::gp::kernel::{exp_of_dot_products_scaled, row_sq_norms};
+use crate::gp::{linalg, ExactGp, OutputGp};
+use crate::task::Foot;
+
+/// Size of the screening subset S (module doc).
+pub const SCREEN_POINTS: usize = 128;
+
+/// The screening subset of one output: its rows and the factor of its K_y block.
+struct Screen {
+    rows: Vec<usize>,
+    l: Mat<f64>,
+}
+
+/// One layer-2 output with the state half of its kernel evaluated.
+struct OutputPart<'m> {
+    gp: &'m ExactGp,
+    /// σ_f² exp(-½ |z_s - z_s,i|²) for every training row i.
+    state_factor: Vec<f64>,
+    /// |z_a,i|² of the training rows' action part.
+    train_sq: Vec<f64>,
+    /// Per action dimension: the input normalisation (mean, std) and 1/ℓ.
+    shift: Vec<f64>,
+    std: Vec<f64>,
+    inv_lengthscale: Vec<f64>,
+    target_mean: f64,
+    target_std: f64,
+    /// `None`: the subset block did not factor (then every candidate is exact).
+    screen: Option<Screen>,
+}
+
+/// The action half of the kernel, exp(-½ (ζ_dk - z_id)²), for every level k of every
+/// action dimension d and every training row i, per layer-2 output: it does not depend on
+/// the state, so one table serves every decision until layer 2 changes. A candidate on
+/// the level grid then costs (action dim) products per training row instead of an
+/// exponential (the product of the factors equals the exponential of the sum to rounding).
+#[derive(Debug, Clone)]
+pub struct LevelTables {
+    levels: usize,
+    range_rad: f64,
+    /// Per output, per `d · levels + k`: one value per training row.
+    tables: Vec<Vec<Vec<f64>>>,
+}
+
+impl LevelTables {
+    /// The tables of `model`'s layer 2 for `levels` levels in [-range, range] (`None` if a
+    /// layer-2 output is not exact).
+    pub fn new(model: &HierarchicalGp, levels: usize, range_rad: f64) -> Option<LevelTables> {
+        let (sd, ad) = (model.state_dim, model.action_dim);
+        let norm = &model.layer2.input;
+        let tables = (0..COP_DIMS.len())
+            .map(|c| {
+                let OutputGp::Exact(gp) = model.layer2.outputs.get(c)? else {
+                    return None;
+                };
+                let z = gp.scaled_inputs();
+                let mut out = Vec::with_capacity(ad * levels);
+                for d in 0..ad {
+                    let inv = (-gp.hyper.log_lengthscales[sd + d]).exp();
+                    for k in 0..levels {
+                        let v = super::search::level_value(k, levels, range_rad);
+                        let zeta = (v - norm.mean[sd + d]) / norm.std[sd + d] * inv;
+                        out.push(
+                            z.col_as_slice(sd + d)
+                                .iter()
+                                .map(|&zi| {
+                                    crate::gp::kernel::exp_nonpositive(
+                                        -0.5 * (zi - zeta) * (zi - zeta),
+                                    )
+                                })
+                                .collect(),
+                        );
+                    }
+                }
+                Some(out)
+            })
+            .collect::<Option<Vec<_>>>()?;
+        Some(LevelTables {
+            levels,
+            range_rad,
+            tables,
+        })
+    }
+
+    /// The level index of every entry of `actions` (row-major), if all lie on the grid.
+    fn indices(&self, actions: MatRef<'_, f64>) -> Option<Vec<usize>> {
+        let mut out = Vec::with_capacity(actions.nrows() * actions.ncols());
+        for i in 0..actions.nrows() {
+            for j in 0..actions.ncols() {
+                let v = actions[(i, j)];
+                let k = super::search::nearest_level(v, self.levels, self.range_rad);
+                if super::search::level_value(k, self.levels, self.range_rad) != v {
+                    return None;
+                }
+                out.push(j * self.levels + k);
+            }
+        }
+        Some(out)
+    }
+}
+
+/// Evaluates the expected cost of batches of actions at one state (module doc).
+pub struct StateEvaluator<'m> {
+    model: &'m HierarchicalGp,
+    state: Vec<f64>,
+    cost: SaturatingCost,
+    /// `None`: a layer-2 output is not exact (a hand-made artifact); the reference is used.
+    parts: Option<Vec<OutputPart<'m>>>,
+    foot: Foot,
+    tables: Option<&'m LevelTables>,
+}
+
+impl<'m> StateEvaluator<'m> {
+    /// The state half of the kernel for `state` (raw units, the model's state width), whose
+    /// predicted step has support foot `foot`.
+    pub fn new(model: &'m HierarchicalGp, state: &[f64], foot: Foot) -> StateEvaluator<'m> {
+        Self::with_tables(model, state, foot, None)
+    }
+
+    /// As [`Self::new`], with the action halves of candidates on the level grid looked up
+    /// in `tables` (made for this `model`'s layer 2).
+    pub fn with_tables(
+        model: &'m HierarchicalGp,
+        state: &[f64],
+        foot: Foot,
+        tables: Option<&'m LevelTables>,
+    ) -> StateEvaluator<'m> {
+        let sd = model.state_dim;
+        let ad = model.action_dim;
+        let norm = &model.layer2.input;
+        let parts: Option<Vec<OutputPart<'m>>> = COP_DIMS
+            .iter()
+            .enumerate()
+            .map(|(c, _)| {
+                let gp = match model.layer2.outputs.get(c)? {
+                    OutputGp::Exact(gp) => gp,
+                    OutputGp::Sparse(_) => return None,
+                };
+                let inv: Vec<f64> = gp
+                    .hyper
+                    .log_lengthscales
+                    .iter()
+                    .map(|l| (-l).exp())
+                    .collect();
+                // The test point's scaled state, computed as the reference scales it.
+                let zs: Vec<f64> = (0..sd)
+                    .map(|j| (state[j] - norm.mean[j]) / norm.std[j] * inv[j])
+                    .collect();
+                let z = gp.scaled_inputs();
+                let sf2 = gp.hyper.signal_var();
+                let mut r2 = vec![0.0; z.nrows()];
+                for (j, &zj) in zs.iter().enumerate() {
+                    for (r, &zi) in r2.iter_mut().zip(z.col_as_slice(j)) {
+                        *r += (zi - zj) * (zi - zj);
+                    }
+                }
+                let state_factor: Vec<f64> = r2
+                    .iter()
+                    .map(|&r| sf2 * crate::gp::kernel::exp_nonpositive(-0.5 * r))
+                    .collect();
+                let screen = screen_subset(gp, &state_factor);
+                Some(OutputPart {
+                    screen,
+                    gp,
+                    state_factor,
+                    train_sq: row_sq_norms(z.as_ref().subcols(sd, ad)),
+                    shift: norm.mean[sd..sd + ad].to_vec(),
+                    std: norm.std[sd..sd + ad].to_vec(),
+                    inv_lengthscale: inv[sd..sd + ad].to_vec(),
+                    target_mean: model.layer2.target.mean[c],
+                    target_std: model.layer2.target.std[c],
+                })
+            })
+            .collect();
+        StateEvaluator {
+            model,
+            state: state.to_vec(),
+            cost: model.cost.for_foot(foot),
+            parts,
+            foot,
+            tables,
+        }
+    }
+
+    /// K*ᵀ of output `c` for the candidates: from the level tables when every candidate
+    /// lies on their grid, else by one product.
+    fn cross(&self, c: usize, part: &OutputPart<'_>, actions: MatRef<'_, f64>) -> Mat<f64> {
+        if let Some(t) = self.tables {
+            if let Some(idx) = t.indices(actions) {
+                let (m, ad) = (actions.nrows(), actions.ncols());
+                let n = part.state_factor.len();
+                let table = &t.tables[c];
+                let mut k = Mat::<f64>::zeros(n, m);
+                for j in 0..m {
+                    let col = k.col_as_slice_mut(j);
+                    col.copy_from_slice(&part.state_factor);
+                    for &e in &idx[j * ad..(j + 1) * ad] {
+                        for (v, f) in col.iter_mut().zip(&table[e]) {
+                            *v *= f;
+                        }
+                    }
+                }
+                return k;
+            }
+        }
+        part.cross(actions, self.model.state_dim)
+    }
+
+    /// Expected costs of the actions in the rows of `actions` (m × action dim, rad).
+    pub fn expected_costs(&self, actions: MatRef<'_, f64>) -> Vec<f64> {
+        let m = actions.nrows();
+        if m == 0 {
+            return Vec::new();
+        }
+        let Some(parts) = &self.parts else {
+            let rows: Vec<Vec<f64>> = (0..m)
+                .map(|i| (0..actions.ncols()).map(|j| actions[(i, j)]).collect())
+                .collect();
+            return self.model.expected_costs(&self.state, self.foot, &rows);
+        };
+        let mut mean = [vec![0.0; m], vec![0.0; m]];
+        let mut var = [vec![0.0; m], vec![0.0; m]];
+        for (c, part) in parts.iter().enumerate() {
+            let mut k = self.cross(c, part, actions);
+            part.mean_into(&k, &mut mean[c]);
+            part.exact_var_into(k.as_mut(), &mut var[c]);
+        }
+        (0..m)
+            .map(|i| {
+                let mut mu = [0.0; 2];
+                let mut v = [0.0; 2];
+                for c in 0..2 {
+                    mu[c] = self.state[COP_DIMS[c]] + mean[c][i];
+                    v[c] = var[c][i] + self.model.obs_noise_var[c];
+                }
+                self.cost.expected_diag(mu, v)
+            })
+            .collect()
+    }
+}
+
+/// The [`SCREEN_POINTS`] rows with the largest state factor and the Cholesky factor of
+/// their K_y block (same kernel, noise and jitter as the full factor).
+fn screen_subset(gp: &ExactGp, state_factor: &[f64]) -> Option<Screen> {
+    let n = state_factor.len();
+    if n <= SCREEN_POINTS {
+        return None;
+    }
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| state_factor[b].total_cmp(&state_factor[a]).then(a.cmp(&b)));
+    let mut rows = order[..SCREEN_POINTS].to_vec();
+    rows.sort_unstable();
+    let zs = crate::gp::sparse::select_rows(gp.scaled_inputs().as_ref(), &rows);
+    let kf = gp.hyper.gram_lower_scaled(zs.as_ref());
+    let sn2 = gp.hyper.noise_var();
+    let shift: Vec<f64> = rows
+        .iter()
+        .map(|&i| sn2 + gp.extra_noise.get(i).copied().unwrap_or(0.0) + gp.jitter)
+        .collect();
+    let chol = linalg::cholesky_shifted(kf.as_ref(), &shift).ok()?;
+    // A subset that needed jitter of its own is no longer a marginal of the full model.
+    (chol.jitter == 0.0).then_some(Screen { rows, l: chol.l })
+}
+
+/// max and min over t in [t_lo, t_hi] of g(t) = √(σ²/t) exp(-d²/(2t)), one CoP
+/// coordinate's factor of 1 - E[c] (t = σ_e² + predictive variance; g rises up to t = d²
+/// and falls after it).
+fn factor_range(s2: f64, d2: f64, t_lo: f64, t_hi: f64) -> (f64, f64) {
+    let g = |t: f64| (s2 / t).sqrt() * libm::exp(-0.5 * d2 / t);
+    let peak = g(d2.clamp(t_lo, t_hi));
+    (peak, g(t_lo).min(g(t_hi)))
+}
+
+impl StateEvaluator<'_> {
+    /// As [`Self::expected_costs`] for the candidates that can be the batch's least and
+    /// beat `incumbent` (the least cost found before; infinite: none) (module doc); every
+    /// other candidate gets a lower bound on its cost that exceeds the batch's least exact
+    /// cost or the incumbent. Where the batch beats the incumbent, its least entry is exact
+    /// and at the same index as in [`Self::expected_costs`] (ties within 1e-12 aside).
+    pub fn screened_costs(&self, actions: MatRef<'_, f64>, incumbent: f64) -> Vec<f64> {
+        let m = actions.nrows();
+        let Some(parts) = &self.parts else {
+            return self.expected_costs(actions);
+        };
+        if m == 0 {
+            return Vec::new();
+        }
+        let s2 = self.cost.sigma_m * self.cost.sigma_m;
+        let mut ks = Vec::with_capacity(2);
+        let mut mean = [vec![0.0; m], vec![0.0; m]];
+        let mut upper = [vec![0.0; m], vec![0.0; m]];
+        for (c, part) in parts.iter().enumerate() {
+            let k = self.cross(c, part, actions);
+            part.mean_into(&k, &mut mean[c]);
+            part.var_upper_into(&k, &mut upper[c]);
+            ks.push(k);
+        }
+        let mut lo = vec![0.0; m];
+        let mut min_hi = f64::INFINITY;
+        for j in 0..m {
+            let (mut max_prod, mut min_prod) = (1.0, 1.0);
+            for c in 0..2 {
+                let d = self.state[COP_DIMS[c]] + mean[c][j] - self.cost.target_m[c];
+                let t_lo = s2 + self.model.obs_noise_var[c];
+                let t_hi = t_lo + upper[c][j];
+                let (g_max, g_min) = factor_range(s2, d * d, t_lo, t_hi);
+                max_prod *= g_max;
+                min_prod *= g_min;
+            }
+            lo[j] = 1.0 - max_prod;
+            min_hi = min_hi.min(1.0 - min_prod);
+        }
+        let threshold = min_hi.min(incumbent);
+        let keep: Vec<usize> = (0..m).filter(|&j| lo[j] <= threshold + 1e-12).collect();
+        let mut var = [vec![0.0; keep.len()], vec![0.0; keep.len()]];
+        for (c, part) in parts.iter().enumerate() {
+            if keep.is_empty() {
+                break;
+            }
+            let k = &ks[c];
+            let mut kk = Mat::from_fn(k.nrows(), keep.len(), |i, r| k[(i, keep[r])]);
+            part.exact_var_into(kk.as_mut(), &mut var[c]);
+        }
+        let mut out = lo;
+        for (r, &j) in keep.iter().enumerate() {
+            let mut mu = [0.0; 2];
+            let mut v = [0.0; 2];
+            for c in 0..2 {
+                mu[c] = self.state[COP_DIMS[c]] + mean[c][j];
+                v[c] = var[c][r] + self.model.obs_noise_var[c];
+            }
+            out[j] = self.cost.expected_diag(mu, v);
+        }
+        out
+    }
+}
+
+impl OutputPart<'_> {
+    /// K*ᵀ (n×m) for the candidates in the rows of `actions`.
+    fn cross(&self, actions: MatRef<'_, f64>, sd: usize) -> Mat<f64> {
+        let (m, ad) = (actions.nrows(), actions.ncols());
+        let z = self.gp.scaled_inputs();
+        let n = z.nrows();
+        let zc = Mat::from_fn(m, ad, |i, j| {
+            (actions[(i, j)] - self.shift[j]) / self.std[j] * self.inv_lengthscale[j]
+        });
+        let cand_sq = row_sq_norms(zc.as_ref());
+        // K*ᵀ (n×m): action dot products, then kernel values times the state half.
+        let mut k = Mat::<f64>::zeros(n, m);
+        matmul(
+            k.as_mut(),
+            Accum::Replace,
+            z.as_ref().subcols(sd, ad),
+            zc.transpose(),
+            1.0,
+            Par::Seq,
+        );
+        for j in 0..m {
+            exp_of_dot_products_scaled(
+                k.col_as_slice_mut(j),
+                &self.train_sq,
+                cand_sq[j],
+                &self.state_factor,
+            );
+        }
+        k
+    }
+
+    /// Raw-unit means K*ᵀα.
+    fn mean_into(&self, k: &Mat<f64>, mean: &mut [f64]) {
+        let m = k.ncols();
+        let mut mean_col = Mat::<f64>::zeros(m, 1);
+        matmul(
+            mean_col.as_mut(),
+            Accum::Replace,
+            k.transpose(),
+            linalg::column(self.gp.alpha()).as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        for (j, mu) in mean.iter_mut().enumerate() {
+            *mu = mean_col[(j, 0)] * self.target_std + self.target_mean;
+        }
+    }
+
+    /// Raw-unit latent variances from K*ᵀ (overwritten): one solve of all its columns,
+    /// v = L⁻¹K*, var = σ_f² - |v|².
+    fn exact_var_into(&self, mut k: faer::MatMut<'_, f64>, var: &mut [f64]) {
+        linalg::solve_lower(self.gp.factor_l(), k.as_mut());
+        let sf2 = self.gp.hyper.signal_var();
+        let s2 = self.target_std * self.target_std;
+        for (j, v) in var.iter_mut().enumerate() {
+            let q: f64 = (0..k.nrows()).map(|i| k[(i, j)] * k[(i, j)]).sum();
+            *v = (sf2 - q).max(0.0) * s2;
+        }
+    }
+
+    /// Raw-unit upper bounds on the latent variances from the subset S (module doc);
+    /// the prior variance σ_f² without a subset.
+    fn var_upper_into(&self, k: &Mat<f64>, var: &mut [f64]) {
+        let sf2 = self.gp.hyper.signal_var();
+        let s2 = self.target_std * self.target_std;
+        let Some(screen) = &self.screen else {
+            var.fill(sf2 * s2);
+            return;
+        };
+        let m = k.ncols();
+        let mut ks = Mat::from_fn(screen.rows.len(), m, |r, j| k[(screen.rows[r], j)]);
+        linalg::solve_lower(screen.l.as_ref(), ks.as_mut());
+        for (j, v) in var.iter_mut().enumerate() {
+            let q: f64 = ks.col_as_slice(j).iter().map(|v| v * v).sum();
+            // Slack for rounding: a bound a little loose is still a bound.
+            *v = ((sf2 - q).max(0.0) + 1e-9 * sf2) * s2;
+        }
+    }
+}
