@@ -358,20 +358,6 @@ impl Controller for HgpController {
         Box::new(copy)
     }
 
-    fn learn(
-        &mut self,
-        observation: &[f64],
-        action: &[f64],
-        step: &Step<StepInfo>,
-    ) -> Result<(), ControlError> {
-        self.observe(observation, action, &step.observation)?;
-        if step.done() {
-            // A held action belongs to its episode.
-            self.inner.end_episode();
-        }
-        Ok(())
-    }
-
     fn observe(
         &mut self,
         observation: &[f64],

@@ -322,14 +322,7 @@ impl Ddpg {
         next_obs: &[f64],
         terminated: bool,
     ) -> Result<Option<UpdateStats>, RlError> {
-        check_len("observation", obs, self.obs_dim)?;
-        check_len("next observation", next_obs, self.obs_dim)?;
-        check_len("action", action, self.action_dim)?;
-        check_finite("observation", obs)?;
-        check_finite("next observation", next_obs)?;
-        check_finite("action", action)?;
-        check_finite("reward", &[reward])?;
-        self.replay.push(obs, action, reward, next_obs, terminated);
+        self.store(obs, action, reward, next_obs, terminated)?;
         self.env_steps += 1;
         if self.replay.len() < self.config.learning_starts {
             return Ok(None);

@@ -69,6 +69,8 @@ pub struct BalanceEnv {
     sensors: Sensors,
     substeps: usize,
     offset: [f64; ACTION_DIM],
+    /// `task.active_joints` as a mask (resolved once: `step` is the hot path).
+    active_joints: [bool; ACTION_DIM],
     observation: [f64; STATE_DIM],
     measured_cop: [f64; 2],
     fsr: [[f64; 4]; 2],
@@ -111,6 +113,7 @@ impl BalanceEnv {
             sensors: Sensors::new(rng_for(0, &[STREAM_NOISE]), 0.0, 0.0),
             substeps: sim.substeps(),
             offset: [0.0; ACTION_DIM],
+            active_joints: task.active_mask(),
             observation: [0.0; STATE_DIM],
             measured_cop: [0.0; 2],
             fsr: [[0.0; 4]; 2],
@@ -339,7 +342,7 @@ impl Env for BalanceEnv {
         if self.done {
             return Err(EnvError::EpisodeOver);
         }
-        let active = self.task.active_mask();
+        let active = self.active_joints;
         let clipped: Vec<f64> = action
             .iter()
             .zip(active)

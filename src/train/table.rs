@@ -21,6 +21,27 @@ pub struct Curve {
     pub max: Vec<f64>,
 }
 
+impl Curve {
+    /// Mean, min and max of each point's values over trials; points without values are
+    /// left out.
+    fn over<'v>(points: impl Iterator<Item = (f64, &'v [f64])>) -> Curve {
+        let mut c = Curve {
+            episode: Vec::new(),
+            mean: Vec::new(),
+            min: Vec::new(),
+            max: Vec::new(),
+        };
+        for (x, v) in points.filter(|(_, v)| !v.is_empty()) {
+            c.episode.push(x);
+            c.mean.push(v.iter().sum::<f64>() / v.len() as f64);
+            c.min.push(v.iter().copied().fold(f64::INFINITY, f64::min));
+            c.max
+                .push(v.iter().copied().fold(f64::NEG_INFINITY, f64::max));
+        }
+        c
+    }
+}
+
 /// Groups records by trial, each trial's records by episode (sorted).
 fn by_trial(records: &[EpisodeRecord]) -> Vec<Vec<&EpisodeRecord>> {
     let trials = records.iter().map(|r| r.trial + 1).max().unwrap_or(0);
@@ -53,20 +74,12 @@ pub fn curve(records: &[EpisodeRecord]) -> Curve {
             values[r.episode].push(e);
         }
     }
-    let mut c = Curve {
-        episode: Vec::new(),
-        mean: Vec::new(),
-        min: Vec::new(),
-        max: Vec::new(),
-    };
-    for (k, v) in values.iter().enumerate().filter(|(_, v)| !v.is_empty()) {
-        c.episode.push((k + 1) as f64);
-        c.mean.push(v.iter().sum::<f64>() / v.len() as f64);
-        c.min.push(v.iter().copied().fold(f64::INFINITY, f64::min));
-        c.max
-            .push(v.iter().copied().fold(f64::NEG_INFINITY, f64::max));
-    }
-    c
+    Curve::over(
+        values
+            .iter()
+            .enumerate()
+            .map(|(k, v)| ((k + 1) as f64, v.as_slice())),
+    )
 }
 
 /// One row of Table 1.
@@ -169,20 +182,11 @@ pub fn eval_curve(evals: &[EvalRecord]) -> Curve {
             }
         }
     }
-    let mut c = Curve {
-        episode: Vec::new(),
-        mean: Vec::new(),
-        min: Vec::new(),
-        max: Vec::new(),
-    };
-    for (after, v) in by_after {
-        c.episode.push(after as f64);
-        c.mean.push(v.iter().sum::<f64>() / v.len() as f64);
-        c.min.push(v.iter().copied().fold(f64::INFINITY, f64::min));
-        c.max
-            .push(v.iter().copied().fold(f64::NEG_INFINITY, f64::max));
-    }
-    c
+    Curve::over(
+        by_after
+            .iter()
+            .map(|(&after, v)| (after as f64, v.as_slice())),
+    )
 }
 
 /// The 97.5% quantile of Student's t with `df` degrees of freedom (two-sided 95%).
