@@ -88,6 +88,8 @@ impl Env for FakeEnv {
             platform_pitch_rad: 0.0,
             platform_roll_rad: 0.0,
             fell: false,
+            gait_cycle_phase: 0.0,
+            offset_rad: [0.0; 10],
         }
     }
     fn step(&mut self, action: &[f64]) -> Result<Step<StepInfo>, EnvError> {
@@ -140,6 +142,8 @@ impl Env for FakeEnv {
                 platform_pitch_rad: 0.1 * (self.time_s).sin(),
                 platform_roll_rad: 0.0,
                 fell,
+                gait_cycle_phase: 0.0,
+                offset_rad: [0.0; 10],
             },
         })
     }

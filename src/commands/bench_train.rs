@@ -21,7 +21,10 @@ pub fn execute(ctx: &Ctx) -> anyhow::Result<()> {
     let mut parts = Vec::new();
     for (name, updates) in [("with updates", true), ("without updates", false)] {
         let mut env = BalanceEnv::new(&c.sim, &c.gait, &c.task, platform)?;
-        let normalizer = super::train::default_normalizer(&env)?;
+        let normalizer = super::train::default_normalizer(
+            &env,
+            &crate::control::inputs::LearnerInputs::state_only(),
+        )?;
         let mut config = c.ddpg.clone();
         let warm = config.learning_starts.max(config.batch_size);
         config.random_steps = 0;

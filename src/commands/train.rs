@@ -22,6 +22,7 @@ use sha2::Digest;
 
 use super::{Ctx, UsageError};
 use crate::config::{ConfigError, Stage};
+use crate::control::inputs::{LearnerInputs, ObservationExtra};
 use crate::control::{Controller, ControllerSpec, LoadedController};
 use crate::nn::{Actor, Normalizer};
 use crate::progress::{Progress, ProgressMode};
@@ -82,6 +83,11 @@ pub struct TrainConfig {
     /// evaluations; Table 1 then comes from the last 10% of the training episodes).
     /// Default 4.
     pub eval_episodes: usize,
+    /// Inputs the DDPG learners (`hrl`, `ddpg`) see beyond the paper's 12-d state, in
+    /// order: any of "gait-phase", "support-foot", "swing-load", "offset"
+    /// (`control::inputs`). A departure from the paper (default none). `hrl`'s pretrained
+    /// actor gets zero weights on them, so it starts as pretrained.
+    pub observation_extras: Vec<ObservationExtra>,
 }
 
 impl Default for TrainConfig {
@@ -100,6 +106,7 @@ impl Default for TrainConfig {
             settle_tolerance: 0.1,
             eval_every: 5,
             eval_episodes: 4,
+            observation_extras: Vec::new(),
         }
     }
 }
@@ -121,6 +128,15 @@ impl TrainConfig {
             m.parse::<Method>()
                 .map_err(|e| ConfigError::invalid("train.methods", e.to_string()))?;
         }
+        LearnerInputs::new(&self.observation_extras)
+            .map_err(|e| ConfigError::invalid("train.observation_extras", e))?;
+        if self.hrl_prefill_replay && !self.observation_extras.is_empty() {
+            return Err(ConfigError::invalid(
+                "train.hrl_prefill_replay",
+                "the dataset holds the state alone, not train.observation_extras: \
+                 turn one of them off",
+            ));
+        }
         if !(self.settle_tolerance >= 0.0 && self.settle_tolerance.is_finite()) {
             return Err(ConfigError::invalid(
                 "train.settle_tolerance",
@@ -128,6 +144,11 @@ impl TrainConfig {
             ));
         }
         Ok(())
+    }
+
+    /// What the DDPG learners see (checked by `validate`).
+    pub fn learner_inputs(&self) -> LearnerInputs {
+        LearnerInputs::new(&self.observation_extras).unwrap_or_default()
     }
 
     /// Episodes per trial on `stage`.
@@ -198,13 +219,20 @@ pub fn make_model_based_controller(
 }
 
 /// Observation scaling of a DDPG agent without a pretrained actor: CoP about 0 with a 2 cm
-/// scale, joints about the gait's standing posture with a 0.1 rad scale.
-pub fn default_normalizer(env: &BalanceEnv) -> anyhow::Result<Normalizer<f32>> {
+/// scale, joints about the gait's standing posture with a 0.1 rad scale, then the extras'
+/// fixed scales (`control::inputs`).
+pub fn default_normalizer(
+    env: &BalanceEnv,
+    inputs: &LearnerInputs,
+) -> anyhow::Result<Normalizer<f32>> {
     let mut mean = vec![0.0; STATE_DIM];
     mean[2..].copy_from_slice(env.gait_targets());
     let mut std = vec![0.1; STATE_DIM];
     std[0] = 0.02;
     std[1] = 0.02;
+    let (extra_mean, extra_std) = inputs.extra_scale();
+    mean.extend(extra_mean);
+    std.extend(extra_std);
     Ok(Normalizer::new(&mean, &std)?)
 }
 
@@ -252,7 +280,7 @@ pub fn eval_plan_seeds(
 /// another config).
 fn fingerprint(ctx: &Ctx, stage: Stage, method: Method, max_steps: usize) -> String {
     let c = &ctx.config;
-    let text = serde_json::json!({
+    let mut text = serde_json::json!({
         "stage": stage.name(), "method": method.name(), "seed": c.seed,
         "platform": c.stages.platform(stage).to_string(), "sim": c.sim, "gait": c.gait,
         "task": c.task, "ddpg": c.ddpg, "max_steps": max_steps,
@@ -260,8 +288,12 @@ fn fingerprint(ctx: &Ctx, stage: Stage, method: Method, max_steps: usize) -> Str
         "hrl_prefill_replay": c.train.hrl_prefill_replay,
         "feedback": c.feedback, "eval_every": c.train.eval_every,
         "eval_episodes": c.train.eval_episodes,
-    })
-    .to_string();
+    });
+    // Only when set, so that the fingerprints of configs without extras stay as they were.
+    if !c.train.observation_extras.is_empty() {
+        text["observation_extras"] = c.train.learner_inputs().to_meta().into();
+    }
+    let text = text.to_string();
     sha2::Sha256::digest(text.as_bytes())
         .iter()
         .map(|b| format!("{b:02x}"))
@@ -316,6 +348,14 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
                 )));
             }
             ddpg_config.random_steps = c.train.hrl_random_steps;
+            let (mean, std) = c.train.learner_inputs().extra_scale();
+            let actor = if mean.is_empty() {
+                actor
+            } else {
+                actor
+                    .with_extra_inputs(&mean, &std)
+                    .map_err(|e| usage(format!("cannot extend the pretrained actor: {e}")))?
+            };
             Some(actor)
         }
         _ => None,
@@ -336,7 +376,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             Some(actor) => Ddpg::with_actor(ddpg_config.clone(), actor.clone(), rng),
             None => Ddpg::new(
                 ddpg_config.clone(),
-                default_normalizer(&probe)?,
+                default_normalizer(&probe, &c.train.learner_inputs())?,
                 ACTION_DIM,
                 ddpg_config.action_bound_rad,
                 rng,
@@ -358,10 +398,11 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     let hgp_dir = ctx.path("hgp");
     let new_controller = |seed: u64| -> anyhow::Result<TrialController> {
         Ok(match method {
-            Method::Hrl | Method::Ddpg => TrialController::Ddpg(Box::new(DdpgController {
-                name: method.name().into(),
-                agent: new_agent(seed)?,
-            })),
+            Method::Hrl | Method::Ddpg => TrialController::Ddpg(Box::new(DdpgController::new(
+                method.name(),
+                new_agent(seed)?,
+                c.train.learner_inputs(),
+            ))),
             Method::Nominal => TrialController::Other(LoadedController::Nominal.instantiate()),
             Method::Feedback => {
                 let spec = ControllerSpec::Feedback(stage.name().to_string());
@@ -464,10 +505,11 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         let (state, controller) = match resumed {
             Some((state, Some(agent))) if method.is_ddpg() => (
                 state,
-                TrialController::Ddpg(Box::new(DdpgController {
-                    name: method.name().into(),
+                TrialController::Ddpg(Box::new(DdpgController::new(
+                    method.name(),
                     agent,
-                })),
+                    c.train.learner_inputs(),
+                ))),
             ),
             Some((state, None)) if !method.is_ddpg() => (state, new_controller(plan.seed)?),
             Some(_) => {
@@ -603,6 +645,10 @@ fn write_trial_outputs(
             ("method", method.name().to_string()),
             ("trial", trial.to_string()),
             ("episodes", episodes.to_string()),
+            (
+                crate::control::inputs::EXTRAS_META,
+                ctx.config.train.learner_inputs().to_meta(),
+            ),
         ];
         agent
             .actor()

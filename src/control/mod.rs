@@ -12,6 +12,7 @@
 //! counts.
 
 pub mod feedback;
+pub mod inputs;
 
 use std::path::PathBuf;
 use std::str::FromStr;
@@ -21,6 +22,7 @@ use serde::Serialize;
 use crate::nn::policy::Actor;
 use crate::rl::{Env, EnvError, Step};
 use crate::task::{StepInfo, SupportPhase, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
+use inputs::LearnerInputs;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ControlError {
@@ -236,29 +238,40 @@ impl LoadedController {
     }
 }
 
-/// A trained actor, run greedily.
+/// A trained actor, run greedily on the inputs it was trained on.
 #[derive(Clone)]
 pub struct PolicyController {
     pub name: String,
     pub actor: Actor<f32>,
+    pub inputs: LearnerInputs,
 }
 
 impl PolicyController {
-    /// Loads an actor file, checking it against the environment's dimensions.
+    /// Loads an actor file, checking it against the environment's state dimension plus
+    /// the extras the file names (`observation_extras` metadata; none: the state alone).
     pub fn load(
         path: &std::path::Path,
-        obs_dim: usize,
+        state_dim: usize,
         action_dim: usize,
         action_bound: f64,
     ) -> Result<Self, ControllerLoadError> {
         let name = format!("policy:{}", path.display());
-        let actor = Actor::load(path, obs_dim, action_dim, action_bound).map_err(|e| {
-            ControllerLoadError::Invalid {
-                name: name.clone(),
-                message: e.to_string(),
-            }
-        })?;
-        Ok(PolicyController { name, actor })
+        let invalid = |message: String| ControllerLoadError::Invalid {
+            name: name.clone(),
+            message,
+        };
+        let (actor, meta) =
+            Actor::load_with_meta(path, inputs::EXTRAS_META).map_err(|e| invalid(e.to_string()))?;
+        let inputs = LearnerInputs::from_meta(meta.as_deref())
+            .map_err(|e| invalid(format!("{}: {e}", path.display())))?;
+        actor
+            .check_dims(state_dim + inputs.extra_dim(), action_dim, action_bound)
+            .map_err(|e| invalid(format!("{}: {e}", path.display())))?;
+        Ok(PolicyController {
+            name,
+            actor,
+            inputs,
+        })
     }
 }
 
@@ -267,8 +280,9 @@ impl Controller for PolicyController {
         self.name.clone()
     }
 
-    fn act(&mut self, observation: &[f64], _info: &StepInfo) -> Result<Vec<f64>, ControlError> {
-        self.actor.act(observation).map_err(|e| ControlError::Act {
+    fn act(&mut self, observation: &[f64], info: &StepInfo) -> Result<Vec<f64>, ControlError> {
+        let input = self.inputs.input(observation, info);
+        self.actor.act(&input).map_err(|e| ControlError::Act {
             name: self.name.clone(),
             message: e.to_string(),
         })

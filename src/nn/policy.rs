@@ -333,6 +333,59 @@ impl Actor<f32> {
         Self::read_from(&r, "")
     }
 
+    /// Reads an actor file, unchecked, with the metadata value under `key` if present.
+    pub fn load_with_meta(path: &Path, key: &str) -> Result<(Self, Option<String>), NnError> {
+        let bytes = crate::artifact::read_bytes(path)?;
+        let source = path.display().to_string();
+        let meta = TensorReader::parse(&bytes, &source)?
+            .meta_opt(key)
+            .map(str::to_string);
+        Ok((Self::from_bytes(&bytes, &source)?, meta))
+    }
+
+    /// The same policy taking `extra_mean.len()` more inputs after its own, normalised
+    /// with `extra_mean` and `extra_std`: the first layer's weights for them are zero, so
+    /// its actions are unchanged until training gives them weight.
+    pub fn with_extra_inputs(
+        &self,
+        extra_mean: &[f64],
+        extra_std: &[f64],
+    ) -> Result<Self, NnError> {
+        if extra_mean.len() != extra_std.len() {
+            return Err(NnError::Dimension {
+                what: "extra input std",
+                expected: extra_mean.len(),
+                got: extra_std.len(),
+            });
+        }
+        let old_in = self.obs_dim();
+        let extra = extra_mean.len();
+        let mut spec = self.net.spec().clone();
+        spec.sizes[0] = old_in + extra;
+        let mut net = Mlp::zeros(spec)?;
+        let mut params = net.params().to_vec();
+        let (old_layers, new_layers) = (self.net.layers(), net.layers());
+        let old_params = self.net.params();
+        for (k, (o, n)) in old_layers.iter().zip(new_layers).enumerate() {
+            if k == 0 {
+                for r in 0..o.fan_out {
+                    let src = &old_params[o.weight_offset + r * o.fan_in..][..o.fan_in];
+                    params[n.weight_offset + r * n.fan_in..][..o.fan_in].copy_from_slice(src);
+                }
+                params[n.bias_offset..n.end()].copy_from_slice(&old_params[o.bias_offset..o.end()]);
+            } else {
+                params[n.weight_offset..n.end()]
+                    .copy_from_slice(&old_params[o.weight_offset..o.end()]);
+            }
+        }
+        net.set_params(&params)?;
+        let extra_norm = Normalizer::<f32>::new(extra_mean, extra_std)?;
+        let mut norm = self.norm.clone();
+        norm.mean.extend(extra_norm.mean);
+        norm.std.extend(extra_norm.std);
+        Self::from_parts(net, norm, self.action_bound())
+    }
+
     /// Loads an actor file and checks it against the environment's dimensions and bound.
     pub fn load(
         path: &Path,

@@ -385,3 +385,34 @@ fn bad_inputs_and_bad_files_give_errors_not_panics() {
     assert!(Normalizer::<f32>::new(&[0.0, f64::NAN], &[1.0, 1.0]).is_err());
     assert!(Normalizer::<f32>::new(&[0.0], &[1.0, 1.0]).is_err());
 }
+
+#[test]
+fn an_actor_with_extra_inputs_acts_as_before_whatever_the_extras_and_learns_on_them() {
+    let mut r = rng(40);
+    let norm = Normalizer::<f32>::new(&[0.1, -0.2, 0.3], &[0.5, 1.0, 2.0]).unwrap();
+    let mut actor = Actor::<f32>::new(norm, &[8, 6], 2, 0.1, &mut r).unwrap();
+    let mut wide = actor.with_extra_inputs(&[0.0, 1.0], &[0.5, 2.0]).unwrap();
+    assert_eq!((wide.obs_dim(), wide.action_dim()), (5, 2));
+    assert_eq!(wide.norm.mean[3..], [0.0, 1.0]);
+    assert_eq!(wide.norm.std[3..], [0.5, 2.0]);
+    for _ in 0..20 {
+        let s = random_vec(&mut r, 3, 1.0);
+        let extras = random_vec(&mut r, 2, 5.0);
+        let a = actor.act(&s).unwrap();
+        let b = wide.act(&[s.clone(), extras].concat()).unwrap();
+        assert!(rel_err(&b, &a) < 1e-6, "{a:?} vs {b:?}");
+    }
+    // The new inputs have gradients (zero weights, not cut off): the first layer's
+    // gradient w.r.t. them is non-zero after a backward pass.
+    let obs: Vec<f32> = [0.2f32, 0.1, -0.3, 0.7, -0.4].to_vec();
+    wide.forward(&obs, 1).unwrap();
+    wide.backward(&[1.0, -1.0]).unwrap();
+    let first = wide.net.layers()[0];
+    let g = &wide.net.grads()[first.weight_offset..first.bias_offset];
+    let extra_grads: f32 = (0..first.fan_out)
+        .map(|row| g[row * first.fan_in + 3].abs() + g[row * first.fan_in + 4].abs())
+        .sum();
+    assert!(extra_grads > 0.0);
+    // Mismatched statistics are refused.
+    assert!(actor.with_extra_inputs(&[0.0], &[1.0, 1.0]).is_err());
+}

@@ -89,6 +89,17 @@ impl ReplayBuffer {
         self.len = (self.len + 1).min(self.capacity);
     }
 
+    /// The observations of stored slot `i` (< `len`): (obs, next_obs), as stored (f32).
+    pub fn observations(&self, i: usize) -> Option<(&[f32], &[f32])> {
+        let od = self.obs_dim;
+        (i < self.len).then(|| {
+            (
+                &self.obs[i * od..(i + 1) * od],
+                &self.next_obs[i * od..(i + 1) * od],
+            )
+        })
+    }
+
     /// Fills `batch` with `size` transitions drawn uniformly (with replacement).
     pub fn sample(&self, size: usize, rng: &mut crate::seeding::Rng, batch: &mut Batch) {
         assert!(self.len > 0, "sample from an empty replay buffer");

@@ -124,6 +124,17 @@ impl NominalGait {
         ([hip_x, hip_y, c.hip_height_m], left, right, phase, label, n)
     }
 
+    /// Where the gait is in its two-step cycle at `t_s`, in [0, 1): 0 at the start of a
+    /// left-support step, 0.5 at the start of a right-support one; 0 before the walk.
+    pub fn cycle_phase(&self, t_s: f64) -> f64 {
+        let tau = t_s - self.cfg.start_delay_s;
+        if tau < 0.0 {
+            return 0.0;
+        }
+        let cycles = tau / (2.0 * self.cfg.step_period_s);
+        cycles - cycles.floor()
+    }
+
     /// Joint targets and phase at time `t_s` since the episode start.
     pub fn sample(&self, t_s: f64) -> Result<GaitSample, SimError> {
         let (hip, left, right, phase, support, step_index) = self.positions(t_s);
@@ -188,6 +199,27 @@ mod tests {
             cfg.start_delay_s + (3.0 - 0.25 * cfg.double_support_fraction) * cfg.step_period_s;
         let (_, _, _, phase, support, _) = gait.positions(late);
         assert_eq!((phase, support), (SupportPhase::Double, Foot::Right));
+    }
+
+    #[test]
+    fn the_cycle_phase_names_the_support_foot_of_single_support() {
+        let cfg = GaitConfig::default();
+        let gait = NominalGait::new(&cfg).unwrap();
+        assert_eq!(gait.cycle_phase(0.0), 0.0);
+        for i in 0..400 {
+            let t = cfg.start_delay_s + 0.01 + 0.02 * i as f64;
+            let phase = gait.cycle_phase(t);
+            assert!((0.0..1.0).contains(&phase), "{phase}");
+            let s = gait.sample(t).unwrap();
+            if s.phase == SupportPhase::Single {
+                let expected = if phase < 0.5 { Foot::Left } else { Foot::Right };
+                assert_eq!(s.support, expected, "t = {t}, phase {phase}");
+            }
+        }
+        // Two steps make one cycle.
+        let t = cfg.start_delay_s + 0.3;
+        let later = gait.cycle_phase(t + 2.0 * cfg.step_period_s);
+        assert!((gait.cycle_phase(t) - later).abs() < 1e-9);
     }
 
     #[test]

@@ -253,6 +253,8 @@ impl BalanceEnv {
             platform_pitch_rad: pitch,
             platform_roll_rad: roll,
             fell: self.fall.is_some(),
+            gait_cycle_phase: self.gait.cycle_phase(self.world.time_s()),
+            offset_rad: self.offset,
         };
     }
 

@@ -80,6 +80,14 @@ pub struct StepInfo {
     pub platform_roll_rad: f64,
     /// The robot fell at this step.
     pub fell: bool,
+    /// Where the gait is in its two-step cycle, in [0, 1): 0 at the start of a left-support
+    /// step, 0.5 at the start of a right-support one (0 before the walk starts).
+    #[serde(default)]
+    pub gait_cycle_phase: f64,
+    /// The offset the action holds on each joint target at this step (rad,
+    /// `JOINT_NAMES` order; `task.action_mode` says how actions build it).
+    #[serde(default)]
+    pub offset_rad: [f64; ACTION_DIM],
 }
 
 impl StepInfo {
@@ -98,6 +106,8 @@ impl StepInfo {
             platform_pitch_rad: 0.0,
             platform_roll_rad: 0.0,
             fell: false,
+            gait_cycle_phase: 0.0,
+            offset_rad: [0.0; ACTION_DIM],
         }
     }
 }

@@ -57,6 +57,8 @@ mod tests {
             platform_pitch_rad: 0.0,
             platform_roll_rad: 0.0,
             fell: false,
+            gait_cycle_phase: 0.0,
+            offset_rad: [0.0; 10],
         }
     }
 

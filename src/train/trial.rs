@@ -25,6 +25,7 @@ use super::record::{
     CopCollector, CopSample, EpisodeRecord, EvalRecord, EVAL_COLUMNS, RECORD_COLUMNS,
 };
 use super::TrainError;
+use crate::control::inputs::LearnerInputs;
 use crate::control::{run_episode, ControlError, Controller, StepObserver};
 use crate::nn::io::{TensorReader, TensorWriter};
 use crate::rl::{Ddpg, Env, Step};
@@ -40,10 +41,24 @@ pub const STREAM_AGENT: u64 = 1;
 pub const TRIAL_CHECKPOINT_FORMAT: &str = "naohrl-train-trial-v2";
 
 /// DDPG as a [`Controller`] for training: acts with its exploration noise and learns from
-/// every step.
+/// every step, on the state and the configured extras (`control::inputs`).
 pub struct DdpgController {
     pub name: String,
     pub agent: Ddpg,
+    pub inputs: LearnerInputs,
+    /// The input the last action was chosen on: the transition's first half.
+    last_input: Option<Vec<f64>>,
+}
+
+impl DdpgController {
+    pub fn new(name: &str, agent: Ddpg, inputs: LearnerInputs) -> DdpgController {
+        DdpgController {
+            name: name.to_string(),
+            agent,
+            inputs,
+            last_input: None,
+        }
+    }
 }
 
 impl Controller for DdpgController {
@@ -51,11 +66,18 @@ impl Controller for DdpgController {
         self.name.clone()
     }
 
-    fn act(&mut self, observation: &[f64], _info: &StepInfo) -> Result<Vec<f64>, ControlError> {
-        self.agent.act(observation).map_err(|e| ControlError::Act {
+    fn begin_episode(&mut self) {
+        self.last_input = None;
+    }
+
+    fn act(&mut self, observation: &[f64], info: &StepInfo) -> Result<Vec<f64>, ControlError> {
+        let input = self.inputs.input(observation, info);
+        let action = self.agent.act(&input).map_err(|e| ControlError::Act {
             name: self.name.clone(),
             message: e.to_string(),
-        })
+        })?;
+        self.last_input = Some(input);
+        Ok(action)
     }
 
     /// The actor alone, run greedily.
@@ -63,6 +85,7 @@ impl Controller for DdpgController {
         Box::new(crate::control::PolicyController {
             name: self.name.clone(),
             actor: self.agent.actor().clone(),
+            inputs: self.inputs.clone(),
         })
     }
 
@@ -72,14 +95,20 @@ impl Controller for DdpgController {
         action: &[f64],
         step: &Step<StepInfo>,
     ) -> Result<(), ControlError> {
+        let input = match self.last_input.take() {
+            Some(input) => input,
+            // Only a caller that skips `act` gets here; the state alone is then all there is.
+            None if self.inputs.is_state_only() => observation.to_vec(),
+            None => {
+                return Err(ControlError::Learn {
+                    name: self.name.clone(),
+                    message: "a transition without the action's input (learn before act)".into(),
+                })
+            }
+        };
+        let next_input = self.inputs.input(&step.observation, &step.info);
         self.agent
-            .observe(
-                observation,
-                action,
-                step.reward,
-                &step.observation,
-                step.terminated,
-            )
+            .observe(&input, action, step.reward, &next_input, step.terminated)
             .map(|_| ())
             .map_err(|e| ControlError::Learn {
                 name: self.name.clone(),
@@ -456,4 +485,73 @@ pub fn read_checkpoint(
         None
     };
     Ok((state, agent))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::inputs::ObservationExtra;
+    use crate::nn::Normalizer;
+    use crate::rl::ddpg_config::DdpgConfig;
+    use crate::sim::config::{GaitConfig, SimConfig};
+    use crate::sim::PlatformSpec;
+    use crate::task::config::TaskConfig;
+    use crate::task::{BalanceEnv, ACTION_DIM, STATE_DIM};
+
+    #[test]
+    fn ddpg_learns_on_the_state_and_its_extras_and_transitions_chain() {
+        let mut env = BalanceEnv::new(
+            &SimConfig::default(),
+            &GaitConfig::default(),
+            &TaskConfig::default(),
+            PlatformSpec::FLAT,
+        )
+        .unwrap();
+        let inputs =
+            LearnerInputs::new(&[ObservationExtra::GaitPhase, ObservationExtra::Offset]).unwrap();
+        let dim = inputs.dim();
+        assert_eq!(dim, STATE_DIM + 12);
+        let config = DdpgConfig {
+            actor_hidden: vec![8],
+            critic_hidden: vec![8],
+            batch_size: 4,
+            learning_starts: 8,
+            random_steps: 0,
+            ..DdpgConfig::default()
+        };
+        let agent = Ddpg::new(
+            config.clone(),
+            Normalizer::identity(dim),
+            ACTION_DIM,
+            config.action_bound_rad,
+            crate::seeding::rng_for(3, &[]),
+        )
+        .unwrap();
+        let mut c = DdpgController::new("test", agent, inputs);
+        let stats = run_episode(&mut env, &mut c, 11, 30, &mut ()).unwrap();
+        assert_eq!(stats.steps, 30);
+        let replay = c.agent.replay();
+        assert_eq!(replay.len(), 30);
+        for i in 0..29 {
+            let (obs, next) = replay.observations(i).unwrap();
+            assert_eq!(obs.len(), dim);
+            // One step's next input is the next step's input: extras included.
+            assert_eq!(next, replay.observations(i + 1).unwrap().0, "step {i}");
+        }
+        // The offset extras are the offsets the environment held (per-step: the action).
+        let (_, last_next) = replay.observations(29).unwrap();
+        let offsets: Vec<f64> = last_next[STATE_DIM + 2..]
+            .iter()
+            .map(|&v| v as f64)
+            .collect();
+        let held = env.info().offset_rad;
+        for (a, b) in offsets.iter().zip(held) {
+            assert!((a - b).abs() < 1e-6, "{offsets:?} vs {held:?}");
+        }
+        assert!(offsets.iter().any(|&v| v != 0.0));
+        // The greedy copy runs on the same inputs.
+        let mut frozen = c.frozen();
+        let stats = run_episode(&mut env, frozen.as_mut(), 12, 5, &mut ()).unwrap();
+        assert_eq!(stats.steps, 5);
+    }
 }

@@ -1,0 +1,280 @@
+//! What a learner sees: the balance task's 12-d state (the paper's: CoP and joint angles),
+//! optionally followed by extras from the same instant's [`StepInfo`]
+//! (`train.observation_extras`). The extras are a named departure from the paper:
+//!
+//! - `gait-phase` (2): sin and cos of the gait's two-step cycle. The state alone does not
+//!   say where in the step the robot is, and the CoP's response to an action depends on it.
+//! - `support-foot` (1): +1 on the left foot, −1 on the right.
+//! - `swing-load` (1): the swing foot's share of the FSR load, which tells physical single
+//!   support (the steps the reward counts) from double support.
+//! - `offset` (10): the offset the action holds on each joint. In the `low-pass` and
+//!   `accumulated` action modes the offset is state the policy builds up; without it the
+//!   policy cannot see how far it has already leaned.
+//!
+//! The same [`LearnerInputs`] is applied when DDPG acts and learns, when its actor is
+//! evaluated and when an actor file is rolled out (the file records its extras), so the
+//! inputs a policy was trained on are the inputs it is run on.
+
+use std::fmt;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use crate::task::{Foot, StepInfo, ACTION_DIM, STATE_DIM};
+
+/// One extra input group.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ObservationExtra {
+    GaitPhase,
+    SupportFoot,
+    SwingLoad,
+    Offset,
+}
+
+impl ObservationExtra {
+    pub const ALL: [ObservationExtra; 4] = [
+        ObservationExtra::GaitPhase,
+        ObservationExtra::SupportFoot,
+        ObservationExtra::SwingLoad,
+        ObservationExtra::Offset,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            ObservationExtra::GaitPhase => "gait-phase",
+            ObservationExtra::SupportFoot => "support-foot",
+            ObservationExtra::SwingLoad => "swing-load",
+            ObservationExtra::Offset => "offset",
+        }
+    }
+
+    /// Components this group adds.
+    pub fn dim(self) -> usize {
+        match self {
+            ObservationExtra::GaitPhase => 2,
+            ObservationExtra::SupportFoot | ObservationExtra::SwingLoad => 1,
+            ObservationExtra::Offset => ACTION_DIM,
+        }
+    }
+
+    /// Input names with units, in order.
+    fn component_names(self) -> Vec<String> {
+        match self {
+            ObservationExtra::GaitPhase => vec!["gait_phase_sin".into(), "gait_phase_cos".into()],
+            ObservationExtra::SupportFoot => vec!["support_foot_sign".into()],
+            ObservationExtra::SwingLoad => vec!["swing_load_fraction".into()],
+            ObservationExtra::Offset => crate::task::layout::JOINT_NAMES
+                .iter()
+                .map(|j| format!("offset_{j}_rad"))
+                .collect(),
+        }
+    }
+
+    /// A fixed scaling for the input normaliser: (mean, std) per component, from each
+    /// group's range (sin/cos in [−1, 1], a sign, a share in [0, 1], offsets of a few
+    /// hundredths of a radian).
+    fn scale(self) -> (f64, f64) {
+        match self {
+            ObservationExtra::GaitPhase => (0.0, 0.7),
+            ObservationExtra::SupportFoot => (0.0, 1.0),
+            ObservationExtra::SwingLoad => (0.2, 0.3),
+            ObservationExtra::Offset => (0.0, 0.05),
+        }
+    }
+
+    fn push(self, info: &StepInfo, out: &mut Vec<f64>) {
+        match self {
+            ObservationExtra::GaitPhase => {
+                let angle = std::f64::consts::TAU * info.gait_cycle_phase;
+                out.push(angle.sin());
+                out.push(angle.cos());
+            }
+            ObservationExtra::SupportFoot => out.push(match info.support_foot {
+                Foot::Left => 1.0,
+                Foot::Right => -1.0,
+            }),
+            ObservationExtra::SwingLoad => out.push(info.swing_load_fraction),
+            ObservationExtra::Offset => out.extend_from_slice(&info.offset_rad),
+        }
+    }
+}
+
+impl fmt::Display for ObservationExtra {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for ObservationExtra {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        ObservationExtra::ALL
+            .into_iter()
+            .find(|e| e.name() == s.trim())
+            .ok_or_else(|| {
+                format!(
+                    "unknown observation extra {s:?} (expected one of: {})",
+                    ObservationExtra::ALL.map(|e| e.name()).join(", ")
+                )
+            })
+    }
+}
+
+/// The inputs of a learner: the state, then its extras in the configured order.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct LearnerInputs {
+    extras: Vec<ObservationExtra>,
+}
+
+impl LearnerInputs {
+    /// Refuses a repeated group (it would only duplicate inputs).
+    pub fn new(extras: &[ObservationExtra]) -> Result<LearnerInputs, String> {
+        for (i, e) in extras.iter().enumerate() {
+            if extras[..i].contains(e) {
+                return Err(format!("observation extra {e} is listed twice"));
+            }
+        }
+        Ok(LearnerInputs {
+            extras: extras.to_vec(),
+        })
+    }
+
+    /// The paper's inputs: the state alone.
+    pub fn state_only() -> LearnerInputs {
+        LearnerInputs::default()
+    }
+
+    pub fn extras(&self) -> &[ObservationExtra] {
+        &self.extras
+    }
+
+    pub fn is_state_only(&self) -> bool {
+        self.extras.is_empty()
+    }
+
+    /// Extra components beyond the state.
+    pub fn extra_dim(&self) -> usize {
+        self.extras.iter().map(|e| e.dim()).sum()
+    }
+
+    /// The learner's input dimension.
+    pub fn dim(&self) -> usize {
+        STATE_DIM + self.extra_dim()
+    }
+
+    /// The extras' input names with units, in order.
+    pub fn extra_names(&self) -> Vec<String> {
+        self.extras
+            .iter()
+            .flat_map(|e| e.component_names())
+            .collect()
+    }
+
+    /// Normaliser (mean, std) of the extra components.
+    pub fn extra_scale(&self) -> (Vec<f64>, Vec<f64>) {
+        let mut mean = Vec::with_capacity(self.extra_dim());
+        let mut std = Vec::with_capacity(self.extra_dim());
+        for e in &self.extras {
+            let (m, s) = e.scale();
+            mean.extend(std::iter::repeat_n(m, e.dim()));
+            std.extend(std::iter::repeat_n(s, e.dim()));
+        }
+        (mean, std)
+    }
+
+    /// The learner's input at the instant of `observation` and `info`.
+    pub fn input(&self, observation: &[f64], info: &StepInfo) -> Vec<f64> {
+        let mut out = Vec::with_capacity(observation.len() + self.extra_dim());
+        out.extend_from_slice(observation);
+        for e in &self.extras {
+            e.push(info, &mut out);
+        }
+        out
+    }
+
+    /// The `observation_extras` metadata of an actor file ("" for the state alone).
+    pub fn to_meta(&self) -> String {
+        self.extras
+            .iter()
+            .map(|e| e.name())
+            .collect::<Vec<_>>()
+            .join(",")
+    }
+
+    /// Reads [`LearnerInputs::to_meta`] back (a missing entry: the state alone).
+    pub fn from_meta(meta: Option<&str>) -> Result<LearnerInputs, String> {
+        let extras = match meta.map(str::trim) {
+            None | Some("") => Vec::new(),
+            Some(list) => list
+                .split(',')
+                .map(str::parse)
+                .collect::<Result<Vec<_>, _>>()?,
+        };
+        LearnerInputs::new(&extras)
+    }
+}
+
+/// The metadata key of an actor file that names its extras.
+pub const EXTRAS_META: &str = "observation_extras";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::task::SupportPhase;
+
+    #[test]
+    fn extras_follow_the_state_in_order_with_their_documented_values() {
+        let info = StepInfo {
+            phase: SupportPhase::Single,
+            support_foot: Foot::Right,
+            swing_load_fraction: 0.25,
+            gait_cycle_phase: 0.75,
+            offset_rad: [
+                0.01, 0.02, 0.03, 0.04, 0.05, -0.01, -0.02, -0.03, -0.04, -0.05,
+            ],
+            ..StepInfo::standing(Foot::Right)
+        };
+        let state: Vec<f64> = (0..STATE_DIM).map(|i| i as f64).collect();
+        let inputs = LearnerInputs::new(&ObservationExtra::ALL).unwrap();
+        assert_eq!(inputs.dim(), STATE_DIM + 2 + 1 + 1 + 10);
+        let x = inputs.input(&state, &info);
+        assert_eq!(x.len(), inputs.dim());
+        assert_eq!(&x[..STATE_DIM], &state[..]);
+        // 0.75 of the cycle: angle 3π/2, sin −1, cos 0.
+        assert!((x[12] + 1.0).abs() < 1e-15 && x[13].abs() < 1e-15);
+        assert_eq!(x[14], -1.0);
+        assert_eq!(x[15], 0.25);
+        assert_eq!(&x[16..], &info.offset_rad[..]);
+        assert_eq!(inputs.extra_names().len(), inputs.extra_dim());
+        let (mean, std) = inputs.extra_scale();
+        assert_eq!((mean.len(), std.len()), (14, 14));
+        assert!(std.iter().all(|&s| s > 0.0));
+        // The state alone is the paper's input.
+        let paper = LearnerInputs::state_only();
+        assert_eq!(paper.input(&state, &info), state);
+        assert_eq!(paper.dim(), STATE_DIM);
+    }
+
+    #[test]
+    fn metadata_round_trips_and_bad_lists_are_refused() {
+        let inputs =
+            LearnerInputs::new(&[ObservationExtra::Offset, ObservationExtra::GaitPhase]).unwrap();
+        assert_eq!(inputs.to_meta(), "offset,gait-phase");
+        assert_eq!(
+            LearnerInputs::from_meta(Some(&inputs.to_meta())).unwrap(),
+            inputs
+        );
+        assert!(LearnerInputs::from_meta(None).unwrap().is_state_only());
+        assert!(LearnerInputs::from_meta(Some("")).unwrap().is_state_only());
+        assert!(LearnerInputs::from_meta(Some("offset,phase"))
+            .unwrap_err()
+            .contains("unknown observation extra \"phase\""));
+        assert!(
+            LearnerInputs::new(&[ObservationExtra::Offset, ObservationExtra::Offset])
+                .unwrap_err()
+                .contains("listed twice")
+        );
+    }
+}
