@@ -76,6 +76,8 @@ pub struct Ddpg {
     critic_opt: Adam<f32>,
     /// The second critic, its target and optimiser (`ddpg.twin_critics`).
     twin: Option<Box<TwinCritic>>,
+    /// The actor the agent started from, μ₀ of `ddpg.prior_l2` (kept only when it is on).
+    prior: Option<Box<Actor<f32>>>,
     replay: ReplayBuffer,
     rng: Rng,
     /// Environment steps observed.
@@ -211,7 +213,9 @@ impl Ddpg {
             None
         };
         let replay = ReplayBuffer::new(config.replay_capacity, obs_dim, action_dim);
+        let prior = (config.prior_l2 > 0.0).then(|| Box::new(actor.clone()));
         Ok(Ddpg {
+            prior,
             actor_target: actor.clone(),
             critic_target: critic.clone(),
             actor,
@@ -436,6 +440,18 @@ impl Ddpg {
                 }
                 loss += self.config.action_l2 * penalty / (n * self.action_dim) as f64;
             }
+            if let Some(prior) = &mut self.prior {
+                let lambda = self.config.prior_l2 as f32;
+                let b = self.action_bound as f32;
+                let scale = 2.0 * lambda * inv_n / (self.action_dim as f32 * b * b);
+                let start = prior.forward(&batch.obs, n)?;
+                let mut distance = 0.0f64;
+                for ((g, &a), &a0) in action_grad.iter_mut().zip(&self.policy_actions).zip(start) {
+                    *g += scale * (a - a0);
+                    distance += ((a - a0) / b).powi(2) as f64;
+                }
+                loss += self.config.prior_l2 * distance / (n * self.action_dim) as f64;
+            }
             self.actor.backward(&action_grad)?;
             self.action_grad = action_grad;
             let (p, g) = self.actor.net.params_and_grads_mut();
@@ -482,6 +498,9 @@ impl Ddpg {
             t.critic.write_into(w, "critic2.");
             t.target.write_into(w, "critic2_target.");
             t.opt.write_into(w, "critic2_opt.");
+        }
+        if let Some(prior) = &self.prior {
+            prior.write_into(w, "actor_prior.");
         }
         self.replay.write_into(w);
         w.put_meta("env_steps", self.env_steps.to_string());
@@ -534,6 +553,15 @@ impl Ddpg {
         } else {
             None
         };
+        let prior = if config.prior_l2 > 0.0 {
+            let prior = Actor::read_from(r, "actor_prior.")?;
+            if prior.net.spec() != actor.net.spec() {
+                return Err(NnError::format(r.source(), "the prior actor differs in shape").into());
+            }
+            Some(Box::new(prior))
+        } else {
+            None
+        };
         let replay = ReplayBuffer::read_from(r, obs_dim, action_dim)?;
         let bad = |what: &str| NnError::format(r.source(), format!("metadata {what} is malformed"));
         let seed_hex = r.meta("rng.seed")?;
@@ -561,6 +589,7 @@ impl Ddpg {
             actor_opt,
             critic_opt,
             twin,
+            prior,
             replay,
             rng,
             env_steps: r.meta_parse("env_steps")?,
@@ -600,6 +629,13 @@ impl Ddpg {
                     bits(a.critic.net.params()) == bits(b.critic.net.params())
                         && bits(a.target.net.params()) == bits(b.target.net.params())
                         && a.opt == b.opt
+                }
+                (None, None) => true,
+                _ => false,
+            }
+            && match (&self.prior, &other.prior) {
+                (Some(a), Some(b)) => {
+                    bits(a.net.params()) == bits(b.net.params()) && a.norm == b.norm
                 }
                 (None, None) => true,
                 _ => false,

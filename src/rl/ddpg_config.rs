@@ -20,6 +20,7 @@
 //! | `max_grad_norm` | clip each network's global gradient norm to this; 0 = off | 0 | ≥ 0 |
 //! | `actor_delay_updates` | critic-only updates before the actor learns | 0 | ≥ 0 |
 //! | `action_l2` | weight λ of λ·mean (a/bound)² in the actor's loss | 0 | ≥ 0 |
+//! | `prior_l2` | weight λ₀ of λ₀·mean ((a − μ₀(s))/bound)² in the actor's loss, μ₀ the starting actor | 0 | ≥ 0 |
 //! | `action_bound_rad` | output bound of the robot's actor (rad per joint) | 0.1 | (0, 0.1] |
 //!
 //! The paper's L2 weight decay on the critic (1e-2) and Ornstein-Uhlenbeck noise are left
@@ -71,6 +72,12 @@ pub struct DdpgConfig {
     /// (default 0). It keeps the policy at the nominal gait (a = 0) wherever the critic
     /// does not show a clear gain.
     pub action_l2: f64,
+    /// Weight λ₀ of λ₀·mean_d ((a_d − μ₀(s)_d) / bound)² added to the actor's loss, μ₀ the
+    /// actor the agent started from (for `hrl` the pretrained one; default 0: the paper's
+    /// DDPG). The actor then moves from its start only where the critic's gain outweighs
+    /// the distance, so fine-tuning cannot wander far from a good prior on a critic that
+    /// is still wrong. A departure from the paper.
+    pub prior_l2: f64,
     /// Bound of the robot's learned actor, tanh × this (rad per joint, default 0.1, at
     /// most the environment's 0.1). Used by `pretrain` and `train`; a tighter bound keeps
     /// a policy whose critic is still wrong from tipping the robot over.
@@ -110,6 +117,7 @@ impl Default for DdpgConfig {
             max_grad_norm: 0.0,
             actor_delay_updates: 0,
             action_l2: 0.0,
+            prior_l2: 0.0,
             action_bound_rad: crate::task::layout::ACTION_BOUND_RAD,
             twin_critics: false,
             target_noise_std: 0.0,
@@ -203,6 +211,7 @@ impl DdpgConfig {
             ("noise_std_final", self.noise_std_final),
             ("max_grad_norm", self.max_grad_norm),
             ("action_l2", self.action_l2),
+            ("prior_l2", self.prior_l2),
         ] {
             check(
                 s >= 0.0 && s.is_finite(),

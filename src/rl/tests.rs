@@ -132,6 +132,51 @@ fn td3_checkpoint_and_resume_continue_bit_identically() {
 }
 
 #[test]
+fn prior_regularised_checkpoint_and_resume_continue_bit_identically() {
+    checkpoint_and_resume_with(DdpgConfig {
+        prior_l2: 0.5,
+        ..tiny_config()
+    });
+}
+
+#[test]
+fn the_prior_penalty_holds_the_actor_between_its_start_and_the_action_penalty() {
+    // On the action-blind task the actor minimises λ·a² + λ₀·(a − a₀)² (bound 1), whose
+    // minimum is a = λ₀·a₀ / (λ + λ₀): with λ = λ₀ = 1, half way from a₀ ≈ 0.6 to 0.
+    let base = DdpgConfig {
+        noise_std: 0.0,
+        noise_std_final: 0.0,
+        random_steps: 0,
+        action_l2: 1.0,
+        ..tiny_config()
+    };
+    let (start, pulled) = actor_output_after(base.clone(), 3000);
+    let (_, held) = actor_output_after(
+        DdpgConfig {
+            prior_l2: 1.0,
+            ..base.clone()
+        },
+        3000,
+    );
+    let expected = 0.5 * start;
+    assert!(pulled.abs() < 0.05, "without the prior: {pulled}");
+    assert!(
+        (held - expected).abs() < 0.05,
+        "with the prior: {held}, expected {expected}"
+    );
+    // Only the prior penalty: the actor stays at its start.
+    let (start, kept) = actor_output_after(
+        DdpgConfig {
+            action_l2: 0.0,
+            prior_l2: 1.0,
+            ..base
+        },
+        3000,
+    );
+    assert!((kept - start).abs() < 0.05, "{kept} vs {start}");
+}
+
+#[test]
 fn twin_critic_targets_take_the_minimum_and_stop_at_a_terminal_state() {
     let mut out = Vec::new();
     let (reward, terminated) = ([1.0f32, -2.0, 0.5], [0.0f32, 0.0, 1.0]);
