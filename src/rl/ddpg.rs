@@ -78,6 +78,8 @@ pub struct Ddpg {
     twin: Option<Box<TwinCritic>>,
     /// The actor the agent started from, μ₀ of `ddpg.prior_l2` (kept only when it is on).
     prior: Option<Box<Actor<f32>>>,
+    /// Steps waiting to complete an n-step transition.
+    pending: PendingSteps,
     replay: ReplayBuffer,
     rng: Rng,
     /// Environment steps observed.
@@ -101,11 +103,13 @@ struct TwinCritic {
     opt: Adam<f32>,
 }
 
-/// y_k = r_k + γ (1 − terminated_k) min(q1_k, q2_k) (q2 absent: q1): the bootstrapped
-/// targets of one minibatch.
+/// y_k = r_k + γ^h_k (1 − terminated_k) min(q1_k, q2_k) (q2 absent: q1; h_k the
+/// transition's horizon, 1 when `horizon` is absent): the bootstrapped targets of one
+/// minibatch.
 pub fn bootstrap_targets(
     reward: &[f32],
     terminated: &[f32],
+    horizon: Option<&[f32]>,
     next_q1: &[f32],
     next_q2: Option<&[f32]>,
     gamma: f32,
@@ -114,8 +118,19 @@ pub fn bootstrap_targets(
     out.clear();
     out.extend((0..reward.len()).map(|k| {
         let q = next_q2.map_or(next_q1[k], |q2| next_q1[k].min(q2[k]));
-        reward[k] + gamma * (1.0 - terminated[k]) * q
+        // powi(1) is γ itself, so one-step targets are the bits they always were.
+        let discount = horizon.map_or(gamma, |h| gamma.powi(h[k] as i32));
+        reward[k] + discount * (1.0 - terminated[k]) * q
     }));
+}
+
+/// The steps of an n-step transition not yet stored (`ddpg.n_step` > 1).
+#[derive(Debug, Clone, Default, PartialEq)]
+struct PendingSteps {
+    /// (observation, action, reward) of each step, oldest first.
+    steps: std::collections::VecDeque<(Vec<f64>, Vec<f64>, f64)>,
+    /// The observation after the newest step.
+    next_obs: Vec<f64>,
 }
 
 fn check_finite(what: &'static str, values: &[f64]) -> Result<(), RlError> {
@@ -216,6 +231,7 @@ impl Ddpg {
         let prior = (config.prior_l2 > 0.0).then(|| Box::new(actor.clone()));
         Ok(Ddpg {
             prior,
+            pending: PendingSteps::default(),
             actor_target: actor.clone(),
             critic_target: critic.clone(),
             actor,
@@ -294,6 +310,60 @@ impl Ddpg {
         Ok(self.actor.act(obs)?)
     }
 
+    /// An episode ended without a terminal state (a time limit): the steps still waiting
+    /// for their n-step transition are stored with the steps they have (a no-op for
+    /// one-step DDPG). Call it before the next episode's first `observe`.
+    pub fn end_episode(&mut self) {
+        self.store_pending(false);
+    }
+
+    /// Steps waiting for their n-step transition.
+    pub fn pending_steps(&self) -> usize {
+        self.pending.steps.len()
+    }
+
+    fn store_pending(&mut self, terminated: bool) {
+        while !self.pending.steps.is_empty() {
+            self.store_oldest_pending(terminated);
+        }
+    }
+
+    /// The oldest pending step's transition over every pending step, to the newest next
+    /// observation.
+    fn store_oldest_pending(&mut self, terminated: bool) {
+        let gamma = self.config.gamma;
+        let horizon = self.pending.steps.len();
+        let mut ret = 0.0;
+        for (k, (_, _, r)) in self.pending.steps.iter().enumerate() {
+            ret += gamma.powi(k as i32) * r;
+        }
+        let (obs, action, _) = self.pending.steps.pop_front().expect("not empty");
+        self.replay.push_spanning(
+            &obs,
+            &action,
+            ret,
+            &self.pending.next_obs,
+            terminated,
+            horizon,
+        );
+    }
+
+    fn check_transition(
+        &self,
+        obs: &[f64],
+        action: &[f64],
+        reward: f64,
+        next_obs: &[f64],
+    ) -> Result<(), RlError> {
+        check_len("observation", obs, self.obs_dim)?;
+        check_len("next observation", next_obs, self.obs_dim)?;
+        check_len("action", action, self.action_dim)?;
+        check_finite("observation", obs)?;
+        check_finite("next observation", next_obs)?;
+        check_finite("action", action)?;
+        check_finite("reward", &[reward])
+    }
+
     /// Stores a transition collected elsewhere (e.g. an off-line dataset) in the replay
     /// buffer, without counting it as an environment step or updating: learning then
     /// starts from what is known.
@@ -305,13 +375,7 @@ impl Ddpg {
         next_obs: &[f64],
         terminated: bool,
     ) -> Result<(), RlError> {
-        check_len("observation", obs, self.obs_dim)?;
-        check_len("next observation", next_obs, self.obs_dim)?;
-        check_len("action", action, self.action_dim)?;
-        check_finite("observation", obs)?;
-        check_finite("next observation", next_obs)?;
-        check_finite("action", action)?;
-        check_finite("reward", &[reward])?;
+        self.check_transition(obs, action, reward, next_obs)?;
         self.replay.push(obs, action, reward, next_obs, terminated);
         Ok(())
     }
@@ -326,7 +390,20 @@ impl Ddpg {
         next_obs: &[f64],
         terminated: bool,
     ) -> Result<Option<UpdateStats>, RlError> {
-        self.store(obs, action, reward, next_obs, terminated)?;
+        if self.config.n_step == 1 {
+            self.store(obs, action, reward, next_obs, terminated)?;
+        } else {
+            self.check_transition(obs, action, reward, next_obs)?;
+            self.pending
+                .steps
+                .push_back((obs.to_vec(), action.to_vec(), reward));
+            self.pending.next_obs = next_obs.to_vec();
+            if terminated {
+                self.store_pending(true);
+            } else if self.pending.steps.len() == self.config.n_step {
+                self.store_oldest_pending(false);
+            }
+        }
         self.env_steps += 1;
         if self.replay.len() < self.config.learning_starts {
             return Ok(None);
@@ -380,6 +457,7 @@ impl Ddpg {
         bootstrap_targets(
             &batch.reward,
             &batch.terminated,
+            (self.config.n_step > 1).then_some(&batch.horizon[..]),
             &next_q,
             next_q2.as_deref(),
             gamma,
@@ -503,6 +581,21 @@ impl Ddpg {
             prior.write_into(w, "actor_prior.");
         }
         self.replay.write_into(w);
+        if !self.pending.steps.is_empty() {
+            let p = &self.pending;
+            let k = p.steps.len();
+            let flat = |f: &dyn Fn(&(Vec<f64>, Vec<f64>, f64)) -> Vec<f64>| -> Vec<f64> {
+                p.steps.iter().flat_map(f).collect()
+            };
+            w.put("pending.obs", &[k, self.obs_dim], &flat(&|s| s.0.clone()));
+            w.put(
+                "pending.action",
+                &[k, self.action_dim],
+                &flat(&|s| s.1.clone()),
+            );
+            w.put("pending.reward", &[k], &flat(&|s| vec![s.2]));
+            w.put("pending.next_obs", &[self.obs_dim], &p.next_obs);
+        }
         w.put_meta("env_steps", self.env_steps.to_string());
         w.put_meta("updates", self.updates.to_string());
         let seed: String = self
@@ -563,6 +656,24 @@ impl Ddpg {
             None
         };
         let replay = ReplayBuffer::read_from(r, obs_dim, action_dim)?;
+        let mut pending = PendingSteps::default();
+        if r.has("pending.reward") {
+            let k = match r.shape("pending.reward")?[..] {
+                [k] if k < config.n_step => k,
+                _ => return Err(NnError::format(r.source(), "pending steps are malformed").into()),
+            };
+            let reward = r.get::<f64>("pending.reward", &[k])?;
+            let obs = r.get::<f64>("pending.obs", &[k, obs_dim])?;
+            let action = r.get::<f64>("pending.action", &[k, action_dim])?;
+            for i in 0..k {
+                pending.steps.push_back((
+                    obs[i * obs_dim..(i + 1) * obs_dim].to_vec(),
+                    action[i * action_dim..(i + 1) * action_dim].to_vec(),
+                    reward[i],
+                ));
+            }
+            pending.next_obs = r.get::<f64>("pending.next_obs", &[obs_dim])?;
+        }
         let bad = |what: &str| NnError::format(r.source(), format!("metadata {what} is malformed"));
         let seed_hex = r.meta("rng.seed")?;
         if seed_hex.len() != 64 {
@@ -590,6 +701,7 @@ impl Ddpg {
             critic_opt,
             twin,
             prior,
+            pending,
             replay,
             rng,
             env_steps: r.meta_parse("env_steps")?,
@@ -640,6 +752,7 @@ impl Ddpg {
                 (None, None) => true,
                 _ => false,
             }
+            && self.pending == other.pending
             && self.replay == other.replay
             && self.rng == other.rng
             && self.env_steps == other.env_steps

@@ -20,6 +20,7 @@
 //! | `max_grad_norm` | clip each network's global gradient norm to this; 0 = off | 0 | ≥ 0 |
 //! | `actor_delay_updates` | critic-only updates before the actor learns | 0 | ≥ 0 |
 //! | `action_l2` | weight λ of λ·mean (a/bound)² in the actor's loss | 0 | ≥ 0 |
+//! | `n_step` | steps per stored transition: r = Σ_{k<n} γ^k r_k, bootstrap γ^n Q' | 1 | [1, 100] |
 //! | `prior_l2` | weight λ₀ of λ₀·mean ((a − μ₀(s))/bound)² in the actor's loss, μ₀ the starting actor | 0 | ≥ 0 |
 //! | `action_bound_rad` | output bound of the robot's actor (rad per joint) | 0.1 | (0, 0.1] |
 //!
@@ -78,6 +79,13 @@ pub struct DdpgConfig {
     /// the distance, so fine-tuning cannot wander far from a good prior on a critic that
     /// is still wrong. A departure from the paper.
     pub prior_l2: f64,
+    /// Steps per stored transition (n-step returns, Sutton & Barto ch. 7; Rainbow, D4PG):
+    /// r = Σ_{k<n} γ^k r_{t+k}, bootstrapped with γ^n Q'(s_{t+n}, μ'(s_{t+n})); an episode's
+    /// last steps are stored with the steps left (default 1: the paper's one-step DDPG).
+    /// The CoP answers an ankle's move over a few control steps, and the first step's
+    /// answer has the other sign, so a one-step target carries the move's effect back
+    /// only through a still-wrong critic.
+    pub n_step: usize,
     /// Bound of the robot's learned actor, tanh × this (rad per joint, default 0.1, at
     /// most the environment's 0.1). Used by `pretrain` and `train`; a tighter bound keeps
     /// a policy whose critic is still wrong from tipping the robot over.
@@ -118,6 +126,7 @@ impl Default for DdpgConfig {
             actor_delay_updates: 0,
             action_l2: 0.0,
             prior_l2: 0.0,
+            n_step: 1,
             action_bound_rad: crate::task::layout::ACTION_BOUND_RAD,
             twin_critics: false,
             target_noise_std: 0.0,
@@ -205,6 +214,11 @@ impl DdpgConfig {
                 "{} must lie in (0, {env_bound}] (the environment's action bound)",
                 self.action_bound_rad
             ),
+        )?;
+        check(
+            (1..=100).contains(&self.n_step),
+            "n_step",
+            &format!("{} must lie in [1, 100]", self.n_step),
         )?;
         for (k, s) in [
             ("noise_std", self.noise_std),

@@ -1,6 +1,8 @@
-//! A preallocated ring buffer of transitions (s, a, r, s', terminated) in f32, sampled
-//! uniformly with replacement. Only `terminated` is stored: a time-limit cut is not a
-//! terminal state, so it bootstraps like any other step.
+//! A preallocated ring buffer of transitions (s, a, r, s', terminated, horizon) in f32,
+//! sampled uniformly with replacement. Only `terminated` is stored: a time-limit cut is not
+//! a terminal state, so it bootstraps like any other step. `horizon` is the number of
+//! environment steps the transition spans (1, or up to n for n-step returns: r is then the
+//! discounted sum of those steps' rewards and s' the state after the last one).
 
 use rand::RngExt;
 
@@ -17,6 +19,8 @@ pub struct Batch {
     pub next_obs: Vec<f32>,
     /// 1 for a terminal transition, else 0.
     pub terminated: Vec<f32>,
+    /// Environment steps each transition spans (its bootstrap is discounted by γ^horizon).
+    pub horizon: Vec<f32>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -29,6 +33,7 @@ pub struct ReplayBuffer {
     reward: Vec<f32>,
     next_obs: Vec<f32>,
     terminated: Vec<f32>,
+    horizon: Vec<f32>,
     /// Transitions stored (≤ capacity).
     len: usize,
     /// Slot the next transition goes into.
@@ -47,6 +52,7 @@ impl ReplayBuffer {
             reward: vec![0.0; capacity],
             next_obs: vec![0.0; capacity * obs_dim],
             terminated: vec![0.0; capacity],
+            horizon: vec![1.0; capacity],
             len: 0,
             next: 0,
         }
@@ -64,7 +70,8 @@ impl ReplayBuffer {
         self.capacity
     }
 
-    /// Stores one transition (already checked by the caller), overwriting the oldest when full.
+    /// Stores one one-step transition (already checked by the caller), overwriting the
+    /// oldest when full.
     pub fn push(
         &mut self,
         obs: &[f64],
@@ -72,6 +79,20 @@ impl ReplayBuffer {
         reward: f64,
         next_obs: &[f64],
         terminated: bool,
+    ) {
+        self.push_spanning(obs, action, reward, next_obs, terminated, 1);
+    }
+
+    /// Stores a transition spanning `horizon` environment steps (`reward`: their
+    /// discounted sum).
+    pub fn push_spanning(
+        &mut self,
+        obs: &[f64],
+        action: &[f64],
+        reward: f64,
+        next_obs: &[f64],
+        terminated: bool,
+        horizon: usize,
     ) {
         let (od, ad, i) = (self.obs_dim, self.action_dim, self.next);
         for (dst, &v) in self.obs[i * od..(i + 1) * od].iter_mut().zip(obs) {
@@ -85,6 +106,7 @@ impl ReplayBuffer {
         }
         self.reward[i] = reward as f32;
         self.terminated[i] = if terminated { 1.0 } else { 0.0 };
+        self.horizon[i] = horizon as f32;
         self.next = (i + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
     }
@@ -100,6 +122,17 @@ impl ReplayBuffer {
         })
     }
 
+    /// Reward, terminal flag and horizon of stored slot `i` (< `len`).
+    pub fn outcome(&self, i: usize) -> Option<(f32, bool, usize)> {
+        (i < self.len).then(|| {
+            (
+                self.reward[i],
+                self.terminated[i] == 1.0,
+                self.horizon[i] as usize,
+            )
+        })
+    }
+
     /// Fills `batch` with `size` transitions drawn uniformly (with replacement).
     pub fn sample(&self, size: usize, rng: &mut crate::seeding::Rng, batch: &mut Batch) {
         assert!(self.len > 0, "sample from an empty replay buffer");
@@ -111,6 +144,7 @@ impl ReplayBuffer {
             &mut batch.reward,
             &mut batch.next_obs,
             &mut batch.terminated,
+            &mut batch.horizon,
         ] {
             v.clear();
         }
@@ -125,11 +159,13 @@ impl ReplayBuffer {
                 .extend_from_slice(&self.next_obs[i * od..(i + 1) * od]);
             batch.reward.push(self.reward[i]);
             batch.terminated.push(self.terminated[i]);
+            batch.horizon.push(self.horizon[i]);
         }
     }
 
     /// Writes the stored rows: tensors `replay.obs` (len × obs), `replay.action`,
-    /// `replay.reward` (len), `replay.next_obs`, `replay.terminated`; metadata
+    /// `replay.reward` (len), `replay.next_obs`, `replay.terminated`, `replay.horizon`
+    /// (absent in older checkpoints: all 1); metadata
     /// `replay.capacity`, `replay.len`, `replay.next`.
     pub fn write_into(&self, w: &mut TensorWriter) {
         let (n, od, ad) = (self.len, self.obs_dim, self.action_dim);
@@ -138,6 +174,7 @@ impl ReplayBuffer {
         w.put("replay.reward", &[n], &self.reward[..n]);
         w.put("replay.next_obs", &[n, od], &self.next_obs[..n * od]);
         w.put("replay.terminated", &[n], &self.terminated[..n]);
+        w.put("replay.horizon", &[n], &self.horizon[..n]);
         w.put_meta("replay.capacity", self.capacity.to_string());
         w.put_meta("replay.len", n.to_string());
         w.put_meta("replay.next", self.next.to_string());
@@ -161,6 +198,16 @@ impl ReplayBuffer {
         buf.next_obs[..n * obs_dim]
             .copy_from_slice(&r.get::<f32>("replay.next_obs", &[n, obs_dim])?);
         buf.terminated[..n].copy_from_slice(&r.get::<f32>("replay.terminated", &[n])?);
+        if r.has("replay.horizon") {
+            let horizon = r.get::<f32>("replay.horizon", &[n])?;
+            if horizon.iter().any(|&h| !(h >= 1.0 && h.fract() == 0.0)) {
+                return Err(NnError::format(
+                    r.source(),
+                    "replay.horizon holds a value that is not a whole number of steps >= 1",
+                ));
+            }
+            buf.horizon[..n].copy_from_slice(&horizon);
+        }
         buf.len = n;
         buf.next = next;
         Ok(buf)

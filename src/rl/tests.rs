@@ -109,6 +109,7 @@ fn run(
             .unwrap();
         episode_return += step.reward;
         if step.done() {
+            agent.end_episode();
             returns.push(episode_return);
         }
         obs = step.observation;
@@ -129,6 +130,121 @@ fn td3_checkpoint_and_resume_continue_bit_identically() {
         actor_update_every: 2,
         ..tiny_config()
     });
+}
+
+#[test]
+fn n_step_checkpoint_and_resume_mid_episode_continue_bit_identically() {
+    let config = DdpgConfig {
+        n_step: 3,
+        ..tiny_config()
+    };
+    let make = || {
+        Ddpg::new(
+            config.clone(),
+            Normalizer::identity(3),
+            1,
+            2.0,
+            rng_for(9, &[1]),
+        )
+        .unwrap()
+    };
+    let (mut straight, mut env_a) = (make(), Pendulum::new());
+    run(&mut straight, &mut env_a, 400, 0, 7);
+    let (mut first, mut env_b) = (make(), Pendulum::new());
+    run(&mut first, &mut env_b, 151, 0, 7);
+    assert_eq!(first.pending_steps(), 2, "a checkpoint with steps pending");
+    let bytes = first.to_checkpoint_bytes().unwrap();
+    let mut resumed = Ddpg::from_checkpoint_bytes(&bytes, "mem").unwrap();
+    assert!(resumed.same_state_as(&first));
+    drop(first);
+    run(&mut resumed, &mut env_b, 249, 151, 7);
+    assert!(resumed.same_state_as(&straight));
+    // A checkpoint claiming more pending steps than n − 1 is refused.
+    let bad = DdpgConfig {
+        n_step: 2,
+        ..config.clone()
+    };
+    let mut w = crate::nn::io::TensorWriter::new();
+    let mut agent = make();
+    run(&mut agent, &mut Pendulum::new(), 11, 0, 7);
+    agent.write_into(&mut w);
+    w.put_meta("ddpg.config", serde_json::to_string(&bad).unwrap());
+    let bytes = w.to_bytes().unwrap();
+    assert!(Ddpg::from_checkpoint_bytes(&bytes, "bad").is_err());
+}
+
+/// A scripted episode for the n-step mechanism: observation = step index.
+fn n_step_agent(n_step: usize, gamma: f64) -> Ddpg {
+    Ddpg::new(
+        DdpgConfig {
+            n_step,
+            gamma,
+            learning_starts: 1000,
+            ..tiny_config()
+        },
+        Normalizer::identity(1),
+        1,
+        1.0,
+        rng_for(2, &[]),
+    )
+    .unwrap()
+}
+
+#[test]
+fn n_step_transitions_sum_discounted_rewards_and_end_with_the_steps_left() {
+    // γ = 0.5, n = 3, rewards 1, 2, 4, 8, 16 over observations 0..5, then a time limit.
+    let mut agent = n_step_agent(3, 0.5);
+    let rewards = [1.0, 2.0, 4.0, 8.0, 16.0];
+    for (t, &r) in rewards.iter().enumerate() {
+        agent
+            .observe(&[t as f64], &[0.0], r, &[t as f64 + 1.0], false)
+            .unwrap();
+    }
+    // Stored so far: from s0 (1 + 0.5·2 + 0.25·4 = 3, to s3) and s1 (2 + 2 + 2 = 6, to s4),
+    // s2 (4 + 4 + 4 = 12, to s5).
+    assert_eq!(agent.replay_len(), 3);
+    assert_eq!(agent.pending_steps(), 2);
+    agent.end_episode();
+    // The cut leaves s3 (8 + 8 = 16, 2 steps to s5) and s4 (16, 1 step to s5).
+    let replay = agent.replay();
+    let expected = [
+        (0.0, 3.0, 3.0, 3),
+        (1.0, 6.0, 4.0, 3),
+        (2.0, 12.0, 5.0, 3),
+        (3.0, 16.0, 5.0, 2),
+        (4.0, 16.0, 5.0, 1),
+    ];
+    assert_eq!(replay.len(), 5);
+    for (i, &(obs, ret, next, horizon)) in expected.iter().enumerate() {
+        let (o, n) = replay.observations(i).unwrap();
+        let (r, terminated, h) = replay.outcome(i).unwrap();
+        assert_eq!(
+            (o[0], n[0], r, terminated, h),
+            (obs, next, ret, false, horizon),
+            "row {i}"
+        );
+    }
+    // A terminal step stores every pending step as terminal, with its steps left.
+    let mut agent = n_step_agent(3, 0.5);
+    agent.observe(&[0.0], &[0.0], 1.0, &[1.0], false).unwrap();
+    agent.observe(&[1.0], &[0.0], 2.0, &[2.0], true).unwrap();
+    assert_eq!(agent.pending_steps(), 0);
+    let replay = agent.replay();
+    assert_eq!(replay.outcome(0).unwrap(), (2.0, true, 2)); // 1 + 0.5·2
+    assert_eq!(replay.outcome(1).unwrap(), (2.0, true, 1));
+    assert_eq!(replay.observations(0).unwrap().1, &[2.0]);
+    // The targets: y = r + γ^h (1 − terminated) Q'.
+    let mut out = Vec::new();
+    super::ddpg::bootstrap_targets(
+        &[3.0, 16.0, 2.0],
+        &[0.0, 0.0, 1.0],
+        Some(&[3.0, 2.0, 2.0]),
+        &[8.0, 8.0, 8.0],
+        None,
+        0.5,
+        &mut out,
+    );
+    assert_eq!(out, vec![3.0 + 0.125 * 8.0, 16.0 + 0.25 * 8.0, 2.0]);
 }
 
 #[test]
@@ -181,9 +297,9 @@ fn twin_critic_targets_take_the_minimum_and_stop_at_a_terminal_state() {
     let mut out = Vec::new();
     let (reward, terminated) = ([1.0f32, -2.0, 0.5], [0.0f32, 0.0, 1.0]);
     let (q1, q2) = ([10.0f32, -3.0, 7.0], [4.0f32, 5.0, -1.0]);
-    super::ddpg::bootstrap_targets(&reward, &terminated, &q1, Some(&q2), 0.5, &mut out);
+    super::ddpg::bootstrap_targets(&reward, &terminated, None, &q1, Some(&q2), 0.5, &mut out);
     assert_eq!(out, vec![1.0 + 0.5 * 4.0, -2.0 + 0.5 * -3.0, 0.5]);
-    super::ddpg::bootstrap_targets(&reward, &terminated, &q1, None, 0.5, &mut out);
+    super::ddpg::bootstrap_targets(&reward, &terminated, None, &q1, None, 0.5, &mut out);
     assert_eq!(out, vec![1.0 + 0.5 * 10.0, -2.0 + 0.5 * -3.0, 0.5]);
 }
 

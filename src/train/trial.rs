@@ -68,6 +68,9 @@ impl Controller for DdpgController {
 
     fn begin_episode(&mut self) {
         self.last_input = None;
+        // An episode cut at the step cap is not marked truncated: its last n-step
+        // transitions are stored here, bootstrapping from its last observation.
+        self.agent.end_episode();
     }
 
     fn act(&mut self, observation: &[f64], info: &StepInfo) -> Result<Vec<f64>, ControlError> {
@@ -109,11 +112,14 @@ impl Controller for DdpgController {
         let next_input = self.inputs.input(&step.observation, &step.info);
         self.agent
             .observe(&input, action, step.reward, &next_input, step.terminated)
-            .map(|_| ())
             .map_err(|e| ControlError::Learn {
                 name: self.name.clone(),
                 message: e.to_string(),
-            })
+            })?;
+        if step.done() {
+            self.agent.end_episode();
+        }
+        Ok(())
     }
 }
 
