@@ -124,11 +124,14 @@ pub fn bootstrap_targets(
     }));
 }
 
+/// (observation, action, reward) of one step.
+type StepRecord = (Vec<f64>, Vec<f64>, f64);
+
 /// The steps of an n-step transition not yet stored (`ddpg.n_step` > 1).
 #[derive(Debug, Clone, Default, PartialEq)]
 struct PendingSteps {
-    /// (observation, action, reward) of each step, oldest first.
-    steps: std::collections::VecDeque<(Vec<f64>, Vec<f64>, f64)>,
+    /// Each step, oldest first.
+    steps: std::collections::VecDeque<StepRecord>,
     /// The observation after the newest step.
     next_obs: Vec<f64>,
 }
@@ -584,7 +587,7 @@ impl Ddpg {
         if !self.pending.steps.is_empty() {
             let p = &self.pending;
             let k = p.steps.len();
-            let flat = |f: &dyn Fn(&(Vec<f64>, Vec<f64>, f64)) -> Vec<f64>| -> Vec<f64> {
+            let flat = |f: &dyn Fn(&StepRecord) -> Vec<f64>| -> Vec<f64> {
                 p.steps.iter().flat_map(f).collect()
             };
             w.put("pending.obs", &[k, self.obs_dim], &flat(&|s| s.0.clone()));
