@@ -285,16 +285,22 @@ pub fn band_plot_with_faint(
     );
     render(path, axes, SIZE, |root| {
         let mut chart = chart(&root, axes, x, y)?;
-        for (i, c) in faint {
+        // One legend entry for every faint line (each in its method's colour): with one
+        // per method the legend would hide the curves.
+        for (k, (i, c)) in faint.iter().enumerate() {
             let colour = colour(*i).mix(0.35);
-            chart
+            let drawn = chart
                 .draw_series(LineSeries::new(
                     c.x.iter().zip(&c.y).map(|(&x, &y)| (x, y)),
                     colour.stroke_width(1),
                 ))
-                .map_err(e2s)?
-                .label(c.name.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+                .map_err(e2s)?;
+            if k == 0 {
+                let grey = BLACK.mix(0.35);
+                drawn
+                    .label(format!("{} (faint; each method's in its colour)", c.name))
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
+            }
         }
         for (i, s) in series.iter().enumerate() {
             let c = colour(i);
