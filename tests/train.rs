@@ -167,14 +167,16 @@ fn a_tiny_train_of_each_method_writes_all_its_outputs() {
             "{method}"
         );
         if has_policy {
-            // The final policy fits the task and is not the initial one.
-            Actor::load(
+            // The final policy fits the task: the state plus the extras its file names
+            // (train.observation_extras).
+            let policy = naohrl::control::PolicyController::load(
                 &dir.join("policy_trial1.safetensors"),
                 STATE_DIM,
                 ACTION_DIM,
                 ACTION_BOUND_RAD,
             )
             .unwrap();
+            assert_eq!(policy.actor.obs_dim(), policy.inputs.dim());
         }
     }
     // The stage-level outputs list every method run so far.
