@@ -210,6 +210,45 @@ fn artifact_round_trips_and_the_controller_acts_and_learns() {
 }
 
 #[test]
+fn the_artifact_records_the_cost_horizon_and_one_without_it_has_one_step() {
+    let mut fit = linear_fit().clone();
+    fit.model.cost.horizon_steps = 3;
+    let config = HgpConfig {
+        cost_horizon_steps: 3,
+        ..small_config()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let hgp_dir = dir.path().join("hgp");
+    artifact::save(&hgp_dir, &fit, &config).unwrap();
+    let loaded = artifact::load(&hgp_dir).unwrap();
+    assert_eq!(loaded.model.cost.horizon_steps, 3);
+    assert_eq!(loaded.config.cost_horizon_steps, 3);
+    // A model.json written before the key existed: the one-step cost.
+    let path = hgp_dir.join(artifact::MODEL_FILE);
+    let mut json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    json["cost"]
+        .as_object_mut()
+        .unwrap()
+        .remove("horizon_steps")
+        .unwrap();
+    json["config"]
+        .as_object_mut()
+        .unwrap()
+        .remove("cost_horizon_steps")
+        .unwrap();
+    std::fs::write(&path, serde_json::to_vec(&json).unwrap()).unwrap();
+    let old = artifact::load(&hgp_dir).unwrap();
+    assert_eq!(old.model.cost.horizon_steps, 1);
+    assert_eq!(old.config.cost_horizon_steps, 1);
+    // A horizon out of range is refused by name.
+    json["cost"]["horizon_steps"] = serde_json::json!(0);
+    std::fs::write(&path, serde_json::to_vec(&json).unwrap()).unwrap();
+    let err = artifact::load(&hgp_dir).unwrap_err().to_string();
+    assert!(err.contains("horizon"), "{err}");
+}
+
+#[test]
 fn fit_hgp_without_a_dataset_names_the_command_to_run() {
     let t = crate::util::TestDir::new();
     let out = t.naohrl(&["fit-hgp", "--run-dir", "run"]);
@@ -319,10 +358,23 @@ fn the_cost_aims_at_each_support_foots_desired_point_and_the_controller_moves_to
 /// same action, on a fitted model with on-line points and random states and candidates.
 #[test]
 fn batched_evaluation_equals_one_at_a_time_and_the_search_chooses_the_same_action() {
+    for (fit, horizon) in [(linear_fit(), 1), (linear_fit(), 3), (coupled_fit(), 3)] {
+        batched_equals_reference(fit, horizon);
+    }
+}
+
+fn batched_equals_reference(fit: &HgpFit, horizon: usize) {
     use naohrl::hgp::{EvalPath, StateEvaluator};
-    let fit = linear_fit();
-    let mut controller =
-        ModelBasedController::from_parts(fit.model.clone(), fit.table.clone(), small_config(), 3);
+    let config = HgpConfig {
+        cost_horizon_steps: horizon,
+        ..small_config()
+    };
+    let mut controller = ModelBasedController::from_parts(
+        with_horizon(&fit.model, horizon),
+        fit.table.clone(),
+        config,
+        3,
+    );
     let extra = linear_system(40, 11);
     for i in 0..extra.len() {
         controller
@@ -360,16 +412,19 @@ fn batched_evaluation_equals_one_at_a_time_and_the_search_chooses_the_same_actio
         for i in 0..m {
             assert!(
                 (batched[i] - single[i]).abs() < 1e-12,
-                "candidate {i}: batched {} vs one at a time {}",
+                "H = {horizon}, candidate {i}: batched {} vs one at a time {}",
                 batched[i],
                 single[i]
             );
             // A screened cost is exact or a lower bound.
-            assert!(screened[i] <= single[i] + 1e-12, "candidate {i}");
+            assert!(
+                screened[i] <= single[i] + 1e-12,
+                "H = {horizon}, candidate {i}"
+            );
         }
         let argmin = |c: &[f64]| (0..c.len()).min_by(|&a, &b| c[a].total_cmp(&c[b])).unwrap();
         let (best, best_screened) = (argmin(&single), argmin(&screened));
-        assert_eq!(best, best_screened);
+        assert_eq!(best, best_screened, "H = {horizon}");
         assert!((screened[best] - single[best]).abs() < 1e-12);
         // Against an incumbent no candidate beats, nothing need be exact but nothing beats it.
         let incumbent = single[best] - 1e-6;
@@ -378,9 +433,161 @@ fn batched_evaluation_equals_one_at_a_time_and_the_search_chooses_the_same_actio
         // The controller's search: same action, same cost.
         let r = controller.clone().decide(&state, foot, EvalPath::Reference);
         let b = controller.clone().decide(&state, foot, EvalPath::Batched);
-        assert_eq!(r.best_rad, b.best_rad);
-        assert!((r.best_cost - b.best_cost).abs() < 1e-12);
+        assert_eq!(r.best_rad, b.best_rad, "H = {horizon}");
+        assert!((r.best_cost - b.best_cost).abs() < 1e-12, "H = {horizon}");
     }
+}
+
+/// A system whose CoP responds to a held action with the other sign after a few steps:
+/// action 0 moves the CoP forward by COUPLED_GAIN·a0 at once, and moves joint 0 (state 2)
+/// by a0, whose angle pulls the CoP back by COUPLED_PULL per rad each step.
+const COUPLED_GAIN: f64 = 0.1;
+const COUPLED_PULL: f64 = 0.05;
+
+fn coupled_system(n: usize, seed: u64, range_rad: f64) -> Transitions {
+    let mut t = linear_system(n, seed);
+    let mut rng = rng_for(seed, &[98]);
+    for i in 0..n {
+        let a: Vec<f64> = (0..ACTION_DIM)
+            .map(|_| level_value(rng.random_range(0..11), 11, range_rad))
+            .collect();
+        let s = t.state(i).to_vec();
+        let e: f64 = StandardNormal.sample(&mut rng);
+        let mut next = s.clone();
+        next[0] += COUPLED_GAIN * a[0] - COUPLED_PULL * s[2] + 1e-4 * e;
+        next[1] += COUPLED_GAIN * a[5];
+        for j in 0..ACTION_DIM {
+            next[2 + j] += a[j];
+        }
+        t.actions[i * ACTION_DIM..(i + 1) * ACTION_DIM].copy_from_slice(&a);
+        t.next_states[i * STATE_DIM..(i + 1) * STATE_DIM].copy_from_slice(&next);
+    }
+    t
+}
+
+/// The coupled system fitted once, at H = 1 (the horizon lives in the model's cost).
+fn coupled_fit() -> &'static HgpFit {
+    static FIT: OnceLock<HgpFit> = OnceLock::new();
+    FIT.get_or_init(|| {
+        fit_hgp(&coupled_system(340, 5, 0.1), &small_config(), AT_ANKLE, 7).expect("fit")
+    })
+}
+
+/// The model of `fit` with a cost horizon of `h` steps.
+fn with_horizon(model: &naohrl::hgp::HierarchicalGp, h: usize) -> naohrl::hgp::HierarchicalGp {
+    let mut m = model.clone();
+    m.cost.horizon_steps = h;
+    m
+}
+
+/// The expected cost of `action` over `h` steps, written out: layer 2's mean moves the
+/// CoP, layer 1's mean the joints, the latent variances of layer 2 add up, the
+/// observation noise is added once per step's term, the target is that of `foot`.
+fn hand_rollout(
+    model: &naohrl::hgp::HierarchicalGp,
+    state: &[f64],
+    foot: Foot,
+    action: &[f64],
+    h: usize,
+) -> f64 {
+    let cost = model.cost.for_foot(foot);
+    let mut s = state.to_vec();
+    let mut latent = [0.0; 2];
+    let mut total = 0.0;
+    for _ in 0..h {
+        let x = model.inputs(&s, &[action.to_vec()]);
+        let p2 = model.layer2.predict_all(x.as_ref());
+        let p1 = model.layer1.predict_all(x.as_ref());
+        let cop = [s[0] + p2[0].mean[0], s[1] + p2[1].mean[0]];
+        let mut var = [0.0; 2];
+        for c in 0..2 {
+            latent[c] += p2[c].var[0];
+            var[c] = latent[c] + model.obs_noise_var[c];
+        }
+        total += cost.expected_diag(cop, var);
+        for (d, v) in s.iter_mut().enumerate().skip(2) {
+            *v += p1[d].mean[0];
+        }
+        s[0] = cop[0];
+        s[1] = cop[1];
+    }
+    total / h as f64
+}
+
+fn random_actions(n: usize, rng: &mut naohrl::seeding::Rng) -> Vec<Vec<f64>> {
+    (0..n)
+        .map(|_| {
+            (0..ACTION_DIM)
+                .map(|_| level_value(rng.random_range(0..11), 11, 0.1))
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn one_step_horizon_is_the_next_cops_expected_cost_exactly() {
+    let model = &coupled_fit().model;
+    assert_eq!(model.cost.horizon_steps, 1);
+    let mut rng = rng_for(3, &[7]);
+    for trial in 0..4 {
+        let state = coupled_system(1, 200 + trial, 0.1).states;
+        let foot = if trial % 2 == 0 {
+            Foot::Left
+        } else {
+            Foot::Right
+        };
+        let actions = random_actions(15, &mut rng);
+        let cost = model.cost.for_foot(foot);
+        let one_step: Vec<f64> = model
+            .predict_next_cop(&state, &actions)
+            .into_iter()
+            .map(|(m, v)| cost.expected_diag(m, v))
+            .collect();
+        assert_eq!(model.expected_costs(&state, foot, &actions), one_step);
+        // One action alone (another batch size may round differently).
+        assert_eq!(
+            hand_rollout(model, &state, foot, &actions[0], 1),
+            model.expected_costs(&state, foot, &actions[..1])[0]
+        );
+    }
+}
+
+#[test]
+fn three_step_cost_is_the_mean_over_a_hand_written_rollout_of_the_layers() {
+    use naohrl::hgp::StateEvaluator;
+    let fit = coupled_fit();
+    let model = with_horizon(&fit.model, 3);
+    let mut rng = rng_for(4, &[7]);
+    let mut largest_change = 0.0f64;
+    for trial in 0..4 {
+        let state = coupled_system(1, 300 + trial, 0.1).states;
+        let foot = if trial % 2 == 0 {
+            Foot::Left
+        } else {
+            Foot::Right
+        };
+        let actions = random_actions(15, &mut rng);
+        let reference = model.expected_costs(&state, foot, &actions);
+        let rows = faer::Mat::from_fn(actions.len(), ACTION_DIM, |i, j| actions[i][j]);
+        let batched = StateEvaluator::new(&model, &state, foot).expected_costs(rows.as_ref());
+        let one_step = fit.model.expected_costs(&state, foot, &actions);
+        for (i, a) in actions.iter().enumerate() {
+            let want = hand_rollout(&model, &state, foot, a, 3);
+            assert!(
+                (reference[i] - want).abs() < 1e-13,
+                "candidate {i}: reference {} vs hand-written {want}",
+                reference[i]
+            );
+            assert!(
+                (batched[i] - want).abs() < 1e-12,
+                "candidate {i}: batched {} vs hand-written {want}",
+                batched[i]
+            );
+            largest_change = largest_change.max((reference[i] - one_step[i]).abs());
+        }
+    }
+    // The horizon matters on this system: the test is not one-step in disguise.
+    assert!(largest_change > 1e-3, "{largest_change}");
 }
 
 /// The changed system of the on-line tests: the CoP now moves half as far per rad of

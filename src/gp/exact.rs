@@ -344,20 +344,36 @@ impl ExactGp {
         out
     }
 
-    fn predict_batch(&self, xs: MatRef<'_, f64>) -> (Vec<f64>, Vec<f64>) {
-        let zs = self.hyper.scale(xs);
-        // Kᵀ_* (n×m): one column per test point.
-        let kt = self.hyper.cross_scaled(self.z.as_ref(), zs.as_ref());
-        let m = xs.nrows();
-        let mut mean_col = Mat::<f64>::zeros(m, 1);
-        matmul(
-            mean_col.as_mut(),
-            Accum::Replace,
-            kt.transpose(),
-            column(&self.alpha).as_ref(),
-            1.0,
-            Par::Seq,
+    /// Predictive mean alone at the rows of `xs`: [`Self::predict`]'s mean, without the
+    /// variance's triangular solve.
+    pub fn predict_mean(&self, xs: MatRef<'_, f64>) -> Vec<f64> {
+        assert_eq!(
+            xs.ncols(),
+            self.x.ncols(),
+            "test inputs have the wrong width"
         );
+        let m = xs.nrows();
+        let batches: Vec<Vec<f64>> = (0..m.div_ceil(PREDICT_BATCH))
+            .into_par_iter()
+            .map(|b| {
+                let start = b * PREDICT_BATCH;
+                let rows = PREDICT_BATCH.min(m - start);
+                let kt = self.cross_batch(xs.subrows(start, rows));
+                weighted_columns(&kt, &self.alpha)
+            })
+            .collect();
+        batches.concat()
+    }
+
+    /// Kᵀ_* (n×m): one column per test point.
+    fn cross_batch(&self, xs: MatRef<'_, f64>) -> Mat<f64> {
+        let zs = self.hyper.scale(xs);
+        self.hyper.cross_scaled(self.z.as_ref(), zs.as_ref())
+    }
+
+    fn predict_batch(&self, xs: MatRef<'_, f64>) -> (Vec<f64>, Vec<f64>) {
+        let kt = self.cross_batch(xs);
+        let mean = weighted_columns(&kt, &self.alpha);
         let mut v = kt;
         linalg::solve_lower(self.l.as_ref(), v.as_mut());
         let sf2 = self.hyper.signal_var();
@@ -365,8 +381,23 @@ impl ExactGp {
         for s in var.iter_mut() {
             *s = (sf2 - *s).max(0.0);
         }
-        ((0..m).map(|i| mean_col[(i, 0)]).collect(), var)
+        (mean, var)
     }
+}
+
+/// kᵀw for every column k of `kt` (n×m): the predictive means of m test points.
+pub(crate) fn weighted_columns(kt: &Mat<f64>, w: &[f64]) -> Vec<f64> {
+    let m = kt.ncols();
+    let mut out = Mat::<f64>::zeros(m, 1);
+    matmul(
+        out.as_mut(),
+        Accum::Replace,
+        kt.transpose(),
+        column(w).as_ref(),
+        1.0,
+        Par::Seq,
+    );
+    (0..m).map(|i| out[(i, 0)]).collect()
 }
 
 #[cfg(test)]

@@ -113,6 +113,13 @@ impl OutputGp {
             OutputGp::Sparse(g) => g.predict(xs),
         }
     }
+
+    fn predict_mean(&self, xs: MatRef<'_, f64>) -> Vec<f64> {
+        match self {
+            OutputGp::Exact(g) => g.predict_mean(xs),
+            OutputGp::Sparse(g) => g.predict_mean(xs),
+        }
+    }
 }
 
 /// Independent GPs for the p outputs of one input space.
@@ -353,6 +360,23 @@ impl GpModel {
             .collect()
     }
 
+    /// Predictive means alone (raw units) of the listed outputs at the rows of `xs` (raw
+    /// units): [`GpModel::predict`]'s means, without the variances' solves.
+    pub fn predict_mean(&self, xs: MatRef<'_, f64>, outputs: &[usize]) -> Vec<Vec<f64>> {
+        let xn = self.input.apply(xs);
+        outputs
+            .iter()
+            .map(|&k| {
+                let (m, s) = (self.target.mean[k], self.target.std[k]);
+                self.outputs[k]
+                    .predict_mean(xn.as_ref())
+                    .into_iter()
+                    .map(|v| v * s + m)
+                    .collect()
+            })
+            .collect()
+    }
+
     /// All outputs.
     pub fn predict_all(&self, xs: MatRef<'_, f64>) -> Vec<Prediction> {
         let all: Vec<usize> = (0..self.output_dim()).collect();
@@ -580,6 +604,13 @@ mod tests {
             let kind = model.outputs[0].kind();
             assert_eq!(kind == ModelKind::Sparse, max_exact == 100);
             let p = model.predict_all(test.as_ref());
+            // The means alone are the full prediction's, bit for bit.
+            let means: Vec<Vec<f64>> = p.iter().map(|q| q.mean.clone()).collect();
+            assert_eq!(
+                model.predict_mean(test.as_ref(), &[0, 1]),
+                means,
+                "{kind:?}"
+            );
             for i in 0..50 {
                 let want = f(test[(i, 0)], test[(i, 1)]);
                 assert!(

@@ -17,9 +17,9 @@ use faer::{Accum, Mat, MatRef, Par};
 use rand::RngExt;
 use rayon::prelude::*;
 
-use super::exact::{check_data, Prediction};
+use super::exact::{check_data, weighted_columns, Prediction};
 use super::kernel::{row_sq_norms, SeArd};
-use super::linalg::{self, column};
+use super::linalg;
 use super::GpError;
 
 /// Training points per chunk of K_mn.
@@ -220,19 +220,37 @@ impl SparseGp {
         out
     }
 
-    fn predict_batch(&self, xs: MatRef<'_, f64>) -> (Vec<f64>, Vec<f64>) {
-        let zs = self.hyper.scale(xs);
-        let k = self.hyper.cross_scaled(self.z_u.as_ref(), zs.as_ref());
-        let rows = xs.nrows();
-        let mut mean = Mat::<f64>::zeros(rows, 1);
-        matmul(
-            mean.as_mut(),
-            Accum::Replace,
-            k.transpose(),
-            column(&self.w).as_ref(),
-            1.0,
-            Par::Seq,
+    /// Predictive mean alone at the rows of `xs`: [`Self::predict`]'s mean, without the
+    /// variance's two triangular solves.
+    pub fn predict_mean(&self, xs: MatRef<'_, f64>) -> Vec<f64> {
+        assert_eq!(
+            xs.ncols(),
+            self.inducing.ncols(),
+            "test inputs have the wrong width"
         );
+        let m = xs.nrows();
+        let batches: Vec<Vec<f64>> = (0..m.div_ceil(PREDICT_BATCH))
+            .into_par_iter()
+            .map(|b| {
+                let start = b * PREDICT_BATCH;
+                let rows = PREDICT_BATCH.min(m - start);
+                let k = self.cross_batch(xs.subrows(start, rows));
+                weighted_columns(&k, &self.w)
+            })
+            .collect();
+        batches.concat()
+    }
+
+    /// K_m* (M×m): one column per test point.
+    fn cross_batch(&self, xs: MatRef<'_, f64>) -> Mat<f64> {
+        let zs = self.hyper.scale(xs);
+        self.hyper.cross_scaled(self.z_u.as_ref(), zs.as_ref())
+    }
+
+    fn predict_batch(&self, xs: MatRef<'_, f64>) -> (Vec<f64>, Vec<f64>) {
+        let k = self.cross_batch(xs);
+        let rows = xs.nrows();
+        let mean = weighted_columns(&k, &self.w);
         let mut t = k;
         linalg::solve_lower(self.l_m.as_ref(), t.as_mut());
         let t_sq = row_sq_norms(t.transpose());
@@ -243,7 +261,7 @@ impl SparseGp {
         let var = (0..rows)
             .map(|i| (sf2 - t_sq[i] + u_sq[i]).max(0.0))
             .collect();
-        ((0..rows).map(|i| mean[(i, 0)]).collect(), var)
+        (mean, var)
     }
 }
 

@@ -5,7 +5,7 @@
 //! |---|---|
 //! | `arrays.safetensors` | F64 arrays, row-major: `layer1.out{k}.*` and `layer2.out{k}.*` (per output: exact GPs `x`, `y`, `noise` in normalised units; sparse GPs `inducing`, `l_m`, `l_b`, `w`), `layer2.design_x` (n2×22, raw), `layer2.design_y` (n2×2, CoP change in m), `layer2.design_noise` (n2×2, m²), `representative_states` (M×12) |
 //! | `action_table.csv` | per representative state: `s0..s11`, `mu0..mu9`, `sigma0..sigma9` (rad), `expected_cost` |
-//! | `model.json` | format and version, state and action names, cost, observation noise, the `[hgp]` config used, per-layer normalisation (mean, std per column) and per-output kind and hyperparameters (natural logs, normalised units), the SHA-256 of `arrays.safetensors`, hold-out accuracy and fit reports |
+//! | `model.json` | format and version, state and action names, cost (desired offset, width, horizon H), observation noise, the `[hgp]` config used, per-layer normalisation (mean, std per column) and per-output kind and hyperparameters (natural logs, normalised units), the SHA-256 of `arrays.safetensors`, hold-out accuracy and fit reports |
 //!
 //! Every file is written atomically; `model.json` is written last and names the hash of the
 //! arrays it belongs with, so a directory left by an interrupted write is refused on load.
@@ -29,7 +29,9 @@ use crate::gp::{FitReport, GpModel};
 
 pub const FORMAT: &str = "naohrl-hgp";
 /// 2: the cost aims at each support foot's desired CoP (`CopCost`), the action table
-/// names the foot.
+/// names the foot. Still 2 with the cost's horizon (`cost.horizon_steps`,
+/// `config.cost_horizon_steps`): a `model.json` without them has the one-step cost it
+/// was fitted with, H = 1, which is what they default to.
 pub const VERSION: u32 = 2;
 pub const MODEL_FILE: &str = "model.json";
 pub const ARRAYS_FILE: &str = "arrays.safetensors";
@@ -165,6 +167,13 @@ pub fn load(dir: &Path) -> Result<LoadedHgp, HgpError> {
         return Err(err(format!(
             "format {} v{} (expected {FORMAT} v{VERSION})",
             meta.format, meta.version
+        )));
+    }
+    let max_h = super::config::MAX_COST_HORIZON_STEPS;
+    if !(1..=max_h).contains(&meta.cost.horizon_steps) {
+        return Err(err(format!(
+            "cost horizon {} steps (expected 1 to {max_h})",
+            meta.cost.horizon_steps
         )));
     }
     let blob = crate::artifact::read_bytes(&dir.join(ARRAYS_FILE))?;

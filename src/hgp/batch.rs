@@ -27,6 +27,20 @@
 //! least exact cost, so a search picks the same action (ties aside) at a fraction of the
 //! work. S: the [`SCREEN_POINTS`] training points with the largest state half of the kernel
 //! (the nearest in state, which carry most of the candidates' covariance).
+//!
+//! Over a horizon of H > 1 steps (`hgp.cost_horizon_steps`, the rollout of
+//! [`HierarchicalGp::expected_costs`]) each candidate's state differs from the second step
+//! on, so layer 2's kernel against the training points is evaluated whole at every step
+//! (one product per output and step, as the generic prediction computes it), the joints
+//! are advanced by layer 1's mean (no variance: no solve) and the CoP by layer 2's. The
+//! first step too goes through the generic kernel, not the factored one: a GP mean is a
+//! sum of large terms of both signs, so the two kernels' rounding differs by about 1e-13 m
+//! in the CoP, which the rollout carries into every later input; with the reference's
+//! kernel the propagated means are the reference's bit for bit (for the same batch).
+//! Screening then bounds every step: the mean is exact, each step's latent variance lies
+//! in [0, var_S] (S the first state's subset: any subset bounds it), so each term of the
+//! mean over h lies in a closed-form interval, and the mean in the mean of them; only the
+//! candidates that can win get the full solve at every step.
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
@@ -34,6 +48,7 @@ use faer::{Accum, Mat, MatRef, Par};
 use super::cost::SaturatingCost;
 use super::model::{HierarchicalGp, COP_DIMS};
 use crate::gp::kernel::{exp_of_dot_products_scaled, row_sq_norms};
+use crate::gp::model::Normalisation;
 use crate::gp::{linalg, ExactGp, OutputGp};
 use crate::task::Foot;
 
@@ -142,6 +157,17 @@ pub struct StateEvaluator<'m> {
     parts: Option<Vec<OutputPart<'m>>>,
     foot: Foot,
     tables: Option<&'m LevelTables>,
+    /// The cost's horizon H and the state dimensions layer 1 propagates over it.
+    horizon: usize,
+    others: Vec<usize>,
+}
+
+/// A candidate batch's rollout over the horizon (H > 1).
+struct Rollout {
+    /// Per step h (index h - 1): the CoP mean per coordinate and candidate (m).
+    cop: Vec<[Vec<f64>; 2]>,
+    /// Per step h (index h - 1): the inputs x_h = (s_h, a), m × (state + action).
+    inputs: Vec<Mat<f64>>,
 }
 
 impl<'m> StateEvaluator<'m> {
@@ -213,7 +239,65 @@ impl<'m> StateEvaluator<'m> {
             parts,
             foot,
             tables,
+            horizon: model.horizon_steps(),
+            others: model.non_cop_dims(),
         }
+    }
+
+    fn norm(&self) -> &Normalisation {
+        &self.model.layer2.input
+    }
+
+    /// The candidates' CoP means over the horizon, every step through the generic kernel
+    /// (the first too: each step's inputs are then bit for bit the reference path's, whose
+    /// rounding a rollout would otherwise carry on); `each_step(h, c, part, k)` gets K*ᵀ of
+    /// output c at step h (n×m, whole), to use up (a variance or its bound).
+    fn roll_out(
+        &self,
+        parts: &[OutputPart<'_>],
+        actions: MatRef<'_, f64>,
+        mut each_step: impl FnMut(usize, usize, &OutputPart<'_>, &mut Mat<f64>),
+    ) -> Rollout {
+        let m = actions.nrows();
+        let (sd, ad) = (self.model.state_dim, self.model.action_dim);
+        let mut x = Mat::from_fn(m, sd + ad, |i, j| {
+            if j < sd {
+                self.state[j]
+            } else {
+                actions[(i, j - sd)]
+            }
+        });
+        let mut out = Rollout {
+            cop: Vec::with_capacity(self.horizon),
+            inputs: Vec::with_capacity(self.horizon),
+        };
+        for h in 1..=self.horizon {
+            if h > 1 {
+                // x_h from x_{h-1}: the joints by layer 1's mean, the CoP by layer 2's.
+                let joints = self.model.layer1.predict_mean(x.as_ref(), &self.others);
+                let prev: &[Vec<f64>; 2] = out.cop.last().expect("the step before");
+                for i in 0..m {
+                    for c in 0..2 {
+                        x[(i, COP_DIMS[c])] = prev[c][i];
+                    }
+                    for (k, &d) in self.others.iter().enumerate() {
+                        x[(i, d)] += joints[k][i];
+                    }
+                }
+            }
+            let mut cop = [vec![0.0; m], vec![0.0; m]];
+            for (c, part) in parts.iter().enumerate() {
+                let mut k = part.cross_at(x.as_ref(), self.norm());
+                part.mean_into(&k, &mut cop[c]);
+                for (i, v) in cop[c].iter_mut().enumerate() {
+                    *v += x[(i, COP_DIMS[c])];
+                }
+                each_step(h, c, part, &mut k);
+            }
+            out.cop.push(cop);
+            out.inputs.push(x.clone());
+        }
+        out
     }
 
     /// K*ᵀ of output `c` for the candidates: from the level tables when every candidate
@@ -240,7 +324,8 @@ impl<'m> StateEvaluator<'m> {
         part.cross(actions, self.model.state_dim)
     }
 
-    /// Expected costs of the actions in the rows of `actions` (m × action dim, rad).
+    /// Expected costs of the actions in the rows of `actions` (m × action dim, rad): over
+    /// the model's horizon (module doc); H = 1 is the one-step cost below.
     pub fn expected_costs(&self, actions: MatRef<'_, f64>) -> Vec<f64> {
         let m = actions.nrows();
         if m == 0 {
@@ -252,6 +337,15 @@ impl<'m> StateEvaluator<'m> {
                 .collect();
             return self.model.expected_costs(&self.state, self.foot, &rows);
         };
+        if self.horizon > 1 {
+            let mut var = vec![[vec![0.0; m], vec![0.0; m]]; self.horizon];
+            let rollout = self.roll_out(parts, actions, |h, c, part, k| {
+                part.exact_var_into(k.as_mut(), &mut var[h - 1][c]);
+            });
+            return (0..m)
+                .map(|i| self.horizon_cost(&rollout, i, |h, c| var[h - 1][c][i]))
+                .collect();
+        }
         let mut mean = [vec![0.0; m], vec![0.0; m]];
         let mut var = [vec![0.0; m], vec![0.0; m]];
         for (c, part) in parts.iter().enumerate() {
@@ -270,6 +364,29 @@ impl<'m> StateEvaluator<'m> {
                 self.cost.expected_diag(mu, v)
             })
             .collect()
+    }
+
+    /// The mean over the horizon of E[c] for candidate `i`, its latent variance at step h
+    /// (1-based) and coordinate c given by `latent(h, c)`.
+    fn horizon_cost(
+        &self,
+        rollout: &Rollout,
+        i: usize,
+        mut latent: impl FnMut(usize, usize) -> f64,
+    ) -> f64 {
+        let mut cum = [0.0; 2];
+        let mut total = 0.0;
+        for (h, cop) in rollout.cop.iter().enumerate() {
+            let mut mu = [0.0; 2];
+            let mut v = [0.0; 2];
+            for c in 0..2 {
+                mu[c] = cop[c][i];
+                cum[c] += latent(h + 1, c);
+                v[c] = cum[c] + self.model.obs_noise_var[c];
+            }
+            total += self.cost.expected_diag(mu, v);
+        }
+        total / self.horizon as f64
     }
 }
 
@@ -319,6 +436,9 @@ impl StateEvaluator<'_> {
         if m == 0 {
             return Vec::new();
         }
+        if self.horizon > 1 {
+            return self.screened_over_horizon(parts, actions, incumbent);
+        }
         let s2 = self.cost.sigma_m * self.cost.sigma_m;
         let mut ks = Vec::with_capacity(2);
         let mut mean = [vec![0.0; m], vec![0.0; m]];
@@ -367,9 +487,82 @@ impl StateEvaluator<'_> {
         }
         out
     }
+
+    /// [`Self::screened_costs`] for H > 1: every step's term bounded (module doc), the
+    /// candidates that can win solved exactly at every step.
+    fn screened_over_horizon(
+        &self,
+        parts: &[OutputPart<'_>],
+        actions: MatRef<'_, f64>,
+        incumbent: f64,
+    ) -> Vec<f64> {
+        let m = actions.nrows();
+        let s2 = self.cost.sigma_m * self.cost.sigma_m;
+        // Per step (index h - 1), upper bounds on the latent variances.
+        let mut upper = vec![[vec![0.0; m], vec![0.0; m]]; self.horizon];
+        let rollout = self.roll_out(parts, actions, |h, c, part, k| {
+            part.var_upper_into(k, &mut upper[h - 1][c]);
+        });
+        let mut lo = vec![0.0; m];
+        let mut min_hi = f64::INFINITY;
+        for j in 0..m {
+            // Each step's term lies in [1 - Π max g, 1 - Π min g], its variance in
+            // [noise, noise + the bounds summed so far]; the mean of the terms in the mean.
+            let (mut lo_sum, mut hi_sum) = (0.0, 0.0);
+            let mut cum = [0.0; 2];
+            for (h, cop) in rollout.cop.iter().enumerate() {
+                let (mut max_prod, mut min_prod) = (1.0, 1.0);
+                for c in 0..2 {
+                    let d = cop[c][j] - self.cost.target_m[c];
+                    cum[c] += upper[h][c][j];
+                    let t_lo = s2 + self.model.obs_noise_var[c];
+                    let (g_max, g_min) = factor_range(s2, d * d, t_lo, t_lo + cum[c]);
+                    max_prod *= g_max;
+                    min_prod *= g_min;
+                }
+                lo_sum += 1.0 - max_prod;
+                hi_sum += 1.0 - min_prod;
+            }
+            lo[j] = lo_sum / self.horizon as f64;
+            min_hi = min_hi.min(hi_sum / self.horizon as f64);
+        }
+        let threshold = min_hi.min(incumbent);
+        let keep: Vec<usize> = (0..m).filter(|&j| lo[j] <= threshold + 1e-12).collect();
+        let mut out = lo;
+        if keep.is_empty() {
+            return out;
+        }
+        // The kept candidates' exact latent variances, per step (index h - 1).
+        let var: Vec<[Vec<f64>; 2]> = rollout
+            .inputs
+            .iter()
+            .map(|x| {
+                let xk = Mat::from_fn(keep.len(), x.ncols(), |r, j| x[(keep[r], j)]);
+                let mut step = [vec![0.0; keep.len()], vec![0.0; keep.len()]];
+                for (c, part) in parts.iter().enumerate() {
+                    let mut k = part.cross_at(xk.as_ref(), self.norm());
+                    part.exact_var_into(k.as_mut(), &mut step[c]);
+                }
+                step
+            })
+            .collect();
+        for (r, &j) in keep.iter().enumerate() {
+            out[j] = self.horizon_cost(&rollout, j, |h, c| var[h - 1][c][r]);
+        }
+        out
+    }
 }
 
 impl OutputPart<'_> {
+    /// K*ᵀ (n×m) for whole inputs (s, a) in the rows of `inputs` (raw units, normalised
+    /// by `norm`), as the generic prediction computes it.
+    fn cross_at(&self, inputs: MatRef<'_, f64>, norm: &Normalisation) -> Mat<f64> {
+        let zs = self.gp.hyper.scale(norm.apply(inputs).as_ref());
+        self.gp
+            .hyper
+            .cross_scaled(self.gp.scaled_inputs().as_ref(), zs.as_ref())
+    }
+
     /// K*ᵀ (n×m) for the candidates in the rows of `actions`.
     fn cross(&self, actions: MatRef<'_, f64>, sd: usize) -> Mat<f64> {
         let (m, ad) = (actions.nrows(), actions.ncols());

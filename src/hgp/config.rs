@@ -6,6 +6,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::ConfigError;
 
+/// Largest `hgp.cost_horizon_steps` (1 s at the 50 Hz control rate, the gait's step).
+pub const MAX_COST_HORIZON_STEPS: usize = 50;
+
 /// `[hgp]`: every key has a default; units in the names.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -13,6 +16,14 @@ pub struct HgpConfig {
     /// Width σ_e (m) of the saturating cost c = 1 - exp(-d²/(2σ_e²)), d the CoP error.
     /// Default 0.01 m: the cost then varies across the errors that occur (0–3 cm).
     pub cost_sigma_m: f64,
+    /// Horizon H (control steps) of the expected cost: the cost of an action is the mean of
+    /// the expected saturating cost of the CoP 1, 2, …, H steps ahead with the action held
+    /// for all H steps (the state mean propagated through the model, the support foot
+    /// fixed: `HierarchicalGp::expected_costs`). Default 1: the next CoP only, the paper's
+    /// one-step cost. Larger H sees the sustained response of the CoP to a held action,
+    /// which can have the other sign than its first step's (README, "Where the
+    /// reproduction stands"). In [1, 50]; a search costs about H times as much.
+    pub cost_horizon_steps: usize,
     /// Transitions used by layer 1 at most (a seeded random subset above it). Default 20000.
     pub max_transitions: usize,
     /// Fraction of transitions held out of fitting for the accuracy report. Default 0.1.
@@ -69,6 +80,7 @@ impl Default for HgpConfig {
     fn default() -> Self {
         HgpConfig {
             cost_sigma_m: 0.01,
+            cost_horizon_steps: 1,
             max_transitions: 20_000,
             holdout_fraction: 0.1,
             max_exact_points: 2000,
@@ -124,6 +136,14 @@ impl HgpConfig {
         let bad = |key: &str, msg: &str| Err(ConfigError::invalid(format!("hgp.{key}"), msg));
         if !(self.cost_sigma_m.is_finite() && self.cost_sigma_m > 0.0 && self.cost_sigma_m < 1.0) {
             return bad("cost_sigma_m", "must be in (0, 1) m");
+        }
+        if !(1..=MAX_COST_HORIZON_STEPS).contains(&self.cost_horizon_steps) {
+            return bad(
+                "cost_horizon_steps",
+                &format!(
+                    "must be in [1, {MAX_COST_HORIZON_STEPS}] control steps (1: the next CoP only)"
+                ),
+            );
         }
         if self.max_transitions < 10 {
             return bad("max_transitions", "must be at least 10");
@@ -228,6 +248,25 @@ mod tests {
         for c in bad {
             let err = c.validate().unwrap_err().to_string();
             assert!(err.contains("hgp."), "{err}");
+        }
+    }
+
+    #[test]
+    fn cost_horizon_outside_one_to_fifty_steps_is_refused_by_name() {
+        for h in [1, 3, MAX_COST_HORIZON_STEPS] {
+            let c = HgpConfig {
+                cost_horizon_steps: h,
+                ..Default::default()
+            };
+            assert!(c.validate().is_ok(), "H = {h}");
+        }
+        for h in [0, MAX_COST_HORIZON_STEPS + 1, 1000] {
+            let c = HgpConfig {
+                cost_horizon_steps: h,
+                ..Default::default()
+            };
+            let err = c.validate().unwrap_err().to_string();
+            assert!(err.contains("hgp.cost_horizon_steps"), "H = {h}: {err}");
         }
     }
 }

@@ -12,6 +12,9 @@
 //! model is used from the next episode on. [`Checkpoint`] is everything that changes on
 //! line, for a trial's checkpoint.
 //!
+//! The expected cost is the model's ([`HierarchicalGp::expected_costs`]): its width and
+//! its horizon (`hgp.cost_horizon_steps`) are those the artifact was fitted with.
+//!
 //! Used by `train --method model-based` and `rollout --controller hgp:DIR`:
 //! `ModelBasedController::load(dir, seed)`, then `act(state, support_foot)` and
 //! `observe(state, action, next_state)` per step. It is `Send`.

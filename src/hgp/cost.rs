@@ -8,6 +8,10 @@
 //! x is the CoP (m) in the support-foot frame, x₀ the desired CoP of that foot: the one
 //! the reward and the metric use (`task::target`), so [`CopCost`] holds only the offset
 //! from the sensor centre and builds the target per foot.
+//!
+//! The cost of an action is the mean of E[c] over the CoPs of the next
+//! [`CopCost::horizon_steps`] steps with the action held (`hgp.cost_horizon_steps`, default
+//! 1: the next CoP only); the rollout is [`super::model::HierarchicalGp::expected_costs`].
 
 use serde::{Deserialize, Serialize};
 
@@ -23,6 +27,14 @@ pub struct CopCost {
     pub desired_offset_m: [f64; 2],
     /// Width σ_e (m).
     pub sigma_m: f64,
+    /// Steps H whose predicted CoPs the cost averages (`hgp.cost_horizon_steps`); an
+    /// artifact written before the key existed has 1, the one-step cost it was fitted with.
+    #[serde(default = "one_step")]
+    pub horizon_steps: usize,
+}
+
+fn one_step() -> usize {
+    1
 }
 
 impl CopCost {

@@ -342,6 +342,7 @@ pub fn fit_hgp(
         cost: CopCost {
             desired_offset_m,
             sigma_m: config.cost_sigma_m,
+            horizon_steps: config.cost_horizon_steps,
         },
     };
 

@@ -11,6 +11,22 @@
 //!
 //! Predicted next CoP: s_cop + layer 2 mean, variance = layer 2 latent variance + the
 //! observation noise of layer 1 for that coordinate (what a real next state scatters by).
+//!
+//! The expected cost of an action a over a horizon of H steps (`hgp.cost_horizon_steps`,
+//! [`HierarchicalGp::expected_costs`]) is the mean over h = 1..H of E[c] of the CoP h steps
+//! ahead, a held for all H steps. The state mean is propagated: from x_h = (s_h, a), the
+//! CoP of s_{h+1} is s_h's CoP + layer 2's mean and the other state dimensions (the joint
+//! angles) are s_h's + layer 1's mean. Layer 2 gives the CoP at every step, not only the
+//! first: it is the model the controller refits on line, so that what it learns acts over
+//! the whole horizon, and the h = 1 term is the one-step cost exactly; layer 1, fitted once
+//! on all the data, is the only model of the joints. The variance of the CoP h steps
+//! ahead is the sum of layer 2's latent variances at x_1..x_h (independent increments)
+//! plus the observation noise once; this is no moment matching: the uncertainty of the
+//! propagated state is not pushed through the model (no input-uncertainty terms, no
+//! covariance between steps), only the mean is. The support foot, hence the desired CoP,
+//! stays that of the first step over the horizon: H·20 ms (at most 1 s, usually much
+//! less) is short against the 1 s gait step, and the state does not say when the gait
+//! switches feet.
 
 use faer::Mat;
 
@@ -79,14 +95,58 @@ impl HierarchicalGp {
             .collect()
     }
 
-    /// Expected saturating cost of the next CoP for each action (closed form), around the
-    /// desired CoP of `foot`, the support foot of the predicted step.
-    pub fn expected_costs(&self, state: &[f64], foot: Foot, actions: &[Vec<f64>]) -> Vec<f64> {
-        let cost = self.cost.for_foot(foot);
-        self.predict_next_cop(state, actions)
-            .into_iter()
-            .map(|(m, v)| cost.expected_diag(m, v))
+    /// The state dimensions other than the CoP (layer 1 propagates them over the horizon).
+    pub fn non_cop_dims(&self) -> Vec<usize> {
+        (0..self.state_dim)
+            .filter(|d| !COP_DIMS.contains(d))
             .collect()
+    }
+
+    /// The cost's horizon H (steps, at least 1).
+    pub fn horizon_steps(&self) -> usize {
+        self.cost.horizon_steps.max(1)
+    }
+
+    /// Expected saturating cost of each action (closed form), around the desired CoP of
+    /// `foot`, the support foot of the predicted steps: the mean over the horizon's H
+    /// steps of E[c] of the predicted CoP, the action held (module doc). H = 1: the next
+    /// CoP's E[c], [`Self::predict_next_cop`]. The reference path, through the generic GP
+    /// prediction; [`super::batch::StateEvaluator`] computes the same, faster.
+    pub fn expected_costs(&self, state: &[f64], foot: Foot, actions: &[Vec<f64>]) -> Vec<f64> {
+        let m = actions.len();
+        if m == 0 {
+            return Vec::new();
+        }
+        let cost = self.cost.for_foot(foot);
+        let horizon = self.horizon_steps();
+        let others = self.non_cop_dims();
+        // x_h = (s_h, a) per candidate, the state part updated in place.
+        let mut x = self.inputs(state, actions);
+        let mut latent = vec![[0.0; 2]; m];
+        let mut total = vec![0.0; m];
+        for h in 1..=horizon {
+            let p = self.layer2.predict_all(x.as_ref());
+            let joints = (h < horizon).then(|| self.layer1.predict_mean(x.as_ref(), &others));
+            for i in 0..m {
+                let mut mean = [0.0; 2];
+                let mut var = [0.0; 2];
+                for c in 0..2 {
+                    mean[c] = x[(i, COP_DIMS[c])] + p[c].mean[i];
+                    latent[i][c] += p[c].var[i];
+                    var[c] = latent[i][c] + self.obs_noise_var[c];
+                }
+                total[i] += cost.expected_diag(mean, var);
+                if let Some(dj) = &joints {
+                    for c in 0..2 {
+                        x[(i, COP_DIMS[c])] = mean[c];
+                    }
+                    for (k, &d) in others.iter().enumerate() {
+                        x[(i, d)] += dj[k][i];
+                    }
+                }
+            }
+        }
+        total.into_iter().map(|t| t / horizon as f64).collect()
     }
 
     /// Refits layer 2 (fixed hyperparameters) on D2 plus extra points.
