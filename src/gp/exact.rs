@@ -324,24 +324,7 @@ impl ExactGp {
             self.x.ncols(),
             "test inputs have the wrong width"
         );
-        let m = xs.nrows();
-        let batches: Vec<(Vec<f64>, Vec<f64>)> = (0..m.div_ceil(PREDICT_BATCH))
-            .into_par_iter()
-            .map(|b| {
-                let start = b * PREDICT_BATCH;
-                let rows = PREDICT_BATCH.min(m - start);
-                self.predict_batch(xs.subrows(start, rows))
-            })
-            .collect();
-        let mut out = Prediction {
-            mean: Vec::with_capacity(m),
-            var: Vec::with_capacity(m),
-        };
-        for (mean, var) in batches {
-            out.mean.extend(mean);
-            out.var.extend(var);
-        }
-        out
+        in_batches(xs, |rows| self.predict_batch(rows))
     }
 
     /// Predictive mean alone at the rows of `xs`: [`Self::predict`]'s mean, without the
@@ -352,17 +335,11 @@ impl ExactGp {
             self.x.ncols(),
             "test inputs have the wrong width"
         );
-        let m = xs.nrows();
-        let batches: Vec<Vec<f64>> = (0..m.div_ceil(PREDICT_BATCH))
-            .into_par_iter()
-            .map(|b| {
-                let start = b * PREDICT_BATCH;
-                let rows = PREDICT_BATCH.min(m - start);
-                let kt = self.cross_batch(xs.subrows(start, rows));
-                weighted_columns(&kt, &self.alpha)
-            })
-            .collect();
-        batches.concat()
+        in_batches(xs, |rows| {
+            let mean = weighted_columns(&self.cross_batch(rows), &self.alpha);
+            (mean, Vec::new())
+        })
+        .mean
     }
 
     /// Kᵀ_* (n×m): one column per test point.
@@ -383,6 +360,31 @@ impl ExactGp {
         }
         (mean, var)
     }
+}
+
+/// `predict_batch` over the rows of `xs` in blocks of [`PREDICT_BATCH`], in parallel, the
+/// blocks' (means, variances) joined in row order: the batched prediction of both GPs.
+pub(crate) fn in_batches<F>(xs: MatRef<'_, f64>, predict_batch: F) -> Prediction
+where
+    F: Fn(MatRef<'_, f64>) -> (Vec<f64>, Vec<f64>) + Sync,
+{
+    let m = xs.nrows();
+    let batches: Vec<(Vec<f64>, Vec<f64>)> = (0..m.div_ceil(PREDICT_BATCH))
+        .into_par_iter()
+        .map(|b| {
+            let start = b * PREDICT_BATCH;
+            predict_batch(xs.subrows(start, PREDICT_BATCH.min(m - start)))
+        })
+        .collect();
+    let mut out = Prediction {
+        mean: Vec::with_capacity(m),
+        var: Vec::with_capacity(m),
+    };
+    for (mean, var) in batches {
+        out.mean.extend(mean);
+        out.var.extend(var);
+    }
+    out
 }
 
 /// kᵀw for every column k of `kt` (n×m): the predictive means of m test points.

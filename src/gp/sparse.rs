@@ -17,7 +17,7 @@ use faer::{Accum, Mat, MatRef, Par};
 use rand::RngExt;
 use rayon::prelude::*;
 
-use super::exact::{check_data, weighted_columns, Prediction};
+use super::exact::{check_data, in_batches, weighted_columns, Prediction};
 use super::kernel::{row_sq_norms, SeArd};
 use super::linalg;
 use super::GpError;
@@ -26,8 +26,6 @@ use super::GpError;
 const CHUNK: usize = 1024;
 /// Parallel groups of chunks (fixed, for determinism).
 const GROUPS: usize = 8;
-/// Test points per prediction batch.
-const PREDICT_BATCH: usize = 256;
 
 /// A fitted sparse GP (one output).
 #[derive(Debug, Clone)]
@@ -200,24 +198,7 @@ impl SparseGp {
             self.inducing.ncols(),
             "test inputs have the wrong width"
         );
-        let m = xs.nrows();
-        let batches: Vec<(Vec<f64>, Vec<f64>)> = (0..m.div_ceil(PREDICT_BATCH))
-            .into_par_iter()
-            .map(|b| {
-                let start = b * PREDICT_BATCH;
-                let rows = PREDICT_BATCH.min(m - start);
-                self.predict_batch(xs.subrows(start, rows))
-            })
-            .collect();
-        let mut out = Prediction {
-            mean: Vec::with_capacity(m),
-            var: Vec::with_capacity(m),
-        };
-        for (mean, var) in batches {
-            out.mean.extend(mean);
-            out.var.extend(var);
-        }
-        out
+        in_batches(xs, |rows| self.predict_batch(rows))
     }
 
     /// Predictive mean alone at the rows of `xs`: [`Self::predict`]'s mean, without the
@@ -228,17 +209,11 @@ impl SparseGp {
             self.inducing.ncols(),
             "test inputs have the wrong width"
         );
-        let m = xs.nrows();
-        let batches: Vec<Vec<f64>> = (0..m.div_ceil(PREDICT_BATCH))
-            .into_par_iter()
-            .map(|b| {
-                let start = b * PREDICT_BATCH;
-                let rows = PREDICT_BATCH.min(m - start);
-                let k = self.cross_batch(xs.subrows(start, rows));
-                weighted_columns(&k, &self.w)
-            })
-            .collect();
-        batches.concat()
+        in_batches(xs, |rows| {
+            let mean = weighted_columns(&self.cross_batch(rows), &self.w);
+            (mean, Vec::new())
+        })
+        .mean
     }
 
     /// K_m* (M×m): one column per test point.

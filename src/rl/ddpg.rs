@@ -400,7 +400,8 @@ impl Ddpg {
             self.pending
                 .steps
                 .push_back((obs.to_vec(), action.to_vec(), reward));
-            self.pending.next_obs = next_obs.to_vec();
+            self.pending.next_obs.clear();
+            self.pending.next_obs.extend_from_slice(next_obs);
             if terminated {
                 self.store_pending(true);
             } else if self.pending.steps.len() == self.config.n_step {
@@ -587,16 +588,15 @@ impl Ddpg {
         if !self.pending.steps.is_empty() {
             let p = &self.pending;
             let k = p.steps.len();
-            let flat = |f: &dyn Fn(&StepRecord) -> Vec<f64>| -> Vec<f64> {
-                p.steps.iter().flat_map(f).collect()
-            };
-            w.put("pending.obs", &[k, self.obs_dim], &flat(&|s| s.0.clone()));
-            w.put(
-                "pending.action",
-                &[k, self.action_dim],
-                &flat(&|s| s.1.clone()),
-            );
-            w.put("pending.reward", &[k], &flat(&|s| vec![s.2]));
+            let (mut obs, mut action, mut reward) = (Vec::new(), Vec::new(), Vec::new());
+            for (o, a, r) in &p.steps {
+                obs.extend_from_slice(o);
+                action.extend_from_slice(a);
+                reward.push(*r);
+            }
+            w.put("pending.obs", &[k, self.obs_dim], &obs);
+            w.put("pending.action", &[k, self.action_dim], &action);
+            w.put("pending.reward", &[k], &reward);
             w.put("pending.next_obs", &[self.obs_dim], &p.next_obs);
         }
         w.put_meta("env_steps", self.env_steps.to_string());

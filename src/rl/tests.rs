@@ -138,36 +138,17 @@ fn n_step_checkpoint_and_resume_mid_episode_continue_bit_identically() {
         n_step: 3,
         ..tiny_config()
     };
-    let make = || {
-        Ddpg::new(
-            config.clone(),
-            Normalizer::identity(3),
-            1,
-            2.0,
-            rng_for(9, &[1]),
-        )
-        .unwrap()
-    };
-    let (mut straight, mut env_a) = (make(), Pendulum::new());
-    run(&mut straight, &mut env_a, 400, 0, 7);
-    let (mut first, mut env_b) = (make(), Pendulum::new());
-    run(&mut first, &mut env_b, 151, 0, 7);
+    // Step 151 is inside the first 200-step episode: steps are pending there.
+    let bytes = checkpoint_and_resume_at(config.clone(), 151);
+    let first = Ddpg::from_checkpoint_bytes(&bytes, "mem").unwrap();
     assert_eq!(first.pending_steps(), 2, "a checkpoint with steps pending");
-    let bytes = first.to_checkpoint_bytes().unwrap();
-    let mut resumed = Ddpg::from_checkpoint_bytes(&bytes, "mem").unwrap();
-    assert!(resumed.same_state_as(&first));
-    drop(first);
-    run(&mut resumed, &mut env_b, 249, 151, 7);
-    assert!(resumed.same_state_as(&straight));
     // A checkpoint claiming more pending steps than n − 1 is refused.
     let bad = DdpgConfig {
         n_step: 2,
-        ..config.clone()
+        ..config
     };
     let mut w = crate::nn::io::TensorWriter::new();
-    let mut agent = make();
-    run(&mut agent, &mut Pendulum::new(), 11, 0, 7);
-    agent.write_into(&mut w);
+    first.write_into(&mut w);
     w.put_meta("ddpg.config", serde_json::to_string(&bad).unwrap());
     let bytes = w.to_bytes().unwrap();
     assert!(Ddpg::from_checkpoint_bytes(&bytes, "bad").is_err());
@@ -304,6 +285,12 @@ fn twin_critic_targets_take_the_minimum_and_stop_at_a_terminal_state() {
 }
 
 fn checkpoint_and_resume_with(config: DdpgConfig) {
+    checkpoint_and_resume_at(config, 200);
+}
+
+/// Trains 400 pendulum steps straight, and again checkpointed and resumed after `split`
+/// steps; both end in the same state. Returns the checkpoint.
+fn checkpoint_and_resume_at(config: DdpgConfig, split: usize) -> Vec<u8> {
     let make = || {
         Ddpg::new(
             config.clone(),
@@ -318,14 +305,15 @@ fn checkpoint_and_resume_with(config: DdpgConfig) {
     run(&mut straight, &mut env_a, 400, 0, 7);
 
     let (mut first, mut env_b) = (make(), Pendulum::new());
-    run(&mut first, &mut env_b, 200, 0, 7);
+    run(&mut first, &mut env_b, split, 0, 7);
     let bytes = first.to_checkpoint_bytes().unwrap();
     let mut resumed = Ddpg::from_checkpoint_bytes(&bytes, "mem").unwrap();
     assert!(resumed.same_state_as(&first));
     assert_eq!(resumed.to_checkpoint_bytes().unwrap(), bytes);
     drop(first);
-    // Episodes are 200 steps and reseeded from their index, so the environment needs no state.
-    run(&mut resumed, &mut env_b, 200, 200, 7);
+    // Episodes are 200 steps and reseeded from their index; within one the environment
+    // continues from where it stopped.
+    run(&mut resumed, &mut env_b, 400 - split, split, 7);
     assert!(resumed.same_state_as(&straight));
     assert_eq!(
         resumed.to_checkpoint_bytes().unwrap(),
@@ -336,6 +324,7 @@ fn checkpoint_and_resume_with(config: DdpgConfig) {
     assert!(Ddpg::from_checkpoint_bytes(&bytes[..bytes.len() / 3], "cut").is_err());
     let actor_file = straight.actor().to_bytes(&[]).unwrap();
     assert!(Ddpg::from_checkpoint_bytes(&actor_file, "actor").is_err());
+    bytes
 }
 
 #[test]

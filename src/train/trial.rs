@@ -94,20 +94,15 @@ impl Controller for DdpgController {
 
     fn learn(
         &mut self,
-        observation: &[f64],
+        _observation: &[f64],
         action: &[f64],
         step: &Step<StepInfo>,
     ) -> Result<(), ControlError> {
-        let input = match self.last_input.take() {
-            Some(input) => input,
-            // Only a caller that skips `act` gets here; the state alone is then all there is.
-            None if self.inputs.is_state_only() => observation.to_vec(),
-            None => {
-                return Err(ControlError::Learn {
-                    name: self.name.clone(),
-                    message: "a transition without the action's input (learn before act)".into(),
-                })
-            }
+        let Some(input) = self.last_input.take() else {
+            return Err(ControlError::Learn {
+                name: self.name.clone(),
+                message: "a transition without the action's input (learn before act)".into(),
+            });
         };
         let next_input = self.inputs.input(&step.observation, &step.info);
         self.agent
