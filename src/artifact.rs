@@ -1,9 +1,68 @@
 //! Artifacts on disk: atomic writes (temporary file in the same directory, then rename) so
 //! an interrupted run never leaves a half-written file that looks finished, and the run
-//! directory layout.
+//! directory layout: every name a command writes or reads inside `--run-dir` is here.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
+
+/// The effective config `naohrl run` writes into the run directory.
+pub const CONFIG_FILE: &str = "config.toml";
+/// The run's summary of every step, written by `run` and `merge`.
+pub const REPORT_FILE: &str = "report.md";
+/// The pipeline's step stamps (`stamp`).
+pub const STAMPS_DIR: &str = "stamps";
+/// `collect`'s dataset.
+pub const DATASET_FILE: &str = "dataset.mcap";
+/// `fit-hgp`'s model directory (`hgp::artifact` owns the files inside).
+pub const HGP_DIR: &str = "hgp";
+/// The initial control inputs `fit-hgp` writes and `pretrain` fits.
+pub const ACTION_TABLE_FILE: &str = "hgp/action_table.csv";
+/// The pretrained actor `hrl` starts from.
+pub const PRETRAINED_ACTOR_FILE: &str = "actor_pretrained.safetensors";
+/// `pretrain`'s directory and its loss curve, as CSV and SVG.
+pub const PRETRAIN_DIR: &str = "pretrain";
+pub const PRETRAIN_CURVE_CSV: &str = "pretrain/loss_curve.csv";
+pub const PRETRAIN_CURVE_SVG: &str = "pretrain/loss_curve.svg";
+/// `train`'s outputs: `train/<stage>/` (stage files) and `train/<stage>/<method>/`.
+pub const TRAIN_DIR: &str = "train";
+/// `eval-robustness`'s outputs.
+pub const ROBUSTNESS_DIR: &str = "robustness";
+/// A unit's shard directories (`shard`).
+pub const SHARDS_DIR: &str = "shards";
+
+/// Inside `train/<stage>/<method>/`.
+pub const EPISODES_FILE: &str = "episodes.csv";
+pub const EVALUATIONS_FILE: &str = "evaluations.csv";
+pub const LEARNING_CURVE_SVG: &str = "learning_curve.svg";
+pub const COP_FIRST_LAST_CSV: &str = "cop_first_last.csv";
+pub const COP_FIRST_LAST_SVG: &str = "cop_first_last.svg";
+pub const POLICY_FILE: &str = "policy.safetensors";
+pub const CHECKPOINT_DIR: &str = "checkpoint";
+/// Inside `train/<stage>/` (besides the stage's `learning_curve.svg`).
+pub const TABLE1_CSV: &str = "table1.csv";
+pub const TABLE1_MD: &str = "table1.md";
+
+/// `train/<stage>/`.
+pub fn train_stage_dir(run_dir: &Path, stage: &str) -> PathBuf {
+    run_dir.join(TRAIN_DIR).join(stage)
+}
+
+/// `train/<stage>/<method>/`.
+pub fn train_method_dir(run_dir: &Path, stage: &str, method: &str) -> PathBuf {
+    train_stage_dir(run_dir, stage).join(method)
+}
+
+/// Trial `trial`'s policy in a method's directory.
+pub fn trial_policy_file(trial: usize) -> String {
+    format!("policy_trial{trial}.safetensors")
+}
+
+/// Trial `trial`'s checkpoint in a method's directory.
+pub fn trial_checkpoint(method_dir: &Path, trial: usize) -> PathBuf {
+    method_dir
+        .join(CHECKPOINT_DIR)
+        .join(format!("trial{trial}.safetensors"))
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum ArtifactError {

@@ -3,110 +3,15 @@
 //! used; `--set key.path=value` overrides one value and goes through the same validation.
 
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
+pub use crate::config_error::ConfigError;
+#[cfg(test)]
 use crate::sim::platform_spec::PlatformSpec;
+pub use crate::task::stage::{Stage, StagesConfig};
 
 /// The default config, embedded so that `naohrl run` works with no file.
 pub const DEFAULT_CONFIG_TOML: &str = include_str!("../configs/default.toml");
-
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    #[error(
-        "cannot read config {path}: {cause} (check the --config path; configs/ holds \
-         default.toml, quick.toml and paper.toml)"
-    )]
-    Read {
-        path: PathBuf,
-        cause: std::io::Error,
-    },
-    #[error("config {origin}, {message}")]
-    Parse { origin: String, message: String },
-    #[error("--set {assignment:?}: {message} (write --set section.key=value)")]
-    Set { assignment: String, message: String },
-    #[error("config key {key}: {message}")]
-    Invalid { key: String, message: String },
-}
-
-impl ConfigError {
-    pub fn invalid(key: impl Into<String>, message: impl Into<String>) -> Self {
-        ConfigError::Invalid {
-            key: key.into(),
-            message: message.into(),
-        }
-    }
-}
-
-/// The three stages of the paper and the platform each one runs on.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct StagesConfig {
-    /// Static uphill slope.
-    pub uphill: PlatformSpec,
-    /// Static downhill slope.
-    pub downhill: PlatformSpec,
-    /// The rotating platform (Figure 7 of the paper: 7° at 0.013 Hz).
-    pub rotating: PlatformSpec,
-}
-
-impl Default for StagesConfig {
-    fn default() -> Self {
-        StagesConfig {
-            uphill: PlatformSpec::static_pitch_deg(7.0),
-            downhill: PlatformSpec::static_pitch_deg(-7.0),
-            rotating: PlatformSpec::sine_pitch(7.0, 0.013),
-        }
-    }
-}
-
-/// A stage of the paper's experiment.
-#[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    Hash,
-    PartialOrd,
-    Ord,
-    Serialize,
-    Deserialize,
-    clap::ValueEnum,
-)]
-#[serde(rename_all = "kebab-case")]
-pub enum Stage {
-    Uphill,
-    Downhill,
-    Rotating,
-}
-
-impl Stage {
-    pub const ALL: [Stage; 3] = [Stage::Uphill, Stage::Downhill, Stage::Rotating];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Stage::Uphill => "uphill",
-            Stage::Downhill => "downhill",
-            Stage::Rotating => "rotating",
-        }
-    }
-}
-
-impl std::fmt::Display for Stage {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl StagesConfig {
-    pub fn platform(&self, stage: Stage) -> PlatformSpec {
-        match stage {
-            Stage::Uphill => self.uphill,
-            Stage::Downhill => self.downhill,
-            Stage::Rotating => self.rotating,
-        }
-    }
-}
 
 /// The whole experiment.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -125,21 +30,58 @@ pub struct Config {
     #[serde(default)]
     pub task: crate::task::config::TaskConfig,
     #[serde(default)]
-    pub collect: crate::commands::collect::CollectConfig,
+    pub collect: crate::collect::CollectConfig,
     #[serde(default)]
     pub hgp: crate::hgp::config::HgpConfig,
     #[serde(default)]
-    pub pretrain: crate::commands::pretrain::PretrainConfig,
+    pub pretrain: crate::pretrain::PretrainConfig,
     #[serde(default)]
     pub ddpg: crate::rl::ddpg_config::DdpgConfig,
     #[serde(default)]
-    pub train: crate::commands::train::TrainConfig,
+    pub train: crate::train::TrainConfig,
     #[serde(default)]
     pub feedback: crate::control::feedback::FeedbackConfig,
     #[serde(default)]
-    pub robustness: crate::commands::eval_robustness::RobustnessConfig,
+    pub robustness: crate::robustness::RobustnessConfig,
     #[serde(default)]
-    pub run: crate::commands::run::RunConfig,
+    pub run: RunConfig,
+}
+
+/// `[run]`: the experiment's own keys beside `name` and `seed`, which stages run.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunConfig {
+    /// Stages to train and evaluate, in order (default all three).
+    pub stages: Vec<Stage>,
+    /// Run eval-robustness after training (default true).
+    pub robustness: bool,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        RunConfig {
+            stages: Stage::ALL.to_vec(),
+            robustness: true,
+        }
+    }
+}
+
+impl RunConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.stages.is_empty() {
+            return Err(ConfigError::invalid(
+                "run.stages",
+                "needs at least one stage",
+            ));
+        }
+        let mut seen = self.stages.clone();
+        seen.sort();
+        seen.dedup();
+        if seen.len() != self.stages.len() {
+            return Err(ConfigError::invalid("run.stages", "lists a stage twice"));
+        }
+        Ok(())
+    }
 }
 
 impl Config {
@@ -221,11 +163,22 @@ impl Config {
         self.hgp.validate()?;
         self.pretrain.validate()?;
         self.ddpg.validate()?;
+        self.ddpg
+            .validate_action_bound(crate::task::ACTION_BOUND_RAD)?;
         self.train.validate()?;
         self.feedback.validate()?;
         self.robustness.validate()?;
         self.run.validate()?;
         Ok(())
+    }
+
+    /// What the balance environment is built from.
+    pub fn env_spec(&self) -> crate::task::EnvSpec<'_> {
+        crate::task::EnvSpec {
+            sim: &self.sim,
+            gait: &self.gait,
+            task: &self.task,
+        }
     }
 
     /// The config as TOML, as written into every run directory.
@@ -324,6 +277,14 @@ mod tests {
         assert!(Config::load(None, &["seed=\"x\"".into()]).is_err());
         assert!(Config::load(None, &["seed".into()]).is_err());
         assert!(Config::load(None, &["stages.uphill=pitch:abc".into()]).is_err());
+    }
+
+    #[test]
+    fn the_default_actor_bound_is_the_tasks() {
+        assert_eq!(
+            crate::rl::ddpg_config::DEFAULT_ACTION_BOUND_RAD,
+            crate::task::ACTION_BOUND_RAD
+        );
     }
 
     #[test]

@@ -18,21 +18,26 @@
 
 pub mod artifact;
 pub mod cli;
+pub mod collect;
 pub mod commands;
 pub mod config;
+pub mod config_error;
 pub mod control;
 pub mod dataset;
+pub mod env;
 pub mod gp;
 pub mod hgp;
 pub mod nn;
+pub mod pipeline;
 pub mod plot;
+pub mod pretrain;
 pub mod progress;
 pub mod recording;
-pub mod report;
 pub mod rl;
 pub mod robustness;
 pub mod seeding;
 pub mod shard;
 pub mod sim;
+pub mod stamp;
 pub mod task;
 pub mod train;

@@ -370,6 +370,71 @@ pub fn line_plot(path: &Path, axes: &Axes, series: &[Curve]) -> Result<(), PlotE
     })
 }
 
+/// Lines on a logarithmic y axis, without markers (loss curves over many epochs). Values
+/// at or below 0 sit on the axis' floor.
+pub fn log_y_plot(path: &Path, axes: &Axes, series: &[Curve]) -> Result<(), PlotError> {
+    if series.is_empty()
+        || series
+            .iter()
+            .any(|s| s.x.is_empty() || s.y.len() != s.x.len())
+    {
+        return Err(bad(
+            axes,
+            "no data to plot, or x and y of different lengths",
+        ));
+    }
+    for s in series {
+        check_finite(axes, &format!("series {:?} x", s.name), &s.x)?;
+        check_finite(axes, &format!("series {:?} y", s.name), &s.y)?;
+    }
+    let (lo, hi) = extent(series.iter().flat_map(|s| s.y.iter().filter(|v| **v > 0.0)));
+    let (lo, hi) = if lo.is_finite() && hi > lo {
+        (lo * 0.8, hi * 1.25)
+    } else if lo.is_finite() {
+        (lo * 0.5, lo * 2.0)
+    } else {
+        (1e-8, 1.0)
+    };
+    let x = padded_extent(series.iter().flat_map(|s| &s.x));
+    render(path, axes, SIZE, |root| {
+        let mut chart = ChartBuilder::on(&root)
+            .caption(&axes.title, (FONT, 24))
+            .margin(12)
+            .x_label_area_size(50)
+            .y_label_area_size(80)
+            .build_cartesian_2d(x, (lo..hi).log_scale())
+            .map_err(e2s)?;
+        chart
+            .configure_mesh()
+            .x_desc(&axes.x_label)
+            .y_desc(&axes.y_label)
+            .axis_desc_style((FONT, 18))
+            .label_style((FONT, 14))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(e2s)?;
+        for (i, s) in series.iter().enumerate() {
+            let c = colour(i);
+            let points = s.x.iter().zip(&s.y).map(|(&x, &y)| (x, y.max(lo)));
+            chart
+                .draw_series(LineSeries::new(points, c.stroke_width(2)))
+                .map_err(e2s)?
+                .label(s.name.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .position(axes.legend.position())
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FONT, 14))
+            .draw()
+            .map_err(e2s)
+    })
+}
+
 /// Point groups with their bounding boxes.
 pub fn scatter_plot(path: &Path, axes: &Axes, groups: &[PointGroup]) -> Result<(), PlotError> {
     if groups.is_empty() || groups.iter().all(|g| g.points.is_empty()) {
@@ -624,16 +689,21 @@ fn chart<'a, 'b: 'a>(
     Ok(chart)
 }
 
+impl LegendCorner {
+    fn position(self) -> SeriesLabelPosition {
+        match self {
+            LegendCorner::UpperRight => SeriesLabelPosition::UpperRight,
+            LegendCorner::UpperLeft => SeriesLabelPosition::UpperLeft,
+            LegendCorner::LowerRight => SeriesLabelPosition::LowerRight,
+            LegendCorner::LowerLeft => SeriesLabelPosition::LowerLeft,
+        }
+    }
+}
+
 fn legend<'a, 'b: 'a>(chart: &mut Chart2d<'a, 'b>, corner: LegendCorner) -> Result<(), String> {
-    let position = match corner {
-        LegendCorner::UpperRight => SeriesLabelPosition::UpperRight,
-        LegendCorner::UpperLeft => SeriesLabelPosition::UpperLeft,
-        LegendCorner::LowerRight => SeriesLabelPosition::LowerRight,
-        LegendCorner::LowerLeft => SeriesLabelPosition::LowerLeft,
-    };
     chart
         .configure_series_labels()
-        .position(position)
+        .position(corner.position())
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font((FONT, 14))

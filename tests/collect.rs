@@ -3,9 +3,10 @@
 
 use std::path::Path;
 
-use naohrl::dataset::collect::{collect_dataset, CollectError, CollectPlan, CollectSummary};
+use naohrl::collect::run::{collect_dataset, CollectError, CollectSummary};
+use naohrl::collect::CollectConfig;
 use naohrl::dataset::{read_dataset, read_transitions, DatasetError, DatasetMeta};
-use naohrl::rl::env::check_action;
+use naohrl::env::check_action;
 use naohrl::rl::{Env, EnvError, Step};
 use naohrl::seeding::{derive_seed, stream};
 use naohrl::task::layout::{Foot, StepInfo, SupportPhase, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
@@ -149,13 +150,29 @@ impl Env for FakeEnv {
     }
 }
 
+/// What a test collects: the root seed and the `[collect]` section.
+struct CollectPlan {
+    root_seed: u64,
+    collect: CollectConfig,
+}
+
+impl std::ops::Deref for CollectPlan {
+    type Target = CollectConfig;
+    fn deref(&self) -> &CollectConfig {
+        &self.collect
+    }
+}
+
 fn plan(seed: u64, episodes: usize) -> CollectPlan {
     CollectPlan {
         root_seed: seed,
-        episodes,
-        steps_per_episode: 40,
-        action_levels: 11,
-        action_range_rad: 0.1,
+        collect: CollectConfig {
+            episodes,
+            steps_per_episode: 40,
+            action_levels: 11,
+            action_range_rad: 0.1,
+            ..CollectConfig::default()
+        },
     }
 }
 
@@ -181,7 +198,16 @@ fn collect_with(
         .num_threads(threads)
         .build()
         .unwrap();
-    pool.install(|| collect_dataset(&make_env, plan, &meta(plan), path, &|_| {}))
+    pool.install(|| {
+        collect_dataset(
+            &make_env,
+            plan.root_seed,
+            &plan.collect,
+            &meta(plan),
+            path,
+            &|_| {},
+        )
+    })
 }
 
 fn collect(threads: usize, plan: &CollectPlan, path: &Path) -> CollectSummary {
@@ -200,7 +226,7 @@ fn a_tiny_collect_reads_back_exactly_what_the_environment_produced() {
     assert_eq!(t.len() as u64, summary.transitions);
     assert_eq!(summary.episodes, 10);
     assert!(summary.falls > 0 && summary.truncations > 0, "{summary:?}");
-    let levels = naohrl::dataset::collect::action_levels(11, ACTION_BOUND_RAD);
+    let levels = naohrl::collect::run::action_levels(11, ACTION_BOUND_RAD);
 
     // Replay every episode on a fresh environment with the recorded actions: the recorded
     // states, rewards and infos must be exactly what it produces.

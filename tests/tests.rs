@@ -1,5 +1,6 @@
 //! Integration tests: run the real binary in a fresh temporary directory. One `mod` per area.
 
+mod architecture;
 mod badinput;
 mod cli;
 mod collect;

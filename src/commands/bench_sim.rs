@@ -4,9 +4,8 @@
 
 use std::time::Instant;
 
-use crate::commands::rollout::make_env;
 use crate::commands::Ctx;
-use crate::rl::Env;
+use crate::env::Env;
 use crate::seeding::{derive_seed, stream};
 use crate::sim::PlatformSpec;
 
@@ -31,7 +30,7 @@ pub fn execute(ctx: &Ctx) -> anyhow::Result<()> {
     let mut results = Vec::new();
     for spec in ["flat", "sine-pitch:7@0.25"] {
         let platform: PlatformSpec = spec.parse()?;
-        let mut env = make_env(ctx, platform)?;
+        let mut env = ctx.make_env(platform)?;
         let dt = env.control_dt_s();
         let zero = [0.0; 10];
         let mut episode = 0u64;

@@ -6,10 +6,10 @@
 use std::time::Instant;
 
 use crate::commands::Ctx;
-use crate::config::Stage;
 use crate::rl::{Ddpg, Env};
 use crate::seeding::{derive_seed, rng_for, stream};
-use crate::task::{BalanceEnv, ACTION_DIM};
+use crate::task::Stage;
+use crate::task::ACTION_DIM;
 
 /// Environment steps timed per variant (after `ddpg.learning_starts` untimed ones).
 const STEPS: usize = 1000;
@@ -20,7 +20,7 @@ pub fn execute(ctx: &Ctx) -> anyhow::Result<()> {
     let mut results = Vec::new();
     let mut parts = Vec::new();
     for (name, updates) in [("with updates", true), ("without updates", false)] {
-        let mut env = BalanceEnv::new(&c.sim, &c.gait, &c.task, platform)?;
+        let mut env = ctx.make_env(platform)?;
         let normalizer = super::train::default_normalizer(
             &env,
             &crate::control::inputs::LearnerInputs::state_only(),

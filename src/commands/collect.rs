@@ -1,96 +1,14 @@
 //! naohrl collect: random discrete actions on the walking robot (DESIGN.md section 3),
-//! written to `<run dir>/dataset.mcap` by [`crate::dataset::collect::collect_dataset`].
+//! written to `<run dir>/dataset.mcap` by [`crate::collect::collect_dataset`].
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use anyhow::Context;
-use serde::{Deserialize, Serialize};
-
-use crate::config::{ConfigError, Stage};
-use crate::dataset::collect::{collect_dataset, CollectPlan, CollectSummary, EpisodeReport};
+use crate::artifact::DATASET_FILE;
+use crate::collect::{collect_dataset, CollectSummary, EpisodeReport};
 use crate::dataset::DatasetMeta;
 use crate::progress::{Progress, ProgressMode};
-use crate::task::BalanceEnv;
-
-/// The dataset's file name in the run directory.
-pub const DATASET_FILE: &str = "dataset.mcap";
-
-/// `[collect]`: the off-line random-action dataset.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct CollectConfig {
-    /// Episodes to collect (the paper: 800). Default 200.
-    pub episodes: usize,
-    /// Control steps per episode before it is cut (truncated); an episode also ends at a
-    /// fall. Default 250 (5 s at the 50 Hz control rate).
-    pub steps_per_episode: usize,
-    /// Discrete levels per action component, evenly spaced in [-0.1, 0.1] rad (the paper:
-    /// 11). At least 2. Default 11.
-    pub action_levels: usize,
-    /// Largest random action (rad per joint, in (0, 0.1], default 0.03). The paper's full
-    /// ±0.1 rad, drawn afresh every control step, topples the gait within about 1 s, so the
-    /// data would hold only falls; ±0.03 keeps the robot walking while it explores.
-    pub action_range_rad: f64,
-    /// Stage whose platform the data is collected on (`uphill`, `downhill`, `rotating`).
-    /// Default `uphill`.
-    pub stage: Stage,
-}
-
-impl Default for CollectConfig {
-    fn default() -> Self {
-        CollectConfig {
-            episodes: 200,
-            steps_per_episode: 250,
-            action_levels: 11,
-            action_range_rad: 0.03,
-            stage: Stage::Uphill,
-        }
-    }
-}
-
-impl CollectConfig {
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        if self.episodes == 0 {
-            return Err(ConfigError::invalid(
-                "collect.episodes",
-                "must be at least 1 (the paper collects 800)",
-            ));
-        }
-        if u32::try_from(self.episodes).is_err() {
-            return Err(ConfigError::invalid(
-                "collect.episodes",
-                format!("{} is more than {}", self.episodes, u32::MAX),
-            ));
-        }
-        if self.steps_per_episode == 0 || u32::try_from(self.steps_per_episode).is_err() {
-            return Err(ConfigError::invalid(
-                "collect.steps_per_episode",
-                format!(
-                    "{} must be between 1 and {}",
-                    self.steps_per_episode,
-                    u32::MAX
-                ),
-            ));
-        }
-        if self.action_levels < 2 {
-            return Err(ConfigError::invalid(
-                "collect.action_levels",
-                format!(
-                    "{} must be at least 2 (the paper uses 11)",
-                    self.action_levels
-                ),
-            ));
-        }
-        let bound = crate::task::layout::ACTION_BOUND_RAD;
-        if !(self.action_range_rad > 0.0 && self.action_range_rad <= bound) {
-            return Err(ConfigError::invalid(
-                "collect.action_range_rad",
-                format!("{} must lie in (0, {bound}] rad", self.action_range_rad),
-            ));
-        }
-        Ok(())
-    }
-}
+use crate::task::Stage;
+use anyhow::Context;
 
 /// Arguments of `naohrl collect` beyond the common ones.
 #[derive(Debug, Clone, clap::Args)]
@@ -123,13 +41,6 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
     crate::artifact::ensure_dir(&ctx.run_dir)?;
     let path = ctx.path(DATASET_FILE);
 
-    let plan = CollectPlan {
-        root_seed: config.seed,
-        episodes: c.episodes,
-        steps_per_episode: c.steps_per_episode,
-        action_levels: c.action_levels,
-        action_range_rad: c.action_range_rad,
-    };
     let meta = DatasetMeta::current(
         config.seed,
         c.stage.name(),
@@ -161,10 +72,10 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
             format!("{:.0} transitions/s, {f} falls", progress.rate_per_s(t))
         });
     };
-    let make_env = || BalanceEnv::new(&config.sim, &config.gait, &config.task, platform);
+    let make_env = || config.env_spec().make(platform);
     let summary = ctx
         .pool()?
-        .install(|| collect_dataset(make_env, &plan, &meta, &path, &on_episode))
+        .install(|| collect_dataset(make_env, config.seed, c, &meta, &path, &on_episode))
         .with_context(|| format!("collect on the {} platform ({platform})", c.stage))?;
     let wall_s = progress.elapsed().as_secs_f64();
     progress.finish(&format!(
@@ -280,37 +191,6 @@ impl Figures<'_> {
 mod tests {
     use super::*;
     use crate::task::layout::{ACTION_DIM, STATE_DIM};
-
-    #[test]
-    fn default_config_section_is_valid_and_bad_values_name_their_key() {
-        CollectConfig::default().validate().unwrap();
-        for (c, key) in [
-            (
-                CollectConfig {
-                    episodes: 0,
-                    ..Default::default()
-                },
-                "collect.episodes",
-            ),
-            (
-                CollectConfig {
-                    steps_per_episode: 0,
-                    ..Default::default()
-                },
-                "collect.steps_per_episode",
-            ),
-            (
-                CollectConfig {
-                    action_levels: 1,
-                    ..Default::default()
-                },
-                "collect.action_levels",
-            ),
-        ] {
-            let err = c.validate().unwrap_err().to_string();
-            assert!(err.contains(key), "{err}");
-        }
-    }
 
     #[test]
     fn the_summary_reports_every_figure_in_json_and_text() {

@@ -74,10 +74,10 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
             .into())
         }
         Some(p) => p.clone(),
-        None => ctx.require("dataset.mcap", "naohrl collect")?,
+        None => ctx.require(crate::artifact::DATASET_FILE, "naohrl collect")?,
     };
     // An output directory that cannot be written fails before the fit, not after it.
-    let dir = ctx.path("hgp");
+    let dir = ctx.path(crate::artifact::HGP_DIR);
     crate::artifact::ensure_dir(if dir.exists() { &dir } else { &ctx.run_dir })?;
     let start = Instant::now();
     let transitions = crate::dataset::read_transitions(&path)

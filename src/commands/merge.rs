@@ -19,10 +19,13 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use serde_json::json;
 
-use super::{eval_robustness, run, train, Ctx, UsageError};
-use crate::config::{Config, Stage};
+use super::{eval_robustness, Ctx, UsageError};
+use crate::config::Config;
+use crate::pipeline::{report::StepTiming, Step};
+use crate::robustness::rounds::{read_rounds, ROUNDS_FILE};
 use crate::robustness::runner::{grid_result, round_seed, RoundResult};
-use crate::shard::{read_rounds, read_shard_set, ShardSet, ShardSpec, ROUNDS_FILE};
+use crate::shard::{read_shard_set, ShardSet, ShardSpec};
+use crate::task::Stage;
 use crate::train::record::{read_episodes_csv, read_evaluations_csv, EpisodeRecord, EvalRecord};
 use crate::train::Method;
 
@@ -87,7 +90,7 @@ fn load_train(
     for (path, manifest) in &set.shards {
         let shard_records =
             read_episodes_csv(&path.join("episodes.csv")).map_err(|e| e.to_string())?;
-        let evals_path = path.join(train::EVALUATIONS_FILE);
+        let evals_path = path.join(crate::artifact::EVALUATIONS_FILE);
         if evals_path.exists() {
             evaluations.extend(read_evaluations_csv(&evals_path).map_err(|e| e.to_string())?);
         }
@@ -282,7 +285,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             }
         }
     }
-    let robustness_unit = run_dir.join(eval_robustness::ROBUSTNESS_DIR);
+    let robustness_unit = run_dir.join(crate::artifact::ROBUSTNESS_DIR);
     let mut robustness = None;
     if robustness_unit.join(crate::shard::SHARDS_DIR).is_dir() {
         let rerun = "`naohrl eval-robustness --shard {shard}` (or `naohrl run --shard \
@@ -316,7 +319,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     let mut merged = Vec::new();
     let mut stages: Vec<(Stage, f64)> = Vec::new();
     for t in &trains {
-        train::write_method_outputs(
+        crate::train::outputs::write_method_outputs(
             &t.dir,
             t.stage,
             t.method,
@@ -333,14 +336,14 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         }));
     }
     for (stage, tolerance) in &stages {
-        train::write_stage_outputs(
+        crate::train::outputs::write_stage_outputs(
             &run_dir.join("train").join(stage.name()),
             *stage,
             *tolerance,
         )?;
     }
     if let Some(r) = &robustness {
-        let dir = run_dir.join(eval_robustness::ROBUSTNESS_DIR);
+        let dir = run_dir.join(crate::artifact::ROBUSTNESS_DIR);
         let names = &r.config.robustness.controllers;
         for (grid, rounds) in &r.grids {
             let result = grid_result(grid, names, &r.plan, rounds.clone());
@@ -352,7 +355,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             "rounds": r.plan.rounds,
         }));
     }
-    let stamped = stamp_and_report(ctx, &run_dir, &trains, robustness.as_ref())?;
+    let stamped = stamp_and_report(&run_dir, &trains, robustness.as_ref())?;
     let summary = json!({
         "summary": true, "command": "merge", "run_dir": run_dir.display().to_string(),
         "merged": merged, "stamped": stamped,
@@ -381,7 +384,6 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
 /// the merged units complete (made from exactly that config) and rewrites `report.md`.
 /// Returns the stamped steps.
 fn stamp_and_report(
-    ctx: &Ctx,
     run_dir: &Path,
     trains: &[TrainMerge],
     robustness: Option<&RobustnessMerge>,
@@ -392,73 +394,56 @@ fn stamp_and_report(
     };
     let config = Config::from_toml_str(&text, &config_path.display().to_string())
         .with_context(|| "the run directory's config.toml".to_string())?;
-    let run_ctx = Ctx {
-        config,
-        config_path: Some(config_path),
-        run_dir: run_dir.to_path_buf(),
-        threads: ctx.threads,
-        json: ctx.json,
-    };
-    let config = &run_ctx.config;
+    let config = &config;
     let mut stamped = Vec::new();
-    for step in run::pipeline(config) {
-        let wall_time_s = if let Some(stage) = step
-            .name
-            .strip_prefix("train-")
-            .and_then(|s| Stage::ALL.into_iter().find(|st| st.name() == s))
-        {
-            let mut total = Some(0.0);
-            for name in &config.train.methods {
-                let method: Method = name.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
-                let (_, hash) = train::effective_config(
-                    config,
-                    stage,
-                    method,
-                    config.train.episodes(stage),
-                    config.train.trials,
-                );
-                let found = trains.iter().find(|t| {
-                    t.stage == stage && t.method == method && t.set.first().config_hash == hash
-                });
-                total = match (total, found) {
-                    (Some(sum), Some(t)) => Some(sum + slowest_shard_s(&t.set)),
-                    _ => None,
-                };
+    let steps = crate::pipeline::plan(config);
+    for step in &steps {
+        let wall_time_s = match step.step {
+            Step::Train(stage) => {
+                let mut total = Some(0.0);
+                for name in &config.train.methods {
+                    let method: Method = name.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
+                    let (_, hash) = crate::pipeline::effective::train(
+                        config,
+                        stage,
+                        method,
+                        config.train.episodes(stage),
+                        config.train.trials,
+                    );
+                    let found = trains.iter().find(|t| {
+                        t.stage == stage && t.method == method && t.set.first().config_hash == hash
+                    });
+                    total = match (total, found) {
+                        (Some(sum), Some(t)) => Some(sum + slowest_shard_s(&t.set)),
+                        _ => None,
+                    };
+                }
+                total
             }
-            total
-        } else if step.name == "eval-robustness" {
-            let (_, hash) = eval_robustness::effective_config(config, &config.robustness);
-            robustness
-                .filter(|r| r.set.first().config_hash == hash)
-                .map(|r| slowest_shard_s(&r.set))
-        } else {
-            None
+            Step::EvalRobustness => {
+                let (_, hash) = crate::pipeline::effective::robustness(config, &config.robustness);
+                robustness
+                    .filter(|r| r.set.first().config_hash == hash)
+                    .map(|r| slowest_shard_s(&r.set))
+            }
+            _ => None,
         };
         let Some(wall_time_s) = wall_time_s else {
             continue;
         };
-        let stamp = run::Stamp {
-            step: step.name.clone(),
-            config_hash: step.config_hash.clone(),
-            outputs: step.outputs.clone(),
-            wall_time_s,
-        };
-        crate::artifact::write_bytes_atomic(
-            &run::stamp_path(&run_ctx, &step.name),
-            &serde_json::to_vec_pretty(&stamp)?,
-        )?;
-        stamped.push(step.name);
+        crate::stamp::write_stamp(run_dir, &step.stamp(wall_time_s))?;
+        stamped.push(step.name());
     }
-    let timings: Vec<crate::report::StepTiming> = run::pipeline(config)
+    let timings: Vec<StepTiming> = steps
         .iter()
         .filter_map(|step| {
-            run::up_to_date(&run_ctx, step).map(|stamp| crate::report::StepTiming {
-                step: step.name.clone(),
+            step.up_to_date(run_dir).map(|stamp| StepTiming {
+                step: step.name(),
                 wall_time_s: stamp.wall_time_s,
-                skipped: !stamped.contains(&step.name),
+                skipped: !stamped.contains(&step.name()),
             })
         })
         .collect();
-    crate::report::write_report(run_dir, config, &timings)?;
+    crate::pipeline::report::write_report(run_dir, config, &timings)?;
     Ok(stamped)
 }

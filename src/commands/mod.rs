@@ -106,6 +106,17 @@ impl Ctx {
             .build()?)
     }
 
+    /// The run's balance environment on `platform`; its errors are the config's (exit 2).
+    pub fn make_env(
+        &self,
+        platform: crate::sim::PlatformSpec,
+    ) -> anyhow::Result<crate::task::BalanceEnv> {
+        self.config
+            .env_spec()
+            .make(platform)
+            .map_err(|e| UsageError::Invalid(e.to_string()).into())
+    }
+
     pub fn path(&self, relative: impl AsRef<Path>) -> PathBuf {
         self.run_dir.join(relative)
     }

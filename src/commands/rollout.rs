@@ -65,13 +65,6 @@ pub struct EpisodeReport {
     pub total_reward: f64,
 }
 
-/// Builds the environment for `platform`; its errors are the config's (exit 2).
-pub fn make_env(ctx: &Ctx, platform: PlatformSpec) -> anyhow::Result<BalanceEnv> {
-    let c = &ctx.config;
-    BalanceEnv::new(&c.sim, &c.gait, &c.task, platform)
-        .map_err(|e| UsageError::Invalid(e.to_string()).into())
-}
-
 /// Publishes every state of the episode on its topics (to the recording and the live
 /// view, whichever are attached), held to the live view's clock if there is one.
 pub struct Publisher<'a> {
@@ -182,7 +175,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             })?;
     }
     // Build one env first so that config and model errors surface before any work.
-    let mut first_env = make_env(ctx, platform)?;
+    let mut first_env = ctx.make_env(platform)?;
     let seed_of = |episode: usize| derive_seed(ctx.config.seed, &[stream::ROLLOUT, episode as u64]);
     let topics = match args.record.is_some() || args.live.is_some() {
         true => Some(Topics::new(SceneModel::load(&ctx.config.sim)?)?),
@@ -235,7 +228,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         (1..args.episodes)
             .into_par_iter()
             .map(|episode| {
-                let mut env = make_env(ctx, platform)?;
+                let mut env = ctx.make_env(platform)?;
                 let mut controller = loaded.instantiate();
                 controlled_episode(&mut env, controller.as_mut(), seed_of(episode), None)
             })

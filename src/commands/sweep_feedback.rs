@@ -13,10 +13,9 @@ use std::io::Write;
 use rayon::prelude::*;
 
 use super::{Ctx, UsageError};
-use crate::config::Stage;
 use crate::control::feedback::{FeedbackController, FeedbackGains};
 use crate::control::run_episode;
-use crate::task::BalanceEnv;
+use crate::task::Stage;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
@@ -47,7 +46,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         0 => usize::MAX,
         n => n,
     };
-    BalanceEnv::new(&c.sim, &c.gait, &c.task, platform)?;
+    ctx.make_env(platform)?;
     let seeds: Vec<u64> = (0..f.sweep_episodes)
         .map(|i| super::train::eval_plan_seeds(c, stage, i, 1)[0])
         .collect();
@@ -67,7 +66,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             pitch_rad_per_m_step: pitch,
             roll_rad_per_m_step: roll,
         };
-        let mut env = BalanceEnv::new(&c.sim, &c.gait, &c.task, platform)?;
+        let mut env = ctx.make_env(platform)?;
         let mut controller =
             FeedbackController::with_limit("sweep", gains, f.max_offset_rad, &c.task);
         let (mut errors, mut clock, mut falls, mut distance) = (Vec::new(), Vec::new(), 0, 0.0);

@@ -10,163 +10,39 @@
 //! writes their per-trial files (checkpoints, `policy_trial{k}`, and for trial 0
 //! `policy.safetensors` and `cop_first_last.*`) where the unsharded run does, plus
 //! `shards/shard-I-of-N/` (`episodes.csv` of its trials, `manifest.json`); `naohrl merge`
-//! then writes the method's and the stage's outputs with [`write_method_outputs`] and
-//! [`write_stage_outputs`], as an unsharded run does.
+//! then writes the method's and the stage's outputs with [`crate::train::outputs::write_method_outputs`] and
+//! [`crate::train::outputs::write_stage_outputs`], as an unsharded run does.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use anyhow::Context;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
-use sha2::Digest;
 
 use super::{Ctx, UsageError};
-use crate::config::{ConfigError, Stage};
-use crate::control::inputs::{LearnerInputs, ObservationExtra};
+use crate::artifact::{EVALUATIONS_FILE, PRETRAINED_ACTOR_FILE};
+use crate::control::inputs::LearnerInputs;
 use crate::control::{Controller, ControllerSpec, LoadedController};
 use crate::nn::{Actor, Normalizer};
 use crate::progress::{Progress, ProgressMode};
 use crate::rl::Ddpg;
 use crate::seeding::{derive_seed, rng_for, stream};
+use crate::task::Stage;
 use crate::task::{BalanceEnv, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
 use crate::train::record::{
-    read_episodes_csv, read_evaluations_csv, write_cop_csv, write_episodes_csv,
-    write_evaluations_csv, EpisodeRecord, EvalRecord,
+    write_cop_csv, write_episodes_csv, write_evaluations_csv, EpisodeRecord, EvalRecord,
 };
 use crate::train::trial::{
     read_checkpoint, run_trial, DdpgController, EvalPlan, TrialController, TrialPlan, TrialState,
     STREAM_AGENT,
 };
-use crate::train::{figures, table, Method};
-
-/// The pretrained actor `hrl` starts from.
-pub const PRETRAINED_ACTOR_FILE: &str = "actor_pretrained.safetensors";
-
-/// `[train]`: the on-line stage.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct TrainConfig {
-    /// Episodes per trial on the uphill stage (the paper: 500). Default 500.
-    pub episodes_uphill: usize,
-    /// Episodes per trial on the downhill stage (the paper: 500). Default 500.
-    pub episodes_downhill: usize,
-    /// Episodes per trial on the rotating platform (the paper: 1000). Default 1000.
-    pub episodes_rotating: usize,
-    /// Independent trials per method and stage (the paper: 50). Default 50.
-    pub trials: usize,
-    /// Checkpoint every this many episodes (0: only at the end). Default 25.
-    pub checkpoint_interval: usize,
-    /// Control steps after which an episode is cut (truncated, not terminal); 0 = no cap
-    /// beyond `task.max_episode_s`. Default 0.
-    pub max_steps_per_episode: usize,
-    /// Methods `naohrl run` trains, in order (hrl, model-based, ddpg, nominal).
-    pub methods: Vec<String>,
-    /// `ddpg.random_steps` for `hrl`: uniform random actions would throw away what the
-    /// pretrained actor knows, so by default it explores with its noise from the start.
-    /// Default 0.
-    pub hrl_random_steps: usize,
-    /// `hrl` starts with the collected dataset (`dataset.mcap`, whose rewards the
-    /// environment computed with this `[task]`) in its replay buffer, so that its critic
-    /// warms up (`ddpg.actor_delay_updates`) on what is known before the actor moves.
-    /// Default false (the paper's HRL starts with an empty buffer).
-    pub hrl_prefill_replay: bool,
-    /// CoP samples kept per foot for the first and last episode (the paper shows 100).
-    /// Default 100.
-    pub cop_samples_per_foot: usize,
-    /// Relative band above the final evaluation's error inside which the evaluation curve
-    /// counts as settled (Table 1's learning episodes and time). Default 0.1.
-    pub settle_tolerance: f64,
-    /// Greedy evaluation every this many training episodes, besides before the first and
-    /// after the last (0: only those two). Default 5.
-    pub eval_every: usize,
-    /// Greedy evaluation episodes per evaluation, on seeds shared by every method (0: no
-    /// evaluations; Table 1 then comes from the last 10% of the training episodes).
-    /// Default 4.
-    pub eval_episodes: usize,
-    /// Inputs the DDPG learners (`hrl`, `ddpg`) see beyond the paper's 12-d state, in
-    /// order: any of "gait-phase", "support-foot", "swing-load", "offset"
-    /// (`control::inputs`). A departure from the paper (default none). `hrl`'s pretrained
-    /// actor gets zero weights on them, so it starts as pretrained.
-    pub observation_extras: Vec<ObservationExtra>,
-}
-
-impl Default for TrainConfig {
-    fn default() -> Self {
-        TrainConfig {
-            episodes_uphill: 500,
-            episodes_downhill: 500,
-            episodes_rotating: 1000,
-            trials: 50,
-            checkpoint_interval: 25,
-            max_steps_per_episode: 0,
-            methods: Method::ALL.iter().map(|m| m.name().to_string()).collect(),
-            hrl_random_steps: 0,
-            hrl_prefill_replay: false,
-            cop_samples_per_foot: 100,
-            settle_tolerance: 0.1,
-            eval_every: 5,
-            eval_episodes: 4,
-            observation_extras: Vec::new(),
-        }
-    }
-}
-
-impl TrainConfig {
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        for (key, v) in [
-            ("train.episodes_uphill", self.episodes_uphill),
-            ("train.episodes_downhill", self.episodes_downhill),
-            ("train.episodes_rotating", self.episodes_rotating),
-            ("train.trials", self.trials),
-            ("train.cop_samples_per_foot", self.cop_samples_per_foot),
-        ] {
-            if v == 0 {
-                return Err(ConfigError::invalid(key, "must be at least 1"));
-            }
-        }
-        for m in &self.methods {
-            m.parse::<Method>()
-                .map_err(|e| ConfigError::invalid("train.methods", e.to_string()))?;
-        }
-        LearnerInputs::new(&self.observation_extras)
-            .map_err(|e| ConfigError::invalid("train.observation_extras", e))?;
-        if self.hrl_prefill_replay && !self.observation_extras.is_empty() {
-            return Err(ConfigError::invalid(
-                "train.hrl_prefill_replay",
-                "the dataset holds the state alone, not train.observation_extras: \
-                 turn one of them off",
-            ));
-        }
-        if !(self.settle_tolerance >= 0.0 && self.settle_tolerance.is_finite()) {
-            return Err(ConfigError::invalid(
-                "train.settle_tolerance",
-                format!("{} must be a finite number >= 0", self.settle_tolerance),
-            ));
-        }
-        Ok(())
-    }
-
-    /// What the DDPG learners see (checked by `validate`).
-    pub fn learner_inputs(&self) -> LearnerInputs {
-        LearnerInputs::new(&self.observation_extras).unwrap_or_default()
-    }
-
-    /// Episodes per trial on `stage`.
-    pub fn episodes(&self, stage: Stage) -> usize {
-        match stage {
-            Stage::Uphill => self.episodes_uphill,
-            Stage::Downhill => self.episodes_downhill,
-            Stage::Rotating => self.episodes_rotating,
-        }
-    }
-}
+use crate::train::{figures, Method};
 
 /// Arguments of `naohrl train`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
     /// Stage to train on.
     #[arg(long, value_enum)]
-    pub stage: Option<crate::config::Stage>,
+    pub stage: Option<crate::task::Stage>,
     /// Method: hrl, model-based, ddpg, feedback or nominal.
     #[arg(long)]
     pub method: Option<String>,
@@ -293,11 +169,7 @@ fn fingerprint(ctx: &Ctx, stage: Stage, method: Method, max_steps: usize) -> Str
     if !c.train.observation_extras.is_empty() {
         text["observation_extras"] = c.train.learner_inputs().to_meta().into();
     }
-    let text = text.to_string();
-    sha2::Sha256::digest(text.as_bytes())
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
+    crate::stamp::hash_parts(&[text.to_string()])
 }
 
 pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
@@ -327,7 +199,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     let out = stage_dir.join(method.name());
 
     // Everything the trials need, checked before any work starts.
-    let probe = BalanceEnv::new(&c.sim, &c.gait, &c.task, platform)?;
+    let probe = ctx.make_env(platform)?;
     let mut ddpg_config = c.ddpg.clone();
     let pretrained = match method {
         Method::Hrl => {
@@ -363,7 +235,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     let prefill =
         match method {
             Method::Hrl if c.train.hrl_prefill_replay => {
-                let path = ctx.require("dataset.mcap", "naohrl collect")?;
+                let path = ctx.require(crate::artifact::DATASET_FILE, "naohrl collect")?;
                 Some(crate::dataset::read_transitions(&path).map_err(|e| {
                     usage(format!("{}: {e} (rerun `naohrl collect`)", path.display()))
                 })?)
@@ -395,7 +267,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         }
         Ok(agent)
     };
-    let hgp_dir = ctx.path("hgp");
+    let hgp_dir = ctx.path(crate::artifact::HGP_DIR);
     let new_controller = |seed: u64| -> anyhow::Result<TrialController> {
         Ok(match method {
             Method::Hrl | Method::Ddpg => TrialController::Ddpg(Box::new(DdpgController::new(
@@ -416,7 +288,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         })
     };
     if method == Method::ModelBased {
-        ctx.require("hgp", "naohrl fit-hgp")?;
+        ctx.require(crate::artifact::HGP_DIR, "naohrl fit-hgp")?;
     }
     new_controller(0)?; // fails early on a bad setup
     crate::artifact::ensure_dir(&out.join("checkpoint"))?;
@@ -496,7 +368,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         _ => None,
     };
     let run_one = |plan: &TrialPlan| -> anyhow::Result<_> {
-        let mut env = BalanceEnv::new(&c.sim, &c.gait, &c.task, platform)?;
+        let mut env = ctx.make_env(platform)?;
         let resumed = if args.resume && plan.checkpoint_path.exists() {
             Some(read_checkpoint(&plan.checkpoint_path, plan).map_err(|e| usage(e.to_string()))?)
         } else {
@@ -589,8 +461,16 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         );
     }
     let _ = std::fs::remove_dir_all(out.join(crate::shard::SHARDS_DIR)); // superseded
-    write_method_outputs(&out, stage, method, trials, &records, &evaluations)?;
-    let rows = write_stage_outputs(&stage_dir, stage, c.train.settle_tolerance)?;
+    crate::train::outputs::write_method_outputs(
+        &out,
+        stage,
+        method,
+        trials,
+        &records,
+        &evaluations,
+    )?;
+    let rows =
+        crate::train::outputs::write_stage_outputs(&stage_dir, stage, c.train.settle_tolerance)?;
     let row = rows.iter().find(|r| r.method == method.name());
     let mut summary = serde_json::json!({
         "summary": true, "stage": stage.name(), "method": method.name(), "trials": trials,
@@ -660,58 +540,6 @@ fn write_trial_outputs(
     Ok(())
 }
 
-/// The method's `episodes.csv`, `evaluations.csv` and `learning_curve.svg` from every
-/// trial's records (trial order): what an unsharded run and `naohrl merge` write.
-pub fn write_method_outputs(
-    out: &Path,
-    stage: Stage,
-    method: Method,
-    trials: usize,
-    records: &[EpisodeRecord],
-    evaluations: &[EvalRecord],
-) -> anyhow::Result<()> {
-    write_episodes_csv(&out.join("episodes.csv"), records)?;
-    write_evaluations_csv(&out.join(EVALUATIONS_FILE), evaluations)?;
-    let curves = figures::MethodCurves {
-        method,
-        trials,
-        evaluation: table::eval_curve(evaluations),
-        training: table::curve(records),
-    };
-    if curves.has_data() {
-        figures::learning_curves(&out.join("learning_curve.svg"), stage.name(), &[curves])?;
-    }
-    Ok(())
-}
-
-/// The greedy evaluations of a method.
-pub const EVALUATIONS_FILE: &str = "evaluations.csv";
-
-/// The config a shard's results depend on, with the command line's `--episodes` and
-/// `--trials` folded in, and its hash (shards of one method must agree on it).
-pub fn effective_config(
-    config: &crate::config::Config,
-    stage: Stage,
-    method: Method,
-    episodes: usize,
-    trials: usize,
-) -> (crate::config::Config, String) {
-    let mut config = config.clone();
-    config.train.trials = trials;
-    match stage {
-        Stage::Uphill => config.train.episodes_uphill = episodes,
-        Stage::Downhill => config.train.episodes_downhill = episodes,
-        Stage::Rotating => config.train.episodes_rotating = episodes,
-    }
-    let hash = super::run::hash_parts(&[
-        "train".into(),
-        stage.name().into(),
-        method.name().into(),
-        config.to_toml(),
-    ]);
-    (config, hash)
-}
-
 /// A shard's own files: its trials' records and, last, its manifest.
 fn finish_shard(
     ctx: &Ctx,
@@ -729,7 +557,8 @@ fn finish_shard(
     let c = &ctx.config;
     let episodes = args.episodes.unwrap_or(c.train.episodes(stage));
     let trials = args.trials.unwrap_or(c.train.trials);
-    let (config, config_hash) = effective_config(c, stage, method, episodes, trials);
+    let (config, config_hash) =
+        crate::pipeline::effective::train(c, stage, method, episodes, trials);
     let dir = crate::shard::shard_dir(out, shard);
     crate::artifact::ensure_dir(&dir)?;
     write_episodes_csv(&dir.join("episodes.csv"), &records)?;
@@ -763,58 +592,4 @@ fn finish_shard(
         )
     });
     Ok(())
-}
-
-/// Writes the stage-level curves and Table 1 over every method with an `episodes.csv`
-/// (learned − nominal pairs each method with `nominal`'s evaluations when it is there).
-pub fn write_stage_outputs(
-    stage_dir: &Path,
-    stage: Stage,
-    tolerance: f64,
-) -> anyhow::Result<Vec<table::Table1Row>> {
-    let mut found = Vec::new();
-    for m in Method::ALL {
-        let csv: PathBuf = stage_dir.join(m.name()).join("episodes.csv");
-        if !csv.exists() {
-            continue;
-        }
-        let records = read_episodes_csv(&csv)?;
-        let evals_path = stage_dir.join(m.name()).join(EVALUATIONS_FILE);
-        let evals = if evals_path.exists() {
-            read_evaluations_csv(&evals_path)?
-        } else {
-            Vec::new()
-        };
-        found.push((m, records, evals));
-    }
-    let nominal: Option<Vec<EvalRecord>> = found
-        .iter()
-        .find(|(m, _, e)| *m == Method::Nominal && !e.is_empty())
-        .map(|(_, _, e)| e.clone());
-    let mut curves = Vec::new();
-    let mut rows = Vec::new();
-    for (m, records, evals) in &found {
-        let row = if evals.is_empty() {
-            table::table1_row(*m, records, tolerance)
-        } else {
-            let base = nominal.as_deref().filter(|_| *m != Method::Nominal);
-            table::table1_row_from_evaluations(*m, records, evals, base, tolerance)
-        };
-        curves.push(figures::MethodCurves {
-            method: *m,
-            trials: row.trials,
-            evaluation: table::eval_curve(evals),
-            training: table::curve(records),
-        });
-        rows.push(row);
-    }
-    if curves.iter().any(figures::MethodCurves::has_data) {
-        figures::learning_curves(&stage_dir.join("learning_curve.svg"), stage.name(), &curves)?;
-    }
-    table::write_table1(
-        &stage_dir.join("table1.csv"),
-        &stage_dir.join("table1.md"),
-        &rows,
-    )?;
-    Ok(rows)
 }

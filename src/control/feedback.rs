@@ -23,7 +23,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use super::{ControlError, Controller};
-use crate::config::ConfigError;
+use crate::config_error::ConfigError;
 use crate::task::config::{ActionMode, TaskConfig};
 use crate::task::{StepInfo, ACTION_BOUND_RAD, ACTION_DIM};
 

@@ -19,8 +19,8 @@ use std::str::FromStr;
 
 use serde::Serialize;
 
+use crate::env::{Env, EnvError, Step};
 use crate::nn::policy::Actor;
-use crate::rl::{Env, EnvError, Step};
 use crate::task::{StepInfo, SupportPhase, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
 use inputs::LearnerInputs;
 

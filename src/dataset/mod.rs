@@ -1,8 +1,7 @@
 //! The collected transitions as MCAP: the file layout ([`format`]), the atomic writer
-//! ([`writer`]), the checked reader ([`reader`]) and the random-action collection loop
-//! ([`collect`]).
+//! ([`writer`]) and the checked reader ([`reader`]). Storage only: the collection loop
+//! that fills it is the `collect` stage's.
 
-pub mod collect;
 pub mod format;
 pub mod reader;
 pub mod writer;

@@ -16,7 +16,6 @@ use std::path::Path;
 use faer::Mat;
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
 use super::action_table::ActionTable;
 use super::config::HgpConfig;
@@ -26,6 +25,7 @@ use super::model::HierarchicalGp;
 use super::HgpError;
 use crate::gp::model::{from_row_major, to_row_major, NamedArray, StoredModel};
 use crate::gp::{FitReport, GpModel};
+use crate::stamp::sha256_hex;
 
 pub const FORMAT: &str = "naohrl-hgp";
 /// 2: the cost aims at each support foot's desired CoP (`CopCost`), the action table
@@ -118,7 +118,7 @@ pub fn save(dir: &Path, fit: &HgpFit, config: &HgpConfig) -> Result<(), HgpError
     info.insert("format".to_string(), FORMAT.to_string());
     let blob =
         safetensors::serialize(views, Some(info)).map_err(|e| artifact_err(dir, e.to_string()))?;
-    let sha = hex(&Sha256::digest(&blob));
+    let sha = sha256_hex(&blob);
     crate::artifact::write_bytes_atomic(&dir.join(ARRAYS_FILE), &blob)?;
     fit.table.write_csv(&dir.join(TABLE_FILE))?;
     let (state_names, action_names) = names(m.state_dim, m.action_dim);
@@ -153,10 +153,6 @@ fn artifact_err(dir: &Path, message: String) -> HgpError {
     }
 }
 
-fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
-
 /// Reads `dir/`, checking format, version, dimensions and the arrays' hash.
 pub fn load(dir: &Path) -> Result<LoadedHgp, HgpError> {
     let err = |m: String| artifact_err(dir, m);
@@ -177,7 +173,7 @@ pub fn load(dir: &Path) -> Result<LoadedHgp, HgpError> {
         )));
     }
     let blob = crate::artifact::read_bytes(&dir.join(ARRAYS_FILE))?;
-    if hex(&Sha256::digest(&blob)) != meta.arrays_sha256 {
+    if sha256_hex(&blob) != meta.arrays_sha256 {
         return Err(err(format!(
             "{ARRAYS_FILE} does not match {MODEL_FILE} (interrupted write?): fit again"
         )));

@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::ConfigError;
+use crate::config_error::ConfigError;
 
 /// Largest `hgp.cost_horizon_steps` (1 s at the 50 Hz control rate, the gait's step).
 pub const MAX_COST_HORIZON_STEPS: usize = 50;

@@ -73,7 +73,7 @@ mod tests {
     use foxglove::Decode;
 
     use super::*;
-    use crate::rl::Env;
+    use crate::env::Env;
     use crate::sim::config::{GaitConfig, SimConfig};
     use crate::task::config::TaskConfig;
     use crate::task::BalanceEnv;

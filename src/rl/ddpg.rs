@@ -33,7 +33,7 @@ pub enum RlError {
     #[error(transparent)]
     Nn(#[from] NnError),
     #[error(transparent)]
-    Env(#[from] super::env::EnvError),
+    Env(#[from] crate::env::EnvError),
     #[error("invalid DDPG setup: {0}")]
     Setup(String),
     #[error("{what} is not finite (entry {index})")]
@@ -601,13 +601,7 @@ impl Ddpg {
         }
         w.put_meta("env_steps", self.env_steps.to_string());
         w.put_meta("updates", self.updates.to_string());
-        let seed: String = self
-            .rng
-            .get_seed()
-            .iter()
-            .map(|b| format!("{b:02x}"))
-            .collect();
-        w.put_meta("rng.seed", seed);
+        w.put_meta("rng.seed", crate::stamp::hex(&self.rng.get_seed()));
         w.put_meta("rng.stream", self.rng.get_stream().to_string());
         w.put_meta("rng.word_pos", self.rng.get_word_pos().to_string());
     }
@@ -678,15 +672,8 @@ impl Ddpg {
             pending.next_obs = r.get::<f64>("pending.next_obs", &[obs_dim])?;
         }
         let bad = |what: &str| NnError::format(r.source(), format!("metadata {what} is malformed"));
-        let seed_hex = r.meta("rng.seed")?;
-        if seed_hex.len() != 64 {
-            return Err(bad("rng.seed").into());
-        }
-        let mut seed = [0u8; 32];
-        for (i, b) in seed.iter_mut().enumerate() {
-            *b =
-                u8::from_str_radix(&seed_hex[2 * i..2 * i + 2], 16).map_err(|_| bad("rng.seed"))?;
-        }
+        let seed: [u8; 32] =
+            crate::stamp::parse_hex(r.meta("rng.seed")?).ok_or_else(|| bad("rng.seed"))?;
         let mut rng = <Rng as rand::SeedableRng>::from_seed(seed);
         rng.set_stream(r.meta_parse("rng.stream")?);
         rng.set_word_pos(r.meta_parse("rng.word_pos")?);

@@ -29,7 +29,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::ConfigError;
+use crate::config_error::ConfigError;
 
 /// DDPG hyperparameters; see the module doc for the table of meanings and ranges.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -105,6 +105,10 @@ pub struct DdpgConfig {
     pub actor_update_every: usize,
 }
 
+/// The default actor bound: the balance task's (`task::ACTION_BOUND_RAD`, which a config
+/// test holds it to).
+pub const DEFAULT_ACTION_BOUND_RAD: f64 = 0.1;
+
 impl Default for DdpgConfig {
     fn default() -> Self {
         DdpgConfig {
@@ -127,7 +131,7 @@ impl Default for DdpgConfig {
             action_l2: 0.0,
             prior_l2: 0.0,
             n_step: 1,
-            action_bound_rad: crate::task::layout::ACTION_BOUND_RAD,
+            action_bound_rad: DEFAULT_ACTION_BOUND_RAD,
             twin_critics: false,
             target_noise_std: 0.0,
             target_noise_clip: 0.5,
@@ -137,6 +141,21 @@ impl Default for DdpgConfig {
 }
 
 impl DdpgConfig {
+    /// Checks that the actor's bound fits the environment it will drive (`env_bound`, the
+    /// environment's own action bound).
+    pub fn validate_action_bound(&self, env_bound: f64) -> Result<(), ConfigError> {
+        if self.action_bound_rad > 0.0 && self.action_bound_rad <= env_bound {
+            return Ok(());
+        }
+        Err(ConfigError::invalid(
+            "ddpg.action_bound_rad",
+            format!(
+                "{} must lie in (0, {env_bound}] (the environment's action bound)",
+                self.action_bound_rad
+            ),
+        ))
+    }
+
     pub fn validate(&self) -> Result<(), ConfigError> {
         let key = |k: &str| format!("ddpg.{k}");
         let check = |ok: bool, k: &str, msg: &str| {
@@ -206,14 +225,10 @@ impl DdpgConfig {
                 &format!("{v} must be a fraction of the action bound in [0, 10]"),
             )?;
         }
-        let env_bound = crate::task::layout::ACTION_BOUND_RAD;
         check(
-            self.action_bound_rad > 0.0 && self.action_bound_rad <= env_bound,
+            self.action_bound_rad > 0.0 && self.action_bound_rad.is_finite(),
             "action_bound_rad",
-            &format!(
-                "{} must lie in (0, {env_bound}] (the environment's action bound)",
-                self.action_bound_rad
-            ),
+            &format!("{} must be a bound > 0", self.action_bound_rad),
         )?;
         check(
             (1..=100).contains(&self.n_step),

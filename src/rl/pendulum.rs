@@ -7,7 +7,7 @@
 
 use rand::RngExt;
 
-use super::env::{check_action, Env, EnvError, Step};
+use crate::env::{check_action, Env, EnvError, Step};
 
 pub const MAX_TORQUE: f64 = 2.0;
 pub const MAX_SPEED: f64 = 8.0;

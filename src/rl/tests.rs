@@ -3,8 +3,8 @@
 
 use super::ddpg::Ddpg;
 use super::ddpg_config::DdpgConfig;
-use super::env::Env;
 use super::pendulum::{Pendulum, EPISODE_STEPS};
+use crate::env::Env;
 use crate::nn::{Actor, Normalizer};
 use crate::seeding::rng_for;
 

@@ -14,8 +14,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::Stage;
 use crate::sim::platform_spec::PlatformSpec;
+use crate::task::Stage;
 
 use super::RobustnessError;
 

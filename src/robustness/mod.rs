@@ -11,11 +11,14 @@
 //! The command (`naohrl eval-robustness`, config `[robustness]`) lives in
 //! `commands::eval_robustness`.
 
+pub mod config;
 pub mod grid;
 pub mod output;
+pub mod rounds;
 pub mod runner;
 pub mod stats;
 
+pub use config::RobustnessConfig;
 pub use grid::{Cell, CellParams, Grid, GridKind, GridValues};
 pub use runner::{course_length_m, run_grid, ControllerEntry, GridResult, RoundEnd, RunPlan};
 pub use stats::{summarise, CellSummary};

@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::ConfigError;
+use crate::config_error::ConfigError;
 
 /// `[sim]`: the physics world.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]

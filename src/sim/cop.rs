@@ -9,7 +9,7 @@
 //! four sensors is about (0.020, ±0.0044) m in it. What the task aims the CoP at is the
 //! task's business (`task::target`), built on [`sensor_centre_m`].
 
-use crate::task::Foot;
+use crate::sim::joints::Foot;
 
 /// FSR positions (x, y) in the ankle frame (m): front-left, front-right, rear-left,
 /// rear-right (nao-model.md).

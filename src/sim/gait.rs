@@ -19,9 +19,9 @@
 //! each step.
 
 use crate::sim::config::GaitConfig;
+use crate::sim::joints::{Foot, SupportPhase};
 use crate::sim::kinematics::{leg_ik, HIP_Y_M};
 use crate::sim::SimError;
-use crate::task::{Foot, SupportPhase};
 
 /// The gait's output at one instant.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -6,8 +6,8 @@ use std::path::Path;
 
 use rapier3d_urdf::{UrdfLoaderOptions, UrdfRobot};
 
+use crate::sim::joints::JOINT_NAMES;
 use crate::sim::SimError;
-use crate::task::layout::JOINT_NAMES;
 
 /// The embedded NAO model.
 pub const NAO_URDF: &str = include_str!("../../assets/nao.urdf");

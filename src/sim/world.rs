@@ -10,10 +10,10 @@ use rapier3d_urdf::UrdfMultibodyOptions;
 
 use crate::sim::config::SimConfig;
 use crate::sim::cop;
+use crate::sim::joints::Foot;
 use crate::sim::kinematics::SOLE_HEIGHT_M;
 use crate::sim::model::RobotModel;
 use crate::sim::{PlatformSpec, SimError};
-use crate::task::Foot;
 
 /// Why the robot is considered fallen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

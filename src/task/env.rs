@@ -14,9 +14,9 @@
 //! - A sinusoidal platform starts its cycle at phase 0 or at a phase drawn from the
 //!   episode's seed (`task.platform_phase`).
 
-use crate::config::ConfigError;
-use crate::rl::env::check_action;
-use crate::rl::{Env, EnvError, Step};
+use crate::config_error::ConfigError;
+use crate::env::check_action;
+use crate::env::{Env, EnvError, Step};
 use crate::seeding::rng_for;
 use crate::sim::config::{GaitConfig, SimConfig};
 use crate::sim::cop;
@@ -86,6 +86,22 @@ fn other(foot: Foot) -> Foot {
     match foot {
         Foot::Left => Foot::Right,
         Foot::Right => Foot::Left,
+    }
+}
+
+/// What a balance environment is built from (`[sim]`, `[gait]`, `[task]`): the one way
+/// every stage and command makes one.
+#[derive(Debug, Clone, Copy)]
+pub struct EnvSpec<'a> {
+    pub sim: &'a SimConfig,
+    pub gait: &'a GaitConfig,
+    pub task: &'a TaskConfig,
+}
+
+impl EnvSpec<'_> {
+    /// A fresh environment on `platform`.
+    pub fn make(&self, platform: PlatformSpec) -> Result<BalanceEnv, TaskError> {
+        BalanceEnv::new(self.sim, self.gait, self.task, platform)
     }
 }
 

@@ -4,26 +4,14 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::sim::joints::{Foot, SupportPhase, JOINT_NAMES};
+
 /// 12-d state: measured CoP x, y in the support-foot frame, then the ten joint angles.
 pub const STATE_DIM: usize = 12;
 /// 10-d action: a change of the ten joint targets.
-pub const ACTION_DIM: usize = 10;
+pub const ACTION_DIM: usize = JOINT_NAMES.len();
 /// Each action component lies in [-ACTION_BOUND_RAD, ACTION_BOUND_RAD].
 pub const ACTION_BOUND_RAD: f64 = 0.1;
-
-/// The ten controlled joints, in state and action order.
-pub const JOINT_NAMES: [&str; ACTION_DIM] = [
-    "LHipRoll",
-    "LHipPitch",
-    "LKneePitch",
-    "LAnklePitch",
-    "LAnkleRoll",
-    "RHipRoll",
-    "RHipPitch",
-    "RKneePitch",
-    "RAnklePitch",
-    "RAnkleRoll",
-];
 
 /// State component names with units, in order.
 pub fn state_names() -> Vec<String> {
@@ -35,22 +23,6 @@ pub fn state_names() -> Vec<String> {
 /// Action component names with units, in order.
 pub fn action_names() -> Vec<String> {
     JOINT_NAMES.iter().map(|j| format!("d_{j}_rad")).collect()
-}
-
-/// Which foot carries the robot (the frame the CoP is measured in).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Foot {
-    Left,
-    Right,
-}
-
-/// The gait phase at a control step.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum SupportPhase {
-    Double,
-    Single,
 }
 
 /// Diagnostics of one control step of the balance task.

@@ -49,12 +49,16 @@
 //! stage s resets from `derive_seed(seed, [EVAL, s, k, j])`, whatever the method. Trials
 //! share nothing, so results do not depend on `--threads`.
 
+pub mod config;
 pub mod figures;
+pub mod outputs;
 pub mod record;
 pub mod table;
 pub mod trial;
 
 use std::str::FromStr;
+
+pub use config::TrainConfig;
 
 /// Errors of the on-line stage (the command maps the user's to exit status 2).
 #[derive(Debug, thiserror::Error)]

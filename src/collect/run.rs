@@ -19,31 +19,18 @@ use std::sync::mpsc;
 use rand::RngExt;
 use rayon::prelude::*;
 
-use super::format::{DatasetMeta, TransitionRecord, SUMMARY_METADATA_NAME};
-use super::writer::DatasetWriter;
-use super::DatasetError;
-use crate::rl::{Env, EnvError};
+use crate::control::{self, ControlError, Controller};
+use crate::dataset::format::{DatasetMeta, TransitionRecord, SUMMARY_METADATA_NAME};
+use crate::dataset::writer::DatasetWriter;
+use crate::dataset::DatasetError;
+use crate::env::{Env, EnvError, Step};
 use crate::seeding::{self, stream};
-use crate::task::layout::StepInfo;
+use crate::task::StepInfo;
+
+use super::CollectConfig;
 
 /// Stream under an episode's seed that its actions are drawn from.
 const ACTION_STREAM: u64 = 0;
-
-/// What to collect.
-#[derive(Debug, Clone, PartialEq)]
-pub struct CollectPlan {
-    /// Root seed of the run.
-    pub root_seed: u64,
-    /// Number of episodes (at least 1).
-    pub episodes: usize,
-    /// Step limit per episode (at least 1); an episode that reaches it is truncated.
-    pub steps_per_episode: usize,
-    /// Discrete levels per action component (at least 2), evenly spaced in
-    /// [-action_range_rad, action_range_rad].
-    pub action_levels: usize,
-    /// Largest random action (rad, in (0, the environment's bound]).
-    pub action_range_rad: f64,
-}
 
 #[derive(Debug, thiserror::Error)]
 pub enum CollectError {
@@ -73,6 +60,8 @@ pub enum CollectError {
         step: u32,
         source: EnvError,
     },
+    #[error("episode {episode}: {message}")]
+    Episode { episode: u32, message: String },
     #[error(transparent)]
     Dataset(#[from] DatasetError),
 }
@@ -197,22 +186,21 @@ pub fn action_levels(levels: usize, bound: f64) -> Vec<f64> {
         .collect()
 }
 
-impl CollectPlan {
-    pub fn validate(&self) -> Result<(), CollectError> {
-        if self.episodes == 0 {
-            return Err(CollectError::NoEpisodes);
-        }
-        if u32::try_from(self.episodes).is_err() {
-            return Err(CollectError::TooManyEpisodes(self.episodes));
-        }
-        if self.steps_per_episode == 0 {
-            return Err(CollectError::NoSteps);
-        }
-        if self.action_levels < 2 {
-            return Err(CollectError::TooFewLevels(self.action_levels));
-        }
-        Ok(())
+/// The library's own checks of what to collect (the config checks the same at load).
+fn check(collect: &CollectConfig) -> Result<(), CollectError> {
+    if collect.episodes == 0 {
+        return Err(CollectError::NoEpisodes);
     }
+    if u32::try_from(collect.episodes).is_err() {
+        return Err(CollectError::TooManyEpisodes(collect.episodes));
+    }
+    if collect.steps_per_episode == 0 {
+        return Err(CollectError::NoSteps);
+    }
+    if collect.action_levels < 2 {
+        return Err(CollectError::TooFewLevels(collect.action_levels));
+    }
+    Ok(())
 }
 
 fn error_chain(error: &dyn std::error::Error) -> String {
@@ -226,12 +214,13 @@ fn error_chain(error: &dyn std::error::Error) -> String {
     text
 }
 
-/// Runs `plan` with environments from `make_env` (in the current rayon pool) and writes the
+/// Collects `collect`'s episodes under `root_seed` with environments from `make_env` (in the current rayon pool) and writes the
 /// dataset to `path` atomically. `on_episode` is called from the workers as episodes finish
 /// (in no particular order): it is for progress only.
 pub fn collect_dataset<E, F, ME>(
     make_env: F,
-    plan: &CollectPlan,
+    root_seed: u64,
+    collect: &CollectConfig,
     meta: &DatasetMeta,
     path: &Path,
     on_episode: &(dyn Fn(&EpisodeReport) + Sync),
@@ -241,7 +230,7 @@ where
     F: Fn() -> Result<E, ME> + Sync,
     ME: std::error::Error,
 {
-    plan.validate()?;
+    check(collect)?;
     // Bad paths fail before any simulation runs.
     let writer = DatasetWriter::create(path, meta)?;
     let probe = make_env().map_err(|e| CollectError::MakeEnv(error_chain(&e)))?;
@@ -265,19 +254,19 @@ where
         });
     }
     drop(probe);
-    if !(plan.action_range_rad > 0.0 && plan.action_range_rad <= bound) {
+    if !(collect.action_range_rad > 0.0 && collect.action_range_rad <= bound) {
         return Err(CollectError::Range {
-            got: plan.action_range_rad,
+            got: collect.action_range_rad,
             bound,
         });
     }
-    let levels = action_levels(plan.action_levels, plan.action_range_rad);
+    let levels = action_levels(collect.action_levels, collect.action_range_rad);
 
     let summary = CollectSummary::new(meta.state_dim(), meta.action_dim());
     let next_episode = AtomicUsize::new(0);
     let abort = AtomicBool::new(false);
     let (sender, receiver) = mpsc::channel::<(usize, EpisodeResult)>();
-    let workers = rayon::current_num_threads().clamp(1, plan.episodes);
+    let workers = rayon::current_num_threads().clamp(1, collect.episodes);
     let (writer, mut summary) = std::thread::scope(|scope| {
         let abort = &abort;
         // The writer thread puts episodes back in order while the pool simulates.
@@ -293,10 +282,11 @@ where
                         break;
                     }
                     let i = next_episode.fetch_add(1, Ordering::Relaxed);
-                    if i >= plan.episodes {
+                    if i >= collect.episodes {
                         break;
                     }
-                    let result = run_with(&mut env, &make_env, plan, &levels, i as u32);
+                    let result =
+                        run_with(&mut env, &make_env, root_seed, collect, &levels, i as u32);
                     if let Ok(records) = &result {
                         on_episode(&EpisodeReport {
                             episode: i as u32,
@@ -326,7 +316,8 @@ type EpisodeResult = Result<Vec<TransitionRecord>, CollectError>;
 fn run_with<E, F, ME>(
     env: &mut Option<E>,
     make_env: &F,
-    plan: &CollectPlan,
+    root_seed: u64,
+    collect: &CollectConfig,
     levels: &[f64],
     episode: u32,
 ) -> EpisodeResult
@@ -338,7 +329,13 @@ where
     if env.is_none() {
         *env = Some(make_env().map_err(|e| CollectError::MakeEnv(error_chain(&e)))?);
     }
-    run_episode(env.as_mut().expect("built above"), plan, levels, episode)
+    run_episode(
+        env.as_mut().expect("built above"),
+        root_seed,
+        collect,
+        levels,
+        episode,
+    )
 }
 
 /// Receives finished episodes in any order and writes them in episode order. On the first
@@ -402,51 +399,108 @@ fn write_episode(
     Ok(())
 }
 
-/// One episode: reset with the episode's seed, random actions until it ends.
-fn run_episode<E: Env<Info = StepInfo>>(
-    env: &mut E,
-    plan: &CollectPlan,
-    levels: &[f64],
+/// Draws every action component uniformly from the levels and records each transition:
+/// the collection's controller on the shared episode loop.
+#[derive(Clone)]
+struct RandomLevels {
+    levels: Vec<f64>,
+    action_dim: usize,
+    rng: seeding::Rng,
     episode: u32,
-) -> Result<Vec<TransitionRecord>, CollectError> {
-    let seed = seeding::derive_seed(plan.root_seed, &[stream::COLLECT, u64::from(episode)]);
-    let mut rng = seeding::rng_for(seed, &[ACTION_STREAM]);
-    let action_dim = env.action_dim();
-    let mut state = env.reset(seed);
-    let mut records = Vec::with_capacity(plan.steps_per_episode.min(4096));
-    for step in 0..plan.steps_per_episode as u32 {
-        let action: Vec<f64> = (0..action_dim)
-            .map(|_| levels[rng.random_range(0..levels.len())])
-            .collect();
-        let out = env.step(&action).map_err(|source| CollectError::Step {
-            episode,
-            step,
-            source,
-        })?;
-        let at_limit = step as usize + 1 == plan.steps_per_episode;
+    steps_per_episode: usize,
+    records: Vec<TransitionRecord>,
+}
+
+impl RandomLevels {
+    /// The index of the step being taken (the count recorded so far).
+    fn step_index(&self) -> u32 {
+        self.records.len() as u32
+    }
+}
+
+impl Controller for RandomLevels {
+    fn name(&self) -> String {
+        "random-levels".into()
+    }
+
+    fn act(&mut self, _observation: &[f64], _info: &StepInfo) -> Result<Vec<f64>, ControlError> {
+        Ok((0..self.action_dim)
+            .map(|_| self.levels[self.rng.random_range(0..self.levels.len())])
+            .collect())
+    }
+
+    /// The same draws from here on, recording afresh (collection evaluates nothing).
+    fn frozen(&self) -> Box<dyn Controller> {
+        Box::new(RandomLevels {
+            records: Vec::new(),
+            ..self.clone()
+        })
+    }
+
+    fn learn(
+        &mut self,
+        observation: &[f64],
+        action: &[f64],
+        out: &Step<StepInfo>,
+    ) -> Result<(), ControlError> {
+        let step = self.step_index();
+        let at_limit = step as usize + 1 == self.steps_per_episode;
         let terminated = out.terminated;
-        let truncated = !terminated && (out.truncated || at_limit);
-        let info = out.info;
-        records.push(TransitionRecord {
-            episode,
+        let info = &out.info;
+        self.records.push(TransitionRecord {
+            episode: self.episode,
             step,
             time_s: info.time_s,
-            state: std::mem::replace(&mut state, out.observation.clone()),
-            action,
+            state: observation.to_vec(),
+            action: action.to_vec(),
             reward: out.reward,
-            next_state: out.observation,
+            next_state: out.observation.clone(),
             terminated,
-            truncated,
+            truncated: !terminated && (out.truncated || at_limit),
             platform_pitch_rad: info.platform_pitch_rad,
             platform_roll_rad: info.platform_roll_rad,
             support_foot: info.support_foot,
             phase: info.phase,
         });
-        if terminated || truncated {
-            break;
-        }
+        Ok(())
     }
-    Ok(records)
+}
+
+/// One episode: reset with the episode's seed, random actions until it ends.
+fn run_episode<E: Env<Info = StepInfo>>(
+    env: &mut E,
+    root_seed: u64,
+    collect: &CollectConfig,
+    levels: &[f64],
+    episode: u32,
+) -> Result<Vec<TransitionRecord>, CollectError> {
+    let seed = seeding::derive_seed(root_seed, &[stream::COLLECT, u64::from(episode)]);
+    let mut controller = RandomLevels {
+        levels: levels.to_vec(),
+        action_dim: env.action_dim(),
+        rng: seeding::rng_for(seed, &[ACTION_STREAM]),
+        episode,
+        steps_per_episode: collect.steps_per_episode,
+        records: Vec::with_capacity(collect.steps_per_episode.min(4096)),
+    };
+    match control::run_episode(
+        env,
+        &mut controller,
+        seed,
+        collect.steps_per_episode,
+        &mut (),
+    ) {
+        Ok(_) => Ok(controller.records),
+        Err(ControlError::Env(source)) => Err(CollectError::Step {
+            episode,
+            step: controller.step_index(),
+            source,
+        }),
+        Err(e) => Err(CollectError::Episode {
+            episode,
+            message: e.to_string(),
+        }),
+    }
 }
 
 #[cfg(test)]

@@ -5,7 +5,9 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use crate::config::{Config, Stage};
+use crate::artifact;
+use crate::config::Config;
+use crate::task::Stage;
 
 /// A step's wall time, and whether this invocation skipped it.
 pub struct StepTiming {
@@ -203,18 +205,19 @@ pub fn write_report(
             out.push_str("\nAction table: [`hgp/action_table.csv`](hgp/action_table.csv).\n\n");
         }
     }
-    if run_dir.join("pretrain/loss_curve.svg").exists() {
+    if run_dir.join(artifact::PRETRAIN_CURVE_SVG).exists() {
         out.push_str("## Pre-training\n\n");
         image(
             &mut out,
             run_dir,
-            "pretrain/loss_curve.svg",
+            artifact::PRETRAIN_CURVE_SVG,
             "pre-training loss",
         );
     }
     for stage in &config.run.stages {
-        let dir = format!("train/{stage}");
-        let Ok(table) = std::fs::read_to_string(run_dir.join(&dir).join("table1.md")) else {
+        let dir = format!("{}/{stage}", artifact::TRAIN_DIR);
+        let Ok(table) = std::fs::read_to_string(run_dir.join(&dir).join(artifact::TABLE1_MD))
+        else {
             continue;
         };
         let (hrl, mb) = paper_steady_state(*stage);
@@ -232,19 +235,19 @@ pub fn write_report(
         image(
             &mut out,
             run_dir,
-            &format!("{dir}/learning_curve.svg"),
+            &format!("{dir}/{}", artifact::LEARNING_CURVE_SVG),
             "learning curves",
         );
         for method in &config.train.methods {
             image(
                 &mut out,
                 run_dir,
-                &format!("{dir}/{method}/cop_first_last.svg"),
+                &format!("{dir}/{method}/{}", artifact::COP_FIRST_LAST_SVG),
                 &format!("{method}: CoP of the first and last episode"),
             );
         }
     }
-    let robustness = run_dir.join("robustness");
+    let robustness = run_dir.join(artifact::ROBUSTNESS_DIR);
     if robustness.exists() {
         out.push_str("## Robustness (success rate = mean walking distance / course length)\n\n");
         for (grid, cells, paper) in [
@@ -275,7 +278,7 @@ pub fn write_report(
             image(&mut out, run_dir, &format!("robustness/{grid}_max_distance.svg"), "maximal distance");
         }
     }
-    crate::artifact::write_bytes_atomic(&run_dir.join("report.md"), out.as_bytes())
+    artifact::write_bytes_atomic(&run_dir.join(artifact::REPORT_FILE), out.as_bytes())
 }
 
 #[cfg(test)]

@@ -1,0 +1,124 @@
+//! The `collect` stage (DESIGN.md section 3): random discrete actions on the walking robot,
+//! written as the dataset. Owns `[collect]`; the loop is [`run`], the storage `dataset`.
+
+pub mod run;
+
+use serde::{Deserialize, Serialize};
+
+use crate::config_error::ConfigError;
+use crate::task::Stage;
+
+pub use run::{collect_dataset, CollectError, CollectSummary, EpisodeReport};
+
+/// `[collect]`: the off-line random-action dataset.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct CollectConfig {
+    /// Episodes to collect (the paper: 800). Default 200.
+    pub episodes: usize,
+    /// Control steps per episode before it is cut (truncated); an episode also ends at a
+    /// fall. Default 250 (5 s at the 50 Hz control rate).
+    pub steps_per_episode: usize,
+    /// Discrete levels per action component, evenly spaced in [-0.1, 0.1] rad (the paper:
+    /// 11). At least 2. Default 11.
+    pub action_levels: usize,
+    /// Largest random action (rad per joint, in (0, 0.1], default 0.03). The paper's full
+    /// ±0.1 rad, drawn afresh every control step, topples the gait within about 1 s, so the
+    /// data would hold only falls; ±0.03 keeps the robot walking while it explores.
+    pub action_range_rad: f64,
+    /// Stage whose platform the data is collected on (`uphill`, `downhill`, `rotating`).
+    /// Default `uphill`.
+    pub stage: Stage,
+}
+
+impl Default for CollectConfig {
+    fn default() -> Self {
+        CollectConfig {
+            episodes: 200,
+            steps_per_episode: 250,
+            action_levels: 11,
+            action_range_rad: 0.03,
+            stage: Stage::Uphill,
+        }
+    }
+}
+
+impl CollectConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.episodes == 0 {
+            return Err(ConfigError::invalid(
+                "collect.episodes",
+                "must be at least 1 (the paper collects 800)",
+            ));
+        }
+        if u32::try_from(self.episodes).is_err() {
+            return Err(ConfigError::invalid(
+                "collect.episodes",
+                format!("{} is more than {}", self.episodes, u32::MAX),
+            ));
+        }
+        if self.steps_per_episode == 0 || u32::try_from(self.steps_per_episode).is_err() {
+            return Err(ConfigError::invalid(
+                "collect.steps_per_episode",
+                format!(
+                    "{} must be between 1 and {}",
+                    self.steps_per_episode,
+                    u32::MAX
+                ),
+            ));
+        }
+        if self.action_levels < 2 {
+            return Err(ConfigError::invalid(
+                "collect.action_levels",
+                format!(
+                    "{} must be at least 2 (the paper uses 11)",
+                    self.action_levels
+                ),
+            ));
+        }
+        let bound = crate::task::layout::ACTION_BOUND_RAD;
+        if !(self.action_range_rad > 0.0 && self.action_range_rad <= bound) {
+            return Err(ConfigError::invalid(
+                "collect.action_range_rad",
+                format!("{} must lie in (0, {bound}] rad", self.action_range_rad),
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_config_section_is_valid_and_bad_values_name_their_key() {
+        CollectConfig::default().validate().unwrap();
+        for (c, key) in [
+            (
+                CollectConfig {
+                    episodes: 0,
+                    ..Default::default()
+                },
+                "collect.episodes",
+            ),
+            (
+                CollectConfig {
+                    steps_per_episode: 0,
+                    ..Default::default()
+                },
+                "collect.steps_per_episode",
+            ),
+            (
+                CollectConfig {
+                    action_levels: 1,
+                    ..Default::default()
+                },
+                "collect.action_levels",
+            ),
+        ] {
+            let err = c.validate().unwrap_err().to_string();
+            assert!(err.contains(key), "{err}");
+        }
+    }
+}

@@ -1,0 +1,244 @@
+//! The `pretrain` stage (DESIGN.md section 5, equation (8) of Xi & Chen): the actor fitted
+//! to the initial control inputs, state s_i of the action table → μ_A of s_i, mean squared
+//! error, train/validation split, early stopping on the validation error. Owns
+//! `[pretrain]` and its outputs: the actor (see [`crate::nn::policy`] for the names) and
+//! the loss curve (`pretrain/loss_curve.csv`: epoch, train_mse_rad2, val_mse_rad2, and its
+//! SVG).
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::artifact::{self, PRETRAINED_ACTOR_FILE, PRETRAIN_CURVE_CSV, PRETRAIN_CURVE_SVG};
+use crate::config_error::ConfigError;
+use crate::hgp::action_table::ActionTable;
+use crate::nn::fit::{fit_actor, FitConfig, FitReport};
+use crate::nn::{Actor, NnError, Normalizer};
+use crate::task::layout::{action_names, state_names, ACTION_DIM, STATE_DIM};
+
+/// Errors of the pre-training.
+#[derive(Debug, thiserror::Error)]
+pub enum PretrainError {
+    #[error("{0}")]
+    Table(String),
+    #[error(transparent)]
+    Nn(#[from] NnError),
+    #[error(transparent)]
+    Artifact(#[from] artifact::ArtifactError),
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
+}
+
+/// The actor the fit starts from and what it fits: the table's states and their μ_A,
+/// clamped to the actor's bound (beyond it, the nearest output it can reach).
+pub struct FitProblem {
+    pub states: Vec<f64>,
+    pub targets: Vec<f64>,
+    pub rows: usize,
+}
+
+impl FitProblem {
+    pub fn new(table: &ActionTable, bound_rad: f64) -> Result<FitProblem, PretrainError> {
+        if table.rows.len() < 2 {
+            return Err(PretrainError::Table(format!(
+                "{} row(s): pre-training needs at least 2 (train and validation)",
+                table.rows.len()
+            )));
+        }
+        Ok(FitProblem {
+            states: table
+                .rows
+                .iter()
+                .flat_map(|r| r.state.iter().copied())
+                .collect(),
+            targets: table
+                .rows
+                .iter()
+                .flat_map(|r| {
+                    r.mean_rad
+                        .iter()
+                        .map(move |&a| a.clamp(-bound_rad, bound_rad))
+                })
+                .collect(),
+            rows: table.rows.len(),
+        })
+    }
+}
+
+/// Fits a fresh actor (hidden widths `hidden`, tanh × `bound_rad`) to `problem`, every
+/// draw from `seed`'s pretrain stream.
+pub fn fit(
+    problem: &FitProblem,
+    norm: Normalizer<f32>,
+    hidden: &[usize],
+    bound_rad: f64,
+    config: &PretrainConfig,
+    seed: u64,
+) -> Result<(Actor<f32>, FitReport), PretrainError> {
+    let mut rng = crate::seeding::rng_for(seed, &[crate::seeding::stream::PRETRAIN]);
+    let mut actor = Actor::<f32>::new(norm, hidden, ACTION_DIM, bound_rad, &mut rng)?;
+    let report = fit_actor(
+        &mut actor,
+        &problem.states,
+        &problem.targets,
+        &config.fit_config(),
+        &mut rng,
+    )?;
+    Ok((actor, report))
+}
+
+/// Writes the actor and its loss curve into `run_dir`; both directories are checked
+/// before anything is written, so that a failure leaves the previous ones as they were.
+pub fn write_outputs(
+    run_dir: &Path,
+    actor: &Actor<f32>,
+    report: &FitReport,
+    config: &PretrainConfig,
+) -> Result<(), PretrainError> {
+    artifact::ensure_dir(run_dir)?;
+    artifact::ensure_dir(&run_dir.join(artifact::PRETRAIN_DIR))?;
+    actor.save(
+        &run_dir.join(PRETRAINED_ACTOR_FILE),
+        &[
+            ("state_names", state_names().join(",")),
+            ("action_names", action_names().join(",")),
+            ("normalisation", config.normalisation.name().to_string()),
+            ("pretrain.best_epoch", report.best_epoch.to_string()),
+            (
+                "pretrain.val_rmse_rad",
+                format!("{:e}", report.best_val_mse.sqrt()),
+            ),
+        ],
+    )?;
+    write_curve_csv(&run_dir.join(PRETRAIN_CURVE_CSV), report)?;
+    plot_curve(&run_dir.join(PRETRAIN_CURVE_SVG), report)?;
+    Ok(())
+}
+
+fn write_curve_csv(path: &Path, report: &FitReport) -> Result<(), artifact::ArtifactError> {
+    use std::io::Write;
+    artifact::write_atomic(path, |w| {
+        writeln!(w, "epoch,train_mse_rad2,val_mse_rad2")?;
+        for r in &report.curve {
+            writeln!(w, "{},{:e},{:e}", r.epoch, r.train_mse, r.val_mse)?;
+        }
+        Ok(())
+    })
+}
+
+/// Train and validation MSE against epoch, log scale.
+fn plot_curve(path: &Path, report: &FitReport) -> Result<(), crate::plot::PlotError> {
+    use crate::plot::{log_y_plot, Axes, Curve};
+    let epochs: Vec<f64> = report.curve.iter().map(|r| r.epoch as f64).collect();
+    let line = |name: &str, mse: fn(&crate::nn::fit::EpochRecord) -> f64| Curve {
+        name: name.into(),
+        x: epochs.clone(),
+        y: report.curve.iter().map(mse).collect(),
+    };
+    log_y_plot(
+        path,
+        &Axes::new(
+            "pretrain: actor fit to the action table",
+            "epoch",
+            "MSE (rad²)",
+        ),
+        &[
+            line("train", |r| r.train_mse),
+            line("validation", |r| r.val_mse),
+        ],
+    )
+}
+
+/// The state normalisation from `states` (row-major, [`STATE_DIM`] wide).
+pub fn normaliser(states: &[f64]) -> Result<Normalizer<f32>, NnError> {
+    Normalizer::fit(states, STATE_DIM)
+}
+
+/// Where the state normalisation statistics come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum NormalisationSource {
+    /// Mean and std of every state in `dataset.mcap`.
+    Dataset,
+    /// Mean and std of the action table's states.
+    ActionTable,
+}
+
+impl NormalisationSource {
+    pub fn name(self) -> &'static str {
+        match self {
+            NormalisationSource::Dataset => "dataset",
+            NormalisationSource::ActionTable => "action-table",
+        }
+    }
+}
+
+/// `[pretrain]`: the supervised fit. The actor's hidden widths are `ddpg.actor_hidden`
+/// (the pretrained actor initialises DDPG's, so they must agree).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PretrainConfig {
+    /// Adam step size (default 1e-3; range (0, 1)).
+    pub learning_rate: f64,
+    /// Minibatch size (default 32; ≥ 1).
+    pub batch_size: usize,
+    /// Epochs at most (default 3000; ≥ 1).
+    pub max_epochs: usize,
+    /// Stop after this many epochs without a better validation error (default 200; ≥ 1).
+    pub patience: usize,
+    /// Share of the table's rows held out for validation (default 0.2; in (0, 1)).
+    pub validation_fraction: f64,
+    /// `dataset` (default) or `action-table`: where the state normalisation comes from.
+    pub normalisation: NormalisationSource,
+}
+
+impl Default for PretrainConfig {
+    fn default() -> Self {
+        PretrainConfig {
+            learning_rate: 1e-3,
+            batch_size: 32,
+            max_epochs: 3000,
+            patience: 200,
+            validation_fraction: 0.2,
+            normalisation: NormalisationSource::Dataset,
+        }
+    }
+}
+
+impl PretrainConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let fail = |k: &str, m: String| Err(ConfigError::invalid(format!("pretrain.{k}"), m));
+        if !(self.learning_rate > 0.0 && self.learning_rate < 1.0) {
+            return fail(
+                "learning_rate",
+                format!("{} must lie in (0, 1)", self.learning_rate),
+            );
+        }
+        if self.batch_size == 0 {
+            return fail("batch_size", "must be at least 1".into());
+        }
+        if self.max_epochs == 0 {
+            return fail("max_epochs", "must be at least 1".into());
+        }
+        if self.patience == 0 {
+            return fail("patience", "must be at least 1".into());
+        }
+        if !(self.validation_fraction > 0.0 && self.validation_fraction < 1.0) {
+            return fail(
+                "validation_fraction",
+                format!("{} must lie in (0, 1)", self.validation_fraction),
+            );
+        }
+        Ok(())
+    }
+
+    pub fn fit_config(&self) -> FitConfig {
+        FitConfig {
+            learning_rate: self.learning_rate,
+            batch_size: self.batch_size,
+            max_epochs: self.max_epochs,
+            patience: self.patience,
+            validation_fraction: self.validation_fraction,
+        }
+    }
+}
