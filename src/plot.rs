@@ -397,22 +397,12 @@ pub fn log_y_plot(path: &Path, axes: &Axes, series: &[Curve]) -> Result<(), Plot
     };
     let x = padded_extent(series.iter().flat_map(|s| &s.x));
     render(path, axes, SIZE, |root| {
-        let mut chart = ChartBuilder::on(&root)
-            .caption(&axes.title, (FONT, 24))
-            .margin(12)
-            .x_label_area_size(50)
-            .y_label_area_size(80)
+        let mut chart = builder(&root, axes)
             .build_cartesian_2d(x, (lo..hi).log_scale())
             .map_err(e2s)?;
-        chart
-            .configure_mesh()
-            .x_desc(&axes.x_label)
-            .y_desc(&axes.y_label)
-            .axis_desc_style((FONT, 18))
-            .label_style((FONT, 14))
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(e2s)?;
+        let mut mesh = chart.configure_mesh();
+        style_mesh(&mut mesh, axes);
+        mesh.draw().map_err(e2s)?;
         for (i, s) in series.iter().enumerate() {
             let c = colour(i);
             let points = s.x.iter().zip(&s.y).map(|(&x, &y)| (x, y.max(lo)));
@@ -527,129 +517,143 @@ pub fn heat_map(path: &Path, axes: &Axes, map: &HeatMap) -> Result<(), PlotError
     if map.values.iter().any(|v| v.is_infinite()) {
         return Err(bad(axes, "values contain an infinity"));
     }
-    let (lo, hi) = match map.range {
-        Some((lo, hi)) if lo.is_finite() && hi.is_finite() && lo < hi => (lo, hi),
-        Some((lo, hi)) => {
-            return Err(bad(
-                axes,
-                format!("colour range [{lo}, {hi}] is empty or not finite"),
-            ))
-        }
+    let range = colour_range(axes, map)?;
+    render(path, axes, (SIZE.0 + 130, SIZE.1), |root| {
+        let (main, scale) = root.split_horizontally(SIZE.0);
+        draw_cells(&main, axes, map, range)?;
+        draw_colour_scale(&scale, &map.value_label, range)
+    })
+}
+
+/// The values' range the colours span: the map's own, else the finite values' extent.
+fn colour_range(axes: &Axes, map: &HeatMap) -> Result<(f64, f64), PlotError> {
+    match map.range {
+        Some((lo, hi)) if lo.is_finite() && hi.is_finite() && lo < hi => Ok((lo, hi)),
+        Some((lo, hi)) => Err(bad(
+            axes,
+            format!("colour range [{lo}, {hi}] is empty or not finite"),
+        )),
         None => {
             let (lo, hi) = extent(map.values.iter().filter(|v| v.is_finite()));
-            if !lo.is_finite() {
+            Ok(if !lo.is_finite() {
                 (0.0, 1.0)
             } else if lo == hi {
                 padded(lo, hi)
             } else {
                 (lo, hi)
-            }
+            })
         }
-    };
+    }
+}
+
+/// The labelled grid, each cell filled with its colour and its value written in it.
+fn draw_cells(
+    area: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+    axes: &Axes,
+    map: &HeatMap,
+    (lo, hi): (f64, f64),
+) -> Result<(), String> {
+    let (nx, ny) = (map.x_labels.len(), map.y_labels.len());
     let t = |v: f64| (v - lo) / (hi - lo);
-    render(path, axes, (SIZE.0 + 130, SIZE.1), |root| {
-        let (main, scale) = root.split_horizontally(SIZE.0);
-        let mut chart = ChartBuilder::on(&main)
-            .caption(&axes.title, (FONT, 24))
-            .margin(12)
-            .x_label_area_size(50)
-            .y_label_area_size(70)
-            // An integer range is inclusive as a discrete axis: 0..n-1 gives n segments.
-            .build_cartesian_2d((0..nx - 1).into_segmented(), (0..ny - 1).into_segmented())
-            .map_err(e2s)?;
-        let x_fmt = |v: &SegmentValue<usize>| match v {
-            SegmentValue::CenterOf(i) | SegmentValue::Exact(i) => {
-                map.x_labels.get(*i).cloned().unwrap_or_default()
-            }
-            SegmentValue::Last => String::new(),
-        };
-        let y_fmt = |v: &SegmentValue<usize>| match v {
-            SegmentValue::CenterOf(i) | SegmentValue::Exact(i) => {
-                map.y_labels.get(*i).cloned().unwrap_or_default()
-            }
-            SegmentValue::Last => String::new(),
-        };
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_labels(nx)
-            .y_labels(ny)
-            .x_label_formatter(&x_fmt)
-            .y_label_formatter(&y_fmt)
-            .x_desc(&axes.x_label)
-            .y_desc(&axes.y_label)
-            .axis_desc_style((FONT, 18))
-            .label_style((FONT, 14))
-            .draw()
-            .map_err(e2s)?;
-        for row in 0..ny {
-            for col in 0..nx {
-                let v = map.values[row * nx + col];
-                let fill = if v.is_nan() {
-                    RGBColor(200, 200, 200)
-                } else {
-                    viridis(t(v))
-                };
-                let cell = [
-                    (SegmentValue::Exact(col), SegmentValue::Exact(row)),
-                    (SegmentValue::Exact(col + 1), SegmentValue::Exact(row + 1)),
-                ];
-                chart
-                    .draw_series(std::iter::once(Rectangle::new(cell, fill.filled())))
-                    .map_err(e2s)?;
-                let text = if v.is_nan() {
-                    "–".to_string()
-                } else {
-                    format!("{v:.*}", map.decimals)
-                };
-                // Dark text on the light end of the scale, light text on the dark end.
-                let ink = if !v.is_nan() && t(v) < 0.6 {
-                    WHITE
-                } else {
-                    BLACK
-                };
-                let style = TextStyle::from((FONT, 13).into_font()).color(&ink).pos(
-                    plotters::style::text_anchor::Pos::new(
-                        plotters::style::text_anchor::HPos::Center,
-                        plotters::style::text_anchor::VPos::Center,
-                    ),
-                );
-                chart
-                    .draw_series(std::iter::once(Text::new(
-                        text,
-                        (SegmentValue::CenterOf(col), SegmentValue::CenterOf(row)),
-                        style,
-                    )))
-                    .map_err(e2s)?;
-            }
-        }
-        // The colour scale: a vertical gradient with its range and label.
-        let mut bar = ChartBuilder::on(&scale)
-            .margin_top(60)
-            .margin_bottom(62)
-            .margin_right(20)
-            .y_label_area_size(70)
-            .build_cartesian_2d(0.0..1.0, lo..hi)
-            .map_err(e2s)?;
-        bar.configure_mesh()
-            .disable_mesh()
-            .disable_x_axis()
-            .y_desc(&map.value_label)
-            .axis_desc_style((FONT, 14))
-            .label_style((FONT, 12))
-            .draw()
-            .map_err(e2s)?;
-        const STEPS: usize = 64;
-        bar.draw_series((0..STEPS).map(|k| {
-            let (a, b) = (k as f64 / STEPS as f64, (k + 1) as f64 / STEPS as f64);
-            Rectangle::new(
-                [(0.0, lo + a * (hi - lo)), (1.0, lo + b * (hi - lo))],
-                viridis((a + b) / 2.0).filled(),
-            )
-        }))
+    let mut chart = builder(area, axes)
+        // An integer range is inclusive as a discrete axis: 0..n-1 gives n segments.
+        .build_cartesian_2d((0..nx - 1).into_segmented(), (0..ny - 1).into_segmented())
         .map_err(e2s)?;
-        Ok(())
-    })
+    let label = |labels: &[String], v: &SegmentValue<usize>| match v {
+        SegmentValue::CenterOf(i) | SegmentValue::Exact(i) => {
+            labels.get(*i).cloned().unwrap_or_default()
+        }
+        SegmentValue::Last => String::new(),
+    };
+    let x_fmt = |v: &SegmentValue<usize>| label(&map.x_labels, v);
+    let y_fmt = |v: &SegmentValue<usize>| label(&map.y_labels, v);
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_labels(nx)
+        .y_labels(ny)
+        .x_label_formatter(&x_fmt)
+        .y_label_formatter(&y_fmt)
+        .x_desc(&axes.x_label)
+        .y_desc(&axes.y_label)
+        .axis_desc_style((FONT, 18))
+        .label_style((FONT, 14))
+        .draw()
+        .map_err(e2s)?;
+    let centred =
+        TextStyle::from((FONT, 13).into_font()).pos(plotters::style::text_anchor::Pos::new(
+            plotters::style::text_anchor::HPos::Center,
+            plotters::style::text_anchor::VPos::Center,
+        ));
+    for row in 0..ny {
+        for col in 0..nx {
+            let v = map.values[row * nx + col];
+            let fill = if v.is_nan() {
+                RGBColor(200, 200, 200)
+            } else {
+                viridis(t(v))
+            };
+            let cell = [
+                (SegmentValue::Exact(col), SegmentValue::Exact(row)),
+                (SegmentValue::Exact(col + 1), SegmentValue::Exact(row + 1)),
+            ];
+            chart
+                .draw_series(std::iter::once(Rectangle::new(cell, fill.filled())))
+                .map_err(e2s)?;
+            let text = if v.is_nan() {
+                "–".to_string()
+            } else {
+                format!("{v:.*}", map.decimals)
+            };
+            // Dark text on the light end of the scale, light text on the dark end.
+            let ink = if !v.is_nan() && t(v) < 0.6 {
+                WHITE
+            } else {
+                BLACK
+            };
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    text,
+                    (SegmentValue::CenterOf(col), SegmentValue::CenterOf(row)),
+                    centred.color(&ink),
+                )))
+                .map_err(e2s)?;
+        }
+    }
+    Ok(())
+}
+
+/// The colour scale: a vertical gradient with its range and label.
+fn draw_colour_scale(
+    area: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+    value_label: &str,
+    (lo, hi): (f64, f64),
+) -> Result<(), String> {
+    let mut bar = ChartBuilder::on(area)
+        .margin_top(60)
+        .margin_bottom(62)
+        .margin_right(20)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..1.0, lo..hi)
+        .map_err(e2s)?;
+    bar.configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .y_desc(value_label)
+        .axis_desc_style((FONT, 14))
+        .label_style((FONT, 12))
+        .draw()
+        .map_err(e2s)?;
+    const STEPS: usize = 64;
+    bar.draw_series((0..STEPS).map(|k| {
+        let (a, b) = (k as f64 / STEPS as f64, (k + 1) as f64 / STEPS as f64);
+        Rectangle::new(
+            [(0.0, lo + a * (hi - lo)), (1.0, lo + b * (hi - lo))],
+            viridis((a + b) / 2.0).filled(),
+        )
+    }))
+    .map_err(e2s)?;
+    Ok(())
 }
 
 fn padded_extent<'v>(values: impl IntoIterator<Item = &'v f64>) -> std::ops::Range<f64> {
@@ -670,23 +674,37 @@ fn chart<'a, 'b: 'a>(
     x: std::ops::Range<f64>,
     y: std::ops::Range<f64>,
 ) -> Result<Chart2d<'a, 'b>, String> {
-    let mut chart = ChartBuilder::on(root)
+    let mut chart = builder(root, axes).build_cartesian_2d(x, y).map_err(e2s)?;
+    let mut mesh = chart.configure_mesh();
+    style_mesh(&mut mesh, axes);
+    mesh.draw().map_err(e2s)?;
+    Ok(chart)
+}
+
+/// The title and label areas every plot with axes has.
+fn builder<'a, 'b>(
+    root: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    axes: &Axes,
+) -> ChartBuilder<'a, 'b, SVGBackend<'b>> {
+    let mut builder = ChartBuilder::on(root);
+    builder
         .caption(&axes.title, (FONT, 24))
         .margin(12)
         .x_label_area_size(50)
-        .y_label_area_size(70)
-        .build_cartesian_2d(x, y)
-        .map_err(e2s)?;
-    chart
-        .configure_mesh()
-        .x_desc(&axes.x_label)
+        .y_label_area_size(70);
+    builder
+}
+
+/// Axis descriptions, fonts and the light grid of every plot with axes.
+fn style_mesh<X: Ranged, Y: Ranged>(
+    mesh: &mut plotters::chart::MeshStyle<'_, '_, X, Y, SVGBackend<'_>>,
+    axes: &Axes,
+) {
+    mesh.x_desc(&axes.x_label)
         .y_desc(&axes.y_label)
         .axis_desc_style((FONT, 18))
         .label_style((FONT, 14))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(e2s)?;
-    Ok(chart)
+        .light_line_style(RGBColor(235, 235, 235));
 }
 
 impl LegendCorner {

@@ -319,46 +319,83 @@ impl ExactGp {
 
     /// Predictive mean and latent variance at the rows of `xs` (batched, parallel).
     pub fn predict(&self, xs: MatRef<'_, f64>) -> Prediction {
-        assert_eq!(
-            xs.ncols(),
-            self.x.ncols(),
-            "test inputs have the wrong width"
-        );
-        in_batches(xs, |rows| self.predict_batch(rows))
+        Posterior::predict(self, xs)
     }
 
     /// Predictive mean alone at the rows of `xs`: [`Self::predict`]'s mean, without the
     /// variance's triangular solve.
     pub fn predict_mean(&self, xs: MatRef<'_, f64>) -> Vec<f64> {
-        assert_eq!(
-            xs.ncols(),
-            self.x.ncols(),
-            "test inputs have the wrong width"
-        );
-        in_batches(xs, |rows| {
-            let mean = weighted_columns(&self.cross_batch(rows), &self.alpha);
-            (mean, Vec::new())
-        })
-        .mean
+        Posterior::predict_mean(self, xs)
+    }
+}
+
+impl Posterior for ExactGp {
+    fn kernel(&self) -> &SeArd {
+        &self.hyper
     }
 
-    /// Kᵀ_* (n×m): one column per test point.
-    fn cross_batch(&self, xs: MatRef<'_, f64>) -> Mat<f64> {
-        let zs = self.hyper.scale(xs);
-        self.hyper.cross_scaled(self.z.as_ref(), zs.as_ref())
+    /// The scaled training inputs.
+    fn support(&self) -> MatRef<'_, f64> {
+        self.z.as_ref()
     }
 
-    fn predict_batch(&self, xs: MatRef<'_, f64>) -> (Vec<f64>, Vec<f64>) {
-        let kt = self.cross_batch(xs);
-        let mean = weighted_columns(&kt, &self.alpha);
-        let mut v = kt;
-        linalg::solve_lower(self.l.as_ref(), v.as_mut());
+    fn mean_weights(&self) -> &[f64] {
+        &self.alpha
+    }
+
+    fn latent_variance(&self, mut cross: Mat<f64>) -> Vec<f64> {
+        linalg::solve_lower(self.l.as_ref(), cross.as_mut());
         let sf2 = self.hyper.signal_var();
-        let mut var = row_sq_norms(v.transpose());
+        let mut var = row_sq_norms(cross.transpose());
         for s in var.iter_mut() {
             *s = (sf2 - *s).max(0.0);
         }
-        (mean, var)
+        var
+    }
+}
+
+/// What both GPs predict from: a kernel, scaled support points (the training inputs, or
+/// the inducing points), the mean's weights and the variance's solves. Both predictions
+/// run here, batched over the test rows.
+pub(crate) trait Posterior: Sync {
+    fn kernel(&self) -> &SeArd;
+    /// The support points, already scaled by the kernel's length scales (one per row).
+    fn support(&self) -> MatRef<'_, f64>;
+    /// w of mean(x) = k(x)ᵀ w.
+    fn mean_weights(&self) -> &[f64];
+    /// The latent variance of each test point from its cross-covariance column.
+    fn latent_variance(&self, cross: Mat<f64>) -> Vec<f64>;
+
+    /// k(Z, x) (support × test): one column per test point.
+    fn cross_batch(&self, xs: MatRef<'_, f64>) -> Mat<f64> {
+        let zs = self.kernel().scale(xs);
+        self.kernel().cross_scaled(self.support(), zs.as_ref())
+    }
+
+    fn check_width(&self, xs: MatRef<'_, f64>) {
+        assert_eq!(
+            xs.ncols(),
+            self.support().ncols(),
+            "test inputs have the wrong width"
+        );
+    }
+
+    fn predict(&self, xs: MatRef<'_, f64>) -> Prediction {
+        self.check_width(xs);
+        in_batches(xs, |rows| {
+            let cross = self.cross_batch(rows);
+            let mean = weighted_columns(&cross, self.mean_weights());
+            (mean, self.latent_variance(cross))
+        })
+    }
+
+    fn predict_mean(&self, xs: MatRef<'_, f64>) -> Vec<f64> {
+        self.check_width(xs);
+        in_batches(xs, |rows| {
+            let mean = weighted_columns(&self.cross_batch(rows), self.mean_weights());
+            (mean, Vec::new())
+        })
+        .mean
     }
 }
 

@@ -17,7 +17,7 @@ use faer::{Accum, Mat, MatRef, Par};
 use rand::RngExt;
 use rayon::prelude::*;
 
-use super::exact::{check_data, in_batches, weighted_columns, Prediction};
+use super::exact::{check_data, Posterior, Prediction};
 use super::kernel::{row_sq_norms, SeArd};
 use super::linalg;
 use super::GpError;
@@ -193,50 +193,42 @@ impl SparseGp {
 
     /// Predictive mean and latent variance at the rows of `xs` (batched, parallel).
     pub fn predict(&self, xs: MatRef<'_, f64>) -> Prediction {
-        assert_eq!(
-            xs.ncols(),
-            self.inducing.ncols(),
-            "test inputs have the wrong width"
-        );
-        in_batches(xs, |rows| self.predict_batch(rows))
+        Posterior::predict(self, xs)
     }
 
     /// Predictive mean alone at the rows of `xs`: [`Self::predict`]'s mean, without the
     /// variance's two triangular solves.
     pub fn predict_mean(&self, xs: MatRef<'_, f64>) -> Vec<f64> {
-        assert_eq!(
-            xs.ncols(),
-            self.inducing.ncols(),
-            "test inputs have the wrong width"
-        );
-        in_batches(xs, |rows| {
-            let mean = weighted_columns(&self.cross_batch(rows), &self.w);
-            (mean, Vec::new())
-        })
-        .mean
+        Posterior::predict_mean(self, xs)
+    }
+}
+
+impl Posterior for SparseGp {
+    fn kernel(&self) -> &SeArd {
+        &self.hyper
     }
 
-    /// K_m* (M×m): one column per test point.
-    fn cross_batch(&self, xs: MatRef<'_, f64>) -> Mat<f64> {
-        let zs = self.hyper.scale(xs);
-        self.hyper.cross_scaled(self.z_u.as_ref(), zs.as_ref())
+    /// The scaled inducing points.
+    fn support(&self) -> MatRef<'_, f64> {
+        self.z_u.as_ref()
     }
 
-    fn predict_batch(&self, xs: MatRef<'_, f64>) -> (Vec<f64>, Vec<f64>) {
-        let k = self.cross_batch(xs);
-        let rows = xs.nrows();
-        let mean = weighted_columns(&k, &self.w);
-        let mut t = k;
+    fn mean_weights(&self) -> &[f64] {
+        &self.w
+    }
+
+    fn latent_variance(&self, cross: Mat<f64>) -> Vec<f64> {
+        let rows = cross.ncols();
+        let mut t = cross;
         linalg::solve_lower(self.l_m.as_ref(), t.as_mut());
         let t_sq = row_sq_norms(t.transpose());
         let mut u = t;
         linalg::solve_lower(self.l_b.as_ref(), u.as_mut());
         let u_sq = row_sq_norms(u.transpose());
         let sf2 = self.hyper.signal_var();
-        let var = (0..rows)
+        (0..rows)
             .map(|i| (sf2 - t_sq[i] + u_sq[i]).max(0.0))
-            .collect();
-        (mean, var)
+            .collect()
     }
 }
 

@@ -250,21 +250,7 @@ pub fn fit_hgp(
     let n = t.len();
     let settings = config.model_settings();
 
-    // Hold-out split and the cap on layer 1's data.
-    let mut rng = rng_for(seed, &[stream::FIT_HGP, 0]);
-    let mut order: Vec<usize> = (0..n).collect();
-    for i in (1..n).rev() {
-        order.swap(i, rng.random_range(0..=i));
-    }
-    let n_hold = if n >= 20 {
-        (config.holdout_fraction * n as f64).floor() as usize
-    } else {
-        0
-    };
-    let hold_rows: Vec<usize> = order[..n_hold].to_vec();
-    let mut train_rows: Vec<usize> = order[n_hold..].to_vec();
-    train_rows.truncate(config.max_transitions);
-    train_rows.sort_unstable();
+    let (hold_rows, train_rows) = split_rows(n, config, seed);
 
     // Layer 1.
     let (x1, y1) = layer1_data(t, &train_rows);
@@ -297,24 +283,7 @@ pub fn fit_hgp(
         &mut rng2,
     );
     let (reps, rep_feet): (Vec<Vec<f64>>, Vec<Foot>) = reps_with_feet.into_iter().unzip();
-    let (levels, range) = (config.action_levels, config.search_range_rad());
-    let mut x2_rows: Vec<Vec<f64>> = Vec::new();
-    for (i, s) in reps.iter().enumerate() {
-        let mut r = rng_for(seed, &[stream::FIT_HGP, 3, i as u64]);
-        for j in 0..=config.candidate_actions {
-            let a: Vec<f64> = (0..ad)
-                .map(|_| {
-                    if j == 0 {
-                        0.0
-                    } else {
-                        level_value(r.random_range(0..levels), levels, range)
-                    }
-                })
-                .collect();
-            x2_rows.push(s.iter().chain(&a).copied().collect());
-        }
-    }
-    let x2 = Mat::from_fn(x2_rows.len(), sd + ad, |i, j| x2_rows[i][j]);
+    let x2 = layer2_inputs(&reps, ad, config, seed);
     let p1 = layer1.predict(x2.as_ref(), &COP_DIMS);
     let y2 = Mat::from_fn(x2.nrows(), 2, |i, c| p1[c].mean[i]);
     let v2 = Mat::from_fn(x2.nrows(), 2, |i, c| p1[c].var[i]);
@@ -346,16 +315,81 @@ pub fn fit_hgp(
         },
     };
 
-    // Initial control inputs: one search per representative state, in parallel.
+    let (table, search_evaluations) = initial_inputs(&model, &rep_feet, config, seed);
+    Ok(HgpFit {
+        model,
+        table,
+        holdout,
+        layer1_reports,
+        layer2_reports,
+        train_points: train_rows.len(),
+        holdout_points: hold_rows.len(),
+        search_evaluations,
+    })
+}
+
+/// The hold-out rows and layer 1's training rows (capped at `hgp.max_transitions`, in
+/// dataset order), from a seeded shuffle.
+fn split_rows(n: usize, config: &HgpConfig, seed: u64) -> (Vec<usize>, Vec<usize>) {
+    let mut rng = rng_for(seed, &[stream::FIT_HGP, 0]);
+    let mut order: Vec<usize> = (0..n).collect();
+    for i in (1..n).rev() {
+        order.swap(i, rng.random_range(0..=i));
+    }
+    let n_hold = if n >= 20 {
+        (config.holdout_fraction * n as f64).floor() as usize
+    } else {
+        0
+    };
+    let hold_rows: Vec<usize> = order[..n_hold].to_vec();
+    let mut train_rows: Vec<usize> = order[n_hold..].to_vec();
+    train_rows.truncate(config.max_transitions);
+    train_rows.sort_unstable();
+    (hold_rows, train_rows)
+}
+
+/// Layer 2's inputs D2: each representative state with no action, then
+/// `hgp.candidate_actions` random level actions.
+fn layer2_inputs(reps: &[Vec<f64>], ad: usize, config: &HgpConfig, seed: u64) -> Mat<f64> {
+    let (levels, range) = (config.action_levels, config.search_range_rad());
+    let mut x2_rows: Vec<Vec<f64>> = Vec::new();
+    for (i, s) in reps.iter().enumerate() {
+        let mut r = rng_for(seed, &[stream::FIT_HGP, 3, i as u64]);
+        for j in 0..=config.candidate_actions {
+            let a: Vec<f64> = (0..ad)
+                .map(|_| {
+                    if j == 0 {
+                        0.0
+                    } else {
+                        level_value(r.random_range(0..levels), levels, range)
+                    }
+                })
+                .collect();
+            x2_rows.push(s.iter().chain(&a).copied().collect());
+        }
+    }
+    let width = reps.first().map_or(0, Vec::len) + ad;
+    Mat::from_fn(x2_rows.len(), width, |i, j| x2_rows[i][j])
+}
+
+/// The initial control inputs: one action search per representative state, in parallel;
+/// the table and the expected-cost evaluations it took.
+fn initial_inputs(
+    model: &HierarchicalGp,
+    rep_feet: &[Foot],
+    config: &HgpConfig,
+    seed: u64,
+) -> (ActionTable, usize) {
+    let (sd, ad) = (model.state_dim, model.action_dim);
     let search = SearchSettings::from_config(config);
-    let tables = LevelTables::new(&model, search.levels, search.range_rad);
+    let tables = LevelTables::new(model, search.levels, search.range_rad);
     let results: Vec<_> = model
         .representative_states
         .par_iter()
         .enumerate()
         .map(|(i, s)| {
             let mut r = rng_for(seed, &[stream::FIT_HGP, 5, i as u64]);
-            let evaluator = StateEvaluator::with_tables(&model, s, rep_feet[i], tables.as_ref());
+            let evaluator = StateEvaluator::with_tables(model, s, rep_feet[i], tables.as_ref());
             search_action(
                 |acts, _| evaluator.expected_costs(acts),
                 ad,
@@ -373,7 +407,7 @@ pub fn fit_hgp(
             .representative_states
             .iter()
             .zip(&results)
-            .zip(&rep_feet)
+            .zip(rep_feet)
             .map(|((s, r), &foot)| ActionTableRow {
                 state: s.clone(),
                 mean_rad: r.mean_rad.clone(),
@@ -383,14 +417,5 @@ pub fn fit_hgp(
             })
             .collect(),
     };
-    Ok(HgpFit {
-        model,
-        table,
-        holdout,
-        layer1_reports,
-        layer2_reports,
-        train_points: train_rows.len(),
-        holdout_points: hold_rows.len(),
-        search_evaluations,
-    })
+    (table, search_evaluations)
 }
