@@ -215,6 +215,45 @@ fn collect(threads: usize, plan: &CollectPlan, path: &Path) -> CollectSummary {
 }
 
 #[test]
+fn a_held_action_repeats_for_its_steps_then_a_new_one_is_drawn() {
+    let dir = tempfile::tempdir().unwrap();
+    let (held, fresh) = (dir.path().join("held.mcap"), dir.path().join("fresh.mcap"));
+    let mut p = plan(3, 6);
+    p.collect.action_hold_steps = 4;
+    collect(1, &p, &held);
+    collect(1, &plan(3, 6), &fresh);
+    let (h, f) = (
+        read_transitions(&held).unwrap(),
+        read_transitions(&fresh).unwrap(),
+    );
+    let ad = h.action_dim;
+    let (mut repeats, mut redraws) = (0, 0);
+    for i in 1..h.len() {
+        if h.episode[i] != h.episode[i - 1] {
+            continue;
+        }
+        let same = h.action(i) == h.action(i - 1);
+        if h.step[i] % 4 == 0 {
+            redraws += usize::from(!same);
+        } else {
+            assert!(
+                same,
+                "step {} of episode {} changed its action",
+                h.step[i], h.episode[i]
+            );
+            repeats += 1;
+        }
+    }
+    assert!(
+        repeats > 10 && redraws > 2,
+        "{repeats} repeats, {redraws} redraws"
+    );
+    // Holding draws fewer actions from the same stream: the first action is the same.
+    assert_eq!(h.action(0)[..ad], f.action(0)[..ad]);
+    assert_ne!(h.action(1), f.action(1));
+}
+
+#[test]
 fn a_tiny_collect_reads_back_exactly_what_the_environment_produced() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("dataset.mcap");

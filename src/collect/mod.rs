@@ -29,6 +29,11 @@ pub struct CollectConfig {
     /// Stage whose platform the data is collected on (`uphill`, `downhill`, `rotating`).
     /// Default `uphill`.
     pub stage: Stage,
+    /// Control steps each random action is held before the next is drawn (≥ 1; the
+    /// paper draws afresh every step: 1). The CoP's lasting answer to an ankle offset
+    /// takes a few steps, and its first answer has the other sign; data of one-step
+    /// actions shows the model only the first, so a held action lets it see both.
+    pub action_hold_steps: usize,
 }
 
 impl Default for CollectConfig {
@@ -39,6 +44,7 @@ impl Default for CollectConfig {
             action_levels: 11,
             action_range_rad: 0.03,
             stage: Stage::Uphill,
+            action_hold_steps: 1,
         }
     }
 }
@@ -73,6 +79,15 @@ impl CollectConfig {
                 format!(
                     "{} must be at least 2 (the paper uses 11)",
                     self.action_levels
+                ),
+            ));
+        }
+        if self.action_hold_steps == 0 || self.action_hold_steps > self.steps_per_episode {
+            return Err(ConfigError::invalid(
+                "collect.action_hold_steps",
+                format!(
+                    "{} must lie in [1, collect.steps_per_episode = {}]",
+                    self.action_hold_steps, self.steps_per_episode
                 ),
             ));
         }
@@ -115,6 +130,13 @@ mod tests {
                     ..Default::default()
                 },
                 "collect.action_levels",
+            ),
+            (
+                CollectConfig {
+                    action_hold_steps: 0,
+                    ..Default::default()
+                },
+                "collect.action_hold_steps",
             ),
         ] {
             let err = c.validate().unwrap_err().to_string();

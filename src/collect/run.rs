@@ -40,6 +40,8 @@ pub enum CollectError {
     TooManyEpisodes(usize),
     #[error("collect needs at least one step per episode (collect.steps_per_episode is 0)")]
     NoSteps,
+    #[error("collect.action_hold_steps is 0: an action is held at least one step")]
+    NoHold,
     #[error("collect.action_levels is {0}: need at least 2 levels (-bound and +bound)")]
     TooFewLevels(usize),
     #[error("cannot build the environment: {0}")]
@@ -199,6 +201,9 @@ fn check(collect: &CollectConfig) -> Result<(), CollectError> {
     }
     if collect.action_levels < 2 {
         return Err(CollectError::TooFewLevels(collect.action_levels));
+    }
+    if collect.action_hold_steps == 0 {
+        return Err(CollectError::NoHold);
     }
     Ok(())
 }
@@ -408,6 +413,9 @@ struct RandomLevels {
     rng: seeding::Rng,
     episode: u32,
     steps_per_episode: usize,
+    /// Each drawn action is applied this many control steps before the next draw.
+    hold_steps: usize,
+    held: Vec<f64>,
     records: Vec<TransitionRecord>,
 }
 
@@ -424,9 +432,12 @@ impl Controller for RandomLevels {
     }
 
     fn act(&mut self, _observation: &[f64], _info: &StepInfo) -> Result<Vec<f64>, ControlError> {
-        Ok((0..self.action_dim)
-            .map(|_| self.levels[self.rng.random_range(0..self.levels.len())])
-            .collect())
+        if self.records.len() % self.hold_steps == 0 {
+            self.held = (0..self.action_dim)
+                .map(|_| self.levels[self.rng.random_range(0..self.levels.len())])
+                .collect();
+        }
+        Ok(self.held.clone())
     }
 
     /// The same draws from here on, recording afresh (collection evaluates nothing).
@@ -481,6 +492,8 @@ fn run_episode<E: Env<Info = StepInfo>>(
         rng: seeding::rng_for(seed, &[ACTION_STREAM]),
         episode,
         steps_per_episode: collect.steps_per_episode,
+        hold_steps: collect.action_hold_steps,
+        held: Vec::new(),
         records: Vec::with_capacity(collect.steps_per_episode.min(4096)),
     };
     match control::run_episode(
