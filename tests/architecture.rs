@@ -74,6 +74,13 @@ fn crate_paths(code: &str) -> BTreeSet<String> {
             let mut item_start = true;
             let mut word = String::new();
             for &b in &bytes[start..] {
+                let ident = b.is_ascii_alphanumeric() || b == b'_';
+                match b {
+                    b'{' | b'}' | b',' if depth == 1 && !word.is_empty() => {
+                        names.insert(std::mem::take(&mut word));
+                    }
+                    _ => {}
+                }
                 match b {
                     b'{' => {
                         depth += 1;
@@ -88,10 +95,10 @@ fn crate_paths(code: &str) -> BTreeSet<String> {
                         }
                     }
                     b',' if depth == 1 => item_start = true,
-                    c if depth == 1 && item_start && (c.is_ascii_alphanumeric() || c == b'_') => {
-                        word.push(c as char)
-                    }
-                    _ if depth == 1 && item_start && !word.is_empty() => {
+                    _ if depth == 1 && item_start && ident => word.push(b as char),
+                    _ if depth == 1 && b.is_ascii_whitespace() && word.is_empty() => {}
+                    _ if depth == 1 && !word.is_empty() => {
+                        // The first segment ends at `::`, a space or `as`.
                         names.insert(std::mem::take(&mut word));
                         item_start = false;
                     }
@@ -170,8 +177,8 @@ fn imports_run_down_the_layers() {
 
 #[test]
 fn the_path_scanner_sees_grouped_and_nested_imports() {
-    let code = "use crate::{a::x, b, c::{d, e::f}};\nlet v = crate::g::h();";
+    let code = "use crate::{a::x, b, c::{d, e::f},\n    h as k};\nlet v = crate::g::h();";
     let found: Vec<String> = crate_paths(code).into_iter().collect();
-    assert_eq!(found, ["a", "b", "c", "g"]);
+    assert_eq!(found, ["a", "b", "c", "g", "h"]);
     assert_eq!(code_of("use crate::x; // crate::y"), "use crate::x; ");
 }

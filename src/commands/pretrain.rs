@@ -60,6 +60,7 @@ pub fn execute(ctx: &Ctx, _args: &Args) -> anyhow::Result<()> {
     let problem = FitProblem::new(&table, bound)
         .map_err(|e| UsageError::Invalid(format!("{}: {e}", table_path.display())))?;
     let norm = normaliser(ctx, config.normalisation, &problem.states)?;
+    crate::pretrain::ensure_output_dirs(&ctx.run_dir)?;
     let hidden = &ctx.config.ddpg.actor_hidden;
     ctx.log(format!(
         "pretrain: {} rows, actor {STATE_DIM}-{}-{ACTION_DIM}, normalisation from {}, lr {}, batch {}, up to {} epochs (patience {})",

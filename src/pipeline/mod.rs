@@ -179,7 +179,8 @@ mod tests {
 
     #[test]
     fn step_names_are_the_stamp_names() {
-        let names: Vec<String> = plan(&Config::embedded_default())
+        let every_stage = ["run.stages=[\"uphill\", \"downhill\", \"rotating\"]".to_string()];
+        let names: Vec<String> = plan(&Config::load(None, &every_stage).unwrap())
             .iter()
             .map(PlannedStep::name)
             .collect();

@@ -87,16 +87,22 @@ pub fn fit(
     Ok((actor, report))
 }
 
-/// Writes the actor and its loss curve into `run_dir`; both directories are checked
-/// before anything is written, so that a failure leaves the previous ones as they were.
+/// Checks that both output directories can be written, before any work: a failure then
+/// leaves the previous actor and loss curve as they were.
+pub fn ensure_output_dirs(run_dir: &Path) -> Result<(), PretrainError> {
+    artifact::ensure_dir(run_dir)?;
+    artifact::ensure_dir(&run_dir.join(artifact::PRETRAIN_DIR))?;
+    Ok(())
+}
+
+/// Writes the actor and its loss curve into `run_dir` (see [`ensure_output_dirs`]).
 pub fn write_outputs(
     run_dir: &Path,
     actor: &Actor<f32>,
     report: &FitReport,
     config: &PretrainConfig,
 ) -> Result<(), PretrainError> {
-    artifact::ensure_dir(run_dir)?;
-    artifact::ensure_dir(&run_dir.join(artifact::PRETRAIN_DIR))?;
+    ensure_output_dirs(run_dir)?;
     actor.save(
         &run_dir.join(PRETRAINED_ACTOR_FILE),
         &[
