@@ -16,28 +16,18 @@
 //! all selected grids in order, j mod N = I − 1) and writes them to
 //! `robustness/shards/shard-I-of-N/` (`rounds.csv`, then `manifest.json`); `naohrl merge`
 //! summarises them with [`robustness::runner::grid_result`] and writes the same files as an
-//! unsharded run ([`write_grid_outputs`]).
+//! unsharded run ([`robustness::write_grid_outputs`]). The stage is
+//! [`crate::robustness::evaluate`]; this file holds the arguments and what is printed.
 
-use std::path::PathBuf;
-use std::time::Instant;
-
-use anyhow::Context;
 use serde_json::json;
 
 use crate::artifact::ROBUSTNESS_DIR;
-use crate::control::{ControlError, ControllerSpec, LoadedController};
 use crate::progress::{Progress, ProgressMode};
 use crate::robustness::{
-    self, course_length_m, output, runner::run_grid_jobs, ControllerEntry, Grid, GridKind,
-    GridResult, RobustnessConfig, RunPlan,
+    self, Evaluated, Evaluation, Grid, GridKind, GridReport, RobustnessConfig, RobustnessError,
 };
-use crate::task::BalanceEnv;
-use crate::task::Stage;
 
 use super::{Ctx, UsageError};
-
-/// Methods of `naohrl train` (a controller of that name is made by `train --method`).
-const TRAIN_METHODS: [&str; 4] = ["hrl", "model-based", "ddpg", "nominal"];
 
 /// Arguments of `naohrl eval-robustness` beyond the common ones.
 #[derive(Debug, Clone, clap::Args)]
@@ -55,64 +45,6 @@ pub struct Args {
     /// the shards with `naohrl merge`.
     #[arg(long, value_name = "I/N")]
     pub shard: Option<crate::shard::ShardSpec>,
-}
-
-/// The entry of controller `name`: a fresh instance of `loaded` for every round (the
-/// model-based controller adapts on-line within a round), a policy renamed to `name`.
-fn entry(name: &str, loaded: LoadedController) -> ControllerEntry {
-    let loaded = loaded.with_policy_name(name);
-    ControllerEntry {
-        name: name.to_string(),
-        make: Box::new(move || Ok(loaded.instantiate())),
-    }
-}
-
-/// Resolves controller `name` for `stage`: its spec, artifact check and loading.
-fn resolve(
-    ctx: &Ctx,
-    cfg: &RobustnessConfig,
-    name: &str,
-    stage: Stage,
-) -> anyhow::Result<ControllerEntry> {
-    if name == "nominal" {
-        return Ok(entry(name, LoadedController::Nominal));
-    }
-    let template = cfg.controller_specs.get(name).ok_or_else(|| {
-        UsageError::Invalid(format!(
-            "controller {name:?} has no entry in robustness.controller_specs"
-        ))
-    })?;
-    let text = template.replace("{stage}", stage.name());
-    let spec: ControllerSpec = text
-        .parse()
-        .map_err(|e: ControlError| UsageError::Invalid(e.to_string()))?;
-    let make_with = if TRAIN_METHODS.contains(&name) {
-        format!("naohrl train --stage {stage} --method {name}")
-    } else {
-        format!(
-            "naohrl train --stage {stage} (or point robustness.controller_specs.{name} at an artifact)"
-        )
-    };
-    let absolute = |p: &PathBuf| {
-        if p.is_absolute() {
-            p.clone()
-        } else {
-            ctx.path(p)
-        }
-    };
-    let (spec, make_with) = match spec {
-        ControllerSpec::Nominal => (ControllerSpec::Nominal, make_with),
-        ControllerSpec::Hgp(dir) => (ControllerSpec::Hgp(absolute(&dir)), "naohrl fit-hgp".into()),
-        ControllerSpec::Policy(path) => (ControllerSpec::Policy(absolute(&path)), make_with),
-        ControllerSpec::Feedback(gains) => (
-            ControllerSpec::Feedback(gains),
-            "[feedback.gains.NAME] in the config".into(),
-        ),
-    };
-    let seed = crate::seeding::derive_seed(ctx.config.seed, &[crate::seeding::stream::ROBUSTNESS]);
-    let loaded = LoadedController::load(&spec, seed, &ctx.config.feedback, &ctx.config.task)
-        .map_err(|e| UsageError::controller_load(e, &make_with))?;
-    Ok(entry(name, loaded))
 }
 
 fn cell_json(grid: GridKind, result: &robustness::runner::CellResult) -> serde_json::Value {
@@ -150,7 +82,24 @@ fn cell_text(result: &robustness::runner::CellResult) -> String {
     )
 }
 
-pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
+/// The command's errors: what the user can fix exits with status 2, as
+/// [`UsageError`] or [`crate::config::ConfigError`].
+fn usage(error: RobustnessError) -> anyhow::Error {
+    match error {
+        RobustnessError::Config(e) => e.into(),
+        RobustnessError::Load { error, make_with } => {
+            UsageError::controller_load(error, &make_with).into()
+        }
+        e @ (RobustnessError::Course(_)
+        | RobustnessError::UnknownController(_)
+        | RobustnessError::Spec(_)
+        | RobustnessError::Task(_)) => UsageError::Invalid(e.to_string()).into(),
+        e => e.into(),
+    }
+}
+
+/// `[robustness]` with the command line's overrides.
+fn section(ctx: &Ctx, args: &Args) -> RobustnessConfig {
     let mut cfg = ctx.config.robustness.clone();
     if !args.grids.is_empty() {
         cfg.grids = args.grids.clone();
@@ -161,26 +110,70 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     if let Some(rounds) = args.rounds {
         cfg.rounds = rounds;
     }
-    let (grids, plan) = grids_and_plan(&ctx.config, &cfg)?;
-    let config = &ctx.config;
-    let course = plan.course_length_m;
-    // Everything the user can get wrong fails here, before any round runs.
-    let mut resolved: Vec<Vec<ControllerEntry>> = Vec::new();
-    for grid in &grids {
-        let entries = cfg
-            .controllers
-            .iter()
-            .map(|name| resolve(ctx, &cfg, name, grid.kind.stage()))
-            .collect::<anyhow::Result<Vec<_>>>()?;
-        resolved.push(entries);
+    cfg
+}
+
+/// A grid's progress bar.
+impl robustness::GridObserver for Progress {
+    fn cell_done(&self) {
+        self.advance(1, String::new);
     }
-    BalanceEnv::new(
-        &config.sim,
-        &config.gait,
-        &config.task,
-        grids[0].cells[0].platform,
-    )
-    .map_err(|e| UsageError::Invalid(e.to_string()))?;
+
+    fn finished(self, wall_time_s: f64) {
+        self.finish(&format!("{:.1} s", wall_time_s));
+    }
+}
+
+/// Draws the grids' progress and prints each written grid; keeps the grids' summaries.
+struct Printer<'a> {
+    ctx: &'a Ctx,
+    rounds: usize,
+    grids: Vec<serde_json::Value>,
+}
+
+impl robustness::Observer for Printer<'_> {
+    type Grid = Progress;
+
+    fn grid_started(&mut self, grid: &Grid, cells: u64) -> Progress {
+        let label = format!("eval-robustness {}", grid.kind);
+        Progress::new(&label, "cells", cells, ProgressMode::Auto)
+    }
+
+    fn grid_written(&mut self, report: &GridReport<'_>) {
+        let grid = &report.result.grid;
+        let names = report.controllers;
+        if !self.ctx.json {
+            println!(
+                "{} grid ({} cells × {} controllers × {} rounds, {:.1} s):",
+                grid.kind,
+                grid.cells.len(),
+                names.len(),
+                self.rounds,
+                report.wall_time_s
+            );
+        }
+        for cell in &report.result.cells {
+            self.ctx
+                .emit(&cell_json(grid.kind, cell), || cell_text(cell));
+        }
+        self.grids.push(json!({
+            "grid": grid.kind.name(),
+            "stage": grid.kind.stage().name(),
+            "cells": grid.cells.len(),
+            "controllers": names,
+            "wall_time_s": report.wall_time_s,
+            "files": report.files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+        }));
+    }
+}
+
+pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
+    let cfg = section(ctx, args);
+    let config = &ctx.config;
+    let env = config.env_spec();
+    let prepared = robustness::prepare(&cfg, config.seed, env, &config.feedback, &ctx.run_dir)
+        .map_err(usage)?;
+    let (grids, course) = (&prepared.grids, prepared.plan.course_length_m);
     let dir = ctx.path(ROBUSTNESS_DIR);
     crate::artifact::ensure_dir(&dir)?;
     ctx.log(format!(
@@ -198,165 +191,65 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         ctx.threads,
         dir.display()
     ));
-    // The paper's rounds start every oscillation at phase 0 (angle 0, rising), whatever
-    // the training episodes do.
-    let task = crate::task::config::TaskConfig {
-        platform_phase: crate::task::config::PlatformPhase::Zero,
-        ..config.task.clone()
-    };
-    let make_env = || {
-        BalanceEnv::new(&config.sim, &config.gait, &task, grids[0].cells[0].platform)
-            .map_err(|e| e.to_string())
-    };
     let pool = ctx.pool()?;
-    let mut grid_summaries = Vec::new();
-    let started = Instant::now();
-    let (mut first_job, mut shard_rounds) = (0, Vec::new());
-    for (grid, controllers) in grids.iter().zip(&resolved) {
-        let jobs = controllers.len() * grid.cells.len() * cfg.rounds;
-        let wanted = |j: usize| args.shard.is_none_or(|s| s.owns(first_job + j));
-        let total = (0..controllers.len() * grid.cells.len())
-            .filter(|cell| (0..cfg.rounds).any(|r| wanted(cell * cfg.rounds + r)))
-            .count() as u64;
-        let progress = Progress::new(
-            &format!("eval-robustness {}", grid.kind),
-            "cells",
-            total,
-            ProgressMode::Auto,
-        );
-        let start = Instant::now();
-        let on_cell = || progress.advance(1, String::new);
-        let rounds = pool
-            .install(|| run_grid_jobs(grid, controllers, &plan, &make_env, &on_cell, &wanted))
-            .with_context(|| format!("running the {} grid", grid.kind))?;
-        first_job += jobs;
-        let wall_time_s = start.elapsed().as_secs_f64();
-        progress.finish(&format!("{:.1} s", wall_time_s));
-        if args.shard.is_some() {
-            shard_rounds.extend(rounds.into_iter().map(|r| (grid.kind.name(), r)));
-            continue;
-        }
-        let names: Vec<String> = controllers.iter().map(|c| c.name.clone()).collect();
-        let result: GridResult = robustness::runner::grid_result(grid, &names, &plan, rounds);
-        let files = write_grid_outputs(&dir, &result, &names)?;
-        if !ctx.json {
-            println!(
-                "{} grid ({} cells × {} controllers × {} rounds, {:.1} s):",
-                grid.kind,
-                grid.cells.len(),
-                names.len(),
-                cfg.rounds,
-                wall_time_s
-            );
-        }
-        for cell in &result.cells {
-            ctx.emit(&cell_json(grid.kind, cell), || cell_text(cell));
-        }
-        grid_summaries.push(json!({
-            "grid": grid.kind.name(),
-            "stage": grid.kind.stage().name(),
-            "cells": grid.cells.len(),
-            "controllers": names,
-            "wall_time_s": wall_time_s,
-            "files": files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
-        }));
-    }
-    if let Some(shard) = args.shard {
-        let shard_dir = crate::shard::shard_dir(&dir, shard);
-        crate::artifact::ensure_dir(&shard_dir)?;
-        let list: Vec<_> = shard_rounds.iter().map(|(g, r)| (*g, r)).collect();
-        robustness::rounds::write_rounds(&shard_dir.join(robustness::rounds::ROUNDS_FILE), &list)?;
-        let (effective, config_hash) = crate::pipeline::effective::robustness(config, &cfg);
-        crate::shard::write_manifest(
-            &shard_dir,
-            &crate::shard::Manifest {
-                format: crate::shard::MANIFEST_FORMAT.into(),
-                command: "eval-robustness".into(),
-                shard: shard.index,
-                shards: shard.count,
-                config_hash,
-                config: effective.to_toml(),
-                stage: None,
-                method: None,
-                items: first_job,
-                items_done: list.len(),
-                wall_time_s: started.elapsed().as_secs_f64(),
-            },
-        )?;
+    let run = Evaluation {
+        prepared: &prepared,
+        env,
+        dir: &dir,
+        shard: args.shard,
+    };
+    let mut printer = Printer {
+        ctx,
+        rounds: cfg.rounds,
+        grids: Vec::new(),
+    };
+    let Evaluated::Shard(shard) = robustness::evaluate(&run, &pool, &mut printer)? else {
         let summary = json!({
-            "summary": true, "command": "eval-robustness", "shard": shard.to_string(),
-            "rounds_done": list.len(), "rounds_total": first_job,
-            "output_dir": shard_dir.display().to_string(),
+            "summary": true,
+            "command": "eval-robustness",
+            "rounds": cfg.rounds,
+            "max_steps_per_round": cfg.max_steps_per_round,
+            "course_length_m": course,
+            "seed": config.seed,
+            "output_dir": dir.display().to_string(),
+            "grids": printer.grids,
         });
-        ctx.emit(&summary, || {
+        let text = || {
             format!(
-                "eval-robustness: shard {shard}, {} of {first_job} rounds in {}; combine the \
-                 shards with `naohrl merge {}`",
-                list.len(),
-                shard_dir.display(),
-                ctx.run_dir.display()
+                "eval-robustness: {} grids written to {}",
+                grids.len(),
+                dir.display()
             )
-        });
+        };
+        ctx.emit(&summary, text);
         return Ok(());
-    }
-    let _ = std::fs::remove_dir_all(dir.join(crate::shard::SHARDS_DIR)); // superseded
+    };
+    finish_shard(ctx, &cfg, &dir, &shard)
+}
+
+/// Writes a shard's rounds and manifest (with the effective config's hash) and says how
+/// to combine the shards.
+fn finish_shard(
+    ctx: &Ctx,
+    cfg: &RobustnessConfig,
+    dir: &std::path::Path,
+    shard: &robustness::ShardRounds,
+) -> anyhow::Result<()> {
+    let (effective, config_hash) = crate::pipeline::effective::robustness(&ctx.config, cfg);
+    let shard_dir = robustness::write_shard(dir, shard, effective.to_toml(), config_hash)?;
+    let (done, total, spec) = (shard.rounds.len(), shard.items, shard.shard);
     let summary = json!({
-        "summary": true,
-        "command": "eval-robustness",
-        "rounds": cfg.rounds,
-        "max_steps_per_round": cfg.max_steps_per_round,
-        "course_length_m": course,
-        "seed": config.seed,
-        "output_dir": dir.display().to_string(),
-        "grids": grid_summaries,
+        "summary": true, "command": "eval-robustness", "shard": spec.to_string(),
+        "rounds_done": done, "rounds_total": total,
+        "output_dir": shard_dir.display().to_string(),
     });
     ctx.emit(&summary, || {
         format!(
-            "eval-robustness: {} grids written to {}",
-            grids.len(),
-            dir.display()
+            "eval-robustness: shard {spec}, {done} of {total} rounds in {}; combine the \
+             shards with `naohrl merge {}`",
+            shard_dir.display(),
+            ctx.run_dir.display()
         )
     });
     Ok(())
-}
-
-/// The grids and the run plan of `cfg` (the `[robustness]` section after the command
-/// line's overrides), checked: what an unsharded run and `naohrl merge` both use.
-pub fn grids_and_plan(
-    config: &crate::config::Config,
-    cfg: &RobustnessConfig,
-) -> anyhow::Result<(Vec<Grid>, RunPlan)> {
-    cfg.validate()?;
-    let grids = cfg.build_grids()?;
-    let course = if cfg.course_length_m > 0.0 {
-        cfg.course_length_m
-    } else {
-        course_length_m(&config.sim, &config.gait, &config.task)
-    };
-    if course.is_nan() || course <= 0.0 {
-        return Err(UsageError::Invalid(format!(
-            "the course length {course} m is not positive: sim.platform_length_m is too short \
-             for sim.start_x_max_m, task.end_margin_m and the foot"
-        ))
-        .into());
-    }
-    let plan = RunPlan {
-        root_seed: config.seed,
-        rounds: cfg.rounds,
-        max_steps_per_round: cfg.max_steps_per_round,
-        course_length_m: course,
-        end_margin_m: config.task.end_margin_m,
-    };
-    Ok((grids, plan))
-}
-
-/// A grid's CSVs and plots in `dir` (the robustness directory); returns their paths.
-pub fn write_grid_outputs(
-    dir: &std::path::Path,
-    result: &GridResult,
-    names: &[String],
-) -> anyhow::Result<Vec<PathBuf>> {
-    let mut files = output::write_csvs(dir, result, names)?;
-    files.extend(output::write_plots(dir, result, names)?);
-    Ok(files)
 }

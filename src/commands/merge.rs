@@ -19,11 +19,10 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use serde_json::json;
 
-use super::{eval_robustness, Ctx, UsageError};
+use super::{Ctx, UsageError};
 use crate::config::Config;
 use crate::pipeline::{report::StepTiming, Step};
-use crate::robustness::rounds::{read_rounds, ROUNDS_FILE};
-use crate::robustness::runner::{grid_result, round_seed, RoundResult};
+use crate::robustness::merge::{load_shards, write_merged, Merged};
 use crate::shard::{read_shard_set, ShardSet, ShardSpec};
 use crate::task::Stage;
 use crate::train::record::{read_episodes_csv, read_evaluations_csv, EpisodeRecord, EvalRecord};
@@ -52,8 +51,7 @@ struct TrainMerge {
 struct RobustnessMerge {
     config: Config,
     set: ShardSet,
-    grids: Vec<(crate::robustness::Grid, Vec<RoundResult>)>,
-    plan: crate::robustness::RunPlan,
+    merged: Merged,
 }
 
 fn manifest_config(set: &ShardSet, unit: &str) -> Result<Config, String> {
@@ -85,6 +83,30 @@ fn load_train(
     let config = manifest_config(&set, &unit)?;
     let (trials, episodes) = (config.train.trials, config.train.episodes(stage));
     let mut problems = Vec::new();
+    let (records, evaluations) = read_train_shards(&set, &unit, &mut problems)?;
+    check_episodes(&records, &set, &unit, (trials, episodes), &mut problems);
+    problems.extend(shared_file_problems(&dir, method, &set, &unit, trials));
+    if !problems.is_empty() {
+        return Err(problems.join("\n"));
+    }
+    Ok(TrainMerge {
+        stage,
+        method,
+        dir,
+        config,
+        set,
+        records,
+        evaluations,
+    })
+}
+
+/// Every shard's episode records and evaluations, sorted; pushes the trials a shard holds
+/// that are not its own onto `problems`.
+fn read_train_shards(
+    set: &ShardSet,
+    unit: &str,
+    problems: &mut Vec<String>,
+) -> Result<(Vec<EpisodeRecord>, Vec<EvalRecord>), String> {
     let mut records = Vec::new();
     let mut evaluations = Vec::new();
     for (path, manifest) in &set.shards {
@@ -110,6 +132,18 @@ fn load_train(
     records.sort_by_key(|r| (r.trial, r.episode));
     // Each trial's evaluations stay in the order it made them.
     evaluations.sort_by_key(|e| (e.trial, e.after_episodes, e.eval_episode));
+    Ok((records, evaluations))
+}
+
+/// Unless the records are exactly trials 0..trials × episodes 0..episodes: adds the
+/// trials that are short (or, if there is no problem yet, that the records are not those).
+fn check_episodes(
+    records: &[EpisodeRecord],
+    set: &ShardSet,
+    unit: &str,
+    (trials, episodes): (usize, usize),
+    problems: &mut Vec<String>,
+) {
     let keys: Vec<(usize, usize)> = records.iter().map(|r| (r.trial, r.episode)).collect();
     let expected: Vec<(usize, usize)> = (0..trials)
         .flat_map(|k| (0..episodes).map(move |e| (k, e)))
@@ -130,34 +164,33 @@ fn load_train(
             ));
         }
     }
-    // Per-trial files are written by the shard that ran the trial, into the shared run
-    // directory.
+}
+
+/// Per-trial files are written by the shard that ran the trial, into the shared run
+/// directory: the ones missing there.
+fn shared_file_problems(
+    dir: &Path,
+    method: Method,
+    set: &ShardSet,
+    unit: &str,
+    trials: usize,
+) -> Vec<String> {
     let mut needed = vec![(0, "cop_first_last.csv".to_string())];
     if method.is_ddpg() {
         needed.push((0, "policy.safetensors".into()));
         needed.extend((0..trials).map(|k| (k, format!("policy_trial{k}.safetensors"))));
     }
-    for (k, file) in needed {
-        if !dir.join(&file).exists() {
-            problems.push(format!(
+    needed
+        .into_iter()
+        .filter(|(_, file)| !dir.join(file).exists())
+        .map(|(k, file)| {
+            format!(
                 "{unit}/{file} is missing: shard {} writes it into the run directory (the \
                  shards must share it)",
                 ShardSpec::owner(k, set.count)
-            ));
-        }
-    }
-    if !problems.is_empty() {
-        return Err(problems.join("\n"));
-    }
-    Ok(TrainMerge {
-        stage,
-        method,
-        dir,
-        config,
-        set,
-        records,
-        evaluations,
-    })
+            )
+        })
+        .collect()
 }
 
 fn load_robustness(set: ShardSet) -> Result<RobustnessMerge, String> {
@@ -168,85 +201,12 @@ fn load_robustness(set: ShardSet) -> Result<RobustnessMerge, String> {
         ));
     }
     let config = manifest_config(&set, unit)?;
-    let cfg = config.robustness.clone();
-    let (grids, plan) =
-        eval_robustness::grids_and_plan(&config, &cfg).map_err(|e| format!("{unit}: {e:#}"))?;
-    let controllers = cfg.controllers.len();
-    let mut offset = 0;
-    let mut slots: Vec<(crate::robustness::Grid, usize, Vec<Option<RoundResult>>)> = Vec::new();
-    for grid in grids {
-        let jobs = controllers * grid.cells.len() * plan.rounds;
-        slots.push((grid, offset, vec![None; jobs]));
-        offset += jobs;
-    }
-    let mut problems = Vec::new();
-    for (path, manifest) in &set.shards {
-        let rounds = read_rounds(&path.join(ROUNDS_FILE)).map_err(|e| e.to_string())?;
-        for (grid_name, r) in rounds {
-            let Some((grid, first, slot)) = slots
-                .iter_mut()
-                .find(|(g, _, _)| g.kind.name() == grid_name)
-            else {
-                problems.push(format!(
-                    "{unit}: shard {} has rounds of grid {grid_name:?}, which the config does not select",
-                    manifest.spec()
-                ));
-                break;
-            };
-            let cells = grid.cells.len();
-            if r.controller_index >= controllers || r.cell_index >= cells || r.round >= plan.rounds
-            {
-                problems.push(format!(
-                    "{unit}: shard {} has a round outside the {grid_name} grid",
-                    manifest.spec()
-                ));
-                break;
-            }
-            let local = (r.controller_index * cells + r.cell_index) * plan.rounds + r.round;
-            let owner = ShardSpec::owner(*first + local, set.count);
-            let seed = round_seed(plan.root_seed, grid, r.cell_index, r.round);
-            if owner != manifest.spec() || seed != r.seed || slot[local].is_some() {
-                problems.push(format!(
-                    "{unit}: shard {} holds {grid_name} round {} of cell {} of controller {}, \
-                     which is shard {owner}'s{}",
-                    manifest.spec(),
-                    r.round,
-                    r.cell_index,
-                    r.controller_index,
-                    if seed != r.seed {
-                        " (and its seed differs)"
-                    } else {
-                        ""
-                    }
-                ));
-                break;
-            }
-            slot[local] = Some(r);
-        }
-    }
-    let mut grids = Vec::new();
-    for (grid, first, slot) in slots {
-        let missing: Vec<usize> = (0..slot.len()).filter(|&j| slot[j].is_none()).collect();
-        if let Some(&j) = missing.first() {
-            problems.push(format!(
-                "{unit}: {} of the {} grid's rounds are missing (first: job {}, shard {})",
-                missing.len(),
-                grid.kind,
-                first + j,
-                ShardSpec::owner(first + j, set.count)
-            ));
-            continue;
-        }
-        grids.push((grid, slot.into_iter().flatten().collect()));
-    }
-    if !problems.is_empty() {
-        return Err(problems.join("\n"));
-    }
+    let merged = load_shards(&set, &config.robustness, config.seed, config.env_spec())
+        .map_err(|e| e.to_string())?;
     Ok(RobustnessMerge {
         config,
         set,
-        grids,
-        plan,
+        merged,
     })
 }
 
@@ -257,13 +217,9 @@ fn slowest_shard_s(set: &ShardSet) -> f64 {
         .fold(0.0, f64::max)
 }
 
-pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
-    let run_dir = args.dir.clone().unwrap_or_else(|| ctx.run_dir.clone());
-    if !run_dir.is_dir() {
-        return Err(
-            UsageError::Invalid(format!("{} is not a run directory", run_dir.display())).into(),
-        );
-    }
+/// The run directory's units with shards, each loaded and checked; the problems of those
+/// that are not complete and consistent.
+fn load_units(run_dir: &Path) -> (Vec<TrainMerge>, Option<RobustnessMerge>, Vec<String>) {
     let mut problems: Vec<String> = Vec::new();
     let mut trains: Vec<TrainMerge> = Vec::new();
     for stage in Stage::ALL {
@@ -276,9 +232,9 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
                 "`naohrl train --stage {stage} --method {method} --shard {{shard}}` (or `naohrl \
                  run --shard {{shard}}`) with the shards' config"
             );
-            match read_shard_set(&unit, &run_dir, &rerun)
+            match read_shard_set(&unit, run_dir, &rerun)
                 .map_err(|e| e.to_string())
-                .and_then(|set| load_train(&run_dir, stage, method, set))
+                .and_then(|set| load_train(run_dir, stage, method, set))
             {
                 Ok(t) => trains.push(t),
                 Err(e) => problems.push(e),
@@ -290,7 +246,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     if robustness_unit.join(crate::shard::SHARDS_DIR).is_dir() {
         let rerun = "`naohrl eval-robustness --shard {shard}` (or `naohrl run --shard \
                      {shard}`) with the shards' config";
-        match read_shard_set(&robustness_unit, &run_dir, rerun)
+        match read_shard_set(&robustness_unit, run_dir, rerun)
             .map_err(|e| e.to_string())
             .and_then(load_robustness)
         {
@@ -298,27 +254,19 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             Err(e) => problems.push(e),
         }
     }
-    if trains.is_empty() && robustness.is_none() && problems.is_empty() {
-        return Err(UsageError::Invalid(format!(
-            "no shards to merge in {} (looked for train/<stage>/<method>/shards/ and \
-             robustness/shards/): run `naohrl train`, `eval-robustness` or `run` with \
-             --shard I/N first",
-            run_dir.display()
-        ))
-        .into());
-    }
-    if !problems.is_empty() {
-        return Err(UsageError::Invalid(format!(
-            "merge refused, nothing written:\n{}",
-            problems.join("\n")
-        ))
-        .into());
-    }
+    (trains, robustness, problems)
+}
 
-    // Everything is complete: write what the unsharded runs write.
+/// Writes what the unsharded runs write, from every (complete) unit; returns each unit's
+/// summary.
+fn write_units(
+    run_dir: &Path,
+    trains: &[TrainMerge],
+    robustness: Option<&RobustnessMerge>,
+) -> anyhow::Result<Vec<serde_json::Value>> {
     let mut merged = Vec::new();
     let mut stages: Vec<(Stage, f64)> = Vec::new();
-    for t in &trains {
+    for t in trains {
         crate::train::outputs::write_method_outputs(
             &t.dir,
             t.stage,
@@ -342,19 +290,44 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             *tolerance,
         )?;
     }
-    if let Some(r) = &robustness {
+    if let Some(r) = robustness {
         let dir = run_dir.join(crate::artifact::ROBUSTNESS_DIR);
-        let names = &r.config.robustness.controllers;
-        for (grid, rounds) in &r.grids {
-            let result = grid_result(grid, names, &r.plan, rounds.clone());
-            eval_robustness::write_grid_outputs(&dir, &result, names)?;
-        }
+        write_merged(&dir, &r.config.robustness.controllers, &r.merged)?;
         merged.push(json!({
             "unit": "robustness", "shards": r.set.count,
-            "grids": r.grids.iter().map(|(g, _)| g.kind.name()).collect::<Vec<_>>(),
-            "rounds": r.plan.rounds,
+            "grids": r.merged.grids.iter().map(|(g, _)| g.kind.name()).collect::<Vec<_>>(),
+            "rounds": r.merged.plan.rounds,
         }));
     }
+    Ok(merged)
+}
+
+pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
+    let run_dir = args.dir.clone().unwrap_or_else(|| ctx.run_dir.clone());
+    if !run_dir.is_dir() {
+        return Err(
+            UsageError::Invalid(format!("{} is not a run directory", run_dir.display())).into(),
+        );
+    }
+    let (trains, robustness, problems) = load_units(&run_dir);
+    if trains.is_empty() && robustness.is_none() && problems.is_empty() {
+        return Err(UsageError::Invalid(format!(
+            "no shards to merge in {} (looked for train/<stage>/<method>/shards/ and \
+             robustness/shards/): run `naohrl train`, `eval-robustness` or `run` with \
+             --shard I/N first",
+            run_dir.display()
+        ))
+        .into());
+    }
+    if !problems.is_empty() {
+        return Err(UsageError::Invalid(format!(
+            "merge refused, nothing written:\n{}",
+            problems.join("\n")
+        ))
+        .into());
+    }
+    // Everything is complete: write what the unsharded runs write.
+    let merged = write_units(&run_dir, &trains, robustness.as_ref())?;
     let stamped = stamp_and_report(&run_dir, &trains, robustness.as_ref())?;
     let summary = json!({
         "summary": true, "command": "merge", "run_dir": run_dir.display().to_string(),

@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use super::{Grid, GridKind, GridValues};
+use super::{Grid, GridKind};
 use crate::config_error::ConfigError;
 use crate::control::ControllerSpec;
 
@@ -97,26 +97,12 @@ fn valid_name(name: &str) -> bool {
 }
 
 impl RobustnessConfig {
-    /// The grid values, as the library takes them.
-    pub fn grid_values(&self) -> GridValues {
-        GridValues {
-            uphill_angles_deg: self.uphill_angles_deg.clone(),
-            downhill_angles_deg: self.downhill_angles_deg.clone(),
-            magnitudes_deg: self.magnitudes_deg.clone(),
-            frequencies_hz: self.frequencies_hz.clone(),
-            both_roll_amplitude_ratio: self.both_roll_amplitude_ratio,
-            both_roll_frequency_ratio: self.both_roll_frequency_ratio,
-            max_platform_angle_deg: self.max_platform_angle_deg,
-        }
-    }
-
     /// The selected grids, built and checked.
     pub fn build_grids(&self) -> Result<Vec<Grid>, ConfigError> {
-        let values = self.grid_values();
         self.grids
             .iter()
             .map(|&kind| {
-                Grid::build(kind, &values)
+                Grid::build(kind, self)
                     .map_err(|e| ConfigError::invalid("robustness", e.to_string()))
             })
             .collect()
@@ -196,9 +182,8 @@ impl RobustnessConfig {
         }
         // Every grid's values are checked, not only the selected grids': a bad list is a
         // bad config even when this run does not use it.
-        let values = self.grid_values();
         for kind in GridKind::ALL {
-            Grid::build(kind, &values)
+            Grid::build(kind, self)
                 .map_err(|e| ConfigError::invalid("robustness", e.to_string()))?;
         }
         Ok(())

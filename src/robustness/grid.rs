@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use crate::sim::platform_spec::PlatformSpec;
 use crate::task::Stage;
 
-use super::RobustnessError;
+use super::{RobustnessConfig, RobustnessError};
 
 /// One of the four grids.
 #[derive(
@@ -123,21 +123,6 @@ impl Cell {
     }
 }
 
-/// The values a grid is built from (already parsed from the config).
-#[derive(Debug, Clone, PartialEq)]
-pub struct GridValues {
-    pub uphill_angles_deg: Vec<f64>,
-    pub downhill_angles_deg: Vec<f64>,
-    pub magnitudes_deg: Vec<f64>,
-    pub frequencies_hz: Vec<f64>,
-    /// Roll amplitude / pitch amplitude on `rotating-both`.
-    pub both_roll_amplitude_ratio: f64,
-    /// Roll frequency / pitch frequency on `rotating-both`.
-    pub both_roll_frequency_ratio: f64,
-    /// The largest platform angle allowed about either axis (degrees).
-    pub max_platform_angle_deg: f64,
-}
-
 /// A grid: its kind and its cells in order (slope: by the configured angles; oscillation:
 /// magnitude-major, i.e. cell = magnitude_index · frequencies + frequency_index).
 #[derive(Debug, Clone, PartialEq)]
@@ -174,9 +159,9 @@ fn check_angle(key: &str, angle_deg: f64, max_deg: f64) -> Result<(), Robustness
 }
 
 impl Grid {
-    /// Builds and checks the grid `kind` from `values`: an empty list, a negative or
-    /// non-finite value, or an angle beyond the allowed maximum is an error.
-    pub fn build(kind: GridKind, values: &GridValues) -> Result<Grid, RobustnessError> {
+    /// Builds and checks the grid `kind` from the `[robustness]` values: an empty list, a
+    /// negative or non-finite value, or an angle beyond the allowed maximum is an error.
+    pub fn build(kind: GridKind, values: &RobustnessConfig) -> Result<Grid, RobustnessError> {
         let max = values.max_platform_angle_deg;
         if !(max.is_finite() && max > 0.0 && max < 90.0) {
             return Err(RobustnessError::Grid(format!(
@@ -278,8 +263,8 @@ mod tests {
     use super::*;
     use crate::sim::platform_spec::AxisMotion;
 
-    fn values() -> GridValues {
-        GridValues {
+    fn values() -> RobustnessConfig {
+        RobustnessConfig {
             uphill_angles_deg: vec![0.0, 10.0],
             downhill_angles_deg: vec![4.0],
             magnitudes_deg: vec![1.0, 8.0],
@@ -287,6 +272,7 @@ mod tests {
             both_roll_amplitude_ratio: 0.5,
             both_roll_frequency_ratio: 2.0,
             max_platform_angle_deg: 35.0,
+            ..RobustnessConfig::default()
         }
     }
 
@@ -314,7 +300,7 @@ mod tests {
 
     #[test]
     fn empty_negative_and_too_steep_grids_are_errors_naming_the_key() {
-        type Change = Box<dyn Fn(&mut GridValues)>;
+        type Change = Box<dyn Fn(&mut RobustnessConfig)>;
         let cases: Vec<(GridKind, Change, &str)> = vec![
             (
                 GridKind::Uphill,

@@ -41,6 +41,18 @@ fn cell_header(result: &GridResult) -> &'static str {
     }
 }
 
+/// A grid's CSVs and plots in `dir` (the robustness directory), as an unsharded run and
+/// `naohrl merge` both write them; returns their paths.
+pub fn write_grid_outputs(
+    dir: &Path,
+    result: &GridResult,
+    controller_names: &[String],
+) -> Result<Vec<PathBuf>, RobustnessError> {
+    let mut files = write_csvs(dir, result, controller_names)?;
+    files.extend(write_plots(dir, result, controller_names)?);
+    Ok(files)
+}
+
 /// Writes `<grid>.csv` and `<grid>_rounds.csv` into `dir`; returns their paths.
 pub fn write_csvs(
     dir: &Path,
