@@ -19,11 +19,13 @@ use rand::RngExt;
 use rand_distr::{Distribution, StandardNormal};
 use serde_json::json;
 
+use super::bench::time_rounds;
+
 use crate::dataset::Transitions;
 use crate::hgp::config::HgpConfig;
 use crate::hgp::controller::EvalPath;
-use crate::hgp::search::{level_value, rows_to_vecs, search_action, SearchSettings};
-use crate::hgp::{fit_hgp, ModelBasedController, StateEvaluator};
+use crate::hgp::search::{level_value, rows_to_vecs, search_action, SearchResult, SearchSettings};
+use crate::hgp::{fit_hgp, HierarchicalGp, ModelBasedController, StateEvaluator};
 use crate::seeding::{rng_for, stream, Rng};
 use crate::task::layout::{Foot, ACTION_DIM, STATE_DIM};
 
@@ -87,38 +89,26 @@ fn synthetic(n: usize, rng: &mut Rng) -> Transitions {
     t
 }
 
-/// CPU time of the calling thread (ns), where Linux reports it.
-fn thread_cpu_ns() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    text.split_whitespace().next()?.parse().ok()
-}
-
 /// Best time (s) of one call of `f` (which runs `per_call` decisions): rounds of at least
 /// `ROUND_S`.
-fn time_per_call(mut f: impl FnMut()) -> f64 {
-    f();
-    let mut best = f64::INFINITY;
-    for _ in 0..ROUNDS {
-        let start = Instant::now();
-        let cpu_start = thread_cpu_ns();
-        let mut calls = 0u64;
-        loop {
-            f();
-            calls += 1;
-            let used = match (cpu_start, thread_cpu_ns()) {
-                (Some(a), Some(b)) => (b - a) as f64 * 1e-9,
-                _ => start.elapsed().as_secs_f64(),
-            };
-            if used >= ROUND_S {
-                best = best.min(used / calls as f64);
-                break;
-            }
-        }
-    }
-    best
+fn time_per_call(f: impl FnMut()) -> f64 {
+    time_rounds(ROUNDS, ROUND_S, 1, f)[0]
 }
 
-pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
+/// The model and the states the decisions are timed on, with what building them took.
+struct Setup {
+    config: HgpConfig,
+    pool: rayon::ThreadPool,
+    controller: ModelBasedController,
+    states: Vec<(Vec<f64>, Foot)>,
+    fit_s: f64,
+    online_s: f64,
+    refit_s: f64,
+    hyper_s: f64,
+}
+
+/// Fits the bench model on one core, adds the on-line transitions and draws the states.
+fn setup(ctx: &super::Ctx) -> anyhow::Result<Setup> {
     let seed = ctx.config.seed;
     let config = HgpConfig {
         max_transitions: 600,
@@ -153,41 +143,64 @@ pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
         Ok(())
     })?;
     let online_s = start.elapsed().as_secs_f64();
-    let n = controller.design_points();
-    // What learning adds per step: a refactor every `refit_every` transitions and a
-    // hyperparameter refit every `refit_every_episodes` episodes.
-    let (refit_s, hyper_s) = pool.install(|| -> anyhow::Result<(f64, f64)> {
-        let mut c = controller.clone();
-        let start = Instant::now();
-        c.refit()?;
-        let refit_s = start.elapsed().as_secs_f64();
-        let start = Instant::now();
-        c.refit_hyperparameters()?;
-        Ok((refit_s, start.elapsed().as_secs_f64()))
-    })?;
-    let states: Vec<(Vec<f64>, Foot)> = (0..STATES)
+    let (refit_s, hyper_s) = pool.install(|| time_learning(&controller))?;
+    let states = (0..STATES)
         .map(|i| {
             let foot = if i % 2 == 0 { Foot::Left } else { Foot::Right };
             (random_state(&mut rng), foot)
         })
         .collect();
+    Ok(Setup {
+        config,
+        pool,
+        controller,
+        states,
+        fit_s,
+        online_s,
+        refit_s,
+        hyper_s,
+    })
+}
 
-    // The controller's decision, both paths: same actions?
+/// What learning adds per step (s): a refactor every `refit_every` transitions and a
+/// hyperparameter refit every `refit_every_episodes` episodes.
+fn time_learning(controller: &ModelBasedController) -> anyhow::Result<(f64, f64)> {
+    let mut c = controller.clone();
+    let start = Instant::now();
+    c.refit()?;
+    let refit_s = start.elapsed().as_secs_f64();
+    let start = Instant::now();
+    c.refit_hyperparameters()?;
+    Ok((refit_s, start.elapsed().as_secs_f64()))
+}
+
+/// The controller's decision on both paths: their times (s per decision), and whether
+/// they choose the same actions.
+struct Decision {
+    reference_s: f64,
+    batched_s: f64,
+    same: usize,
+    max_diff: f64,
+    evaluations: usize,
+}
+
+fn bench_decision(b: &Setup) -> Decision {
+    let (controller, states) = (&b.controller, &b.states);
     let (mut same, mut max_diff, mut evaluations) = (0, 0.0f64, 0);
-    pool.install(|| {
-        for (s, foot) in &states {
+    b.pool.install(|| {
+        for (s, foot) in states {
             let a = controller.clone().decide(s, *foot, EvalPath::Reference);
-            let b = controller.clone().decide(s, *foot, EvalPath::Batched);
-            same += usize::from(a.best_rad == b.best_rad);
-            max_diff = max_diff.max((a.best_cost - b.best_cost).abs());
-            evaluations = b.evaluations;
+            let r = controller.clone().decide(s, *foot, EvalPath::Batched);
+            same += usize::from(a.best_rad == r.best_rad);
+            max_diff = max_diff.max((a.best_cost - r.best_cost).abs());
+            evaluations = r.evaluations;
         }
     });
     let time_path = |path: EvalPath| {
         let mut c = controller.clone();
-        pool.install(|| {
+        b.pool.install(|| {
             time_per_call(|| {
-                for (s, foot) in &states {
+                for (s, foot) in states {
                     std::hint::black_box(c.decide(s, *foot, path));
                 }
             })
@@ -195,16 +208,29 @@ pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
     };
     let reference_s = time_path(EvalPath::Reference);
     let batched_s = time_path(EvalPath::Batched);
+    Decision {
+        reference_s,
+        batched_s,
+        same,
+        max_diff,
+        evaluations,
+    }
+}
+
+fn report_decision(ctx: &super::Ctx, b: &Setup, d: &Decision) -> serde_json::Value {
+    let n = b.controller.design_points();
+    let (reference_s, batched_s) = (d.reference_s, d.batched_s);
+    let (same, max_diff, evaluations) = (d.same, d.max_diff, d.evaluations);
     let ratio = reference_s / batched_s;
     let line = json!({
         "bench": "hgp_decision", "design_points": n, "candidates_per_decision": evaluations,
-        "online_sweeps": config.online_sweeps,
+        "online_sweeps": b.config.online_sweeps,
         "reference_decisions_per_s": 1.0 / reference_s,
         "batched_decisions_per_s": 1.0 / batched_s,
         "reference_ms": reference_s * 1e3, "batched_ms": batched_s * 1e3,
         "ratio": ratio, "same_actions": same, "states": STATES,
-        "max_cost_diff": max_diff, "fit_s": fit_s, "online_s": online_s,
-        "refit_s": refit_s, "hyper_refit_s": hyper_s,
+        "max_cost_diff": max_diff, "fit_s": b.fit_s, "online_s": b.online_s,
+        "refit_s": b.refit_s, "hyper_refit_s": b.hyper_s,
     });
     ctx.emit(&line, || {
         format!(
@@ -213,53 +239,60 @@ pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
              decisions/s ({:.3} ms): {ratio:.1}x; same action on {same}/{STATES} states, \
              largest expected-cost difference {max_diff:.1e}; a layer-2 refactor {:.0} ms, \
              a hyperparameter refit {:.2} s",
-            config.online_sweeps,
+            b.config.online_sweeps,
             1.0 / reference_s,
             reference_s * 1e3,
             1.0 / batched_s,
             batched_s * 1e3,
-            refit_s * 1e3,
-            hyper_s,
+            b.refit_s * 1e3,
+            b.hyper_s,
         )
     });
+    line
+}
 
-    // fit-hgp's full search per representative state, both paths.
-    let search = SearchSettings::from_config(&config);
-    let model = &controller.model().clone();
-    let full = |path: EvalPath, s: &[f64], foot: Foot| {
-        let mut r = rng_for(seed, &[stream::BENCH, 0x5345]);
-        match path {
-            EvalPath::Batched => {
-                let e = StateEvaluator::new(model, s, foot);
-                search_action(
-                    |a, _| e.expected_costs(a),
-                    ACTION_DIM,
-                    &search,
-                    None,
-                    &mut r,
-                )
-            }
-            EvalPath::Reference => search_action(
-                |a, _| model.expected_costs(s, foot, &rows_to_vecs(a)),
-                ACTION_DIM,
-                &search,
-                None,
-                &mut r,
-            ),
+/// `fit-hgp`'s full search for the action of state `s` on `path`.
+fn full_search(
+    model: &HierarchicalGp,
+    search: &SearchSettings,
+    seed: u64,
+    path: EvalPath,
+    s: &[f64],
+    foot: Foot,
+) -> SearchResult {
+    let mut r = rng_for(seed, &[stream::BENCH, 0x5345]);
+    match path {
+        EvalPath::Batched => {
+            let e = StateEvaluator::new(model, s, foot);
+            search_action(|a, _| e.expected_costs(a), ACTION_DIM, search, None, &mut r)
         }
-    };
-    let few = &states[..8];
+        EvalPath::Reference => search_action(
+            |a, _| model.expected_costs(s, foot, &rows_to_vecs(a)),
+            ACTION_DIM,
+            search,
+            None,
+            &mut r,
+        ),
+    }
+}
+
+/// fit-hgp's full search per representative state, both paths: emits its line.
+fn bench_full_search(ctx: &super::Ctx, b: &Setup) -> serde_json::Value {
+    let search = SearchSettings::from_config(&b.config);
+    let model = &b.controller.model().clone();
+    let full = |path, s: &[f64], foot| full_search(model, &search, ctx.config.seed, path, s, foot);
+    let few = &b.states[..8];
     let (mut full_same, mut full_evals) = (0, 0);
-    pool.install(|| {
+    b.pool.install(|| {
         for (s, foot) in few {
             let a = full(EvalPath::Reference, s, *foot);
-            let b = full(EvalPath::Batched, s, *foot);
-            full_same += usize::from(a.best_rad == b.best_rad && a.mean_rad == b.mean_rad);
-            full_evals = b.evaluations;
+            let r = full(EvalPath::Batched, s, *foot);
+            full_same += usize::from(a.best_rad == r.best_rad && a.mean_rad == r.mean_rad);
+            full_evals = r.evaluations;
         }
     });
     let time_full = |path: EvalPath| {
-        pool.install(|| {
+        b.pool.install(|| {
             time_per_call(|| {
                 for (s, foot) in few {
                     std::hint::black_box(full(path, s, *foot));
@@ -270,7 +303,8 @@ pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
     let full_ref = time_full(EvalPath::Reference);
     let full_batched = time_full(EvalPath::Batched);
     let full_line = json!({
-        "bench": "hgp_full_search", "design_points": n, "candidates_per_search": full_evals,
+        "bench": "hgp_full_search", "design_points": b.controller.design_points(),
+        "candidates_per_search": full_evals,
         "reference_ms": full_ref * 1e3, "batched_ms": full_batched * 1e3,
         "ratio": full_ref / full_batched, "same_result": full_same, "states": few.len(),
     });
@@ -284,12 +318,21 @@ pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
             few.len()
         )
     });
+    full_line
+}
+
+pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
+    let bench = setup(ctx)?;
+    let decision = bench_decision(&bench);
+    let line = report_decision(ctx, &bench, &decision);
+    let full_line = bench_full_search(ctx, &bench);
     let summary = json!({ "summary": "bench hgp", "decision": line, "full_search": full_line });
     ctx.emit(&summary, || {
         format!(
-            "bench hgp: decision {:.0} -> {:.0} per s ({ratio:.1}x)",
-            1.0 / reference_s,
-            1.0 / batched_s
+            "bench hgp: decision {:.0} -> {:.0} per s ({:.1}x)",
+            1.0 / decision.reference_s,
+            1.0 / decision.batched_s,
+            decision.reference_s / decision.batched_s
         )
     });
     Ok(())

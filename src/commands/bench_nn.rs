@@ -10,51 +10,25 @@
 //! already in cache). Each figure is thread CPU time (so other processes on a shared machine do not count),
 //! the best of several rounds of at least `ROUND_S` each, with the median beside it.
 
-use std::time::Instant;
-
 use rand::RngExt;
+
+use super::bench::time_rounds;
 
 use crate::nn::{Adam, AdamConfig, Mlp, MlpSpec, Normalizer, Real};
 use crate::rl::ddpg::Ddpg;
 use crate::rl::ddpg_config::DdpgConfig;
-use crate::seeding::{rng_for, stream};
+use crate::seeding::{rng_for, stream, Rng};
 use crate::task::layout::{ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
 
 const HIDDEN: [usize; 2] = [400, 300];
 const ROUNDS: usize = 5;
 const ROUND_S: f64 = 0.4;
 
-/// CPU time of the calling thread (ns), from `/proc/thread-self/schedstat` (Linux): on a
-/// shared machine wall time also counts the time other processes hold the core.
-fn thread_cpu_ns() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    text.split_whitespace().next()?.parse().ok()
-}
-
 /// Best and median time per call of `f` in µs: thread CPU time where the system reports
 /// it, otherwise wall time.
-fn time_us(mut f: impl FnMut()) -> (f64, f64) {
-    f();
-    let mut per_call = Vec::with_capacity(ROUNDS);
-    for _ in 0..ROUNDS {
-        let start = Instant::now();
-        let cpu_start = thread_cpu_ns();
-        let mut calls = 0u64;
-        loop {
-            f();
-            calls += 1;
-            let used_s = match (cpu_start, thread_cpu_ns()) {
-                (Some(a), Some(b)) => (b - a) as f64 * 1e-9,
-                _ => start.elapsed().as_secs_f64(),
-            };
-            if calls >= 3 && used_s >= ROUND_S {
-                per_call.push(used_s * 1e6 / calls as f64);
-                break;
-            }
-        }
-    }
-    per_call.sort_by(f64::total_cmp);
-    (per_call[0], per_call[ROUNDS / 2])
+fn time_us(f: impl FnMut()) -> (f64, f64) {
+    let per_call = time_rounds(ROUNDS, ROUND_S, 3, f);
+    (per_call[0] * 1e6, per_call[ROUNDS / 2] * 1e6)
 }
 
 /// One matrix product of an update: `m × k` times `k × n`, with transposition flags.
@@ -127,6 +101,22 @@ struct Figures {
 }
 
 fn measure(batch: usize) -> anyhow::Result<Figures> {
+    let mut rng = rng_for(0, &[stream::BENCH, batch as u64]);
+    let mut agent = filled_agent(batch, &mut rng)?;
+    let update_us = time_updates(&mut agent)?;
+    let (products_us, gflop) = time_products(batch, &mut rng);
+    let elementwise_us = time_elementwise(&mut rng);
+    Ok(Figures {
+        batch,
+        update_us,
+        products_us,
+        elementwise_us,
+        gflop,
+    })
+}
+
+/// A DDPG agent at `batch` whose replay buffer holds 10,000 random transitions.
+fn filled_agent(batch: usize, rng: &mut Rng) -> anyhow::Result<Ddpg> {
     let config = DdpgConfig {
         batch_size: batch,
         // Never reached: `observe` below only stores, the updates are timed directly.
@@ -135,7 +125,6 @@ fn measure(batch: usize) -> anyhow::Result<Figures> {
         replay_capacity: 20_000,
         ..DdpgConfig::default()
     };
-    let mut rng = rng_for(0, &[stream::BENCH, batch as u64]);
     let mut agent = Ddpg::new(
         config,
         Normalizer::identity(STATE_DIM),
@@ -155,17 +144,26 @@ fn measure(batch: usize) -> anyhow::Result<Figures> {
         let r = rng.random_range(-1.0..1.0);
         agent.observe(&s, &a, r, &s2, false)?;
     }
+    Ok(agent)
+}
+
+/// One whole update (best and median µs).
+fn time_updates(agent: &mut Ddpg) -> anyhow::Result<(f64, f64)> {
     let mut failure = None;
     let update_us = time_us(|| {
         if let Err(e) = agent.update() {
             failure = Some(e);
         }
     });
-    if let Some(e) = failure {
-        return Err(e.into());
+    match failure {
+        Some(e) => Err(e.into()),
+        None => Ok(update_us),
     }
+}
 
-    // The same products alone, on buffers of the right sizes.
+/// The products of one update alone, on buffers of the right sizes (best and median µs),
+/// and their GFLOP.
+fn time_products(batch: usize, rng: &mut Rng) -> ((f64, f64), f64) {
     let list = update_products(batch);
     let gflop = list
         .iter()
@@ -189,8 +187,11 @@ fn measure(batch: usize) -> anyhow::Result<Figures> {
             f32::gemm(c, a, p.trans_a, bm, p.trans_b, p.m, p.k, p.n, false);
         }
     });
+    (products_us, gflop)
+}
 
-    // Adam on both networks and Polyak on both targets.
+/// Adam on both networks and Polyak on both targets (best and median µs).
+fn time_elementwise(rng: &mut Rng) -> (f64, f64) {
     let spec_a = MlpSpec::new(
         STATE_DIM,
         &HIDDEN,
@@ -208,7 +209,7 @@ fn measure(batch: usize) -> anyhow::Result<Figures> {
     let mut nets: Vec<OptimisedNet> = [spec_a, spec_c]
         .into_iter()
         .map(|spec| {
-            let net = Mlp::<f32>::init_ddpg(spec, 3e-3, &mut rng).expect("valid spec");
+            let net = Mlp::<f32>::init_ddpg(spec, 3e-3, rng).expect("valid spec");
             let target = net.clone();
             let adam = Adam::new(AdamConfig::with_lr(1e-4), net.num_params()).expect("valid");
             let grads = (0..net.num_params())
@@ -217,19 +218,42 @@ fn measure(batch: usize) -> anyhow::Result<Figures> {
             (net, target, adam, grads)
         })
         .collect();
-    let elementwise_us = time_us(|| {
+    time_us(|| {
         for (net, target, adam, grads) in nets.iter_mut() {
             adam.step(net.params_mut(), grads).ok();
             target.soft_update_from(net, 0.001).ok();
         }
-    });
-    Ok(Figures {
-        batch,
-        update_us,
-        products_us,
-        elementwise_us,
-        gflop,
     })
+}
+
+/// The JSON line and text of one batch size's figures.
+fn batch_line(f: &Figures) -> (serde_json::Value, String) {
+    let (u, p, e) = (f.update_us.0, f.products_us.0, f.elementwise_us.0);
+    let other = (u - p - e).max(0.0);
+    let value = serde_json::json!({
+        "bench": "nn",
+        "batch": f.batch,
+        "update_us": u,
+        "update_us_median": f.update_us.1,
+        "updates_per_s": 1e6 / u,
+        "matrix_products_us": p,
+        "matrix_products_share": p / u,
+        "matrix_products_gflop_per_update": f.gflop,
+        "matrix_products_gflop_s": f.gflop * 1e6 / p,
+        "adam_polyak_us": e,
+        "other_us": other,
+    });
+    let text = format!(
+        "bench nn: batch {:>3}: update {u:.0} µs (median {:.0}), {:.0} updates/s; matrix products {p:.0} µs ({:.0}%, {:.2} GFLOP at {:.1} GFLOP/s), Adam+Polyak {e:.0} µs ({:.0}%), rest {other:.0} µs",
+        f.batch,
+        f.update_us.1,
+        1e6 / u,
+        100.0 * p / u,
+        f.gflop,
+        f.gflop * 1e6 / p,
+        100.0 * e / u,
+    );
+    (value, text)
 }
 
 pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
@@ -252,33 +276,7 @@ pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
     });
     let mut lines = Vec::new();
     for batch in [64, 256] {
-        let f = measure(batch)?;
-        let (u, p, e) = (f.update_us.0, f.products_us.0, f.elementwise_us.0);
-        let other = (u - p - e).max(0.0);
-        let value = serde_json::json!({
-            "bench": "nn",
-            "batch": f.batch,
-            "update_us": u,
-            "update_us_median": f.update_us.1,
-            "updates_per_s": 1e6 / u,
-            "matrix_products_us": p,
-            "matrix_products_share": p / u,
-            "matrix_products_gflop_per_update": f.gflop,
-            "matrix_products_gflop_s": f.gflop * 1e6 / p,
-            "adam_polyak_us": e,
-            "other_us": other,
-        });
-        let text = format!(
-            "bench nn: batch {:>3}: update {u:.0} µs (median {:.0}), {:.0} updates/s; matrix products {p:.0} µs ({:.0}%, {:.2} GFLOP at {:.1} GFLOP/s), Adam+Polyak {e:.0} µs ({:.0}%), rest {other:.0} µs",
-            f.batch,
-            f.update_us.1,
-            1e6 / u,
-            100.0 * p / u,
-            f.gflop,
-            f.gflop * 1e6 / p,
-            100.0 * e / u,
-        );
-        lines.push((value, text));
+        lines.push(batch_line(&measure(batch)?));
     }
     for (value, text) in &lines {
         ctx.emit(value, || text.clone());

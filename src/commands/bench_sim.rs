@@ -4,6 +4,7 @@
 
 use std::time::Instant;
 
+use super::bench::Stopwatch;
 use crate::commands::Ctx;
 use crate::env::Env;
 use crate::seeding::{derive_seed, stream};
@@ -12,18 +13,8 @@ use crate::sim::PlatformSpec;
 /// Control steps timed per platform.
 const STEPS: usize = 3000;
 
-/// CPU time of the calling thread (s), from /proc (Linux); `None` elsewhere. On a shared
-/// machine the wall clock includes time spent waiting for a core; CPU time does not.
-pub fn thread_cpu_s() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
-    // Fields after the command name (which is in parentheses): utime is the 12th, stime
-    // the 13th, in clock ticks (100 per second on Linux).
-    let rest = &stat[stat.rfind(')')? + 2..];
-    let fields: Vec<&str> = rest.split_whitespace().collect();
-    let utime: f64 = fields.get(11)?.parse().ok()?;
-    let stime: f64 = fields.get(12)?.parse().ok()?;
-    Some((utime + stime) / 100.0)
-}
+/// Kept for `bench train`, which reads the thread CPU time from here.
+pub use super::bench::thread_cpu_s;
 
 pub fn execute(ctx: &Ctx) -> anyhow::Result<()> {
     let mut parts = Vec::new();
@@ -35,8 +26,7 @@ pub fn execute(ctx: &Ctx) -> anyhow::Result<()> {
         let zero = [0.0; 10];
         let mut episode = 0u64;
         env.reset(derive_seed(ctx.config.seed, &[stream::BENCH, episode]));
-        let start = Instant::now();
-        let cpu_start = thread_cpu_s();
+        let watch = Stopwatch::start();
         let mut resets = 0.0;
         for _ in 0..STEPS {
             let step = env.step(&zero)?;
@@ -47,11 +37,8 @@ pub fn execute(ctx: &Ctx) -> anyhow::Result<()> {
                 resets += t.elapsed().as_secs_f64();
             }
         }
-        let wall = start.elapsed().as_secs_f64();
-        let cpu = match (cpu_start, thread_cpu_s()) {
-            (Some(a), Some(b)) if b > a => Some(b - a),
-            _ => None,
-        };
+        let wall = watch.wall_s();
+        let cpu = watch.cpu_s();
         let steps_per_s = STEPS as f64 / wall;
         let real_time = STEPS as f64 * dt / wall;
         let steps_per_cpu_s = cpu.map(|c| STEPS as f64 / c);

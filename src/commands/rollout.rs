@@ -5,7 +5,7 @@
 //! with its own seed derived from the run seed, so results do not depend on `--threads`.
 
 use std::net::SocketAddr;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use rayon::prelude::*;
@@ -140,6 +140,39 @@ fn load_controller(
 }
 
 pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
+    let (platform, spec) = validate(args)?;
+    let controller_seed = derive_seed(ctx.config.seed, &[stream::ROLLOUT, u64::MAX]);
+    // Load the controller once (errors before any work); each episode gets a fresh copy
+    // of its initial state, since the model-based controller adapts within an episode.
+    let loaded = load_controller(ctx, &spec, controller_seed)?;
+    // A recording that could not be written fails here, not after the episode.
+    if let Some(path) = &args.record {
+        check_writable(path)?;
+    }
+    // Build one env first so that config and model errors surface before any work.
+    let mut first_env = ctx.make_env(platform)?;
+    let first = first_episode(ctx, args, &mut first_env, &loaded)?;
+    let rest = other_episodes(ctx, args, platform, &loaded)?;
+    let mut reports = vec![first];
+    for r in rest {
+        reports.push(r?);
+    }
+    for (i, r) in reports.iter_mut().enumerate() {
+        r.episode = i;
+        r.controller = args.controller.clone();
+        report_episode(ctx, r)?;
+    }
+    report_summary(ctx, args, platform, &reports);
+    Ok(())
+}
+
+/// The episode seed.
+fn seed_of(ctx: &Ctx, episode: usize) -> u64 {
+    derive_seed(ctx.config.seed, &[stream::ROLLOUT, episode as u64])
+}
+
+/// The platform and controller of the arguments, checked.
+fn validate(args: &Args) -> anyhow::Result<(PlatformSpec, ControllerSpec)> {
     let platform: PlatformSpec = args.platform.parse()?;
     if args.episodes == 0 {
         return Err(UsageError::Invalid("--episodes must be at least 1".into()).into());
@@ -155,28 +188,32 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         .controller
         .parse()
         .map_err(|e: ControlError| UsageError::Invalid(e.to_string()))?;
-    let controller_seed = derive_seed(ctx.config.seed, &[stream::ROLLOUT, u64::MAX]);
-    // Load the controller once (errors before any work); each episode gets a fresh copy
-    // of its initial state, since the model-based controller adapts within an episode.
-    let loaded = load_controller(ctx, &spec, controller_seed)?;
-    // A recording that could not be written fails here, not after the episode.
-    if let Some(path) = &args.record {
-        let dir = path
-            .parent()
-            .filter(|d| !d.as_os_str().is_empty())
-            .unwrap_or(std::path::Path::new("."));
-        std::fs::create_dir_all(dir)
-            .and_then(|()| tempfile::tempfile_in(dir).map(drop))
-            .map_err(|e| {
-                anyhow::anyhow!(
-                    "cannot write the recording {}: {e} (choose another --record path)",
-                    path.display()
-                )
-            })?;
-    }
-    // Build one env first so that config and model errors surface before any work.
-    let mut first_env = ctx.make_env(platform)?;
-    let seed_of = |episode: usize| derive_seed(ctx.config.seed, &[stream::ROLLOUT, episode as u64]);
+    Ok((platform, spec))
+}
+
+/// Fails unless a file can be created in the directory of the recording `path`.
+fn check_writable(path: &Path) -> anyhow::Result<()> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir)
+        .and_then(|()| tempfile::tempfile_in(dir).map(drop))
+        .map_err(|e| {
+            anyhow::anyhow!(
+                "cannot write the recording {}: {e} (choose another --record path)",
+                path.display()
+            )
+        })
+}
+
+/// Episode 0, recorded (`--record`) and served live (`--live`) if asked.
+fn first_episode(
+    ctx: &Ctx,
+    args: &Args,
+    env: &mut BalanceEnv,
+    loaded: &LoadedController,
+) -> anyhow::Result<EpisodeReport> {
     let topics = match args.record.is_some() || args.live.is_some() {
         true => Some(Topics::new(SceneModel::load(&ctx.config.sim)?)?),
         false => None,
@@ -186,15 +223,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         _ => None,
     };
     let mut live = match (&topics, args.live) {
-        (Some(topics), Some(addr)) => {
-            let live = LiveView::start(topics, addr, args.speed)?;
-            ctx.log(format!(
-                "live view on ws://{} (Foxglove: Open connection, Foxglove WebSocket); \
-                 the episode starts when a client subscribes",
-                live.addr()
-            ));
-            Some(live)
-        }
+        (Some(topics), Some(addr)) => Some(start_live(ctx, topics, addr, args.speed)?),
         _ => None,
     };
     let first = (|| {
@@ -207,9 +236,9 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             live: live.as_mut(),
         });
         controlled_episode(
-            &mut first_env,
+            env,
             loaded.instantiate().as_mut(),
-            seed_of(0),
+            seed_of(ctx, 0),
             publisher.as_mut(),
         )
     })();
@@ -223,42 +252,67 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             .with_context(|| format!("writing the recording {}", path.display()))?;
         ctx.log(format!("recorded episode 0 to {}", path.display()));
     }
+    Ok(first)
+}
+
+/// The live view on `addr`, announced.
+fn start_live(
+    ctx: &Ctx,
+    topics: &Topics,
+    addr: SocketAddr,
+    speed: f64,
+) -> anyhow::Result<LiveView> {
+    let live = LiveView::start(topics, addr, speed)?;
+    ctx.log(format!(
+        "live view on ws://{} (Foxglove: Open connection, Foxglove WebSocket); \
+         the episode starts when a client subscribes",
+        live.addr()
+    ));
+    Ok(live)
+}
+
+/// Episodes 1.., in parallel, each on its own env and copy of the controller.
+fn other_episodes(
+    ctx: &Ctx,
+    args: &Args,
+    platform: PlatformSpec,
+    loaded: &LoadedController,
+) -> anyhow::Result<Vec<anyhow::Result<EpisodeReport>>> {
     let pool = ctx.pool()?;
-    let rest: Vec<anyhow::Result<EpisodeReport>> = pool.install(|| {
+    Ok(pool.install(|| {
         (1..args.episodes)
             .into_par_iter()
             .map(|episode| {
                 let mut env = ctx.make_env(platform)?;
                 let mut controller = loaded.instantiate();
-                controlled_episode(&mut env, controller.as_mut(), seed_of(episode), None)
+                controlled_episode(&mut env, controller.as_mut(), seed_of(ctx, episode), None)
             })
             .collect()
+    }))
+}
+
+fn report_episode(ctx: &Ctx, r: &EpisodeReport) -> anyhow::Result<()> {
+    ctx.emit(&serde_json::to_value(r)?, || {
+        format!(
+            "episode {:>3}  {}  distance {:.3} m  {}  mean SS CoP error {}  velocity {:.4} m/s  ({:.1} s)",
+            r.episode,
+            r.platform,
+            r.distance_m,
+            match r.end {
+                EpisodeEnd::Fall => "FELL",
+                EpisodeEnd::EndOfPlatform => "end of platform",
+                EpisodeEnd::TimeLimit => "time limit",
+            },
+            r.mean_ss_cop_error_m
+                .map_or("n/a (no single support)".into(), |e| format!("{:.2} cm", 100.0 * e)),
+            r.velocity_m_s,
+            r.time_s
+        )
     });
-    let mut reports = vec![first];
-    for r in rest {
-        reports.push(r?);
-    }
-    for (i, r) in reports.iter_mut().enumerate() {
-        r.episode = i;
-        r.controller = args.controller.clone();
-        ctx.emit(&serde_json::to_value(&*r)?, || {
-            format!(
-                "episode {:>3}  {}  distance {:.3} m  {}  mean SS CoP error {}  velocity {:.4} m/s  ({:.1} s)",
-                r.episode,
-                r.platform,
-                r.distance_m,
-                match r.end {
-                    EpisodeEnd::Fall => "FELL",
-                    EpisodeEnd::EndOfPlatform => "end of platform",
-                    EpisodeEnd::TimeLimit => "time limit",
-                },
-                r.mean_ss_cop_error_m
-                    .map_or("n/a (no single support)".into(), |e| format!("{:.2} cm", 100.0 * e)),
-                r.velocity_m_s,
-                r.time_s
-            )
-        });
-    }
+    Ok(())
+}
+
+fn report_summary(ctx: &Ctx, args: &Args, platform: PlatformSpec, reports: &[EpisodeReport]) {
     let n = reports.len() as f64;
     let mean = |f: &dyn Fn(&EpisodeReport) -> f64| reports.iter().map(f).sum::<f64>() / n;
     let falls = reports.iter().filter(|r| r.fell).count();
@@ -290,5 +344,4 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             mean(&|r| r.velocity_m_s)
         )
     });
-    Ok(())
 }
