@@ -11,12 +11,10 @@ use super::TrainError;
 use crate::control::{EpisodeStats, StepObserver};
 use crate::task::{Foot, StepInfo};
 
-/// One training episode of one trial.
+/// What one episode measured, apart from the wall clock (which differs between two runs
+/// of the same config): shared by training and evaluation records.
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct EpisodeRecord {
-    pub trial: usize,
-    /// 0-based episode index within the trial.
-    pub episode: usize,
+pub struct EpisodeMeasures {
     /// Mean CoP error over the physical single-support steps (m): the headline; `None`
     /// without such a step.
     pub mean_ss_cop_error_m: Option<f64>,
@@ -33,13 +31,39 @@ pub struct EpisodeRecord {
     pub falls: u32,
     pub distance_m: f64,
     pub velocity_m_s: f64,
-    /// Wall-clock time of the episode, learning included (s). The only field that differs
-    /// between two runs of the same config.
-    pub wall_time_s: f64,
     /// Control steps.
     pub steps: usize,
     /// Simulated duration (s).
     pub sim_time_s: f64,
+}
+
+impl EpisodeMeasures {
+    pub fn new(stats: &EpisodeStats) -> Self {
+        EpisodeMeasures {
+            mean_ss_cop_error_m: stats.mean_ss_cop_error_m,
+            mean_clock_ss_cop_error_m: stats.mean_clock_ss_cop_error_m,
+            ss_steps: stats.ss_steps,
+            clock_ss_steps: stats.clock_ss_steps,
+            episode_return: stats.total_reward,
+            falls: u32::from(stats.fell),
+            distance_m: stats.distance_m,
+            velocity_m_s: stats.velocity_m_s,
+            steps: stats.steps,
+            sim_time_s: stats.time_s,
+        }
+    }
+}
+
+/// One training episode of one trial.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EpisodeRecord {
+    pub trial: usize,
+    /// 0-based episode index within the trial.
+    pub episode: usize,
+    #[serde(flatten)]
+    pub measured: EpisodeMeasures,
+    /// Wall-clock time of the episode, learning included (s).
+    pub wall_time_s: f64,
 }
 
 /// The CSV header of `episodes.csv`.
@@ -67,36 +91,28 @@ impl EpisodeRecord {
         EpisodeRecord {
             trial,
             episode,
-            mean_ss_cop_error_m: stats.mean_ss_cop_error_m,
-            mean_clock_ss_cop_error_m: stats.mean_clock_ss_cop_error_m,
-            ss_steps: stats.ss_steps,
-            clock_ss_steps: stats.clock_ss_steps,
-            episode_return: stats.total_reward,
-            falls: u32::from(stats.fell),
-            distance_m: stats.distance_m,
-            velocity_m_s: stats.velocity_m_s,
+            measured: EpisodeMeasures::new(stats),
             wall_time_s,
-            steps: stats.steps,
-            sim_time_s: stats.time_s,
         }
     }
 
     /// The record as f64s.
     pub fn to_row(&self) -> [f64; RECORD_COLUMNS] {
+        let e = &self.measured;
         [
             self.trial as f64,
             self.episode as f64,
-            opt_row(self.mean_ss_cop_error_m),
-            opt_row(self.mean_clock_ss_cop_error_m),
-            self.ss_steps as f64,
-            self.clock_ss_steps as f64,
-            self.episode_return,
-            f64::from(self.falls),
-            self.distance_m,
-            self.velocity_m_s,
+            opt_row(e.mean_ss_cop_error_m),
+            opt_row(e.mean_clock_ss_cop_error_m),
+            e.ss_steps as f64,
+            e.clock_ss_steps as f64,
+            e.episode_return,
+            f64::from(e.falls),
+            e.distance_m,
+            e.velocity_m_s,
             self.wall_time_s,
-            self.steps as f64,
-            self.sim_time_s,
+            e.steps as f64,
+            e.sim_time_s,
         ]
     }
 
@@ -104,36 +120,39 @@ impl EpisodeRecord {
         EpisodeRecord {
             trial: row[0] as usize,
             episode: row[1] as usize,
-            mean_ss_cop_error_m: row_opt(row[2]),
-            mean_clock_ss_cop_error_m: row_opt(row[3]),
-            ss_steps: row[4] as usize,
-            clock_ss_steps: row[5] as usize,
-            episode_return: row[6],
-            falls: row[7] as u32,
-            distance_m: row[8],
-            velocity_m_s: row[9],
+            measured: EpisodeMeasures {
+                mean_ss_cop_error_m: row_opt(row[2]),
+                mean_clock_ss_cop_error_m: row_opt(row[3]),
+                ss_steps: row[4] as usize,
+                clock_ss_steps: row[5] as usize,
+                episode_return: row[6],
+                falls: row[7] as u32,
+                distance_m: row[8],
+                velocity_m_s: row[9],
+                steps: row[11] as usize,
+                sim_time_s: row[12],
+            },
             wall_time_s: row[10],
-            steps: row[11] as usize,
-            sim_time_s: row[12],
         }
     }
 
     fn csv_line(&self) -> String {
+        let e = &self.measured;
         format!(
             "{},{},{},{},{},{},{},{},{},{},{},{},{}",
             self.trial,
             self.episode,
-            opt_csv(self.mean_ss_cop_error_m),
-            opt_csv(self.mean_clock_ss_cop_error_m),
-            self.ss_steps,
-            self.clock_ss_steps,
-            self.episode_return,
-            self.falls,
-            self.distance_m,
-            self.velocity_m_s,
+            opt_csv(e.mean_ss_cop_error_m),
+            opt_csv(e.mean_clock_ss_cop_error_m),
+            e.ss_steps,
+            e.clock_ss_steps,
+            e.episode_return,
+            e.falls,
+            e.distance_m,
+            e.velocity_m_s,
             self.wall_time_s,
-            self.steps,
-            self.sim_time_s
+            e.steps,
+            e.sim_time_s
         )
     }
 }
@@ -149,27 +168,9 @@ pub struct EvalRecord {
     pub after_episodes: usize,
     /// 0-based index of the evaluation episode.
     pub eval_episode: usize,
-    /// The episode's measurements (`wall_time_s` is not kept: evaluations are
-    /// deterministic, bit for bit).
+    /// No wall time: evaluations are deterministic, bit for bit.
     #[serde(flatten)]
-    pub episode: EvalEpisode,
-}
-
-/// What one evaluation episode measured (the fields of [`EpisodeRecord`] that do not
-/// depend on the wall clock).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct EvalEpisode {
-    pub mean_ss_cop_error_m: Option<f64>,
-    pub mean_clock_ss_cop_error_m: Option<f64>,
-    pub ss_steps: usize,
-    pub clock_ss_steps: usize,
-    #[serde(rename = "return")]
-    pub episode_return: f64,
-    pub falls: u32,
-    pub distance_m: f64,
-    pub velocity_m_s: f64,
-    pub steps: usize,
-    pub sim_time_s: f64,
+    pub measured: EpisodeMeasures,
 }
 
 /// The CSV header of `evaluations.csv`.
@@ -191,23 +192,12 @@ impl EvalRecord {
             trial,
             after_episodes,
             eval_episode,
-            episode: EvalEpisode {
-                mean_ss_cop_error_m: stats.mean_ss_cop_error_m,
-                mean_clock_ss_cop_error_m: stats.mean_clock_ss_cop_error_m,
-                ss_steps: stats.ss_steps,
-                clock_ss_steps: stats.clock_ss_steps,
-                episode_return: stats.total_reward,
-                falls: u32::from(stats.fell),
-                distance_m: stats.distance_m,
-                velocity_m_s: stats.velocity_m_s,
-                steps: stats.steps,
-                sim_time_s: stats.time_s,
-            },
+            measured: EpisodeMeasures::new(stats),
         }
     }
 
     pub fn to_row(&self) -> [f64; EVAL_COLUMNS] {
-        let e = &self.episode;
+        let e = &self.measured;
         [
             self.trial as f64,
             self.after_episodes as f64,
@@ -230,7 +220,7 @@ impl EvalRecord {
             trial: row[0] as usize,
             after_episodes: row[1] as usize,
             eval_episode: row[2] as usize,
-            episode: EvalEpisode {
+            measured: EpisodeMeasures {
                 mean_ss_cop_error_m: row_opt(row[3]),
                 mean_clock_ss_cop_error_m: row_opt(row[4]),
                 ss_steps: row[5] as usize,
@@ -246,7 +236,7 @@ impl EvalRecord {
     }
 
     fn csv_line(&self) -> String {
-        let e = &self.episode;
+        let e = &self.measured;
         format!(
             "{},{},{},{},{},{},{},{},{},{},{},{},{}",
             self.trial,
@@ -464,22 +454,25 @@ mod tests {
             EpisodeRecord {
                 trial: 1,
                 episode: 0,
-                mean_ss_cop_error_m: Some(0.1 + 0.2),
-                mean_clock_ss_cop_error_m: Some(0.7),
-                ss_steps: 12,
-                clock_ss_steps: 15,
-                episode_return: -3.25e-7,
-                falls: 1,
-                distance_m: 1.0 / 3.0,
-                velocity_m_s: 0.0123,
+                measured: EpisodeMeasures {
+                    mean_ss_cop_error_m: Some(0.1 + 0.2),
+                    mean_clock_ss_cop_error_m: Some(0.7),
+                    ss_steps: 12,
+                    clock_ss_steps: 15,
+                    episode_return: -3.25e-7,
+                    falls: 1,
+                    distance_m: 1.0 / 3.0,
+                    velocity_m_s: 0.0123,
+                    steps: 17,
+                    sim_time_s: 0.34,
+                },
                 wall_time_s: 2.5,
-                steps: 17,
-                sim_time_s: 0.34,
             },
-            EpisodeRecord {
-                mean_ss_cop_error_m: None,
-                episode: 1,
-                ..EpisodeRecord::from_row(&[0.0; RECORD_COLUMNS])
+            {
+                let mut r = EpisodeRecord::from_row(&[0.0; RECORD_COLUMNS]);
+                r.measured.mean_ss_cop_error_m = None;
+                r.episode = 1;
+                r
             },
         ];
         write_episodes_csv(&path, &records).unwrap();
@@ -489,7 +482,7 @@ mod tests {
                 trial: 2,
                 after_episodes: 5,
                 eval_episode: 1,
-                episode: EvalEpisode {
+                measured: EpisodeMeasures {
                     mean_ss_cop_error_m: Some(1.0 / 7.0),
                     mean_clock_ss_cop_error_m: None,
                     ss_steps: 3,

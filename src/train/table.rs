@@ -70,7 +70,7 @@ pub fn curve(records: &[EpisodeRecord]) -> Curve {
     let episodes = records.iter().map(|r| r.episode + 1).max().unwrap_or(0);
     let mut values: Vec<Vec<f64>> = vec![Vec::new(); episodes];
     for r in records {
-        if let Some(e) = r.mean_ss_cop_error_m {
+        if let Some(e) = r.measured.mean_ss_cop_error_m {
             values[r.episode].push(e);
         }
     }
@@ -152,15 +152,17 @@ pub fn eval_points(evals: &[EvalRecord]) -> BTreeMap<usize, BTreeMap<usize, Eval
                 .into_iter()
                 .map(|(after, v)| {
                     let point = EvalPoint {
-                        error_m: mean(v.iter().filter_map(|e| e.episode.mean_ss_cop_error_m)),
+                        error_m: mean(v.iter().filter_map(|e| e.measured.mean_ss_cop_error_m)),
                         clock_error_m: mean(
-                            v.iter().filter_map(|e| e.episode.mean_clock_ss_cop_error_m),
+                            v.iter()
+                                .filter_map(|e| e.measured.mean_clock_ss_cop_error_m),
                         ),
-                        ss_steps: v.iter().map(|e| e.episode.ss_steps).sum(),
-                        clock_ss_steps: v.iter().map(|e| e.episode.clock_ss_steps).sum(),
-                        steps: v.iter().map(|e| e.episode.steps).sum(),
-                        falls: mean(v.iter().map(|e| f64::from(e.episode.falls))).unwrap_or(0.0),
-                        velocity_m_s: mean(v.iter().map(|e| e.episode.velocity_m_s)).unwrap_or(0.0),
+                        ss_steps: v.iter().map(|e| e.measured.ss_steps).sum(),
+                        clock_ss_steps: v.iter().map(|e| e.measured.clock_ss_steps).sum(),
+                        steps: v.iter().map(|e| e.measured.steps).sum(),
+                        falls: mean(v.iter().map(|e| f64::from(e.measured.falls))).unwrap_or(0.0),
+                        velocity_m_s: mean(v.iter().map(|e| e.measured.velocity_m_s))
+                            .unwrap_or(0.0),
                         episodes: v.len(),
                     };
                     (after, point)
@@ -284,7 +286,7 @@ pub fn table1_row_from_evaluations(
         };
         learning = (
             Some(settle),
-            before(|r| r.sim_time_s),
+            before(|r| r.measured.sim_time_s),
             before(|r| r.wall_time_s),
         );
     }
@@ -325,18 +327,24 @@ pub fn table1_row(method: Method, records: &[EpisodeRecord], settle_tolerance: f
     };
     let per_trial_error: Vec<f64> = trials
         .iter()
-        .filter_map(|t| mean(tail(t).iter().filter_map(|r| r.mean_ss_cop_error_m)))
+        .filter_map(|t| {
+            mean(
+                tail(t)
+                    .iter()
+                    .filter_map(|r| r.measured.mean_ss_cop_error_m),
+            )
+        })
         .collect();
     let steady = mean(per_trial_error.iter().copied());
     let velocity = mean(
         trials
             .iter()
-            .flat_map(|t| tail(t).into_iter().map(|r| r.velocity_m_s)),
+            .flat_map(|t| tail(t).into_iter().map(|r| r.measured.velocity_m_s)),
     );
     let fall_rate = mean(
         trials
             .iter()
-            .flat_map(|t| tail(t).into_iter().map(|r| f64::from(r.falls))),
+            .flat_map(|t| tail(t).into_iter().map(|r| f64::from(r.measured.falls))),
     );
 
     let mut learning = (None, None, None);
@@ -366,7 +374,7 @@ pub fn table1_row(method: Method, records: &[EpisodeRecord], settle_tolerance: f
         };
         learning = (
             Some(settle),
-            before(|r| r.sim_time_s),
+            before(|r| r.measured.sim_time_s),
             before(|r| r.wall_time_s),
         );
     }
@@ -375,7 +383,7 @@ pub fn table1_row(method: Method, records: &[EpisodeRecord], settle_tolerance: f
     };
     let steps: usize = trials
         .iter()
-        .flat_map(|t| tail(t).into_iter().map(|r| r.steps))
+        .flat_map(|t| tail(t).into_iter().map(|r| r.measured.steps))
         .sum();
     let share = |f: fn(&EpisodeRecord) -> usize| {
         let n: usize = trials
@@ -396,13 +404,15 @@ pub fn table1_row(method: Method, records: &[EpisodeRecord], settle_tolerance: f
         steady_state_error_m: steady,
         steady_state_error_min_m: fold(f64::min, f64::INFINITY),
         steady_state_error_max_m: fold(f64::max, f64::NEG_INFINITY),
-        steady_state_clock_error_m: mean(
-            trials
-                .iter()
-                .filter_map(|t| mean(tail(t).iter().filter_map(|r| r.mean_clock_ss_cop_error_m))),
-        ),
-        ss_share: share(|r| r.ss_steps),
-        clock_ss_share: share(|r| r.clock_ss_steps),
+        steady_state_clock_error_m: mean(trials.iter().filter_map(|t| {
+            mean(
+                tail(t)
+                    .iter()
+                    .filter_map(|r| r.measured.mean_clock_ss_cop_error_m),
+            )
+        })),
+        ss_share: share(|r| r.measured.ss_steps),
+        clock_ss_share: share(|r| r.measured.clock_ss_steps),
         vs_nominal_m: None,
         vs_nominal_ci95_m: None,
         first_eval_error_m: None,
@@ -525,17 +535,19 @@ mod tests {
         EpisodeRecord {
             trial,
             episode,
-            mean_ss_cop_error_m: Some(err),
-            mean_clock_ss_cop_error_m: Some(err + 0.01),
-            ss_steps: 4,
-            clock_ss_steps: 5,
-            episode_return: 0.0,
-            falls: 0,
-            distance_m: 1.0,
-            velocity_m_s: 0.1,
+            measured: crate::train::record::EpisodeMeasures {
+                mean_ss_cop_error_m: Some(err),
+                mean_clock_ss_cop_error_m: Some(err + 0.01),
+                ss_steps: 4,
+                clock_ss_steps: 5,
+                episode_return: 0.0,
+                falls: 0,
+                distance_m: 1.0,
+                velocity_m_s: 0.1,
+                steps: 10,
+                sim_time_s: 2.0,
+            },
             wall_time_s: 1.0,
-            steps: 10,
-            sim_time_s: 2.0,
         }
     }
 
@@ -578,10 +590,10 @@ mod tests {
         r.trial = trial;
         r.after_episodes = after;
         r.eval_episode = j;
-        r.episode.mean_ss_cop_error_m = Some(err);
-        r.episode.ss_steps = 3;
-        r.episode.clock_ss_steps = 5;
-        r.episode.steps = 10;
+        r.measured.mean_ss_cop_error_m = Some(err);
+        r.measured.ss_steps = 3;
+        r.measured.clock_ss_steps = 5;
+        r.measured.steps = 10;
         r
     }
 
