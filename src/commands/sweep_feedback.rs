@@ -9,13 +9,15 @@
 //! and the `[feedback.gains.<stage>]` lines to put in the config.
 
 use std::io::Write;
+use std::path::Path;
 
 use rayon::prelude::*;
 
 use super::{Ctx, UsageError};
 use crate::control::feedback::{FeedbackController, FeedbackGains};
-use crate::control::run_episode;
+use crate::control::EpisodeStats;
 use crate::task::Stage;
+use crate::train::trial::{eval_seeds, greedy_episodes};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
@@ -37,18 +39,38 @@ pub struct SweepRow {
     pub distance_m: f64,
 }
 
+impl SweepRow {
+    /// The row of `gains` from its episodes.
+    fn new(gains: FeedbackGains, episodes: &[EpisodeStats]) -> SweepRow {
+        let (mut errors, mut clock, mut falls, mut distance) = (Vec::new(), Vec::new(), 0, 0.0);
+        for s in episodes {
+            errors.extend(s.mean_ss_cop_error_m);
+            clock.extend(s.mean_clock_ss_cop_error_m);
+            falls += usize::from(s.fell);
+            distance += s.distance_m / episodes.len() as f64;
+        }
+        let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+        SweepRow {
+            pitch_rad_per_m_step: gains.pitch_rad_per_m_step,
+            roll_rad_per_m_step: gains.roll_rad_per_m_step,
+            error_m: mean(&errors),
+            clock_error_m: mean(&clock),
+            falls,
+            episodes: episodes.len(),
+            distance_m: distance,
+        }
+    }
+}
+
 pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     let c = &ctx.config;
     let stage = args.stage;
     let platform = c.stages.platform(stage);
     let f = &c.feedback;
-    let max_steps = match c.train.max_steps_per_episode {
-        0 => usize::MAX,
-        n => n,
-    };
+    let max_steps = c.train.step_cap();
     ctx.make_env(platform)?;
     let seeds: Vec<u64> = (0..f.sweep_episodes)
-        .map(|i| super::train::eval_plan_seeds(c, stage, i, 1)[0])
+        .map(|i| eval_seeds(c.seed, stage, i, 1)[0])
         .collect();
     let pairs: Vec<(f64, f64)> = f
         .sweep_pitch_rad_per_m_step
@@ -67,26 +89,9 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             roll_rad_per_m_step: roll,
         };
         let mut env = ctx.make_env(platform)?;
-        let mut controller =
-            FeedbackController::with_limit("sweep", gains, f.max_offset_rad, &c.task);
-        let (mut errors, mut clock, mut falls, mut distance) = (Vec::new(), Vec::new(), 0, 0.0);
-        for &seed in &seeds {
-            let s = run_episode(&mut env, &mut controller, seed, max_steps, &mut ())?;
-            errors.extend(s.mean_ss_cop_error_m);
-            clock.extend(s.mean_clock_ss_cop_error_m);
-            falls += usize::from(s.fell);
-            distance += s.distance_m / seeds.len() as f64;
-        }
-        let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
-        Ok(SweepRow {
-            pitch_rad_per_m_step: pitch,
-            roll_rad_per_m_step: roll,
-            error_m: mean(&errors),
-            clock_error_m: mean(&clock),
-            falls,
-            episodes: seeds.len(),
-            distance_m: distance,
-        })
+        let controller = FeedbackController::with_limit("sweep", gains, f.max_offset_rad, &c.task);
+        let stats = greedy_episodes(&mut env, &controller, &seeds, max_steps)?;
+        Ok(SweepRow::new(gains, &stats))
     };
     let rows = ctx
         .pool()?
@@ -104,14 +109,25 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     let dir = ctx.path("feedback_sweep");
     crate::artifact::ensure_dir(&dir)?;
     let csv = dir.join(format!("{stage}.csv"));
+    write_csv(&csv, &rows)?;
+    let summary = serde_json::json!({
+        "summary": true, "stage": stage.name(), "rows": rows, "best": best,
+        "output": csv.display().to_string(),
+    });
+    ctx.emit(&summary, || table_text(stage, &rows, &best, &csv));
+    Ok(())
+}
+
+/// `<stage>.csv`: one row per gain pair.
+fn write_csv(csv: &Path, rows: &[SweepRow]) -> anyhow::Result<()> {
     let opt = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
-    crate::artifact::write_atomic(&csv, |w| {
+    crate::artifact::write_atomic(csv, |w| {
         writeln!(
             w,
             "pitch_rad_per_m_step,roll_rad_per_m_step,mean_ss_cop_error_m,\
-             mean_clock_ss_cop_error_m,falls,episodes,mean_distance_m"
+         mean_clock_ss_cop_error_m,falls,episodes,mean_distance_m"
         )?;
-        for r in &rows {
+        for r in rows {
             writeln!(
                 w,
                 "{},{},{},{},{},{},{}",
@@ -126,34 +142,32 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         }
         Ok(())
     })?;
-    let summary = serde_json::json!({
-        "summary": true, "stage": stage.name(), "rows": rows, "best": best,
-        "output": csv.display().to_string(),
-    });
-    ctx.emit(&summary, || {
-        let cm = |v: Option<f64>| v.map_or("–".into(), |v| format!("{:.2}", v * 100.0));
-        let mut text = String::from(
-            "| pitch gain | roll gain | error (cm) | gait-clock error (cm) | falls |\n\
-             |---|---|---|---|---|\n",
-        );
-        for r in &rows {
-            text.push_str(&format!(
-                "| {} | {} | {} | {} | {}/{} |\n",
-                r.pitch_rad_per_m_step,
-                r.roll_rad_per_m_step,
-                cm(r.error_m),
-                cm(r.clock_error_m),
-                r.falls,
-                r.episodes
-            ));
-        }
-        text.push_str(&format!(
-            "\nbest: [feedback.gains.{stage}]\npitch_rad_per_m_step = {}\nroll_rad_per_m_step = {}\n(table in {})",
-            best.pitch_rad_per_m_step,
-            best.roll_rad_per_m_step,
-            csv.display()
-        ));
-        text
-    });
     Ok(())
+}
+
+/// The readable result: the table and the config lines of the best pair.
+fn table_text(stage: Stage, rows: &[SweepRow], best: &SweepRow, csv: &Path) -> String {
+    let cm = |v: Option<f64>| v.map_or("–".into(), |v| format!("{:.2}", v * 100.0));
+    let mut text = String::from(
+        "| pitch gain | roll gain | error (cm) | gait-clock error (cm) | falls |\n\
+         |---|---|---|---|---|\n",
+    );
+    for r in rows {
+        text.push_str(&format!(
+            "| {} | {} | {} | {} | {}/{} |\n",
+            r.pitch_rad_per_m_step,
+            r.roll_rad_per_m_step,
+            cm(r.error_m),
+            cm(r.clock_error_m),
+            r.falls,
+            r.episodes
+        ));
+    }
+    text.push_str(&format!(
+        "\nbest: [feedback.gains.{stage}]\npitch_rad_per_m_step = {}\nroll_rad_per_m_step = {}\n(table in {})",
+        best.pitch_rad_per_m_step,
+        best.roll_rad_per_m_step,
+        csv.display()
+    ));
+    text
 }

@@ -116,6 +116,14 @@ impl TrainConfig {
         LearnerInputs::new(&self.observation_extras).unwrap_or_default()
     }
 
+    /// The step cap per episode (`max_steps_per_episode`, 0 meaning none).
+    pub fn step_cap(&self) -> usize {
+        match self.max_steps_per_episode {
+            0 => usize::MAX,
+            n => n,
+        }
+    }
+
     /// Episodes per trial on `stage`.
     pub fn episodes(&self, stage: Stage) -> usize {
         match stage {

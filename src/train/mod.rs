@@ -6,6 +6,8 @@
 //!   controller of `fit-hgp`), `ddpg` (DDPG from a random actor), `feedback` (integral CoP
 //!   feedback on the ankles, `control::feedback`, learning nothing), `nominal` (zero
 //!   action).
+//! - [`job`]: one `naohrl train` job, checked, its trials run in parallel and their files
+//!   written; [`controllers`]: the controller each trial starts or resumes with.
 //! - [`trial`]: runs one trial episode by episode through [`crate::control::run_episode`],
 //!   checkpointing its whole state every N episodes.
 //! - [`record`]: the per-episode record and CoP samples, and their CSV files.
@@ -50,19 +52,91 @@
 //! share nothing, so results do not depend on `--threads`.
 
 pub mod config;
+pub mod controllers;
 pub mod figures;
+pub mod job;
 pub mod outputs;
 pub mod record;
 pub mod table;
 pub mod trial;
 
+use std::path::PathBuf;
 use std::str::FromStr;
 
-pub use config::TrainConfig;
+use crate::task::{Stage, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
 
-/// Errors of the on-line stage (the command maps the user's to exit status 2).
+pub use config::TrainConfig;
+pub use job::{JobRecords, PlannedJob, ShardConfig, TrainJob, TrialZeroWatch};
+
+/// Errors of the on-line stage (the command maps the user's, [`TrainError::is_usage`], to
+/// exit status 2).
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
+    /// Trial `trial` failed with `source`.
+    #[error("{method} on {stage}, trial {trial}")]
+    Trial {
+        method: Method,
+        stage: Stage,
+        trial: usize,
+        source: Box<TrainError>,
+    },
+    /// The config's environment cannot be built.
+    #[error(transparent)]
+    Env(#[from] crate::task::TaskError),
+    #[error("missing artifact {}: run `{make_with}` first", path.display())]
+    MissingArtifact {
+        path: PathBuf,
+        make_with: &'static str,
+    },
+    #[error(
+        "{}: the balance task has a {}-d state and a {}-d action bounded by {}; rerun \
+         `naohrl pretrain`",
+        .error, STATE_DIM, ACTION_DIM, ACTION_BOUND_RAD
+    )]
+    PretrainedActorShape { error: crate::nn::NnError },
+    #[error(
+        "{}: the pretrained actor is bounded by {got} rad, ddpg.action_bound_rad is {want}; \
+         rerun `naohrl pretrain` with this config",
+        path.display()
+    )]
+    PretrainedActorBound { path: PathBuf, got: f64, want: f64 },
+    #[error("cannot extend the pretrained actor: {0}")]
+    ActorExtras(crate::nn::NnError),
+    #[error("{}: {error} (rerun `naohrl collect`)", path.display())]
+    Dataset {
+        path: PathBuf,
+        error: crate::dataset::DatasetError,
+    },
+    #[error(
+        "cannot start hrl from {}: {error} (rerun `naohrl pretrain` with this config)",
+        path.display()
+    )]
+    HrlStart {
+        path: PathBuf,
+        error: crate::rl::RlError,
+    },
+    #[error("cannot set up DDPG for {method}: {error}")]
+    DdpgSetup {
+        method: Method,
+        error: crate::rl::RlError,
+    },
+    #[error("cannot prefill the replay buffer: {0}")]
+    Prefill(crate::rl::RlError),
+    #[error("{error} (set [feedback.gains.{stage}])")]
+    FeedbackGains {
+        stage: Stage,
+        error: crate::control::ControllerLoadError,
+    },
+    /// The model-based controller of `fit-hgp` did not load.
+    #[error(transparent)]
+    ModelBased(crate::control::ControllerLoadError),
+    /// `--resume` refused the trial's checkpoint.
+    #[error(transparent)]
+    Resume(Box<TrainError>),
+    #[error("{}: agent missing", path.display())]
+    AgentMissing { path: PathBuf },
+    #[error(transparent)]
+    Shard(#[from] crate::shard::ShardError),
     #[error(transparent)]
     Control(#[from] crate::control::ControlError),
     #[error(transparent)]
@@ -77,6 +151,38 @@ pub enum TrainError {
     Checkpoint { path: String, message: String },
     #[error("{path}: {message}")]
     Records { path: String, message: String },
+}
+
+impl TrainError {
+    /// Whether the error is the user's to fix: a missing or mismatched input, the config, a
+    /// checkpoint `--resume` refuses. ([`TrainError::Trial`] is its source's.)
+    pub fn is_usage(&self) -> bool {
+        use TrainError::*;
+        match self {
+            Trial { source, .. } => source.is_usage(),
+            Env(_)
+            | MissingArtifact { .. }
+            | PretrainedActorShape { .. }
+            | PretrainedActorBound { .. }
+            | ActorExtras(_)
+            | Dataset { .. }
+            | HrlStart { .. }
+            | DdpgSetup { .. }
+            | Prefill(_)
+            | FeedbackGains { .. }
+            | ModelBased(_)
+            | Resume(_)
+            | AgentMissing { .. } => true,
+            Control(_)
+            | Rl(_)
+            | Nn(_)
+            | Artifact(_)
+            | Plot(_)
+            | Checkpoint { .. }
+            | Records { .. }
+            | Shard(_) => false,
+        }
+    }
 }
 
 /// What is trained (or run) on-line.

@@ -24,13 +24,13 @@ use std::time::Instant;
 use super::record::{
     CopCollector, CopSample, EpisodeRecord, EvalRecord, EVAL_COLUMNS, RECORD_COLUMNS,
 };
-use super::TrainError;
+use super::{Method, TrainConfig, TrainError};
 use crate::control::inputs::LearnerInputs;
-use crate::control::{run_episode, ControlError, Controller, StepObserver};
+use crate::control::{run_episode, ControlError, Controller, EpisodeStats, StepObserver};
 use crate::nn::io::{TensorReader, TensorWriter};
 use crate::rl::{Ddpg, Env, Step};
-use crate::seeding::derive_seed;
-use crate::task::StepInfo;
+use crate::seeding::{derive_seed, stream};
+use crate::task::{Stage, StepInfo};
 
 /// Sub-streams of a trial seed.
 pub const STREAM_EPISODE: u64 = 0;
@@ -132,10 +132,10 @@ impl TrialController {
         }
     }
 
-    fn frozen(&self) -> Box<dyn Controller> {
+    fn as_controller(&self) -> &dyn Controller {
         match self {
-            TrialController::Ddpg(c) => c.frozen(),
-            TrialController::Other(c) => c.frozen(),
+            TrialController::Ddpg(c) => c.as_ref(),
+            TrialController::Other(c) => c.as_ref(),
         }
     }
 
@@ -210,6 +210,14 @@ pub struct EvalPlan {
 }
 
 impl EvalPlan {
+    /// The plan of trial `trial` on `stage` under `train`, from the root `seed`.
+    pub fn for_trial(train: &TrainConfig, seed: u64, stage: Stage, trial: usize) -> EvalPlan {
+        EvalPlan {
+            every: train.eval_every,
+            seeds: eval_seeds(seed, stage, trial, train.eval_episodes),
+        }
+    }
+
     /// Whether an evaluation is due after `done` of `episodes` training episodes.
     pub fn due(&self, done: usize, episodes: usize) -> bool {
         !self.seeds.is_empty()
@@ -223,6 +231,37 @@ pub struct TrialOutcome {
     pub controller: TrialController,
     /// Stopped by `interrupt_after` before its last episode.
     pub interrupted: bool,
+}
+
+/// The stage's index in seed paths.
+fn stage_index(stage: Stage) -> u64 {
+    Stage::ALL.iter().position(|&s| s == stage).unwrap_or(0) as u64
+}
+
+/// The seed of trial `trial` of `method` on `stage`, from the root `seed`.
+pub fn trial_seed(seed: u64, stage: Stage, method: Method, trial: usize) -> u64 {
+    derive_seed(
+        seed,
+        &[
+            stream::TRAIN,
+            stage_index(stage),
+            method.seed_index(),
+            trial as u64,
+        ],
+    )
+}
+
+/// The first `n` evaluation seeds of trial `trial` on `stage`: they depend on the stage,
+/// the trial index and the episode index only, so every method meets the same episodes.
+pub fn eval_seeds(seed: u64, stage: Stage, trial: usize, n: usize) -> Vec<u64> {
+    (0..n)
+        .map(|j| {
+            derive_seed(
+                seed,
+                &[stream::EVAL, stage_index(stage), trial as u64, j as u64],
+            )
+        })
+        .collect()
 }
 
 /// The seed of episode `episode` of the trial seeded `trial_seed`.
@@ -347,14 +386,35 @@ fn evaluate<E>(
 where
     E: Env<Info = StepInfo> + ?Sized,
 {
-    for (j, &seed) in plan.eval.seeds.iter().enumerate() {
-        let mut greedy = controller.frozen();
-        let stats = run_episode(env, greedy.as_mut(), seed, plan.max_steps, &mut ())?;
+    let stats = greedy_episodes(
+        env,
+        controller.as_controller(),
+        &plan.eval.seeds,
+        plan.max_steps,
+    )?;
+    for (j, stats) in stats.iter().enumerate() {
         state
             .evaluations
-            .push(EvalRecord::new(plan.trial, done, j, &stats));
+            .push(EvalRecord::new(plan.trial, done, j, stats));
     }
     Ok(())
+}
+
+/// One greedy episode per seed, each of a fresh [`Controller::frozen`] copy of
+/// `controller` (so none changes it), cut at `max_steps`.
+pub fn greedy_episodes<E>(
+    env: &mut E,
+    controller: &dyn Controller,
+    seeds: &[u64],
+    max_steps: usize,
+) -> Result<Vec<EpisodeStats>, ControlError>
+where
+    E: Env<Info = StepInfo> + ?Sized,
+{
+    seeds
+        .iter()
+        .map(|&seed| run_episode(env, controller.frozen().as_mut(), seed, max_steps, &mut ()))
+        .collect()
 }
 
 fn put_rows<const N: usize>(w: &mut TensorWriter, name: &str, rows: &[[f64; N]]) {
