@@ -52,6 +52,73 @@ impl EpisodeMeasures {
             sim_time_s: stats.time_s,
         }
     }
+
+    /// The columns from the errors to the velocity, then the steps and the simulated time:
+    /// both files put their own columns (the wall time) between the two.
+    fn row_parts(&self) -> ([f64; 8], [f64; 2]) {
+        (
+            [
+                opt_row(self.mean_ss_cop_error_m),
+                opt_row(self.mean_clock_ss_cop_error_m),
+                self.ss_steps as f64,
+                self.clock_ss_steps as f64,
+                self.episode_return,
+                f64::from(self.falls),
+                self.distance_m,
+                self.velocity_m_s,
+            ],
+            [self.steps as f64, self.sim_time_s],
+        )
+    }
+
+    /// The inverse of [`Self::row_parts`].
+    fn from_row_parts(head: &[f64], tail: &[f64]) -> Self {
+        EpisodeMeasures {
+            mean_ss_cop_error_m: row_opt(head[0]),
+            mean_clock_ss_cop_error_m: row_opt(head[1]),
+            ss_steps: head[2] as usize,
+            clock_ss_steps: head[3] as usize,
+            episode_return: head[4],
+            falls: head[5] as u32,
+            distance_m: head[6],
+            velocity_m_s: head[7],
+            steps: tail[0] as usize,
+            sim_time_s: tail[1],
+        }
+    }
+
+    /// [`Self::row_parts`] as CSV fields (an absent error is an empty field).
+    fn csv_parts(&self) -> (String, String) {
+        (
+            format!(
+                "{},{},{},{},{},{},{},{}",
+                opt_csv(self.mean_ss_cop_error_m),
+                opt_csv(self.mean_clock_ss_cop_error_m),
+                self.ss_steps,
+                self.clock_ss_steps,
+                self.episode_return,
+                self.falls,
+                self.distance_m,
+                self.velocity_m_s
+            ),
+            format!("{},{}", self.steps, self.sim_time_s),
+        )
+    }
+}
+
+/// `[prefix..., head..., middle..., tail...]` as one row of `N` columns.
+fn join_row<const N: usize>(
+    prefix: &[f64],
+    head: &[f64],
+    middle: &[f64],
+    tail: &[f64],
+) -> [f64; N] {
+    let mut row = [0.0; N];
+    let parts = prefix.iter().chain(head).chain(middle).chain(tail);
+    for (slot, &v) in row.iter_mut().zip(parts) {
+        *slot = v;
+    }
+    row
 }
 
 /// One training episode of one trial.
@@ -98,61 +165,25 @@ impl EpisodeRecord {
 
     /// The record as f64s.
     pub fn to_row(&self) -> [f64; RECORD_COLUMNS] {
-        let e = &self.measured;
-        [
-            self.trial as f64,
-            self.episode as f64,
-            opt_row(e.mean_ss_cop_error_m),
-            opt_row(e.mean_clock_ss_cop_error_m),
-            e.ss_steps as f64,
-            e.clock_ss_steps as f64,
-            e.episode_return,
-            f64::from(e.falls),
-            e.distance_m,
-            e.velocity_m_s,
-            self.wall_time_s,
-            e.steps as f64,
-            e.sim_time_s,
-        ]
+        let (head, tail) = self.measured.row_parts();
+        let ids = [self.trial as f64, self.episode as f64];
+        join_row(&ids, &head, &[self.wall_time_s], &tail)
     }
 
     pub fn from_row(row: &[f64]) -> EpisodeRecord {
         EpisodeRecord {
             trial: row[0] as usize,
             episode: row[1] as usize,
-            measured: EpisodeMeasures {
-                mean_ss_cop_error_m: row_opt(row[2]),
-                mean_clock_ss_cop_error_m: row_opt(row[3]),
-                ss_steps: row[4] as usize,
-                clock_ss_steps: row[5] as usize,
-                episode_return: row[6],
-                falls: row[7] as u32,
-                distance_m: row[8],
-                velocity_m_s: row[9],
-                steps: row[11] as usize,
-                sim_time_s: row[12],
-            },
+            measured: EpisodeMeasures::from_row_parts(&row[2..10], &row[11..13]),
             wall_time_s: row[10],
         }
     }
 
     fn csv_line(&self) -> String {
-        let e = &self.measured;
+        let (head, tail) = self.measured.csv_parts();
         format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            self.trial,
-            self.episode,
-            opt_csv(e.mean_ss_cop_error_m),
-            opt_csv(e.mean_clock_ss_cop_error_m),
-            e.ss_steps,
-            e.clock_ss_steps,
-            e.episode_return,
-            e.falls,
-            e.distance_m,
-            e.velocity_m_s,
-            self.wall_time_s,
-            e.steps,
-            e.sim_time_s
+            "{},{},{head},{},{tail}",
+            self.trial, self.episode, self.wall_time_s
         )
     }
 }
@@ -197,22 +228,13 @@ impl EvalRecord {
     }
 
     pub fn to_row(&self) -> [f64; EVAL_COLUMNS] {
-        let e = &self.measured;
-        [
+        let (head, tail) = self.measured.row_parts();
+        let ids = [
             self.trial as f64,
             self.after_episodes as f64,
             self.eval_episode as f64,
-            opt_row(e.mean_ss_cop_error_m),
-            opt_row(e.mean_clock_ss_cop_error_m),
-            e.ss_steps as f64,
-            e.clock_ss_steps as f64,
-            e.episode_return,
-            f64::from(e.falls),
-            e.distance_m,
-            e.velocity_m_s,
-            e.steps as f64,
-            e.sim_time_s,
-        ]
+        ];
+        join_row(&ids, &head, &[], &tail)
     }
 
     pub fn from_row(row: &[f64]) -> EvalRecord {
@@ -220,38 +242,15 @@ impl EvalRecord {
             trial: row[0] as usize,
             after_episodes: row[1] as usize,
             eval_episode: row[2] as usize,
-            measured: EpisodeMeasures {
-                mean_ss_cop_error_m: row_opt(row[3]),
-                mean_clock_ss_cop_error_m: row_opt(row[4]),
-                ss_steps: row[5] as usize,
-                clock_ss_steps: row[6] as usize,
-                episode_return: row[7],
-                falls: row[8] as u32,
-                distance_m: row[9],
-                velocity_m_s: row[10],
-                steps: row[11] as usize,
-                sim_time_s: row[12],
-            },
+            measured: EpisodeMeasures::from_row_parts(&row[3..11], &row[11..13]),
         }
     }
 
     fn csv_line(&self) -> String {
-        let e = &self.measured;
+        let (head, tail) = self.measured.csv_parts();
         format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            self.trial,
-            self.after_episodes,
-            self.eval_episode,
-            opt_csv(e.mean_ss_cop_error_m),
-            opt_csv(e.mean_clock_ss_cop_error_m),
-            e.ss_steps,
-            e.clock_ss_steps,
-            e.episode_return,
-            e.falls,
-            e.distance_m,
-            e.velocity_m_s,
-            e.steps,
-            e.sim_time_s
+            "{},{},{},{head},{tail}",
+            self.trial, self.after_episodes, self.eval_episode
         )
     }
 }
