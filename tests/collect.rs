@@ -91,6 +91,7 @@ impl Env for FakeEnv {
             fell: false,
             gait_cycle_phase: 0.0,
             offset_rad: [0.0; 10],
+            cop_error_sum_m: [0.0; 2],
         }
     }
     fn step(&mut self, action: &[f64]) -> Result<Step<StepInfo>, EnvError> {
@@ -145,6 +146,7 @@ impl Env for FakeEnv {
                 fell,
                 gait_cycle_phase: 0.0,
                 offset_rad: [0.0; 10],
+                cop_error_sum_m: [0.0; 2],
             },
         })
     }

@@ -11,6 +11,10 @@
 //!   `accumulated` action modes the offset is state the policy builds up; without it the
 //!   policy cannot see how far it has already leaned.
 //!
+//! - `cop-error-sum` (2): Σ of the CoP error over the physical single-support steps since
+//!   reset, the memory the `feedback` baseline integrates: with it, the actor can
+//!   represent that controller (a gain times the sum) and improve on it.
+//!
 //! The same [`LearnerInputs`] is applied when DDPG acts and learns, when its actor is
 //! evaluated and when an actor file is rolled out (the file records its extras), so the
 //! inputs a policy was trained on are the inputs it is run on.
@@ -30,14 +34,16 @@ pub enum ObservationExtra {
     SupportFoot,
     SwingLoad,
     Offset,
+    CopErrorSum,
 }
 
 impl ObservationExtra {
-    pub const ALL: [ObservationExtra; 4] = [
+    pub const ALL: [ObservationExtra; 5] = [
         ObservationExtra::GaitPhase,
         ObservationExtra::SupportFoot,
         ObservationExtra::SwingLoad,
         ObservationExtra::Offset,
+        ObservationExtra::CopErrorSum,
     ];
 
     pub fn name(self) -> &'static str {
@@ -46,13 +52,14 @@ impl ObservationExtra {
             ObservationExtra::SupportFoot => "support-foot",
             ObservationExtra::SwingLoad => "swing-load",
             ObservationExtra::Offset => "offset",
+            ObservationExtra::CopErrorSum => "cop-error-sum",
         }
     }
 
     /// Components this group adds.
     pub fn dim(self) -> usize {
         match self {
-            ObservationExtra::GaitPhase => 2,
+            ObservationExtra::GaitPhase | ObservationExtra::CopErrorSum => 2,
             ObservationExtra::SupportFoot | ObservationExtra::SwingLoad => 1,
             ObservationExtra::Offset => ACTION_DIM,
         }
@@ -68,6 +75,9 @@ impl ObservationExtra {
                 .iter()
                 .map(|j| format!("offset_{j}_rad"))
                 .collect(),
+            ObservationExtra::CopErrorSum => {
+                vec!["cop_error_sum_x_m".into(), "cop_error_sum_y_m".into()]
+            }
         }
     }
 
@@ -80,6 +90,9 @@ impl ObservationExtra {
             ObservationExtra::SupportFoot => (0.0, 1.0),
             ObservationExtra::SwingLoad => (0.2, 0.3),
             ObservationExtra::Offset => (0.0, 0.05),
+            // 0.3 m: the sum at which the uphill feedback gain (0.32 rad per m·step) reaches
+            // its 0.1 rad clamp.
+            ObservationExtra::CopErrorSum => (0.0, 0.3),
         }
     }
 
@@ -96,6 +109,7 @@ impl ObservationExtra {
             }),
             ObservationExtra::SwingLoad => out.push(info.swing_load_fraction),
             ObservationExtra::Offset => out.extend_from_slice(&info.offset_rad),
+            ObservationExtra::CopErrorSum => out.extend_from_slice(&info.cop_error_sum_m),
         }
     }
 }

@@ -73,6 +73,8 @@ pub struct BalanceEnv {
     active_joints: [bool; ACTION_DIM],
     observation: [f64; STATE_DIM],
     measured_cop: [f64; 2],
+    /// Σ (measured − desired CoP) over the physical single-support steps since reset (m).
+    cop_error_sum: [f64; 2],
     fsr: [[f64; 4]; 2],
     gait_now: GaitSample,
     start_position_m: f64,
@@ -132,6 +134,7 @@ impl BalanceEnv {
             active_joints: task.active_mask(),
             observation: [0.0; STATE_DIM],
             measured_cop: [0.0; 2],
+            cop_error_sum: [0.0; 2],
             fsr: [[0.0; 4]; 2],
             gait_now: first,
             start_position_m: 0.0,
@@ -251,6 +254,16 @@ impl BalanceEnv {
         ];
         self.fall = self.world.fall();
         let (pitch, roll) = self.world.platform_angles_rad();
+        let physical_single_support = is_physical_single_support(
+            self.gait_now.phase,
+            support,
+            &self.fsr,
+            self.task.single_support_max_swing_load,
+        );
+        if physical_single_support && self.fall.is_none() {
+            self.cop_error_sum[0] += e[0];
+            self.cop_error_sum[1] += e[1];
+        }
         self.info = StepInfo {
             time_s: self.world.time_s(),
             phase: self.gait_now.phase,
@@ -259,18 +272,14 @@ impl BalanceEnv {
             desired_cop_m: desired,
             cop_error_m: (e[0] * e[0] + e[1] * e[1]).sqrt(),
             swing_load_fraction: swing_load_fraction(support, &self.fsr),
-            physical_single_support: is_physical_single_support(
-                self.gait_now.phase,
-                support,
-                &self.fsr,
-                self.task.single_support_max_swing_load,
-            ),
+            physical_single_support,
             distance_m: self.world.position_along_platform_m() - self.start_position_m,
             platform_pitch_rad: pitch,
             platform_roll_rad: roll,
             fell: self.fall.is_some(),
             gait_cycle_phase: self.gait.cycle_phase(self.world.time_s()),
             offset_rad: self.offset,
+            cop_error_sum_m: self.cop_error_sum,
         };
     }
 
@@ -320,6 +329,7 @@ impl Env for BalanceEnv {
             self.sim.encoder_noise_rad,
         );
         self.offset = [0.0; ACTION_DIM];
+        self.cop_error_sum = [0.0; 2];
         self.gait_now = self
             .gait
             .sample(0.0)
@@ -417,6 +427,33 @@ mod tests {
     #[test]
     fn the_environment_can_move_to_another_thread() {
         assert_send::<BalanceEnv>();
+    }
+
+    #[test]
+    fn the_cop_error_sum_adds_the_counted_steps_errors_and_restarts_at_reset() {
+        let mut env = BalanceEnv::new(
+            &SimConfig::default(),
+            &GaitConfig::default(),
+            &TaskConfig::default(),
+            PlatformSpec::static_pitch_deg(7.0),
+        )
+        .unwrap();
+        for seed in [3, 4] {
+            env.reset(seed);
+            let mut sum = [0.0; 2];
+            let mut counted = 0;
+            for _ in 0..150 {
+                let info = env.step(&[0.0; ACTION_DIM]).unwrap().info;
+                if info.physical_single_support && !info.fell {
+                    counted += 1;
+                    for k in 0..2 {
+                        sum[k] += info.measured_cop_m[k] - info.desired_cop_m[k];
+                    }
+                }
+                assert_eq!(info.cop_error_sum_m, sum);
+            }
+            assert!(counted > 10 && sum[0] != 0.0, "{counted} counted steps");
+        }
     }
 
     #[test]

@@ -60,6 +60,10 @@ pub struct StepInfo {
     /// `JOINT_NAMES` order; `task.action_mode` says how actions build it).
     #[serde(default)]
     pub offset_rad: [f64; ACTION_DIM],
+    /// Σ of (measured − desired CoP) over the physical single-support steps since reset,
+    /// this one included (m): what the `feedback` baseline's integrator holds, before gains.
+    #[serde(default)]
+    pub cop_error_sum_m: [f64; 2],
 }
 
 impl StepInfo {
@@ -80,6 +84,7 @@ impl StepInfo {
             fell: false,
             gait_cycle_phase: 0.0,
             offset_rad: [0.0; ACTION_DIM],
+            cop_error_sum_m: [0.0; 2],
         }
     }
 }

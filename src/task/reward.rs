@@ -59,6 +59,7 @@ mod tests {
             fell: false,
             gait_cycle_phase: 0.0,
             offset_rad: [0.0; 10],
+            cop_error_sum_m: [0.0; 2],
         }
     }
 

@@ -49,7 +49,7 @@ pub struct TrainConfig {
     /// Default 4.
     pub eval_episodes: usize,
     /// Inputs the DDPG learners (`hrl`, `ddpg`) see beyond the paper's 12-d state, in
-    /// order: any of "gait-phase", "support-foot", "swing-load", "offset"
+    /// order: any of "gait-phase", "support-foot", "swing-load", "offset", "cop-error-sum"
     /// (`control::inputs`). A departure from the paper (default none). `hrl`'s pretrained
     /// actor gets zero weights on them, so it starts as pretrained.
     pub observation_extras: Vec<ObservationExtra>,
