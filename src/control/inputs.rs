@@ -251,7 +251,7 @@ mod tests {
             ..StepInfo::standing(Foot::Right)
         };
         let state: Vec<f64> = (0..STATE_DIM).map(|i| i as f64).collect();
-        let inputs = LearnerInputs::new(&ObservationExtra::ALL).unwrap();
+        let inputs = LearnerInputs::new(&ObservationExtra::ALL[..4]).unwrap();
         assert_eq!(inputs.dim(), STATE_DIM + 2 + 1 + 1 + 10);
         let x = inputs.input(&state, &info);
         assert_eq!(x.len(), inputs.dim());
@@ -269,6 +269,22 @@ mod tests {
         let paper = LearnerInputs::state_only();
         assert_eq!(paper.input(&state, &info), state);
         assert_eq!(paper.dim(), STATE_DIM);
+    }
+
+    #[test]
+    fn the_cop_error_sum_follows_the_state_as_the_environment_reports_it() {
+        let info = StepInfo {
+            cop_error_sum_m: [-0.12, 0.03],
+            ..StepInfo::standing(Foot::Left)
+        };
+        let state: Vec<f64> = (0..STATE_DIM).map(|i| i as f64).collect();
+        let inputs = LearnerInputs::new(&[ObservationExtra::CopErrorSum]).unwrap();
+        assert_eq!(inputs.input(&state, &info)[STATE_DIM..], [-0.12, 0.03]);
+        assert_eq!(
+            inputs.extra_names(),
+            ["cop_error_sum_x_m", "cop_error_sum_y_m"]
+        );
+        assert_eq!(inputs.extra_scale(), (vec![0.0; 2], vec![0.3; 2]));
     }
 
     #[test]
