@@ -100,15 +100,10 @@ pub fn write_csvs(
         for r in &result.rounds {
             writeln!(
                 w,
-                "{},{},{},{},{},{},{},{}",
+                "{},{},{}",
                 controller_names[r.controller_index],
                 cell_columns(&result.grid.cells[r.cell_index].params),
-                r.round,
-                r.seed,
-                r.steps,
-                r.end.name(),
-                r.walked_m,
-                r.distance_m
+                r.csv_tail()
             )?;
         }
         Ok(())

@@ -22,15 +22,10 @@ pub fn write_rounds(path: &Path, rounds: &[(&str, &RoundResult)]) -> Result<(), 
         for (grid, r) in rounds {
             writeln!(
                 w,
-                "{grid},{},{},{},{},{},{},{},{}",
+                "{grid},{},{},{}",
                 r.controller_index,
                 r.cell_index,
-                r.round,
-                r.seed,
-                r.steps,
-                r.end.name(),
-                r.walked_m,
-                r.distance_m
+                r.csv_tail()
             )?;
         }
         Ok(())

@@ -89,6 +89,22 @@ pub struct RoundResult {
     pub distance_m: f64,
 }
 
+impl RoundResult {
+    /// The CSV fields both rounds files end with: round, seed, steps, end, walked_m,
+    /// distance_m (shortest round-trip form, so the shards' file reads back bit for bit).
+    pub fn csv_tail(&self) -> String {
+        format!(
+            "{},{},{},{},{},{}",
+            self.round,
+            self.seed,
+            self.steps,
+            self.end.name(),
+            self.walked_m,
+            self.distance_m
+        )
+    }
+}
+
 /// A controller to evaluate: its name and a factory giving a fresh instance per round (so
 /// that an online learner starts every round from its trained state).
 pub struct ControllerEntry {
