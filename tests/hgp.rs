@@ -5,7 +5,7 @@ use std::sync::OnceLock;
 
 use naohrl::dataset::Transitions;
 use naohrl::hgp::config::HgpConfig;
-use naohrl::hgp::search::level_value;
+use naohrl::hgp::search::{level_value, LeastCost};
 use naohrl::hgp::{artifact, fit_hgp, HgpFit, ModelBasedController};
 use naohrl::seeding::rng_for;
 use naohrl::task::layout::{Foot, ACTION_DIM, STATE_DIM};
@@ -402,7 +402,7 @@ fn batched_equals_reference(fit: &HgpFit, horizon: usize) {
         });
         let evaluator = StateEvaluator::new(model, &state, foot);
         let batched = evaluator.expected_costs(actions.as_ref());
-        let screened = evaluator.screened_costs(actions.as_ref(), f64::INFINITY);
+        let screened = evaluator.screened_costs(actions.as_ref(), f64::INFINITY, LeastCost::Exact);
         let single: Vec<f64> = (0..m)
             .map(|i| {
                 let a: Vec<f64> = (0..ACTION_DIM).map(|j| actions[(i, j)]).collect();
@@ -428,13 +428,86 @@ fn batched_equals_reference(fit: &HgpFit, horizon: usize) {
         assert!((screened[best] - single[best]).abs() < 1e-12);
         // Against an incumbent no candidate beats, nothing need be exact but nothing beats it.
         let incumbent = single[best] - 1e-6;
-        let pruned = evaluator.screened_costs(actions.as_ref(), incumbent);
+        let pruned = evaluator.screened_costs(actions.as_ref(), incumbent, LeastCost::Exact);
         assert!(pruned.iter().all(|&c| c > incumbent));
-        // The controller's search: same action, same cost.
+        // Where only the choice matters, the least may answer an upper bound: still the
+        // least answer, at the same index, above its exact cost, below every other answer.
+        let bounded =
+            evaluator.screened_costs(actions.as_ref(), f64::INFINITY, LeastCost::BoundSuffices);
+        assert_eq!(argmin(&bounded), best, "H = {horizon}");
+        assert!(bounded[best] >= single[best] - 1e-12);
+        for i in (0..m).filter(|&i| i != best) {
+            assert!(bounded[i] <= single[i] + 1e-12 && bounded[i] > bounded[best]);
+        }
+        single_moves_equal_reference(model, &state, foot, &mut rng, horizon);
+        // Screening subsets handed on from another state's evaluator (a near one, whose
+        // subset is kept, and a far one) change no exact cost and not the choice.
+        let near: Vec<f64> = state.iter().map(|v| v + 1e-9).collect();
+        let far = linear_system(1, 300 + trial).states;
+        for other in [near, far] {
+            let handed = StateEvaluator::new(model, &other, foot).into_screens();
+            let reused = StateEvaluator::reusing(model, &state, foot, None, Some(handed));
+            let again = reused.screened_costs(actions.as_ref(), f64::INFINITY, LeastCost::Exact);
+            assert_eq!(argmin(&again), best, "H = {horizon}");
+            assert!((again[best] - single[best]).abs() < 1e-12);
+            assert!((0..m).all(|i| again[i] <= single[i] + 1e-12));
+        }
+        // The controller's search: same action; same cost where it is exact, else a bound.
         let r = controller.clone().decide(&state, foot, EvalPath::Reference);
         let b = controller.clone().decide(&state, foot, EvalPath::Batched);
         assert_eq!(r.best_rad, b.best_rad, "H = {horizon}");
-        assert!((r.best_cost - b.best_cost).abs() < 1e-12, "H = {horizon}");
+        if b.best_cost_is_bound && b.exact_solves == 0 {
+            assert!(b.best_cost >= r.best_cost - 1e-12, "H = {horizon}");
+        } else {
+            assert!((r.best_cost - b.best_cost).abs() < 1e-12, "H = {horizon}");
+        }
+    }
+}
+
+/// A batch as the search makes it (a base on the level grid, each level of every dimension
+/// moved alone, one candidate moved in several): the level tables' shared products give
+/// the costs of the generic prediction.
+fn single_moves_equal_reference(
+    model: &naohrl::hgp::HierarchicalGp,
+    state: &[f64],
+    foot: Foot,
+    rng: &mut naohrl::seeding::Rng,
+    horizon: usize,
+) {
+    use naohrl::hgp::batch::LevelTables;
+    use naohrl::hgp::StateEvaluator;
+    let (levels, range) = (11, 0.1);
+    let tables = LevelTables::new(model, levels, range).expect("exact layer 2");
+    let base: Vec<usize> = (0..ACTION_DIM)
+        .map(|_| rng.random_range(0..levels))
+        .collect();
+    let mut cands = vec![base.clone()];
+    for d in 0..ACTION_DIM {
+        for k in (0..levels).filter(|&k| k != base[d]) {
+            let mut c = base.clone();
+            c[d] = k;
+            cands.push(c);
+        }
+    }
+    cands.push(
+        (0..ACTION_DIM)
+            .map(|_| rng.random_range(0..levels))
+            .collect(),
+    );
+    let actions = faer::Mat::from_fn(cands.len(), ACTION_DIM, |i, j| {
+        level_value(cands[i][j], levels, range)
+    });
+    let evaluator = StateEvaluator::with_tables(model, state, foot, Some(&tables));
+    let batched = evaluator.expected_costs(actions.as_ref());
+    let rows: Vec<Vec<f64>> = (0..cands.len())
+        .map(|i| (0..ACTION_DIM).map(|j| actions[(i, j)]).collect())
+        .collect();
+    let reference = model.expected_costs(state, foot, &rows);
+    for (i, (b, r)) in batched.iter().zip(&reference).enumerate() {
+        assert!(
+            (b - r).abs() < 1e-12,
+            "H = {horizon}, candidate {i}: {b} vs {r}"
+        );
     }
 }
 

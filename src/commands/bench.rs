@@ -18,13 +18,18 @@ pub enum BenchTarget {
 pub struct Args {
     #[arg(value_enum)]
     pub target: BenchTarget,
+    /// hgp: time the run directory's model (`hgp/`, fit by `naohrl fit-hgp`), with the
+    /// on-line points and states taken from its `dataset.mcap`, instead of the synthetic
+    /// model.
+    #[arg(long)]
+    pub run_model: bool,
 }
 
 pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
     match args.target {
         BenchTarget::Sim => super::bench_sim::execute(ctx),
         BenchTarget::Gp => super::bench_gp::execute(ctx),
-        BenchTarget::Hgp => super::bench_hgp::execute(ctx),
+        BenchTarget::Hgp => super::bench_hgp::execute(ctx, args.run_model),
         BenchTarget::Nn => super::bench_nn::execute(ctx),
         BenchTarget::Train => super::bench_train::execute(ctx),
     }

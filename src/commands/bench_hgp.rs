@@ -162,6 +162,68 @@ fn setup(ctx: &super::Ctx) -> anyhow::Result<Setup> {
     })
 }
 
+/// The run directory's model and action table, with `max_online_points` of its dataset's
+/// transitions added as on-line points (as a trial adds its own) and states drawn from the
+/// rest of the dataset, on one core.
+fn setup_from_run(ctx: &super::Ctx) -> anyhow::Result<Setup> {
+    let seed = ctx.config.seed;
+    let dir = ctx.require(crate::artifact::HGP_DIR, "naohrl fit-hgp")?;
+    let data_path = ctx.require(crate::artifact::DATASET_FILE, "naohrl collect")?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .context("one-thread pool")?;
+    let start = Instant::now();
+    let loaded =
+        crate::hgp::artifact::load(&dir).with_context(|| format!("loading {}", dir.display()))?;
+    let config = loaded.config.clone();
+    let mut controller = ModelBasedController::new(loaded, seed);
+    let fit_s = start.elapsed().as_secs_f64();
+    let data = crate::dataset::read_transitions(&data_path)
+        .with_context(|| format!("reading {}", data_path.display()))?;
+    anyhow::ensure!(
+        data.state_dim == STATE_DIM && data.action_dim == ACTION_DIM,
+        "{}: {}-d states and {}-d actions, this build has {STATE_DIM} and {ACTION_DIM}",
+        data_path.display(),
+        data.state_dim,
+        data.action_dim
+    );
+    let online = config.max_online_points.min(data.len() / 2);
+    let start = Instant::now();
+    pool.install(|| -> anyhow::Result<()> {
+        for i in 0..online {
+            controller.observe(data.state(i), data.action(i), data.next_state(i))?;
+        }
+        controller.refit()?;
+        Ok(())
+    })?;
+    let online_s = start.elapsed().as_secs_f64();
+    let (refit_s, hyper_s) = pool.install(|| time_learning(&controller))?;
+    let rest = data.len() - online;
+    anyhow::ensure!(
+        rest >= 2 * STATES,
+        "{}: too few transitions",
+        data_path.display()
+    );
+    // A stretch of consecutive states, as a trial meets them.
+    let states = (0..STATES)
+        .map(|i| {
+            let t = online + rest / 2 + i;
+            (data.state(t).to_vec(), data.support_foot[t])
+        })
+        .collect();
+    Ok(Setup {
+        config,
+        pool,
+        controller,
+        states,
+        fit_s,
+        online_s,
+        refit_s,
+        hyper_s,
+    })
+}
+
 /// What learning adds per step (s): a refactor every `refit_every` transitions and a
 /// hyperparameter refit every `refit_every_episodes` episodes.
 fn time_learning(controller: &ModelBasedController) -> anyhow::Result<(f64, f64)> {
@@ -180,19 +242,32 @@ struct Decision {
     reference_s: f64,
     batched_s: f64,
     same: usize,
+    /// Largest |batched - reference| least cost where the batched one is exact.
     max_diff: f64,
+    /// Decisions whose batched least cost is an upper bound, and those of them below the
+    /// exact cost (a broken bound; 0).
+    bounded: usize,
+    broken_bounds: usize,
+    exact_solves: usize,
     evaluations: usize,
 }
 
 fn bench_decision(b: &Setup) -> Decision {
     let (controller, states) = (&b.controller, &b.states);
     let (mut same, mut max_diff, mut evaluations) = (0, 0.0f64, 0);
+    let (mut bounded, mut broken_bounds, mut exact_solves) = (0, 0, 0);
     b.pool.install(|| {
         for (s, foot) in states {
             let a = controller.clone().decide(s, *foot, EvalPath::Reference);
             let r = controller.clone().decide(s, *foot, EvalPath::Batched);
             same += usize::from(a.best_rad == r.best_rad);
-            max_diff = max_diff.max((a.best_cost - r.best_cost).abs());
+            exact_solves += r.exact_solves;
+            if r.best_cost_is_bound && r.exact_solves == 0 {
+                bounded += 1;
+                broken_bounds += usize::from(r.best_cost < a.best_cost - 1e-12);
+            } else {
+                max_diff = max_diff.max((a.best_cost - r.best_cost).abs());
+            }
             evaluations = r.evaluations;
         }
     });
@@ -213,6 +288,9 @@ fn bench_decision(b: &Setup) -> Decision {
         batched_s,
         same,
         max_diff,
+        bounded,
+        broken_bounds,
+        exact_solves,
         evaluations,
     }
 }
@@ -229,7 +307,9 @@ fn report_decision(ctx: &super::Ctx, b: &Setup, d: &Decision) -> serde_json::Val
         "batched_decisions_per_s": 1.0 / batched_s,
         "reference_ms": reference_s * 1e3, "batched_ms": batched_s * 1e3,
         "ratio": ratio, "same_actions": same, "states": STATES,
-        "max_cost_diff": max_diff, "fit_s": b.fit_s, "online_s": b.online_s,
+        "max_cost_diff": max_diff, "least_cost_bounded": d.bounded,
+        "broken_bounds": d.broken_bounds,
+        "exact_solves_per_decision": d.exact_solves as f64 / STATES as f64, "fit_s": b.fit_s, "online_s": b.online_s,
         "refit_s": b.refit_s, "hyper_refit_s": b.hyper_s,
     });
     ctx.emit(&line, || {
@@ -237,13 +317,17 @@ fn report_decision(ctx: &super::Ctx, b: &Setup, d: &Decision) -> serde_json::Val
             "model-based decision (one core, D2 = {n} points, {evaluations} candidates, \
              online_sweeps {}): reference {:.1} decisions/s ({:.2} ms), batched {:.1} \
              decisions/s ({:.3} ms): {ratio:.1}x; same action on {same}/{STATES} states, \
-             largest expected-cost difference {max_diff:.1e}; a layer-2 refactor {:.0} ms, \
-             a hyperparameter refit {:.2} s",
+             largest expected-cost difference {max_diff:.1e} where exact ({} chosen by \
+             bounds alone, {} below the exact cost), {:.1} exact solves per decision; a \
+             layer-2 refactor {:.0} ms, a hyperparameter refit {:.2} s",
             b.config.online_sweeps,
             1.0 / reference_s,
             reference_s * 1e3,
             1.0 / batched_s,
             batched_s * 1e3,
+            d.bounded,
+            d.broken_bounds,
+            d.exact_solves as f64 / STATES as f64,
             b.refit_s * 1e3,
             b.hyper_s,
         )
@@ -264,10 +348,16 @@ fn full_search(
     match path {
         EvalPath::Batched => {
             let e = StateEvaluator::new(model, s, foot);
-            search_action(|a, _| e.expected_costs(a), ACTION_DIM, search, None, &mut r)
+            search_action(
+                |a, _, _| e.expected_costs(a),
+                ACTION_DIM,
+                search,
+                None,
+                &mut r,
+            )
         }
         EvalPath::Reference => search_action(
-            |a, _| model.expected_costs(s, foot, &rows_to_vecs(a)),
+            |a, _, _| model.expected_costs(s, foot, &rows_to_vecs(a)),
             ACTION_DIM,
             search,
             None,
@@ -321,8 +411,12 @@ fn bench_full_search(ctx: &super::Ctx, b: &Setup) -> serde_json::Value {
     full_line
 }
 
-pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
-    let bench = setup(ctx)?;
+pub fn execute(ctx: &super::Ctx, run_model: bool) -> anyhow::Result<()> {
+    let bench = if run_model {
+        setup_from_run(ctx)?
+    } else {
+        setup(ctx)?
+    };
     let decision = bench_decision(&bench);
     let line = report_decision(ctx, &bench, &decision);
     let full_line = bench_full_search(ctx, &bench);

@@ -46,6 +46,8 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 
 use super::cost::SaturatingCost;
+use super::level_tables::FactoredCross;
+pub use super::level_tables::LevelTables;
 use super::model::{HierarchicalGp, COP_DIMS};
 use crate::gp::kernel::{exp_of_dot_products_scaled, row_sq_norms};
 use crate::gp::model::Normalisation;
@@ -56,6 +58,7 @@ use crate::task::Foot;
 pub const SCREEN_POINTS: usize = 128;
 
 /// The screening subset of one output: its rows and the factor of its K_y block.
+#[derive(Debug, Clone)]
 struct Screen {
     rows: Vec<usize>,
     l: Mat<f64>,
@@ -66,8 +69,6 @@ struct OutputPart<'m> {
     gp: &'m ExactGp,
     /// σ_f² exp(-½ |z_s - z_s,i|²) for every training row i.
     state_factor: Vec<f64>,
-    /// |z_a,i|² of the training rows' action part.
-    train_sq: Vec<f64>,
     /// Per action dimension: the input normalisation (mean, std) and 1/ℓ.
     shift: Vec<f64>,
     std: Vec<f64>,
@@ -78,73 +79,27 @@ struct OutputPart<'m> {
     screen: Option<Screen>,
 }
 
-/// The action half of the kernel, exp(-½ (ζ_dk - z_id)²), for every level k of every
-/// action dimension d and every training row i, per layer-2 output: it does not depend on
-/// the state, so one table serves every decision until layer 2 changes. A candidate on
-/// the level grid then costs (action dim) products per training row instead of an
-/// exponential (the product of the factors equals the exponential of the sum to rounding).
-#[derive(Debug, Clone)]
-pub struct LevelTables {
-    levels: usize,
-    range_rad: f64,
-    /// Per output, per `d · levels + k`: one value per training row.
-    tables: Vec<Vec<Vec<f64>>>,
+/// K*ᵀ (n×m) of one output for a batch: formed, or factored on the level grid.
+enum Cross<'t> {
+    Dense(Mat<f64>),
+    Factored(FactoredCross<'t>),
 }
 
-impl LevelTables {
-    /// The tables of `model`'s layer 2 for `levels` levels in [-range, range] (`None` if a
-    /// layer-2 output is not exact).
-    pub fn new(model: &HierarchicalGp, levels: usize, range_rad: f64) -> Option<LevelTables> {
-        let (sd, ad) = (model.state_dim, model.action_dim);
-        let norm = &model.layer2.input;
-        let tables = (0..COP_DIMS.len())
-            .map(|c| {
-                let OutputGp::Exact(gp) = model.layer2.outputs.get(c)? else {
-                    return None;
-                };
-                let z = gp.scaled_inputs();
-                let mut out = Vec::with_capacity(ad * levels);
-                for d in 0..ad {
-                    let inv = (-gp.hyper.log_lengthscales[sd + d]).exp();
-                    for k in 0..levels {
-                        let v = super::search::level_value(k, levels, range_rad);
-                        let zeta = (v - norm.mean[sd + d]) / norm.std[sd + d] * inv;
-                        out.push(
-                            z.col_as_slice(sd + d)
-                                .iter()
-                                .map(|&zi| {
-                                    crate::gp::kernel::exp_nonpositive(
-                                        -0.5 * (zi - zeta) * (zi - zeta),
-                                    )
-                                })
-                                .collect(),
-                        );
-                    }
-                }
-                Some(out)
-            })
-            .collect::<Option<Vec<_>>>()?;
-        Some(LevelTables {
-            levels,
-            range_rad,
-            tables,
-        })
+impl Cross<'_> {
+    /// The columns `which`, formed.
+    fn columns(&self, which: &[usize]) -> Mat<f64> {
+        match self {
+            Cross::Dense(k) => Mat::from_fn(k.nrows(), which.len(), |i, r| k[(i, which[r])]),
+            Cross::Factored(f) => f.dense(which),
+        }
     }
 
-    /// The level index of every entry of `actions` (row-major), if all lie on the grid.
-    fn indices(&self, actions: MatRef<'_, f64>) -> Option<Vec<usize>> {
-        let mut out = Vec::with_capacity(actions.nrows() * actions.ncols());
-        for i in 0..actions.nrows() {
-            for j in 0..actions.ncols() {
-                let v = actions[(i, j)];
-                let k = super::search::nearest_level(v, self.levels, self.range_rad);
-                if super::search::level_value(k, self.levels, self.range_rad) != v {
-                    return None;
-                }
-                out.push(j * self.levels + k);
-            }
+    /// Every column, formed.
+    fn into_dense(self) -> Mat<f64> {
+        match self {
+            Cross::Dense(k) => k,
+            Cross::Factored(f) => f.dense(&(0..f.ncols()).collect::<Vec<_>>()),
         }
-        Some(out)
     }
 }
 
@@ -160,6 +115,7 @@ pub struct StateEvaluator<'m> {
     /// The cost's horizon H and the state dimensions layer 1 propagates over it.
     horizon: usize,
     others: Vec<usize>,
+    exact_solves: std::cell::Cell<usize>,
 }
 
 /// A candidate batch's rollout over the horizon (H > 1).
@@ -185,6 +141,19 @@ impl<'m> StateEvaluator<'m> {
         foot: Foot,
         tables: Option<&'m LevelTables>,
     ) -> StateEvaluator<'m> {
+        Self::reusing(model, state, foot, tables, None)
+    }
+
+    /// As [`Self::with_tables`], keeping the screening subsets of an evaluator before it
+    /// (for this `model`'s layer 2) where they still cover this state ([`Screens`]).
+    pub fn reusing(
+        model: &'m HierarchicalGp,
+        state: &[f64],
+        foot: Foot,
+        tables: Option<&'m LevelTables>,
+        screens: Option<Screens>,
+    ) -> StateEvaluator<'m> {
+        let mut previous = screens.map(|s| s.0).unwrap_or_default();
         let sd = model.state_dim;
         let ad = model.action_dim;
         let norm = &model.layer2.input;
@@ -218,12 +187,15 @@ impl<'m> StateEvaluator<'m> {
                     .iter()
                     .map(|&r| sf2 * crate::gp::kernel::exp_nonpositive(-0.5 * r))
                     .collect();
-                let screen = screen_subset(gp, &state_factor);
+                let kept = previous.get_mut(c).and_then(Option::take);
+                let screen = match kept {
+                    Some(s) if covers(&s, &state_factor) => Some(s),
+                    _ => screen_subset(gp, &state_factor),
+                };
                 Some(OutputPart {
                     screen,
                     gp,
                     state_factor,
-                    train_sq: row_sq_norms(z.as_ref().subcols(sd, ad)),
                     shift: norm.mean[sd..sd + ad].to_vec(),
                     std: norm.std[sd..sd + ad].to_vec(),
                     inv_lengthscale: inv[sd..sd + ad].to_vec(),
@@ -241,6 +213,7 @@ impl<'m> StateEvaluator<'m> {
             tables,
             horizon: model.horizon_steps(),
             others: model.non_cop_dims(),
+            exact_solves: std::cell::Cell::new(0),
         }
     }
 
@@ -302,26 +275,18 @@ impl<'m> StateEvaluator<'m> {
 
     /// K*ᵀ of output `c` for the candidates: from the level tables when every candidate
     /// lies on their grid, else by one product.
-    fn cross(&self, c: usize, part: &OutputPart<'_>, actions: MatRef<'_, f64>) -> Mat<f64> {
+    fn cross<'p>(
+        &'p self,
+        c: usize,
+        part: &'p OutputPart<'_>,
+        actions: MatRef<'_, f64>,
+    ) -> Cross<'p> {
         if let Some(t) = self.tables {
             if let Some(idx) = t.indices(actions) {
-                let (m, ad) = (actions.nrows(), actions.ncols());
-                let n = part.state_factor.len();
-                let table = &t.tables[c];
-                let mut k = Mat::<f64>::zeros(n, m);
-                for j in 0..m {
-                    let col = k.col_as_slice_mut(j);
-                    col.copy_from_slice(&part.state_factor);
-                    for &e in &idx[j * ad..(j + 1) * ad] {
-                        for (v, f) in col.iter_mut().zip(&table[e]) {
-                            *v *= f;
-                        }
-                    }
-                }
-                return k;
+                return Cross::Factored(t.factored(c, &part.state_factor, &idx, actions.ncols()));
             }
         }
-        part.cross(actions, self.model.state_dim)
+        Cross::Dense(part.cross(actions, self.model.state_dim))
     }
 
     /// Expected costs of the actions in the rows of `actions` (m × action dim, rad): over
@@ -349,9 +314,9 @@ impl<'m> StateEvaluator<'m> {
         let mut mean = [vec![0.0; m], vec![0.0; m]];
         let mut var = [vec![0.0; m], vec![0.0; m]];
         for (c, part) in parts.iter().enumerate() {
-            let mut k = self.cross(c, part, actions);
-            part.mean_into(&k, &mut mean[c]);
-            part.exact_var_into(k.as_mut(), &mut var[c]);
+            let k = self.cross(c, part, actions);
+            part.means_of(&k, &mut mean[c]);
+            part.exact_var_into(k.into_dense().as_mut(), &mut var[c]);
         }
         (0..m)
             .map(|i| {
@@ -390,6 +355,32 @@ impl<'m> StateEvaluator<'m> {
     }
 }
 
+/// The screening subsets of an evaluator's outputs, handed on to the next decision's
+/// ([`StateEvaluator::into_screens`], [`StateEvaluator::reusing`]). Any subset bounds the
+/// variance, so which one is used changes only how many candidates need the exact solve,
+/// never a cost or the chosen action; a subset is kept while its rows carry at least
+/// [`REUSE_COVERAGE`] of what the best subset for the new state would (the sum of the
+/// state half over its rows), which saves the subset's kernel block and factor.
+#[derive(Debug, Clone)]
+pub struct Screens(Vec<Option<Screen>>);
+
+/// See [`Screens`].
+pub const REUSE_COVERAGE: f64 = 0.9;
+
+/// Whether `screen`'s rows carry at least [`REUSE_COVERAGE`] of the largest state factors'
+/// sum over as many rows.
+fn covers(screen: &Screen, state_factor: &[f64]) -> bool {
+    let kept: f64 = screen.rows.iter().map(|&i| state_factor[i]).sum();
+    let mut sorted = state_factor.to_vec();
+    let k = screen.rows.len().min(sorted.len());
+    if k == 0 {
+        return false;
+    }
+    sorted.select_nth_unstable_by(k - 1, |a, b| b.total_cmp(a));
+    let best: f64 = sorted[..k].iter().sum();
+    kept >= REUSE_COVERAGE * best
+}
+
 /// The [`SCREEN_POINTS`] rows with the largest state factor and the Cholesky factor of
 /// their K_y block (same kernel, noise and jitter as the full factor).
 fn screen_subset(gp: &ExactGp, state_factor: &[f64]) -> Option<Screen> {
@@ -398,7 +389,11 @@ fn screen_subset(gp: &ExactGp, state_factor: &[f64]) -> Option<Screen> {
         return None;
     }
     let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|&a, &b| state_factor[b].total_cmp(&state_factor[a]).then(a.cmp(&b)));
+    // The largest first, the lower index first on a tie: a total order, so the subset is
+    // the one a full sort would give.
+    order.select_nth_unstable_by(SCREEN_POINTS - 1, |&a, &b| {
+        state_factor[b].total_cmp(&state_factor[a]).then(a.cmp(&b))
+    });
     let mut rows = order[..SCREEN_POINTS].to_vec();
     rows.sort_unstable();
     let zs = crate::gp::sparse::select_rows(gp.scaled_inputs().as_ref(), &rows);
@@ -422,13 +417,70 @@ fn factor_range(s2: f64, d2: f64, t_lo: f64, t_hi: f64) -> (f64, f64) {
     (peak, g(t_lo).min(g(t_hi)))
 }
 
+/// What a screened batch must report of its least candidate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LeastCost {
+    /// Its exact expected cost (a later comparison uses it).
+    Exact,
+    /// An upper bound suffices when the bounds alone show it is the least and beats the
+    /// incumbent: only the choice matters (the search's last batch).
+    BoundSuffices,
+}
+
 impl StateEvaluator<'_> {
+    /// The screening subsets, for the next decision's evaluator on the same layer 2.
+    pub fn into_screens(self) -> Screens {
+        let parts = self.parts.unwrap_or_default();
+        Screens(parts.into_iter().map(|p| p.screen).collect())
+    }
+
+    /// Candidates solved exactly so far (each for both CoP outputs): what the screening
+    /// left to do.
+    pub fn exact_solves(&self) -> usize {
+        self.exact_solves.get()
+    }
+
+    /// The candidates that get the exact solve, given the bounds [lo, hi] of every one:
+    /// those whose lower bound does not exceed the least upper bound nor the incumbent.
+    /// `None` when none is left, or when one is left that the bounds alone show to be the
+    /// least and below the incumbent and `least` lets it keep its upper bound (written into
+    /// `lo`; every other lower bound exceeds it by more than 1e-12).
+    fn to_solve(
+        &self,
+        lo: &mut [f64],
+        hi: &[f64],
+        incumbent: f64,
+        least: LeastCost,
+    ) -> Option<Vec<usize>> {
+        let min_hi = hi.iter().copied().fold(f64::INFINITY, f64::min);
+        let threshold = min_hi.min(incumbent);
+        let keep: Vec<usize> = (0..lo.len())
+            .filter(|&j| lo[j] <= threshold + 1e-12)
+            .collect();
+        match keep.as_slice() {
+            [] => None,
+            [j] if least == LeastCost::BoundSuffices && hi[*j] < incumbent => {
+                lo[*j] = hi[*j];
+                None
+            }
+            _ => {
+                self.exact_solves.set(self.exact_solves.get() + keep.len());
+                Some(keep)
+            }
+        }
+    }
+
     /// As [`Self::expected_costs`] for the candidates that can be the batch's least and
     /// beat `incumbent` (the least cost found before; infinite: none) (module doc); every
     /// other candidate gets a lower bound on its cost that exceeds the batch's least exact
     /// cost or the incumbent. Where the batch beats the incumbent, its least entry is exact
     /// and at the same index as in [`Self::expected_costs`] (ties within 1e-12 aside).
-    pub fn screened_costs(&self, actions: MatRef<'_, f64>, incumbent: f64) -> Vec<f64> {
+    pub fn screened_costs(
+        &self,
+        actions: MatRef<'_, f64>,
+        incumbent: f64,
+        least: LeastCost,
+    ) -> Vec<f64> {
         let m = actions.nrows();
         let Some(parts) = &self.parts else {
             return self.expected_costs(actions);
@@ -437,7 +489,7 @@ impl StateEvaluator<'_> {
             return Vec::new();
         }
         if self.horizon > 1 {
-            return self.screened_over_horizon(parts, actions, incumbent);
+            return self.screened_over_horizon(parts, actions, incumbent, least);
         }
         let s2 = self.cost.sigma_m * self.cost.sigma_m;
         let mut ks = Vec::with_capacity(2);
@@ -445,12 +497,12 @@ impl StateEvaluator<'_> {
         let mut upper = [vec![0.0; m], vec![0.0; m]];
         for (c, part) in parts.iter().enumerate() {
             let k = self.cross(c, part, actions);
-            part.mean_into(&k, &mut mean[c]);
+            part.means_of(&k, &mut mean[c]);
             part.var_upper_into(&k, &mut upper[c]);
             ks.push(k);
         }
         let mut lo = vec![0.0; m];
-        let mut min_hi = f64::INFINITY;
+        let mut hi = vec![0.0; m];
         for j in 0..m {
             let (mut max_prod, mut min_prod) = (1.0, 1.0);
             for c in 0..2 {
@@ -462,17 +514,17 @@ impl StateEvaluator<'_> {
                 min_prod *= g_min;
             }
             lo[j] = 1.0 - max_prod;
-            min_hi = min_hi.min(1.0 - min_prod);
+            hi[j] = 1.0 - min_prod;
         }
-        let threshold = min_hi.min(incumbent);
-        let keep: Vec<usize> = (0..m).filter(|&j| lo[j] <= threshold + 1e-12).collect();
+        let Some(keep) = self.to_solve(&mut lo, &hi, incumbent, least) else {
+            return lo;
+        };
         let mut var = [vec![0.0; keep.len()], vec![0.0; keep.len()]];
         for (c, part) in parts.iter().enumerate() {
             if keep.is_empty() {
                 break;
             }
-            let k = &ks[c];
-            let mut kk = Mat::from_fn(k.nrows(), keep.len(), |i, r| k[(i, keep[r])]);
+            let mut kk = ks[c].columns(&keep);
             part.exact_var_into(kk.as_mut(), &mut var[c]);
         }
         let mut out = lo;
@@ -495,16 +547,17 @@ impl StateEvaluator<'_> {
         parts: &[OutputPart<'_>],
         actions: MatRef<'_, f64>,
         incumbent: f64,
+        least: LeastCost,
     ) -> Vec<f64> {
         let m = actions.nrows();
         let s2 = self.cost.sigma_m * self.cost.sigma_m;
         // Per step (index h - 1), upper bounds on the latent variances.
         let mut upper = vec![[vec![0.0; m], vec![0.0; m]]; self.horizon];
         let rollout = self.roll_out(parts, actions, |h, c, part, k| {
-            part.var_upper_into(k, &mut upper[h - 1][c]);
+            part.var_upper_rows(k, &mut upper[h - 1][c]);
         });
         let mut lo = vec![0.0; m];
-        let mut min_hi = f64::INFINITY;
+        let mut hi = vec![0.0; m];
         for j in 0..m {
             // Each step's term lies in [1 - Π max g, 1 - Π min g], its variance in
             // [noise, noise + the bounds summed so far]; the mean of the terms in the mean.
@@ -524,14 +577,12 @@ impl StateEvaluator<'_> {
                 hi_sum += 1.0 - min_prod;
             }
             lo[j] = lo_sum / self.horizon as f64;
-            min_hi = min_hi.min(hi_sum / self.horizon as f64);
+            hi[j] = hi_sum / self.horizon as f64;
         }
-        let threshold = min_hi.min(incumbent);
-        let keep: Vec<usize> = (0..m).filter(|&j| lo[j] <= threshold + 1e-12).collect();
+        let Some(keep) = self.to_solve(&mut lo, &hi, incumbent, least) else {
+            return lo;
+        };
         let mut out = lo;
-        if keep.is_empty() {
-            return out;
-        }
         // The kept candidates' exact latent variances, per step (index h - 1).
         let var: Vec<[Vec<f64>; 2]> = rollout
             .inputs
@@ -568,6 +619,7 @@ impl OutputPart<'_> {
         let (m, ad) = (actions.nrows(), actions.ncols());
         let z = self.gp.scaled_inputs();
         let n = z.nrows();
+        let train_sq = row_sq_norms(z.as_ref().subcols(sd, ad));
         let zc = Mat::from_fn(m, ad, |i, j| {
             (actions[(i, j)] - self.shift[j]) / self.std[j] * self.inv_lengthscale[j]
         });
@@ -585,7 +637,7 @@ impl OutputPart<'_> {
         for j in 0..m {
             exp_of_dot_products_scaled(
                 k.col_as_slice_mut(j),
-                &self.train_sq,
+                &train_sq,
                 cand_sq[j],
                 &self.state_factor,
             );
@@ -622,17 +674,47 @@ impl OutputPart<'_> {
         }
     }
 
+    /// Raw-unit means K*ᵀα of a batch's cross-covariance.
+    fn means_of(&self, k: &Cross<'_>, mean: &mut [f64]) {
+        match k {
+            Cross::Dense(k) => self.mean_into(k, mean),
+            Cross::Factored(f) => {
+                for (mu, v) in mean.iter_mut().zip(f.means(self.gp.alpha())) {
+                    *mu = v * self.target_std + self.target_mean;
+                }
+            }
+        }
+    }
+
+    /// [`Self::var_upper_rows`] of a batch's cross-covariance.
+    fn var_upper_into(&self, k: &Cross<'_>, var: &mut [f64]) {
+        match k {
+            Cross::Dense(k) => self.var_upper_rows(k, var),
+            Cross::Factored(f) => {
+                let rows = self.screen.as_ref().map(|s| f.rows(&s.rows));
+                self.var_upper_from(rows, var)
+            }
+        }
+    }
+
     /// Raw-unit upper bounds on the latent variances from the subset S (module doc);
     /// the prior variance σ_f² without a subset.
-    fn var_upper_into(&self, k: &Mat<f64>, var: &mut [f64]) {
+    fn var_upper_rows(&self, k: &Mat<f64>, var: &mut [f64]) {
+        let rows = self
+            .screen
+            .as_ref()
+            .map(|s| Mat::from_fn(s.rows.len(), k.ncols(), |r, j| k[(s.rows[r], j)]));
+        self.var_upper_from(rows, var)
+    }
+
+    /// The bounds from K*ᵀ's rows of S (`None`: no subset).
+    fn var_upper_from(&self, rows: Option<Mat<f64>>, var: &mut [f64]) {
         let sf2 = self.gp.hyper.signal_var();
         let s2 = self.target_std * self.target_std;
-        let Some(screen) = &self.screen else {
+        let (Some(screen), Some(mut ks)) = (&self.screen, rows) else {
             var.fill(sf2 * s2);
             return;
         };
-        let m = k.ncols();
-        let mut ks = Mat::from_fn(screen.rows.len(), m, |r, j| k[(screen.rows[r], j)]);
         linalg::solve_lower(screen.l.as_ref(), ks.as_mut());
         for (j, v) in var.iter_mut().enumerate() {
             let q: f64 = ks.col_as_slice(j).iter().map(|v| v * v).sum();

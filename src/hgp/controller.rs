@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 
 use super::action_table::ActionTable;
 use super::artifact::{load, LoadedHgp};
-use super::batch::{LevelTables, StateEvaluator};
+use super::batch::{LevelTables, Screens, StateEvaluator};
 use super::config::HgpConfig;
 use super::model::{HierarchicalGp, COP_DIMS};
 use super::online::{OnlinePoint, OnlinePool};
@@ -63,6 +63,9 @@ pub struct ModelBasedController {
     online: OnlinePool,
     /// Layer 2's action halves on the search grid (rebuilt whenever layer 2 changes).
     tables: Option<LevelTables>,
+    /// The last decision's screening subsets (a cache: dropped whenever layer 2 changes,
+    /// never checkpointed, no effect on any action).
+    screens: Option<Screens>,
     since_refit: usize,
     refits: usize,
     /// Hyperparameter refits done, learning episodes finished, transitions observed in the
@@ -102,6 +105,7 @@ impl ModelBasedController {
         let tables = LevelTables::new(&model, search.levels, search.range_rad);
         ModelBasedController {
             tables,
+            screens: None,
             online: OnlinePool::new(config.max_online_points, &model.layer2.input.std),
             base_scale: model.layer2.input.std.clone(),
             base_x: model.layer2_x.clone(),
@@ -200,18 +204,26 @@ impl ModelBasedController {
         let model = &self.model;
         match path {
             EvalPath::Batched => {
-                let evaluator =
-                    StateEvaluator::with_tables(model, state, foot, self.tables.as_ref());
-                search_action(
-                    |acts, incumbent| evaluator.screened_costs(acts, incumbent),
+                let evaluator = StateEvaluator::reusing(
+                    model,
+                    state,
+                    foot,
+                    self.tables.as_ref(),
+                    self.screens.take(),
+                );
+                let mut r = search_action(
+                    |acts, incumbent, least| evaluator.screened_costs(acts, incumbent, least),
                     ad,
                     &self.search,
                     warm.as_deref(),
                     &mut self.rng,
-                )
+                );
+                r.exact_solves = evaluator.exact_solves();
+                self.screens = Some(evaluator.into_screens());
+                r
             }
             EvalPath::Reference => search_action(
-                |acts, _| model.expected_costs(state, foot, &rows_to_vecs(acts)),
+                |acts, _, _| model.expected_costs(state, foot, &rows_to_vecs(acts)),
                 ad,
                 &self.search,
                 warm.as_deref(),
@@ -315,6 +327,7 @@ impl ModelBasedController {
 
     fn rebuild_tables(&mut self) {
         self.tables = LevelTables::new(&self.model, self.search.levels, self.search.range_rad);
+        self.screens = None;
     }
 
     /// D2 ∪ D_new: the fitted design points, then the pool's transitions.

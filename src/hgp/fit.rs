@@ -391,7 +391,7 @@ fn initial_inputs(
             let mut r = rng_for(seed, &[stream::FIT_HGP, 5, i as u64]);
             let evaluator = StateEvaluator::with_tables(model, s, rep_feet[i], tables.as_ref());
             search_action(
-                |acts, _| evaluator.expected_costs(acts),
+                |acts, _, _| evaluator.expected_costs(acts),
                 ad,
                 &search,
                 None,

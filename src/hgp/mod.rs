@@ -16,6 +16,7 @@ pub mod config;
 pub mod controller;
 pub mod cost;
 pub mod fit;
+pub mod level_tables;
 pub mod model;
 pub mod online;
 pub mod search;

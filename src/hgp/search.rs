@@ -16,6 +16,8 @@
 use faer::{Mat, MatRef};
 use rand::RngExt;
 
+pub use super::batch::LeastCost;
+
 /// Search effort.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SearchSettings {
@@ -48,12 +50,17 @@ pub struct SearchResult {
     /// Least expected cost action seen (rad).
     pub best_rad: Vec<f64>,
     pub best_cost: f64,
+    /// The search had one batch, whose evaluator may have answered the least with an upper
+    /// bound on its cost (exact with the reference evaluators).
+    pub best_cost_is_bound: bool,
     /// Mean and standard deviation of the final elites (rad).
     pub mean_rad: Vec<f64>,
     pub std_rad: Vec<f64>,
     /// Expected cost at `mean_rad`.
     pub mean_cost: f64,
     pub evaluations: usize,
+    /// Candidates a screening evaluator solved exactly (set by its caller; 0 here).
+    pub exact_solves: usize,
 }
 
 /// The value (rad) of level `k` of `levels` evenly spaced in [-range, range].
@@ -93,11 +100,15 @@ pub fn rows_to_vecs(actions: MatRef<'_, f64>) -> Vec<Vec<f64>> {
 }
 
 /// Searches for the least-cost action. `evaluate` maps a batch of actions (rad, one per
-/// row) and the least cost found so far (the incumbent; infinite while there is none or
-/// when every cost matters, as in the cross-entropy step) to their expected costs. It may
-/// answer a candidate that cannot beat the incumbent, or the batch's least, with a lower
-/// bound above them instead ([`super::batch::StateEvaluator::screened_costs`]): the search
-/// only compares costs with strict `<`, so it chooses the same action.
+/// row), the least cost found so far (the incumbent; infinite while there is none or
+/// when every cost matters, as in the cross-entropy step) and what the batch's least must
+/// report to their expected costs. It may answer a candidate that cannot beat the
+/// incumbent, or the batch's least, with a lower bound above them instead
+/// ([`super::batch::StateEvaluator::screened_costs`]): the search only compares costs with
+/// strict `<`, so it chooses the same action. Where the batch is the search's only one (no
+/// sweep, no cross-entropy step), it is told [`LeastCost::BoundSuffices`]: the least may
+/// then report an upper bound on its cost below every other answer, and `best_cost` is
+/// that bound (`best_cost_is_bound`).
 pub fn search_action<F>(
     mut evaluate: F,
     action_dim: usize,
@@ -106,16 +117,18 @@ pub fn search_action<F>(
     rng: &mut crate::seeding::Rng,
 ) -> SearchResult
 where
-    F: FnMut(MatRef<'_, f64>, f64) -> Vec<f64>,
+    F: FnMut(MatRef<'_, f64>, f64, LeastCost) -> Vec<f64>,
 {
     let (levels, range) = (settings.levels, settings.range_rad);
     let mid = levels / 2;
     let mut evaluations = 0;
-    let mut eval = |cands: &[Vec<usize>], incumbent: f64| -> Vec<f64> {
+    let only_batch = settings.sweeps == 0 && settings.cem_iterations == 0;
+    let mut eval = |cands: &[Vec<usize>], incumbent: f64, least: LeastCost| -> Vec<f64> {
         evaluations += cands.len();
         evaluate(
             action_rows(cands, action_dim, levels, range).as_ref(),
             incumbent,
+            least,
         )
         .into_iter()
         .map(|c| if c.is_finite() { c } else { f64::INFINITY })
@@ -142,7 +155,12 @@ where
             cands.push(c);
         }
     }
-    let costs = eval(&cands, f64::INFINITY);
+    let first_least = if only_batch {
+        LeastCost::BoundSuffices
+    } else {
+        LeastCost::Exact
+    };
+    let costs = eval(&cands, f64::INFINITY, first_least);
     consider(&mut best, &cands, &costs);
 
     // 2. Coordinate descent (the current best itself is not re-evaluated: it cannot
@@ -158,7 +176,7 @@ where
                     c
                 })
                 .collect();
-            let costs = eval(&cands, best.0);
+            let costs = eval(&cands, best.0, LeastCost::Exact);
             consider(&mut best, &cands, &costs);
         }
         if best.1 == before {
@@ -180,7 +198,7 @@ where
         while pop.len() < settings.cem_population {
             pop.push(probs.iter().map(|p| sample_categorical(p, rng)).collect());
         }
-        let costs = eval(&pop, f64::INFINITY);
+        let costs = eval(&pop, f64::INFINITY, LeastCost::Exact);
         consider(&mut best, &pop, &costs);
         let mut order: Vec<usize> = (0..pop.len()).collect();
         order.sort_by(|&a, &b| costs[a].total_cmp(&costs[b]).then(a.cmp(&b)));
@@ -222,15 +240,20 @@ where
         (best.0, 0)
     } else {
         let row = Mat::from_fn(1, action_dim, |_, j| mean_rad[j]);
-        (evaluate(row.as_ref(), f64::INFINITY)[0], 1)
+        (
+            evaluate(row.as_ref(), f64::INFINITY, LeastCost::Exact)[0],
+            1,
+        )
     };
     SearchResult {
         best_rad,
         best_cost: best.0,
+        best_cost_is_bound: only_batch,
         mean_rad,
         std_rad,
         mean_cost,
         evaluations: evaluations + extra,
+        exact_solves: 0,
     }
 }
 
@@ -254,7 +277,7 @@ mod tests {
     #[test]
     fn finds_the_minimum_of_a_separable_quadratic_on_the_grid() {
         let target = [0.06, -0.02, 0.0, 0.1, -0.1, 0.04, -0.08, 0.02, 0.0, -0.04];
-        let f = |acts: MatRef<'_, f64>, _incumbent: f64| -> Vec<f64> {
+        let f = |acts: MatRef<'_, f64>, _incumbent: f64, _least: LeastCost| -> Vec<f64> {
             rows_to_vecs(acts)
                 .iter()
                 .map(|a| a.iter().zip(&target).map(|(x, t)| (x - t).powi(2)).sum())
