@@ -28,6 +28,15 @@
 //! work. S: the [`SCREEN_POINTS`] training points with the largest state half of the kernel
 //! (the nearest in state, which carry most of the candidates' covariance).
 //!
+//! Where only the choice matters (the search's last batch, [`LeastCost::BoundSuffices`]) and
+//! the bounds alone single out the least candidate (no other lower bound reaches its upper
+//! bound, nor the incumbent), it keeps its upper bound and no exact solve is done: the
+//! controller's default decision mostly needs none. Any subset bounds the variance, so the
+//! controller hands each decision's subsets to the next ([`Screens`]), which keeps them
+//! while they still cover its state; that changes how many candidates get the exact solve,
+//! never a cost or the action. On the level grid K* is kept factored
+//! ([`super::level_tables`]).
+//!
 //! Over a horizon of H > 1 steps (`hgp.cost_horizon_steps`, the rollout of
 //! [`HierarchicalGp::expected_costs`]) each candidate's state differs from the second step
 //! on, so layer 2's kernel against the training points is evaluated whole at every step

@@ -72,7 +72,7 @@ pub struct HgpConfig {
     pub online_sweeps: usize,
     /// Model-based controller: search a new action every this many control steps and hold
     /// it in between (default 1: every step, as in Algorithm 1; `naohrl bench hgp` measures
-    /// a search at about 2 ms with `online_sweeps = 0`, 8.5 ms with 1).
+    /// a search at about 0.5–0.8 ms with `online_sweeps = 0`, 29 ms with 1).
     pub decide_every: usize,
 }
 
