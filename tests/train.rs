@@ -174,6 +174,7 @@ fn a_tiny_train_of_each_method_writes_all_its_outputs() {
                 STATE_DIM,
                 ACTION_DIM,
                 ACTION_BOUND_RAD,
+                &Default::default(),
             )
             .unwrap();
             assert_eq!(policy.actor.obs_dim(), policy.inputs.dim());

@@ -13,6 +13,7 @@
 
 pub mod feedback;
 pub mod inputs;
+pub mod residual;
 
 use std::path::PathBuf;
 use std::str::FromStr;
@@ -202,7 +203,8 @@ impl LoadedController {
                 if !path.exists() {
                     return Err(ControllerLoadError::Missing { path: path.clone() });
                 }
-                let policy = PolicyController::load(path, STATE_DIM, ACTION_DIM, ACTION_BOUND_RAD)?;
+                let policy =
+                    PolicyController::load(path, STATE_DIM, ACTION_DIM, ACTION_BOUND_RAD, task)?;
                 Ok(LoadedController::Policy(Box::new(policy)))
             }
             ControllerSpec::Hgp(dir) => {
@@ -244,16 +246,21 @@ pub struct PolicyController {
     pub name: String,
     pub actor: Actor<f32>,
     pub inputs: LearnerInputs,
+    /// The baseline the actor was trained on as a residual (`control::residual`).
+    pub residual: Option<residual::FeedbackResidual>,
 }
 
 impl PolicyController {
     /// Loads an actor file, checking it against the environment's state dimension plus
-    /// the extras the file names (`observation_extras` metadata; none: the state alone).
+    /// the extras the file names (`observation_extras` metadata; none: the state alone);
+    /// an actor trained as a residual runs on the baseline its file names, with `task`'s
+    /// action mode.
     pub fn load(
         path: &std::path::Path,
         state_dim: usize,
         action_dim: usize,
         action_bound: f64,
+        task: &crate::task::config::TaskConfig,
     ) -> Result<Self, ControllerLoadError> {
         let name = format!("policy:{}", path.display());
         let invalid = |message: String| ControllerLoadError::Invalid {
@@ -264,6 +271,11 @@ impl PolicyController {
             Actor::load_with_meta(path, inputs::EXTRAS_META).map_err(|e| invalid(e.to_string()))?;
         let inputs = LearnerInputs::from_meta(meta.as_deref())
             .map_err(|e| invalid(format!("{}: {e}", path.display())))?;
+        let (_, residual_meta) = Actor::load_with_meta(path, residual::RESIDUAL_META)
+            .map_err(|e| invalid(e.to_string()))?;
+        let residual = residual::ResidualSpec::from_meta(residual_meta.as_deref())
+            .map_err(|e| invalid(format!("{}: {e}", path.display())))?
+            .map(|spec| residual::FeedbackResidual::new(spec, task));
         actor
             .check_dims(state_dim + inputs.extra_dim(), action_dim, action_bound)
             .map_err(|e| invalid(format!("{}: {e}", path.display())))?;
@@ -271,6 +283,7 @@ impl PolicyController {
             name,
             actor,
             inputs,
+            residual,
         })
     }
 }
@@ -280,12 +293,22 @@ impl Controller for PolicyController {
         self.name.clone()
     }
 
+    fn begin_episode(&mut self) {
+        if let Some(r) = &mut self.residual {
+            r.begin_episode();
+        }
+    }
+
     fn act(&mut self, observation: &[f64], info: &StepInfo) -> Result<Vec<f64>, ControlError> {
         let input = self.inputs.input(observation, info);
-        self.actor.act(&input).map_err(|e| ControlError::Act {
+        let action = self.actor.act(&input).map_err(|e| ControlError::Act {
             name: self.name.clone(),
             message: e.to_string(),
-        })
+        })?;
+        match &mut self.residual {
+            Some(r) => r.compose(observation, info, &action),
+            None => Ok(action),
+        }
     }
 
     fn frozen(&self) -> Box<dyn Controller> {
@@ -595,5 +618,45 @@ mod tests {
         let mut renamed = loaded.with_policy_name("hrl").instantiate();
         assert_eq!(renamed.name(), "hrl");
         assert_eq!(renamed.act(&obs, &info).unwrap(), expected);
+        // An actor saved as a residual runs on the baseline its file names: the baseline's
+        // action plus the actor's; a corrupt baseline record is refused.
+        let spec = residual::ResidualSpec {
+            gains: feedback::FeedbackGains {
+                pitch_rad_per_m_step: 1.0,
+                roll_rad_per_m_step: 0.0,
+            },
+            max_offset_rad: 0.1,
+        };
+        let on_baseline = tmp.path().join("residual.safetensors");
+        actor
+            .save(&on_baseline, &[(residual::RESIDUAL_META, spec.to_meta())])
+            .unwrap();
+        let loaded =
+            LoadedController::load(&ControllerSpec::Policy(on_baseline), 1, &fb, &task).unwrap();
+        let mut c = loaded.instantiate();
+        c.begin_episode();
+        let counted = StepInfo {
+            physical_single_support: true,
+            measured_cop_m: [0.05, 0.0],
+            desired_cop_m: [0.02, 0.0],
+            ..info.clone()
+        };
+        let mut base = residual::FeedbackResidual::new(spec, &task);
+        let zero = vec![0.0; ACTION_DIM];
+        let base_action = base.compose(&obs, &counted, &zero).unwrap();
+        assert!(base_action.iter().any(|&v| v != 0.0));
+        let got = c.act(&obs, &counted).unwrap();
+        for k in 0..ACTION_DIM {
+            let want = (base_action[k] + expected[k]).clamp(-ACTION_BOUND_RAD, ACTION_BOUND_RAD);
+            assert!((got[k] - want).abs() < 1e-12, "joint {k}");
+        }
+        let corrupt = tmp.path().join("corrupt.safetensors");
+        actor
+            .save(&corrupt, &[(residual::RESIDUAL_META, "{}".to_string())])
+            .unwrap();
+        assert!(matches!(
+            LoadedController::load(&ControllerSpec::Policy(corrupt), 1, &fb, &task),
+            Err(ControllerLoadError::Invalid { .. })
+        ));
     }
 }

@@ -122,6 +122,12 @@ impl ReplayBuffer {
         })
     }
 
+    /// The action of stored slot `i` (< `len`), as stored (f32).
+    pub fn action(&self, i: usize) -> Option<&[f32]> {
+        let ad = self.action_dim;
+        (i < self.len).then(|| &self.action[i * ad..(i + 1) * ad])
+    }
+
     /// Reward, terminal flag and horizon of stored slot `i` (< `len`).
     pub fn outcome(&self, i: usize) -> Option<(f32, bool, usize)> {
         (i < self.len).then(|| {

@@ -53,6 +53,10 @@ pub struct TrainConfig {
     /// (`control::inputs`). A departure from the paper (default none). `hrl`'s pretrained
     /// actor gets zero weights on them, so it starts as pretrained.
     pub observation_extras: Vec<ObservationExtra>,
+    /// The DDPG learners (`hrl`, `ddpg`) act as residuals on the stage's `feedback`
+    /// baseline: the environment gets the baseline's action plus theirs
+    /// (`control::residual`). A departure from the paper (default false: they act alone).
+    pub residual_on_feedback: bool,
 }
 
 impl Default for TrainConfig {
@@ -72,6 +76,7 @@ impl Default for TrainConfig {
             eval_every: 5,
             eval_episodes: 4,
             observation_extras: Vec::new(),
+            residual_on_feedback: false,
         }
     }
 }

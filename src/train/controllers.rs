@@ -12,6 +12,7 @@ use super::trial::{
 use super::{Method, TrainError};
 use crate::artifact::{DATASET_FILE, HGP_DIR, PRETRAINED_ACTOR_FILE};
 use crate::control::inputs::LearnerInputs;
+use crate::control::residual::{FeedbackResidual, ResidualSpec};
 use crate::control::{ControllerSpec, LoadedController};
 use crate::dataset::Transitions;
 use crate::nn::{Actor, NnError, Normalizer};
@@ -73,6 +74,8 @@ pub struct TrialControllers<'a> {
     prefill: Option<Transitions>,
     /// An environment on the stage's platform: its gait targets scale a fresh agent's input.
     probe: BalanceEnv,
+    /// The baseline the learners act on (`train.residual_on_feedback`).
+    residual: Option<ResidualSpec>,
 }
 
 impl<'a> TrialControllers<'a> {
@@ -96,12 +99,17 @@ impl<'a> TrialControllers<'a> {
             }
             _ => (None, None),
         };
+        let residual = match job.train.residual_on_feedback && job.method.is_ddpg() {
+            false => None,
+            true => Some(residual_spec(job)?),
+        };
         Ok(TrialControllers {
             job,
             ddpg,
             pretrained,
             prefill,
             probe,
+            residual,
         })
     }
 
@@ -135,11 +143,17 @@ impl<'a> TrialControllers<'a> {
     }
 
     fn ddpg_controller(&self, agent: Ddpg) -> TrialController {
-        TrialController::Ddpg(Box::new(DdpgController::new(
-            self.job.method.name(),
-            agent,
-            self.job.train.learner_inputs(),
-        )))
+        let residual = self
+            .residual
+            .map(|spec| FeedbackResidual::new(spec, self.job.env.task));
+        TrialController::Ddpg(Box::new(
+            DdpgController::new(
+                self.job.method.name(),
+                agent,
+                self.job.train.learner_inputs(),
+            )
+            .on_baseline(residual),
+        ))
     }
 
     /// A fresh controller for the trial seeded `seed`.
@@ -185,6 +199,28 @@ impl<'a> TrialControllers<'a> {
             _ => Err(TrainError::AgentMissing { path: path.clone() }),
         }
     }
+}
+
+/// The stage's `feedback` gains as the learners' baseline.
+pub fn residual_spec(job: &TrainJob) -> Result<ResidualSpec, TrainError> {
+    let name = job.stage.name();
+    let gains = job
+        .feedback
+        .gains(name)
+        .ok_or_else(|| TrainError::FeedbackGains {
+            stage: job.stage,
+            error: crate::control::ControllerLoadError::Invalid {
+                name: "train.residual_on_feedback".into(),
+                message: format!(
+                    "no gains named {name:?} in [feedback.gains] (have: {})",
+                    job.feedback.gain_names().join(", ")
+                ),
+            },
+        })?;
+    Ok(ResidualSpec {
+        gains,
+        max_offset_rad: job.feedback.max_offset_rad,
+    })
 }
 
 /// `hrl`'s actor from `pretrain`, checked against the task and `[ddpg]`, with zero weights

@@ -250,7 +250,7 @@ impl PlannedJob<'_> {
             }
         }
         if let Some(agent) = outcome.controller.agent() {
-            let meta = [
+            let mut meta = vec![
                 ("stage", job.stage.name().to_string()),
                 ("method", job.method.name().to_string()),
                 ("trial", trial.to_string()),
@@ -260,6 +260,10 @@ impl PlannedJob<'_> {
                     job.train.learner_inputs().to_meta(),
                 ),
             ];
+            if job.train.residual_on_feedback {
+                let spec = super::controllers::residual_spec(job)?;
+                meta.push((crate::control::residual::RESIDUAL_META, spec.to_meta()));
+            }
             agent
                 .actor()
                 .save(&out.join(trial_policy_file(trial)), &meta)?;

@@ -26,6 +26,7 @@ use super::record::{
 };
 use super::{Method, TrainConfig, TrainError};
 use crate::control::inputs::LearnerInputs;
+use crate::control::residual::FeedbackResidual;
 use crate::control::{run_episode, ControlError, Controller, EpisodeStats, StepObserver};
 use crate::nn::io::{TensorReader, TensorWriter};
 use crate::rl::{Ddpg, Env, Step};
@@ -46,8 +47,11 @@ pub struct DdpgController {
     pub name: String,
     pub agent: Ddpg,
     pub inputs: LearnerInputs,
-    /// The input the last action was chosen on: the transition's first half.
-    last_input: Option<Vec<f64>>,
+    /// The baseline the agent's actions are residuals on (`train.residual_on_feedback`).
+    pub residual: Option<FeedbackResidual>,
+    /// The input the last action was chosen on and the agent's own action then: the
+    /// transition's first half.
+    last_input: Option<(Vec<f64>, Vec<f64>)>,
 }
 
 impl DdpgController {
@@ -56,8 +60,15 @@ impl DdpgController {
             name: name.to_string(),
             agent,
             inputs,
+            residual: None,
             last_input: None,
         }
+    }
+
+    /// The same learner acting as a residual on `residual`'s baseline.
+    pub fn on_baseline(mut self, residual: Option<FeedbackResidual>) -> DdpgController {
+        self.residual = residual;
+        self
     }
 }
 
@@ -68,6 +79,9 @@ impl Controller for DdpgController {
 
     fn begin_episode(&mut self) {
         self.last_input = None;
+        if let Some(r) = &mut self.residual {
+            r.begin_episode();
+        }
         // An episode cut at the step cap is not marked truncated: its last n-step
         // transitions are stored here, bootstrapping from its last observation.
         self.agent.end_episode();
@@ -79,8 +93,12 @@ impl Controller for DdpgController {
             name: self.name.clone(),
             message: e.to_string(),
         })?;
-        self.last_input = Some(input);
-        Ok(action)
+        let applied = match &mut self.residual {
+            Some(r) => r.compose(observation, info, &action)?,
+            None => action.clone(),
+        };
+        self.last_input = Some((input, action));
+        Ok(applied)
     }
 
     /// The actor alone, run greedily.
@@ -89,16 +107,18 @@ impl Controller for DdpgController {
             name: self.name.clone(),
             actor: self.agent.actor().clone(),
             inputs: self.inputs.clone(),
+            residual: self.residual.clone(),
         })
     }
 
+    /// Stores the agent's own action (the residual, when on a baseline), not the applied one.
     fn learn(
         &mut self,
         _observation: &[f64],
-        action: &[f64],
+        _applied: &[f64],
         step: &Step<StepInfo>,
     ) -> Result<(), ControlError> {
-        let Some(input) = self.last_input.take() else {
+        let Some((input, action)) = self.last_input.take() else {
             return Err(ControlError::Learn {
                 name: self.name.clone(),
                 message: "a transition without the action's input (learn before act)".into(),
@@ -106,7 +126,7 @@ impl Controller for DdpgController {
         };
         let next_input = self.inputs.input(&step.observation, &step.info);
         self.agent
-            .observe(&input, action, step.reward, &next_input, step.terminated)
+            .observe(&input, &action, step.reward, &next_input, step.terminated)
             .map_err(|e| ControlError::Learn {
                 name: self.name.clone(),
                 message: e.to_string(),
@@ -614,5 +634,84 @@ mod tests {
         let mut frozen = c.frozen();
         let stats = run_episode(&mut env, frozen.as_mut(), 12, 5, &mut ()).unwrap();
         assert_eq!(stats.steps, 5);
+    }
+
+    /// On a baseline, the environment gets the baseline's action plus the agent's, and the
+    /// replay buffer the agent's own; the greedy copy runs on the same baseline.
+    #[test]
+    fn a_residual_learner_applies_the_baseline_plus_its_action_and_stores_its_own() {
+        use crate::control::feedback::{FeedbackGains, ANKLE_PITCH};
+        use crate::control::residual::{FeedbackResidual, ResidualSpec};
+        let task = TaskConfig::default();
+        let mut env = BalanceEnv::new(
+            &SimConfig::default(),
+            &GaitConfig::default(),
+            &task,
+            PlatformSpec::FLAT,
+        )
+        .unwrap();
+        let config = DdpgConfig {
+            actor_hidden: vec![8],
+            critic_hidden: vec![8],
+            batch_size: 4,
+            learning_starts: 1000,
+            random_steps: 0,
+            ..DdpgConfig::default()
+        };
+        let agent = Ddpg::new(
+            config.clone(),
+            Normalizer::identity(STATE_DIM),
+            ACTION_DIM,
+            config.action_bound_rad,
+            crate::seeding::rng_for(5, &[]),
+        )
+        .unwrap();
+        let spec = ResidualSpec {
+            gains: FeedbackGains {
+                pitch_rad_per_m_step: 2.0,
+                roll_rad_per_m_step: 0.0,
+            },
+            max_offset_rad: 0.1,
+        };
+        let mut c = DdpgController::new("test", agent, LearnerInputs::state_only())
+            .on_baseline(Some(FeedbackResidual::new(spec, &task)));
+        // What the environment got: the offsets it holds after each step (per-step mode:
+        // the applied action).
+        struct Applied(Vec<Vec<f64>>);
+        impl StepObserver<BalanceEnv> for Applied {
+            fn on_step(&mut self, _env: &BalanceEnv, info: &StepInfo) -> Result<(), ControlError> {
+                self.0.push(info.offset_rad.to_vec());
+                Ok(())
+            }
+        }
+        let mut applied = Applied(Vec::new());
+        let stats = run_episode(&mut env, &mut c, 21, 150, &mut applied).unwrap();
+        assert_eq!(stats.steps, 150);
+        let replay = c.agent.replay();
+        assert_eq!(replay.len(), 150);
+        let mut moved = false;
+        for (i, a) in applied.0.iter().enumerate() {
+            let own = replay.action(i).unwrap();
+            for (k, (&applied_k, &own_k)) in a.iter().zip(own).enumerate() {
+                if ANKLE_PITCH.contains(&k) {
+                    moved |= (applied_k - own_k as f64).abs() > 1e-6;
+                } else {
+                    // Off the ankles the baseline adds nothing (f32 storage of the residual).
+                    assert!(
+                        (applied_k - own_k as f64).abs() < 1e-6,
+                        "step {i} joint {k}"
+                    );
+                }
+            }
+        }
+        assert!(moved, "the baseline integrated a CoP error on the ankles");
+        let frozen = c.frozen();
+        let mut frozen = frozen;
+        assert_eq!(
+            run_episode(&mut env, frozen.as_mut(), 22, 5, &mut ())
+                .unwrap()
+                .steps,
+            5
+        );
     }
 }
