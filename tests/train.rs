@@ -243,6 +243,26 @@ fn a_tiny_train_of_each_method_writes_all_its_outputs() {
 
 #[test]
 fn an_interrupted_run_resumed_gives_the_bits_of_an_uninterrupted_one() {
+    resumed_equals_whole(&[]);
+}
+
+/// The same for a learner on the feedback baseline (its integrator restarts every
+/// episode, so the checkpoint needs nothing more); its policy file names the baseline.
+#[test]
+fn an_interrupted_residual_run_resumed_gives_the_bits_of_an_uninterrupted_one() {
+    let dir = resumed_equals_whole(&["train.residual_on_feedback=true"]);
+    let (_, meta) = naohrl::nn::Actor::load_with_meta(
+        &dir.join("run/train/downhill/ddpg/policy.safetensors"),
+        naohrl::control::residual::RESIDUAL_META,
+    )
+    .unwrap();
+    assert!(meta.unwrap().contains("pitch_rad_per_m_step"));
+}
+
+/// Runs a 2-trial ddpg job whole and interrupted-then-resumed with `sets`, checks they
+/// agree bit for bit, and returns the resumed run's directory.
+fn resumed_equals_whole(sets: &[&str]) -> TestDir {
+    let train = |t: &TestDir, extra: &[&str]| train_with(t, sets, extra);
     let whole = TestDir::new();
     let parts = TestDir::new();
     let common = [
@@ -300,6 +320,9 @@ fn an_interrupted_run_resumed_gives_the_bits_of_an_uninterrupted_one() {
             assert!(x == y, "{file} differs");
         }
     }
+    if !sets.is_empty() {
+        return parts;
+    }
     // Resuming a checkpoint with another config is refused.
     let out = train(
         &parts,
@@ -319,6 +342,7 @@ fn an_interrupted_run_resumed_gives_the_bits_of_an_uninterrupted_one() {
     );
     assert_eq!(out.status, 2, "{}", out.stderr);
     assert!(out.stderr.contains("another config"), "{}", out.stderr);
+    parts
 }
 
 #[test]
