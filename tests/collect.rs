@@ -205,6 +205,7 @@ fn collect_with(
             &make_env,
             plan.root_seed,
             &plan.collect,
+            None,
             &meta(plan),
             path,
             &|_| {},

@@ -34,6 +34,11 @@ pub struct CollectConfig {
     /// takes a few steps, and its first answer has the other sign; data of one-step
     /// actions shows the model only the first, so a held action lets it see both.
     pub action_hold_steps: usize,
+    /// The random actions are residuals on the stage's `feedback` baseline: the robot gets
+    /// the baseline's action plus the random one, the dataset records the random one
+    /// (`control::residual`), so the HGP models what a residual learner's action does. For
+    /// `train.residual_on_feedback`; a departure from the paper (default false).
+    pub residual_on_feedback: bool,
 }
 
 impl Default for CollectConfig {
@@ -45,6 +50,7 @@ impl Default for CollectConfig {
             action_range_rad: 0.03,
             stage: Stage::Uphill,
             action_hold_steps: 1,
+            residual_on_feedback: false,
         }
     }
 }

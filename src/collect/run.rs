@@ -19,6 +19,7 @@ use std::sync::mpsc;
 use rand::RngExt;
 use rayon::prelude::*;
 
+use crate::control::residual::FeedbackResidual;
 use crate::control::{self, ControlError, Controller};
 use crate::dataset::format::{DatasetMeta, TransitionRecord, SUMMARY_METADATA_NAME};
 use crate::dataset::writer::DatasetWriter;
@@ -222,10 +223,12 @@ fn error_chain(error: &dyn std::error::Error) -> String {
 /// Collects `collect`'s episodes under `root_seed` with environments from `make_env` (in the current rayon pool) and writes the
 /// dataset to `path` atomically. `on_episode` is called from the workers as episodes finish
 /// (in no particular order): it is for progress only.
+/// With `baseline`, the random actions are residuals on it (`collect.residual_on_feedback`).
 pub fn collect_dataset<E, F, ME>(
     make_env: F,
     root_seed: u64,
     collect: &CollectConfig,
+    baseline: Option<&FeedbackResidual>,
     meta: &DatasetMeta,
     path: &Path,
     on_episode: &(dyn Fn(&EpisodeReport) + Sync),
@@ -290,8 +293,13 @@ where
                     if i >= collect.episodes {
                         break;
                     }
-                    let result =
-                        run_with(&mut env, &make_env, root_seed, collect, &levels, i as u32);
+                    let result = run_with(
+                        &mut env,
+                        &make_env,
+                        (root_seed, collect, baseline),
+                        &levels,
+                        i as u32,
+                    );
                     if let Ok(records) = &result {
                         on_episode(&EpisodeReport {
                             episode: i as u32,
@@ -321,8 +329,7 @@ type EpisodeResult = Result<Vec<TransitionRecord>, CollectError>;
 fn run_with<E, F, ME>(
     env: &mut Option<E>,
     make_env: &F,
-    root_seed: u64,
-    collect: &CollectConfig,
+    plan: (u64, &CollectConfig, Option<&FeedbackResidual>),
     levels: &[f64],
     episode: u32,
 ) -> EpisodeResult
@@ -334,13 +341,7 @@ where
     if env.is_none() {
         *env = Some(make_env().map_err(|e| CollectError::MakeEnv(error_chain(&e)))?);
     }
-    run_episode(
-        env.as_mut().expect("built above"),
-        root_seed,
-        collect,
-        levels,
-        episode,
-    )
+    run_episode(env.as_mut().expect("built above"), plan, levels, episode)
 }
 
 /// Receives finished episodes in any order and writes them in episode order. On the first
@@ -416,6 +417,8 @@ struct RandomLevels {
     /// Each drawn action is applied this many control steps before the next draw.
     hold_steps: usize,
     held: Vec<f64>,
+    /// The random action is a residual on this baseline; the record holds the residual.
+    baseline: Option<FeedbackResidual>,
     records: Vec<TransitionRecord>,
 }
 
@@ -431,13 +434,22 @@ impl Controller for RandomLevels {
         "random-levels".into()
     }
 
-    fn act(&mut self, _observation: &[f64], _info: &StepInfo) -> Result<Vec<f64>, ControlError> {
+    fn begin_episode(&mut self) {
+        if let Some(b) = &mut self.baseline {
+            b.begin_episode();
+        }
+    }
+
+    fn act(&mut self, observation: &[f64], info: &StepInfo) -> Result<Vec<f64>, ControlError> {
         if self.records.len() % self.hold_steps == 0 {
             self.held = (0..self.action_dim)
                 .map(|_| self.levels[self.rng.random_range(0..self.levels.len())])
                 .collect();
         }
-        Ok(self.held.clone())
+        match &mut self.baseline {
+            Some(b) => b.compose(observation, info, &self.held),
+            None => Ok(self.held.clone()),
+        }
     }
 
     /// The same draws from here on, recording afresh (collection evaluates nothing).
@@ -448,10 +460,11 @@ impl Controller for RandomLevels {
         })
     }
 
+    /// Records the drawn action (on a baseline: the residual, not what was applied).
     fn learn(
         &mut self,
         observation: &[f64],
-        action: &[f64],
+        _applied: &[f64],
         out: &Step<StepInfo>,
     ) -> Result<(), ControlError> {
         let step = self.step_index();
@@ -463,7 +476,7 @@ impl Controller for RandomLevels {
             step,
             time_s: info.time_s,
             state: observation.to_vec(),
-            action: action.to_vec(),
+            action: self.held.clone(),
             reward: out.reward,
             next_state: out.observation.clone(),
             terminated,
@@ -480,8 +493,7 @@ impl Controller for RandomLevels {
 /// One episode: reset with the episode's seed, random actions until it ends.
 fn run_episode<E: Env<Info = StepInfo>>(
     env: &mut E,
-    root_seed: u64,
-    collect: &CollectConfig,
+    (root_seed, collect, baseline): (u64, &CollectConfig, Option<&FeedbackResidual>),
     levels: &[f64],
     episode: u32,
 ) -> Result<Vec<TransitionRecord>, CollectError> {
@@ -494,6 +506,7 @@ fn run_episode<E: Env<Info = StepInfo>>(
         steps_per_episode: collect.steps_per_episode,
         hold_steps: collect.action_hold_steps,
         held: Vec::new(),
+        baseline: baseline.cloned(),
         records: Vec::with_capacity(collect.steps_per_episode.min(4096)),
     };
     match control::run_episode(
@@ -530,6 +543,69 @@ mod tests {
             assert!((l[k] - (-0.1 + 0.02 * k as f64)).abs() < 1e-15);
         }
         assert_eq!(action_levels(2, 0.1), vec![-0.1, 0.1]);
+    }
+
+    /// On a baseline the robot gets the baseline's action plus the drawn one, and the
+    /// record holds the drawn one; without one, the drawn one is applied and recorded.
+    #[test]
+    fn residual_collection_applies_the_baseline_and_records_the_draw() {
+        use crate::control::feedback::{FeedbackGains, ANKLE_PITCH};
+        use crate::control::residual::ResidualSpec;
+        use crate::task::config::TaskConfig;
+        use crate::task::Foot;
+        let spec = ResidualSpec {
+            gains: FeedbackGains {
+                pitch_rad_per_m_step: 1.0,
+                roll_rad_per_m_step: 0.0,
+            },
+            max_offset_rad: 0.1,
+        };
+        let info = StepInfo {
+            physical_single_support: true,
+            measured_cop_m: [0.05, 0.0],
+            desired_cop_m: [0.02, 0.0],
+            ..StepInfo::standing(Foot::Left)
+        };
+        for baseline in [
+            None,
+            Some(FeedbackResidual::new(spec, &TaskConfig::default())),
+        ] {
+            let on_baseline = baseline.is_some();
+            let mut c = RandomLevels {
+                levels: action_levels(5, 0.02),
+                action_dim: 10,
+                rng: seeding::rng_for(1, &[]),
+                episode: 0,
+                steps_per_episode: 10,
+                hold_steps: 1,
+                held: Vec::new(),
+                baseline,
+                records: Vec::new(),
+            };
+            c.begin_episode();
+            let applied = c.act(&[0.0; 12], &info).unwrap();
+            let step = Step {
+                observation: vec![0.0; 12],
+                reward: 0.0,
+                terminated: false,
+                truncated: false,
+                info: info.clone(),
+            };
+            c.learn(&[0.0; 12], &applied, &step).unwrap();
+            let recorded = &c.records[0].action;
+            for k in 0..10 {
+                // The baseline integrates 3 cm of error at 1 rad/m: 0.03 rad on the ankles.
+                let base = if on_baseline && ANKLE_PITCH.contains(&k) {
+                    0.03
+                } else {
+                    0.0
+                };
+                assert!(
+                    (applied[k] - (recorded[k] + base)).abs() < 1e-12,
+                    "joint {k}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -73,9 +73,40 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
         });
     };
     let make_env = || config.env_spec().make(platform);
+    let baseline = match c.residual_on_feedback {
+        false => None,
+        true => {
+            let name = c.stage.name();
+            let gains = config.feedback.gains(name).ok_or_else(|| {
+                super::UsageError::Invalid(format!(
+                    "collect.residual_on_feedback: no gains named {name:?} in [feedback.gains] \
+                     (have: {}); add them or set it to false",
+                    config.feedback.gain_names().join(", ")
+                ))
+            })?;
+            let spec = crate::control::residual::ResidualSpec {
+                gains,
+                max_offset_rad: config.feedback.max_offset_rad,
+            };
+            Some(crate::control::residual::FeedbackResidual::new(
+                spec,
+                &config.task,
+            ))
+        }
+    };
     let summary = ctx
         .pool()?
-        .install(|| collect_dataset(make_env, config.seed, c, &meta, &path, &on_episode))
+        .install(|| {
+            collect_dataset(
+                make_env,
+                config.seed,
+                c,
+                baseline.as_ref(),
+                &meta,
+                &path,
+                &on_episode,
+            )
+        })
         .with_context(|| format!("collect on the {} platform ({platform})", c.stage))?;
     let wall_s = progress.elapsed().as_secs_f64();
     progress.finish(&format!(
