@@ -5,6 +5,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::artifact::DATASET_FILE;
 use crate::collect::{collect_dataset, CollectSummary, EpisodeReport};
+use crate::control::residual::{FeedbackResidual, ResidualSpec};
 use crate::dataset::DatasetMeta;
 use crate::progress::{Progress, ProgressMode};
 use crate::task::Stage;
@@ -76,22 +77,13 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
     let baseline = match c.residual_on_feedback {
         false => None,
         true => {
-            let name = c.stage.name();
-            let gains = config.feedback.gains(name).ok_or_else(|| {
-                super::UsageError::Invalid(format!(
-                    "collect.residual_on_feedback: no gains named {name:?} in [feedback.gains] \
-                     (have: {}); add them or set it to false",
-                    config.feedback.gain_names().join(", ")
-                ))
-            })?;
-            let spec = crate::control::residual::ResidualSpec {
-                gains,
-                max_offset_rad: config.feedback.max_offset_rad,
-            };
-            Some(crate::control::residual::FeedbackResidual::new(
-                spec,
-                &config.task,
-            ))
+            let spec =
+                ResidualSpec::from_config(&config.feedback, c.stage.name()).map_err(|e| {
+                    super::UsageError::Invalid(format!(
+                        "collect.residual_on_feedback: {e}; add them or set it to false"
+                    ))
+                })?;
+            Some(FeedbackResidual::new(spec, &config.task))
         }
     };
     let summary = ctx

@@ -11,7 +11,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::feedback::{FeedbackController, FeedbackGains};
+use super::feedback::{FeedbackConfig, FeedbackController, FeedbackGains};
 use super::{ControlError, Controller};
 use crate::task::config::TaskConfig;
 use crate::task::{StepInfo, ACTION_BOUND_RAD};
@@ -28,6 +28,20 @@ pub struct ResidualSpec {
 }
 
 impl ResidualSpec {
+    /// The baseline of `[feedback.gains.<name>]` (a stage's name), or what is missing.
+    pub fn from_config(feedback: &FeedbackConfig, name: &str) -> Result<ResidualSpec, String> {
+        let gains = feedback.gains(name).ok_or_else(|| {
+            format!(
+                "no gains named {name:?} in [feedback.gains] (have: {})",
+                feedback.gain_names().join(", ")
+            )
+        })?;
+        Ok(ResidualSpec {
+            gains,
+            max_offset_rad: feedback.max_offset_rad,
+        })
+    }
+
     pub fn to_meta(&self) -> String {
         serde_json::to_string(self).expect("plain numbers serialise")
     }

@@ -203,23 +203,14 @@ impl<'a> TrialControllers<'a> {
 
 /// The stage's `feedback` gains as the learners' baseline.
 pub fn residual_spec(job: &TrainJob) -> Result<ResidualSpec, TrainError> {
-    let name = job.stage.name();
-    let gains = job
-        .feedback
-        .gains(name)
-        .ok_or_else(|| TrainError::FeedbackGains {
+    ResidualSpec::from_config(job.feedback, job.stage.name()).map_err(|message| {
+        TrainError::FeedbackGains {
             stage: job.stage,
             error: crate::control::ControllerLoadError::Invalid {
                 name: "train.residual_on_feedback".into(),
-                message: format!(
-                    "no gains named {name:?} in [feedback.gains] (have: {})",
-                    job.feedback.gain_names().join(", ")
-                ),
+                message,
             },
-        })?;
-    Ok(ResidualSpec {
-        gains,
-        max_offset_rad: job.feedback.max_offset_rad,
+        }
     })
 }
 

@@ -38,6 +38,11 @@ pub fn learning_curves(
     let cm = |v: &[f64]| v.iter().map(|v| v * 100.0).collect::<Vec<_>>();
     let mut series = Vec::new();
     let mut faint = Vec::new();
+    let last_x = curves
+        .iter()
+        .flat_map(|c| c.evaluation.episode.iter().chain(&c.training.episode))
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max);
     for c in curves.iter().filter(|c| c.has_data()) {
         let colour = series.len();
         let (main, label) = if c.evaluation.episode.is_empty() {
@@ -45,13 +50,23 @@ pub fn learning_curves(
         } else {
             (&c.evaluation, "greedy evaluation")
         };
-        series.push(plot::BandSeries {
+        let mut band = plot::BandSeries {
             name: format!("{} ({} trials, {label})", c.method, c.trials),
             x: main.episode.clone(),
             y: cm(&main.mean),
             low: cm(&main.min),
             high: cm(&main.max),
-        });
+        };
+        // A method that learns nothing, evaluated over fewer episodes than the others,
+        // holds its last level to the end of the figure.
+        if !c.method.learns() && band.x.last().is_some_and(|&x| x < last_x) {
+            band.x.push(last_x);
+            for v in [&mut band.y, &mut band.low, &mut band.high] {
+                let last = *v.last().expect("as long as x");
+                v.push(last);
+            }
+        }
+        series.push(band);
         if !c.evaluation.episode.is_empty() && !c.training.episode.is_empty() {
             faint.push((
                 colour,
