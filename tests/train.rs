@@ -253,10 +253,10 @@ fn an_interrupted_residual_run_resumed_gives_the_bits_of_an_uninterrupted_one() 
     let dir = resumed_equals_whole(&["train.residual_on_feedback=true"]);
     let (_, meta) = naohrl::nn::Actor::load_with_meta(
         &dir.join("run/train/downhill/ddpg/policy.safetensors"),
-        naohrl::control::residual::RESIDUAL_META,
+        &[naohrl::control::residual::RESIDUAL_META],
     )
     .unwrap();
-    assert!(meta.unwrap().contains("pitch_rad_per_m_step"));
+    assert!(meta[0].as_deref().unwrap().contains("pitch_rad_per_m_step"));
 }
 
 /// Runs a 2-trial ddpg job whole and interrupted-then-resumed with `sets`, checks they

@@ -115,10 +115,7 @@ fn setup(ctx: &super::Ctx) -> anyhow::Result<Setup> {
         action_range_rad: RANGE_RAD,
         ..ctx.config.hgp.clone()
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .context("one-thread pool")?;
+    let pool = one_thread_pool()?;
     let mut rng = rng_for(seed, &[stream::BENCH, 0x4847]);
     let data = synthetic(700, &mut rng);
     let start = Instant::now();
@@ -134,16 +131,7 @@ fn setup(ctx: &super::Ctx) -> anyhow::Result<Setup> {
     );
     // On-line transitions as a trial adds them, until D2 holds its cap.
     let online = synthetic(config.max_online_points, &mut rng);
-    let start = Instant::now();
-    pool.install(|| -> anyhow::Result<()> {
-        for i in 0..online.len() {
-            controller.observe(online.state(i), online.action(i), online.next_state(i))?;
-        }
-        controller.refit()?;
-        Ok(())
-    })?;
-    let online_s = start.elapsed().as_secs_f64();
-    let (refit_s, hyper_s) = pool.install(|| time_learning(&controller))?;
+    let (online_s, refit_s, hyper_s) = learn_online(&pool, &mut controller, &online, online.len())?;
     let states = (0..STATES)
         .map(|i| {
             let foot = if i % 2 == 0 { Foot::Left } else { Foot::Right };
@@ -169,10 +157,7 @@ fn setup_from_run(ctx: &super::Ctx) -> anyhow::Result<Setup> {
     let seed = ctx.config.seed;
     let dir = ctx.require(crate::artifact::HGP_DIR, "naohrl fit-hgp")?;
     let data_path = ctx.require(crate::artifact::DATASET_FILE, "naohrl collect")?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .context("one-thread pool")?;
+    let pool = one_thread_pool()?;
     let start = Instant::now();
     let loaded =
         crate::hgp::artifact::load(&dir).with_context(|| format!("loading {}", dir.display()))?;
@@ -189,16 +174,7 @@ fn setup_from_run(ctx: &super::Ctx) -> anyhow::Result<Setup> {
         data.action_dim
     );
     let online = config.max_online_points.min(data.len() / 2);
-    let start = Instant::now();
-    pool.install(|| -> anyhow::Result<()> {
-        for i in 0..online {
-            controller.observe(data.state(i), data.action(i), data.next_state(i))?;
-        }
-        controller.refit()?;
-        Ok(())
-    })?;
-    let online_s = start.elapsed().as_secs_f64();
-    let (refit_s, hyper_s) = pool.install(|| time_learning(&controller))?;
+    let (online_s, refit_s, hyper_s) = learn_online(&pool, &mut controller, &data, online)?;
     let rest = data.len() - online;
     anyhow::ensure!(
         rest >= 2 * STATES,
@@ -222,6 +198,34 @@ fn setup_from_run(ctx: &super::Ctx) -> anyhow::Result<Setup> {
         refit_s,
         hyper_s,
     })
+}
+
+fn one_thread_pool() -> anyhow::Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .context("one-thread pool")
+}
+
+/// Adds the first `count` transitions of `data` as on-line points and refits, as a trial
+/// does, on `pool`: the time it took, then what a refactor and a hyperparameter refit take.
+fn learn_online(
+    pool: &rayon::ThreadPool,
+    controller: &mut ModelBasedController,
+    data: &Transitions,
+    count: usize,
+) -> anyhow::Result<(f64, f64, f64)> {
+    let start = Instant::now();
+    pool.install(|| -> anyhow::Result<()> {
+        for i in 0..count {
+            controller.observe(data.state(i), data.action(i), data.next_state(i))?;
+        }
+        controller.refit()?;
+        Ok(())
+    })?;
+    let online_s = start.elapsed().as_secs_f64();
+    let (refit_s, hyper_s) = pool.install(|| time_learning(controller))?;
+    Ok((online_s, refit_s, hyper_s))
 }
 
 /// What learning adds per step (s): a refactor every `refit_every` transitions and a

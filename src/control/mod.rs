@@ -268,12 +268,11 @@ impl PolicyController {
             message,
         };
         let (actor, meta) =
-            Actor::load_with_meta(path, inputs::EXTRAS_META).map_err(|e| invalid(e.to_string()))?;
-        let inputs = LearnerInputs::from_meta(meta.as_deref())
+            Actor::load_with_meta(path, &[inputs::EXTRAS_META, residual::RESIDUAL_META])
+                .map_err(|e| invalid(e.to_string()))?;
+        let inputs = LearnerInputs::from_meta(meta[0].as_deref())
             .map_err(|e| invalid(format!("{}: {e}", path.display())))?;
-        let (_, residual_meta) = Actor::load_with_meta(path, residual::RESIDUAL_META)
-            .map_err(|e| invalid(e.to_string()))?;
-        let residual = residual::ResidualSpec::from_meta(residual_meta.as_deref())
+        let residual = residual::ResidualSpec::from_meta(meta[1].as_deref())
             .map_err(|e| invalid(format!("{}: {e}", path.display())))?
             .map(|spec| residual::FeedbackResidual::new(spec, task));
         actor

@@ -333,13 +333,19 @@ impl Actor<f32> {
         Self::read_from(&r, "")
     }
 
-    /// Reads an actor file, unchecked, with the metadata value under `key` if present.
-    pub fn load_with_meta(path: &Path, key: &str) -> Result<(Self, Option<String>), NnError> {
+    /// Reads an actor file once, unchecked, with the metadata value under each of `keys`
+    /// (in order; `None` where absent).
+    pub fn load_with_meta(
+        path: &Path,
+        keys: &[&str],
+    ) -> Result<(Self, Vec<Option<String>>), NnError> {
         let bytes = crate::artifact::read_bytes(path)?;
         let source = path.display().to_string();
-        let meta = TensorReader::parse(&bytes, &source)?
-            .meta_opt(key)
-            .map(str::to_string);
+        let reader = TensorReader::parse(&bytes, &source)?;
+        let meta = keys
+            .iter()
+            .map(|k| reader.meta_opt(k).map(str::to_string))
+            .collect();
         Ok((Self::from_bytes(&bytes, &source)?, meta))
     }
 

@@ -577,7 +577,7 @@ mod tests {
     use crate::sim::config::{GaitConfig, SimConfig};
     use crate::sim::PlatformSpec;
     use crate::task::config::TaskConfig;
-    use crate::task::{BalanceEnv, ACTION_DIM, STATE_DIM};
+    use crate::task::{BalanceEnv, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
 
     #[test]
     fn ddpg_learns_on_the_state_and_its_extras_and_transitions_chain() {
@@ -675,33 +675,49 @@ mod tests {
         };
         let mut c = DdpgController::new("test", agent, LearnerInputs::state_only())
             .on_baseline(Some(FeedbackResidual::new(spec, &task)));
-        // What the environment got: the offsets it holds after each step (per-step mode:
-        // the applied action).
-        struct Applied(Vec<Vec<f64>>);
-        impl StepObserver<BalanceEnv> for Applied {
-            fn on_step(&mut self, _env: &BalanceEnv, info: &StepInfo) -> Result<(), ControlError> {
-                self.0.push(info.offset_rad.to_vec());
+        // What the environment got (the offsets it holds after each step; per-step mode:
+        // the applied action), and a second baseline fed the same diagnostics in the same
+        // order as the controller's: its action before each step.
+        struct Applied {
+            held: Vec<Vec<f64>>,
+            base: FeedbackResidual,
+            base_actions: Vec<Vec<f64>>,
+        }
+        impl Applied {
+            fn base_for(&mut self, info: &StepInfo) -> Result<(), ControlError> {
+                let a = self.base.compose(&[], info, &[0.0; ACTION_DIM])?;
+                self.base_actions.push(a);
                 Ok(())
             }
         }
-        let mut applied = Applied(Vec::new());
+        impl StepObserver<BalanceEnv> for Applied {
+            fn on_reset(&mut self, env: &BalanceEnv) -> Result<(), ControlError> {
+                self.base.begin_episode();
+                self.base_for(env.info())
+            }
+            fn on_step(&mut self, _env: &BalanceEnv, info: &StepInfo) -> Result<(), ControlError> {
+                self.held.push(info.offset_rad.to_vec());
+                self.base_for(info)
+            }
+        }
+        let mut applied = Applied {
+            held: Vec::new(),
+            base: FeedbackResidual::new(spec, &task),
+            base_actions: Vec::new(),
+        };
         let stats = run_episode(&mut env, &mut c, 21, 150, &mut applied).unwrap();
         assert_eq!(stats.steps, 150);
         let replay = c.agent.replay();
         assert_eq!(replay.len(), 150);
         let mut moved = false;
-        for (i, a) in applied.0.iter().enumerate() {
+        for (i, a) in applied.held.iter().enumerate() {
             let own = replay.action(i).unwrap();
-            for (k, (&applied_k, &own_k)) in a.iter().zip(own).enumerate() {
-                if ANKLE_PITCH.contains(&k) {
-                    moved |= (applied_k - own_k as f64).abs() > 1e-6;
-                } else {
-                    // Off the ankles the baseline adds nothing (f32 storage of the residual).
-                    assert!(
-                        (applied_k - own_k as f64).abs() < 1e-6,
-                        "step {i} joint {k}"
-                    );
-                }
+            let base = &applied.base_actions[i];
+            for k in 0..ACTION_DIM {
+                // Applied = baseline + own (stored as f32), within the bound.
+                let want = (base[k] + own[k] as f64).clamp(-ACTION_BOUND_RAD, ACTION_BOUND_RAD);
+                assert!((a[k] - want).abs() < 1e-6, "step {i} joint {k}");
+                moved |= ANKLE_PITCH.contains(&k) && base[k] != 0.0;
             }
         }
         assert!(moved, "the baseline integrated a CoP error on the ankles");
