@@ -383,6 +383,35 @@ impl Ddpg {
         Ok(())
     }
 
+    /// Stores one step of an episode collected elsewhere as [`Self::observe`] stores it
+    /// (into `ddpg.n_step` transitions), without counting it as an environment step or
+    /// updating. Call [`Self::end_episode`] where the collected episode ends without a
+    /// terminal state.
+    pub fn store_step(
+        &mut self,
+        obs: &[f64],
+        action: &[f64],
+        reward: f64,
+        next_obs: &[f64],
+        terminated: bool,
+    ) -> Result<(), RlError> {
+        if self.config.n_step == 1 {
+            return self.store(obs, action, reward, next_obs, terminated);
+        }
+        self.check_transition(obs, action, reward, next_obs)?;
+        self.pending
+            .steps
+            .push_back((obs.to_vec(), action.to_vec(), reward));
+        self.pending.next_obs.clear();
+        self.pending.next_obs.extend_from_slice(next_obs);
+        if terminated {
+            self.store_pending(true);
+        } else if self.pending.steps.len() == self.config.n_step {
+            self.store_oldest_pending(false);
+        }
+        Ok(())
+    }
+
     /// Stores a transition and runs `updates_per_step` updates once `learning_starts`
     /// transitions are stored. Returns the last update's losses, if any ran.
     pub fn observe(
@@ -393,21 +422,7 @@ impl Ddpg {
         next_obs: &[f64],
         terminated: bool,
     ) -> Result<Option<UpdateStats>, RlError> {
-        if self.config.n_step == 1 {
-            self.store(obs, action, reward, next_obs, terminated)?;
-        } else {
-            self.check_transition(obs, action, reward, next_obs)?;
-            self.pending
-                .steps
-                .push_back((obs.to_vec(), action.to_vec(), reward));
-            self.pending.next_obs.clear();
-            self.pending.next_obs.extend_from_slice(next_obs);
-            if terminated {
-                self.store_pending(true);
-            } else if self.pending.steps.len() == self.config.n_step {
-                self.store_oldest_pending(false);
-            }
-        }
+        self.store_step(obs, action, reward, next_obs, terminated)?;
         self.env_steps += 1;
         if self.replay.len() < self.config.learning_starts {
             return Ok(None);

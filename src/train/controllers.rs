@@ -39,19 +39,33 @@ pub fn default_normalizer(
     Normalizer::new(&mean, &std)
 }
 
-/// Stores every transition of `t` in the agent's replay buffer (in dataset order; the
-/// buffer keeps the newest when it is smaller).
+/// Stores the transitions of `t` in the agent's replay buffer episode by episode, as the
+/// agent stores its own steps (`ddpg.n_step` returns within an episode, never across two),
+/// in dataset order; the buffer keeps the newest when it is smaller.
 pub fn prefill_replay(agent: &mut Ddpg, t: &Transitions) -> Result<(), RlError> {
     for i in 0..t.len() {
-        agent.store(
+        agent.store_step(
             t.state(i),
             t.action(i),
             t.rewards[i],
             t.next_state(i),
             t.terminated[i],
         )?;
+        let episode_ends = t.truncated[i] || t.episode.get(i + 1) != Some(&t.episode[i]);
+        if episode_ends {
+            agent.end_episode();
+        }
     }
     Ok(())
+}
+
+/// Whether a dataset's random actions were residuals on the feedback baseline
+/// (`collect.residual_on_feedback` of the config it records; absent: false).
+fn collected_on_feedback(config_toml: &str) -> bool {
+    toml::from_str::<toml::Table>(config_toml)
+        .ok()
+        .and_then(|t| t.get("collect")?.get("residual_on_feedback")?.as_bool())
+        .unwrap_or(false)
 }
 
 /// Fails with the command that makes `path` if it is missing.
@@ -89,9 +103,21 @@ impl<'a> TrialControllers<'a> {
                 let actor = pretrained_actor(job)?;
                 let prefill = if job.train.hrl_prefill_replay {
                     let path = require(job.run_dir.join(DATASET_FILE), "naohrl collect")?;
-                    let t = crate::dataset::read_transitions(&path)
-                        .map_err(|error| TrainError::Dataset { path, error })?;
-                    Some(t)
+                    let d = crate::dataset::read_dataset(&path).map_err(|error| {
+                        TrainError::Dataset {
+                            path: path.clone(),
+                            error,
+                        }
+                    })?;
+                    let collected_residual = collected_on_feedback(&d.meta.config_toml);
+                    if collected_residual != job.train.residual_on_feedback {
+                        return Err(TrainError::PrefillActions {
+                            path,
+                            collected_residual,
+                            train_residual: job.train.residual_on_feedback,
+                        });
+                    }
+                    Some(d.transitions)
                 } else {
                     None
                 };
@@ -231,4 +257,91 @@ fn pretrained_actor(job: &TrainJob) -> Result<Actor<f32>, TrainError> {
     actor
         .with_extra_inputs(&mean, &std)
         .map_err(TrainError::ActorExtras)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::Normalizer;
+    use crate::seeding::rng_for;
+    use crate::task::Foot;
+
+    /// Two collected episodes: 4 steps cut by the step limit, then 3 steps ending in a fall.
+    fn two_episodes() -> Transitions {
+        let mut t = Transitions {
+            state_dim: 1,
+            action_dim: 1,
+            ..Default::default()
+        };
+        let steps = [(0, 0, false), (0, 1, false), (0, 2, false), (0, 3, false)]
+            .into_iter()
+            .chain([(1, 0, false), (1, 1, false), (1, 2, true)]);
+        for (k, (episode, step, fell)) in steps.enumerate() {
+            t.states.push(k as f64);
+            t.actions.push(0.01 * k as f64);
+            t.next_states.push(k as f64 + 0.5);
+            t.rewards.push(10.0_f64.powi(k as i32));
+            t.terminated.push(fell);
+            t.truncated.push(episode == 0 && step == 3);
+            t.episode.push(episode);
+            t.step.push(step);
+            t.time_s.push(0.02 * step as f64);
+            t.platform_pitch_rad.push(0.0);
+            t.support_foot.push(Foot::Left);
+        }
+        t
+    }
+
+    #[test]
+    fn a_prefilled_buffer_holds_n_step_returns_within_each_episode() {
+        let config = DdpgConfig {
+            actor_hidden: vec![4],
+            critic_hidden: vec![4],
+            n_step: 3,
+            gamma: 0.5,
+            ..DdpgConfig::default()
+        };
+        let mut agent =
+            Ddpg::new(config, Normalizer::identity(1), 1, 0.1, rng_for(1, &[])).unwrap();
+        prefill_replay(&mut agent, &two_episodes()).unwrap();
+        let replay = agent.replay();
+        assert_eq!(
+            (replay.len(), agent.pending_steps(), agent.env_steps()),
+            (7, 0, 0)
+        );
+        // Slot order is storage order; step k's reward is 10^k, γ = 0.5.
+        let r = |k: i32| 10.0_f64.powi(k);
+        let expected = [
+            // (first step, reward, terminated, horizon, last next state)
+            (0, r(0) + 0.5 * r(1) + 0.25 * r(2), false, 3, 2.5),
+            (1, r(1) + 0.5 * r(2) + 0.25 * r(3), false, 3, 3.5),
+            // The cut episode's last steps end at its own last state, not the next episode's.
+            (2, r(2) + 0.5 * r(3), false, 2, 3.5),
+            (3, r(3), false, 1, 3.5),
+            // The fall's episode: every pending step is terminal.
+            (4, r(4) + 0.5 * r(5) + 0.25 * r(6), true, 3, 6.5),
+            (5, r(5) + 0.5 * r(6), true, 2, 6.5),
+            (6, r(6), true, 1, 6.5),
+        ];
+        for (slot, &(first, ret, terminated, horizon, last)) in expected.iter().enumerate() {
+            let (obs, next) = replay.observations(slot).unwrap();
+            let (reward, term, h) = replay.outcome(slot).unwrap();
+            assert_eq!(obs[0], first as f32, "slot {slot}");
+            assert_eq!(next[0], last as f32, "slot {slot}");
+            assert!(
+                (f64::from(reward) - ret).abs() < 1e-3 * ret,
+                "slot {slot}: {reward}"
+            );
+            assert_eq!((term, h), (terminated, horizon), "slot {slot}");
+        }
+    }
+
+    #[test]
+    fn the_dataset_config_says_whether_its_actions_are_residuals() {
+        assert!(collected_on_feedback("[collect]\nresidual_on_feedback = true\n"));
+        assert!(!collected_on_feedback("[collect]\nresidual_on_feedback = false\n"));
+        // Written before the key existed, or not a config at all: plain actions.
+        assert!(!collected_on_feedback("[collect]\nepisodes = 3\n"));
+        assert!(!collected_on_feedback("not = [toml"));
+    }
 }
