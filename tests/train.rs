@@ -248,6 +248,7 @@ fn an_interrupted_run_resumed_gives_the_bits_of_an_uninterrupted_one() {
 
 /// The same for a learner on the feedback baseline (its integrator restarts every
 /// episode, so the checkpoint needs nothing more); its policy file names the baseline.
+/// (The embedded default sets the key too; here it is set whatever the default.)
 #[test]
 fn an_interrupted_residual_run_resumed_gives_the_bits_of_an_uninterrupted_one() {
     let dir = resumed_equals_whole(&["train.residual_on_feedback=true"]);
@@ -257,6 +258,24 @@ fn an_interrupted_residual_run_resumed_gives_the_bits_of_an_uninterrupted_one() 
     )
     .unwrap();
     assert!(meta[0].as_deref().unwrap().contains("pitch_rad_per_m_step"));
+    // Its checkpoints are refused by a run whose learners act alone.
+    let out = train_with(
+        &dir,
+        &["train.residual_on_feedback=false"],
+        &[
+            "--resume",
+            "--stage",
+            "downhill",
+            "--method",
+            "ddpg",
+            "--episodes",
+            "4",
+            "--trials",
+            "2",
+        ],
+    );
+    assert_eq!(out.status, 2, "{}", out.stderr);
+    assert!(out.stderr.contains("another config"), "{}", out.stderr);
 }
 
 /// Runs a 2-trial ddpg job whole and interrupted-then-resumed with `sets`, checks they

@@ -164,6 +164,9 @@ impl<'a> TrialControllers<'a> {
         })?;
         if let Some(t) = &self.prefill {
             prefill_replay(&mut agent, t).map_err(TrainError::Prefill)?;
+            for _ in 0..self.job.train.hrl_offline_updates {
+                agent.update().map_err(TrainError::Prefill)?;
+            }
         }
         Ok(agent)
     }
@@ -338,8 +341,12 @@ mod tests {
 
     #[test]
     fn the_dataset_config_says_whether_its_actions_are_residuals() {
-        assert!(collected_on_feedback("[collect]\nresidual_on_feedback = true\n"));
-        assert!(!collected_on_feedback("[collect]\nresidual_on_feedback = false\n"));
+        assert!(collected_on_feedback(
+            "[collect]\nresidual_on_feedback = true\n"
+        ));
+        assert!(!collected_on_feedback(
+            "[collect]\nresidual_on_feedback = false\n"
+        ));
         // Written before the key existed, or not a config at all: plain actions.
         assert!(!collected_on_feedback("[collect]\nepisodes = 3\n"));
         assert!(!collected_on_feedback("not = [toml"));

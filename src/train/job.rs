@@ -151,6 +151,12 @@ impl<'a> TrainJob<'a> {
         if !t.observation_extras.is_empty() {
             text["observation_extras"] = t.learner_inputs().to_meta().into();
         }
+        if t.residual_on_feedback {
+            text["residual_on_feedback"] = true.into();
+        }
+        if t.hrl_offline_updates > 0 {
+            text["hrl_offline_updates"] = t.hrl_offline_updates.into();
+        }
         crate::stamp::hash_parts(&[text.to_string()])
     }
 }
