@@ -169,6 +169,23 @@ impl Config {
         self.feedback.validate()?;
         self.robustness.validate()?;
         self.run.validate()?;
+        if self.collect.residual_on_feedback {
+            // The model of residual actions predicts under the baseline; the model-based
+            // controller acts alone on the gait (refused again when it loads the model).
+            for (key, list) in [
+                ("train.methods", &self.train.methods),
+                ("robustness.controllers", &self.robustness.controllers),
+            ] {
+                if list.iter().any(|m| m == "model-based") {
+                    return Err(ConfigError::invalid(
+                        key,
+                        "lists model-based, whose model collect.residual_on_feedback = true \
+                         fits on residual actions, while it acts alone on the gait: leave it \
+                         out, or collect with collect.residual_on_feedback = false",
+                    ));
+                }
+            }
+        }
         Ok(())
     }
 
@@ -285,6 +302,37 @@ mod tests {
             crate::rl::ddpg_config::DEFAULT_ACTION_BOUND_RAD,
             crate::task::ACTION_BOUND_RAD
         );
+    }
+
+    #[test]
+    fn a_model_of_residual_actions_leaves_the_model_based_controller_out() {
+        let err = Config::load(None, &["collect.residual_on_feedback=true".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("train.methods") && err.contains("model-based"),
+            "{err}"
+        );
+        let without = |key: &str| format!("{key}=[\"hrl\", \"nominal\"]");
+        let err = Config::load(
+            None,
+            &[
+                "collect.residual_on_feedback=true".into(),
+                without("train.methods"),
+            ],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("robustness.controllers"), "{err}");
+        assert!(Config::load(
+            None,
+            &[
+                "collect.residual_on_feedback=true".into(),
+                without("train.methods"),
+                without("robustness.controllers"),
+            ],
+        )
+        .is_ok());
     }
 
     #[test]

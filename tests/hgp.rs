@@ -136,7 +136,7 @@ fn artifact_round_trips_and_the_controller_acts_and_learns() {
     let fit = linear_fit();
     let dir = tempfile::tempdir().unwrap();
     let hgp_dir = dir.path().join("hgp");
-    artifact::save(&hgp_dir, fit, &small_config()).unwrap();
+    artifact::save(&hgp_dir, fit, &small_config(), false).unwrap();
     let loaded = artifact::load(&hgp_dir).unwrap();
     assert_eq!(loaded.table, fit.table);
     // The reloaded layers predict exactly what the fitted ones do.
@@ -187,7 +187,7 @@ fn artifact_round_trips_and_the_controller_acts_and_learns() {
     // searches afresh.
     let mut config = small_config();
     config.decide_every = 3;
-    artifact::save(&hgp_dir, fit, &config).unwrap();
+    artifact::save(&hgp_dir, fit, &config, false).unwrap();
     let mut holding = ModelBasedController::new(artifact::load(&hgp_dir).unwrap(), 3);
     let first = holding.act(&state, Foot::Left);
     let far = vec![0.0; 12];
@@ -219,7 +219,7 @@ fn the_artifact_records_the_cost_horizon_and_one_without_it_has_one_step() {
     };
     let dir = tempfile::tempdir().unwrap();
     let hgp_dir = dir.path().join("hgp");
-    artifact::save(&hgp_dir, &fit, &config).unwrap();
+    artifact::save(&hgp_dir, &fit, &config, false).unwrap();
     let loaded = artifact::load(&hgp_dir).unwrap();
     assert_eq!(loaded.model.cost.horizon_steps, 3);
     assert_eq!(loaded.config.cost_horizon_steps, 3);
@@ -331,7 +331,7 @@ fn the_cost_aims_at_each_support_foots_desired_point_and_the_controller_moves_to
     // A state whose CoP lies 8 mm behind and 4 mm outside the target: the chosen action
     // moves the predicted CoP toward the target, on either foot.
     let dir = tempfile::tempdir().unwrap();
-    artifact::save(&dir.path().join("hgp"), &fit, &small_config()).unwrap();
+    artifact::save(&dir.path().join("hgp"), &fit, &small_config(), false).unwrap();
     for foot in [Foot::Left, Foot::Right] {
         let target = desired_cop_m(foot, [0.0; 2]);
         let outward = if foot == Foot::Left { 0.004 } else { -0.004 };
@@ -771,4 +771,34 @@ fn online_memory_stays_bounded_over_a_long_trial_and_a_checkpoint_resumes_it() {
     let mut r = resumed.unwrap();
     r.begin_episode().unwrap();
     assert_eq!(r.checkpoint(), c.checkpoint());
+}
+
+/// A model of residual actions (collected on the feedback baseline) is refused by the
+/// model-based controller, which acts alone on the gait; older files have plain actions.
+#[test]
+fn the_model_based_controller_refuses_a_model_of_residual_actions() {
+    use naohrl::control::{feedback::FeedbackConfig, ControllerSpec, LoadedController};
+    use naohrl::task::config::TaskConfig;
+    let (fb, task) = (FeedbackConfig::default(), TaskConfig::default());
+    let dir = tempfile::tempdir().unwrap();
+    let hgp_dir = dir.path().join("hgp");
+    let spec = ControllerSpec::Hgp(hgp_dir.clone());
+    artifact::save(&hgp_dir, linear_fit(), &small_config(), true).unwrap();
+    assert!(artifact::load(&hgp_dir).unwrap().meta.residual_actions);
+    let err = LoadedController::load(&spec, 1, &fb, &task)
+        .err()
+        .expect("a model of residual actions is refused")
+        .to_string();
+    assert!(err.contains("collect.residual_on_feedback"), "{err}");
+    // Without the key (a file written before it existed): plain actions, accepted.
+    let path = hgp_dir.join(artifact::MODEL_FILE);
+    let mut json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    json.as_object_mut()
+        .unwrap()
+        .remove("residual_actions")
+        .unwrap();
+    std::fs::write(&path, serde_json::to_vec(&json).unwrap()).unwrap();
+    assert!(!artifact::load(&hgp_dir).unwrap().meta.residual_actions);
+    assert!(LoadedController::load(&spec, 1, &fb, &task).is_ok());
 }

@@ -607,7 +607,7 @@ fn write_tiny_hgp(t: &TestDir) {
         ..Default::default()
     };
     let fit = naohrl::hgp::fit_hgp(&d, &config, [0.0; 2], 3).unwrap();
-    naohrl::hgp::artifact::save(&t.join("run/hgp"), &fit, &config).unwrap();
+    naohrl::hgp::artifact::save(&t.join("run/hgp"), &fit, &config, false).unwrap();
 }
 
 /// The model-based controller learns across a trial's episodes, and its on-line state

@@ -80,8 +80,10 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
     let dir = ctx.path(crate::artifact::HGP_DIR);
     crate::artifact::ensure_dir(if dir.exists() { &dir } else { &ctx.run_dir })?;
     let start = Instant::now();
-    let transitions = crate::dataset::read_transitions(&path)
+    let dataset = crate::dataset::read_dataset(&path)
         .with_context(|| format!("reading {}", path.display()))?;
+    let residual_actions = dataset.meta.residual_actions();
+    let transitions = dataset.transitions;
     let mut hgp_resolved = ctx.config.hgp.clone();
     hgp_resolved.action_range_rad = hgp_resolved.resolve_action_range(&transitions.actions);
     let hgp = &hgp_resolved;
@@ -121,7 +123,8 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
             }
         }
     }
-    artifact::save(&dir, &fit, hgp).with_context(|| format!("writing {}", dir.display()))?;
+    artifact::save(&dir, &fit, hgp, residual_actions)
+        .with_context(|| format!("writing {}", dir.display()))?;
     let wall_s = start.elapsed().as_secs_f64();
     for acc in &fit.holdout {
         ctx.emit(&json!({ "holdout": acc }), || {

@@ -331,12 +331,21 @@ impl HgpController {
     /// Loads an `hgp/` artifact; `seed` names the controller's random stream.
     pub fn load(dir: &std::path::Path, seed: u64) -> Result<Self, ControllerLoadError> {
         let name = format!("hgp:{}", dir.display());
-        let inner = crate::hgp::ModelBasedController::load(dir, seed).map_err(|e| {
-            ControllerLoadError::Invalid {
-                name: name.clone(),
-                message: e.to_string(),
-            }
+        let loaded = crate::hgp::artifact::load(dir).map_err(|e| ControllerLoadError::Invalid {
+            name: name.clone(),
+            message: e.to_string(),
         })?;
+        if loaded.meta.residual_actions {
+            return Err(ControllerLoadError::Invalid {
+                name,
+                message: "its model was fitted on residual actions (collect.residual_on_feedback \
+                          = true), but the model-based controller acts alone on the gait: \
+                          collect with collect.residual_on_feedback = false, or leave \
+                          model-based out of train.methods and robustness.controllers"
+                    .into(),
+            });
+        }
+        let inner = crate::hgp::ModelBasedController::new(loaded, seed);
         Ok(HgpController {
             name,
             inner,

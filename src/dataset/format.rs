@@ -128,6 +128,15 @@ pub struct DatasetMeta {
 }
 
 impl DatasetMeta {
+    /// Whether the random actions were residuals on the feedback baseline
+    /// (`collect.residual_on_feedback` of the config the file records; absent: false).
+    pub fn residual_actions(&self) -> bool {
+        toml::from_str::<toml::Table>(&self.config_toml)
+            .ok()
+            .and_then(|t| t.get("collect")?.get("residual_on_feedback")?.as_bool())
+            .unwrap_or(false)
+    }
+
     /// Metadata with this build's version and layout; the caller fills in the run fields.
     pub fn current(
         seed: u64,
@@ -227,6 +236,16 @@ impl DatasetMeta {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_recorded_config_says_whether_the_actions_are_residuals() {
+        let meta = |toml: &str| DatasetMeta::current(7, "uphill", "pitch:7", toml, 11, 3, 50);
+        assert!(meta("[collect]\nresidual_on_feedback = true\n").residual_actions());
+        assert!(!meta("[collect]\nresidual_on_feedback = false\n").residual_actions());
+        // Written before the key existed, or not a config at all: plain actions.
+        assert!(!meta("[collect]\nepisodes = 3\n").residual_actions());
+        assert!(!meta("not = [toml").residual_actions());
+    }
 
     #[test]
     fn metadata_map_round_trips_and_units_follow_the_names() {

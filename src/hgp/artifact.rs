@@ -58,6 +58,11 @@ pub struct ModelJson {
     pub holdout: Vec<OutputAccuracy>,
     pub layer1_reports: Vec<FitReport>,
     pub layer2_reports: Vec<FitReport>,
+    /// The dataset's actions were residuals on the feedback baseline
+    /// (`collect.residual_on_feedback`): the model predicts what a residual does under the
+    /// baseline, not what an action does alone. Absent in older files: false.
+    #[serde(default)]
+    pub residual_actions: bool,
 }
 
 /// What [`load`] returns.
@@ -89,8 +94,14 @@ fn matrix_array(name: &str, m: &Mat<f64>) -> NamedArray {
     )
 }
 
-/// Writes `dir/` (created if needed).
-pub fn save(dir: &Path, fit: &HgpFit, config: &HgpConfig) -> Result<(), HgpError> {
+/// Writes `dir/` (created if needed); `residual_actions`: the dataset's actions were
+/// residuals on the feedback baseline ([`ModelJson::residual_actions`]).
+pub fn save(
+    dir: &Path,
+    fit: &HgpFit,
+    config: &HgpConfig,
+    residual_actions: bool,
+) -> Result<(), HgpError> {
     crate::artifact::ensure_dir(dir)?;
     let m = &fit.model;
     let mut arrays = m.layer1.to_arrays("layer1.");
@@ -140,6 +151,7 @@ pub fn save(dir: &Path, fit: &HgpFit, config: &HgpConfig) -> Result<(), HgpError
         holdout: fit.holdout.clone(),
         layer1_reports: fit.layer1_reports.clone(),
         layer2_reports: fit.layer2_reports.clone(),
+        residual_actions,
     };
     let json = serde_json::to_vec_pretty(&meta).map_err(|e| artifact_err(dir, e.to_string()))?;
     crate::artifact::write_bytes_atomic(&dir.join(MODEL_FILE), &json)?;

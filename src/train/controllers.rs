@@ -59,15 +59,6 @@ pub fn prefill_replay(agent: &mut Ddpg, t: &Transitions) -> Result<(), RlError> 
     Ok(())
 }
 
-/// Whether a dataset's random actions were residuals on the feedback baseline
-/// (`collect.residual_on_feedback` of the config it records; absent: false).
-fn collected_on_feedback(config_toml: &str) -> bool {
-    toml::from_str::<toml::Table>(config_toml)
-        .ok()
-        .and_then(|t| t.get("collect")?.get("residual_on_feedback")?.as_bool())
-        .unwrap_or(false)
-}
-
 /// Fails with the command that makes `path` if it is missing.
 pub(super) fn require(path: PathBuf, make_with: &'static str) -> Result<PathBuf, TrainError> {
     if path.exists() {
@@ -109,7 +100,7 @@ impl<'a> TrialControllers<'a> {
                             error,
                         }
                     })?;
-                    let collected_residual = collected_on_feedback(&d.meta.config_toml);
+                    let collected_residual = d.meta.residual_actions();
                     if collected_residual != job.train.residual_on_feedback {
                         return Err(TrainError::PrefillActions {
                             path,
@@ -337,18 +328,5 @@ mod tests {
             );
             assert_eq!((term, h), (terminated, horizon), "slot {slot}");
         }
-    }
-
-    #[test]
-    fn the_dataset_config_says_whether_its_actions_are_residuals() {
-        assert!(collected_on_feedback(
-            "[collect]\nresidual_on_feedback = true\n"
-        ));
-        assert!(!collected_on_feedback(
-            "[collect]\nresidual_on_feedback = false\n"
-        ));
-        // Written before the key existed, or not a config at all: plain actions.
-        assert!(!collected_on_feedback("[collect]\nepisodes = 3\n"));
-        assert!(!collected_on_feedback("not = [toml"));
     }
 }
