@@ -351,7 +351,14 @@ mod shipped_configs {
 
     #[test]
     fn every_shipped_config_is_valid() {
-        for name in ["default", "quick", "paper"] {
+        for name in [
+            "default",
+            "quick",
+            "paper",
+            "all-stages",
+            "long",
+            "held-prior",
+        ] {
             let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("configs/{name}.toml"));
             let config = Config::load(Some(&path), &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
             assert_eq!(config.name, name);
