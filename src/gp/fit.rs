@@ -15,7 +15,10 @@
 //! at 1419.45 in 6.3 s, the converged optimum (1e-9 nats per point, from the warm start,
 //! without it, or from [`default_init`]) is 1419.52 — and all of them predict the held-out
 //! points equally well (RMSE 0.1222·std(y)): the last nat is not worth the time, so the
-//! default is 1.
+//! default is 1. Nor is the optimiser what separates that figure from GPyTorch's 0.1195
+//! (exact Cholesky, L-BFGS, ℓ started at 5): the converged optimum predicts at 0.1222 with
+//! the targets centred too (LML 1419.55), and started where GPyTorch starts (ℓ = 5,
+//! σ_f² = σ_n² = 0.693) L-BFGS ends in a worse basin (LML 368, RMSE 0.22).
 //!
 //! | option | default | meaning (normalised units: inputs and targets have unit variance) |
 //! |---|---|---|
