@@ -259,21 +259,25 @@ fn an_interrupted_residual_run_resumed_gives_the_bits_of_an_uninterrupted_one() 
     .unwrap();
     assert!(meta[0].as_deref().unwrap().contains("pitch_rad_per_m_step"));
     // Its checkpoints are refused by a run whose learners act alone.
-    let out = train_with(
-        &dir,
-        &["train.residual_on_feedback=false"],
-        &[
-            "--resume",
-            "--stage",
-            "downhill",
-            "--method",
-            "ddpg",
-            "--episodes",
-            "4",
-            "--trials",
-            "2",
-        ],
-    );
+    assert_resume_refused(&dir, &["train.residual_on_feedback=false"], &[]);
+}
+
+/// Resuming `dir`'s 2-trial ddpg checkpoints with `sets` and `extra` arguments is refused
+/// as another config's.
+fn assert_resume_refused(dir: &TestDir, sets: &[&str], extra: &[&str]) {
+    let mut args = vec![
+        "--resume",
+        "--stage",
+        "downhill",
+        "--method",
+        "ddpg",
+        "--episodes",
+        "4",
+        "--trials",
+        "2",
+    ];
+    args.extend(extra);
+    let out = train_with(dir, sets, &args);
     assert_eq!(out.status, 2, "{}", out.stderr);
     assert!(out.stderr.contains("another config"), "{}", out.stderr);
 }
@@ -343,24 +347,7 @@ fn resumed_equals_whole(sets: &[&str]) -> TestDir {
         return parts;
     }
     // Resuming a checkpoint with another config is refused.
-    let out = train(
-        &parts,
-        &[
-            "--resume",
-            "--stage",
-            "downhill",
-            "--method",
-            "ddpg",
-            "--episodes",
-            "4",
-            "--trials",
-            "2",
-            "--seed",
-            "9",
-        ],
-    );
-    assert_eq!(out.status, 2, "{}", out.stderr);
-    assert!(out.stderr.contains("another config"), "{}", out.stderr);
+    assert_resume_refused(&parts, sets, &["--seed", "9"]);
     parts
 }
 
