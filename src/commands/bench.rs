@@ -11,6 +11,9 @@ pub enum BenchTarget {
     Hgp,
     /// One DDPG learning trial, with and without updates.
     Train,
+    /// How well the next CoP change is predicted from the state, its last change and the
+    /// action (exact GPs on the run directory's `dataset.mcap`).
+    CopSkill,
 }
 
 /// Arguments of `naohrl bench`.
@@ -32,7 +35,35 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
         BenchTarget::Hgp => super::bench_hgp::execute(ctx, args.run_model),
         BenchTarget::Nn => super::bench_nn::execute(ctx),
         BenchTarget::Train => super::bench_train::execute(ctx),
+        BenchTarget::CopSkill => cop_skill(ctx),
     }
+}
+
+/// `bench cop-skill`: [`crate::hgp::skill`] for every input set, 2000 training and 2000
+/// held-out transitions of the run's dataset.
+fn cop_skill(ctx: &super::Ctx) -> anyhow::Result<()> {
+    use crate::hgp::skill::{cop_change_skill, SkillInputs};
+    use anyhow::Context;
+    let path = ctx.require(crate::artifact::DATASET_FILE, "naohrl collect")?;
+    let t = crate::dataset::read_transitions(&path)
+        .with_context(|| format!("reading {}", path.display()))?;
+    let pool = ctx.pool()?;
+    for inputs in SkillInputs::ALL {
+        let skills = pool.install(|| cop_change_skill(&t, inputs, 2000, ctx.config.seed))?;
+        for s in skills {
+            ctx.emit(&serde_json::json!({ "bench": "cop_skill", "skill": s }), || {
+                format!(
+                    "CoP {} change from [{}]: held-out RMSE {:.3} cm (no change {:.3} cm), LML {:.1}",
+                    ["x", "y"][s.coordinate],
+                    s.inputs,
+                    100.0 * s.rmse_m,
+                    100.0 * s.rmse_no_change_m,
+                    s.lml
+                )
+            });
+        }
+    }
+    Ok(())
 }
 
 /// CPU time of the calling thread (ns), from `/proc/thread-self/schedstat` (Linux); `None`

@@ -8,6 +8,7 @@
 //! - [`online`]: the controller's capped, diversity-preserving on-line data.
 //! - [`batch`]: the fast evaluation of a batch of candidate actions at one state.
 //! - [`action_table`]: the action table CSV (read by `pretrain`).
+//! - [`skill`]: which inputs predict the next CoP change (`naohrl bench cop-skill`).
 
 pub mod action_table;
 pub mod artifact;
@@ -20,6 +21,7 @@ pub mod level_tables;
 pub mod model;
 pub mod online;
 pub mod search;
+pub mod skill;
 
 pub use batch::StateEvaluator;
 pub use controller::{EvalPath, ModelBasedController};
