@@ -5,9 +5,10 @@
 //! that, before any model or training run is built on them.
 //!
 //! Consecutive transitions of one episode give (s_{t-1}, s_t, a_t, s_{t+1}). An exact GP
-//! (hyperparameters by [`fit_hyperparameters`]) is fitted on `points` of them, drawn at
-//! random, with inputs z-scored by the training rows and the target, the change of one CoP
-//! coordinate, scaled by its training RMS; it predicts `points` others.
+//! (hyperparameters by [`fit_hyperparameters`], from two starts, the likelier kept) is
+//! fitted on `points` of them, drawn at random, with inputs z-scored by the training rows
+//! and the target, the change of one CoP coordinate, scaled by its training RMS; it
+//! predicts `points` others.
 
 use faer::Mat;
 use rand::seq::SliceRandom;
@@ -15,6 +16,7 @@ use rand::seq::SliceRandom;
 use super::model::COP_DIMS;
 use super::HgpError;
 use crate::dataset::Transitions;
+use crate::gp::fit::default_init;
 use crate::gp::{fit_hyperparameters, FitOptions};
 use crate::seeding::rng_for;
 
@@ -140,11 +142,24 @@ pub fn cop_change_skill(
         let y: Vec<f64> = train.iter().map(|&i| change(i)).collect();
         let scale = (y.iter().map(|v| v * v).sum::<f64>() / n).sqrt().max(1e-12);
         let y_scaled: Vec<f64> = y.iter().map(|v| v / scale).collect();
-        let options = FitOptions {
-            max_iters: 60,
-            ..Default::default()
-        };
-        let (gp, report) = fit_hyperparameters(x_train.as_ref(), &y_scaled, None, &options)?;
+        // Two starts, the data's heuristic and a generic one, the likelier fit kept: one fit
+        // alone can stop in the noise-only optimum (no skill at all).
+        let mut best = None;
+        for init in [None, Some(default_init(d))] {
+            let options = FitOptions {
+                max_iters: 60,
+                init,
+                ..Default::default()
+            };
+            let fit = fit_hyperparameters(x_train.as_ref(), &y_scaled, None, &options)?;
+            if best
+                .as_ref()
+                .is_none_or(|(_, r): &(_, crate::gp::FitReport)| fit.1.lml > r.lml)
+            {
+                best = Some(fit);
+            }
+        }
+        let (gp, report) = best.expect("two fits ran");
         let predicted = gp.predict_mean(x_test.as_ref());
         let rms = |e: &mut dyn Iterator<Item = f64>| (e.map(|v| v * v).sum::<f64>() / n).sqrt();
         Ok(CopSkill {
