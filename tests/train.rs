@@ -262,20 +262,23 @@ fn an_interrupted_residual_run_resumed_gives_the_bits_of_an_uninterrupted_one() 
     assert_resume_refused(&dir, &["train.residual_on_feedback=false"], &[]);
 }
 
+/// The job the resume tests interrupt and resume.
+const RESUMED_JOB: [&str; 8] = [
+    "--stage",
+    "downhill",
+    "--method",
+    "ddpg",
+    "--episodes",
+    "4",
+    "--trials",
+    "2",
+];
+
 /// Resuming `dir`'s 2-trial ddpg checkpoints with `sets` and `extra` arguments is refused
 /// as another config's.
 fn assert_resume_refused(dir: &TestDir, sets: &[&str], extra: &[&str]) {
-    let mut args = vec![
-        "--resume",
-        "--stage",
-        "downhill",
-        "--method",
-        "ddpg",
-        "--episodes",
-        "4",
-        "--trials",
-        "2",
-    ];
+    let mut args = vec!["--resume"];
+    args.extend(RESUMED_JOB);
     args.extend(extra);
     let out = train_with(dir, sets, &args);
     assert_eq!(out.status, 2, "{}", out.stderr);
@@ -288,16 +291,7 @@ fn resumed_equals_whole(sets: &[&str]) -> TestDir {
     let train = |t: &TestDir, extra: &[&str]| train_with(t, sets, extra);
     let whole = TestDir::new();
     let parts = TestDir::new();
-    let common = [
-        "--stage",
-        "downhill",
-        "--method",
-        "ddpg",
-        "--episodes",
-        "4",
-        "--trials",
-        "2",
-    ];
+    let common = RESUMED_JOB;
     let mut args = vec!["--threads", "2"];
     args.extend(common);
     let out = train(&whole, &args);

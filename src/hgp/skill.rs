@@ -6,7 +6,7 @@
 //!
 //! Consecutive transitions of one episode give (s_{t-1}, s_t, a_t, s_{t+1}). An exact GP
 //! (hyperparameters by [`fit_hyperparameters`], from two starts, the likelier kept) is
-//! fitted on `points` of them, drawn at random, with inputs z-scored by the training rows
+//! fitted on `points` of them, drawn at random, with inputs normalised by the training rows (`Normalisation`)
 //! and the target, the change of one CoP coordinate, scaled by its training RMS; it
 //! predicts `points` others.
 
@@ -17,6 +17,7 @@ use super::model::COP_DIMS;
 use super::HgpError;
 use crate::dataset::Transitions;
 use crate::gp::fit::default_init;
+use crate::gp::model::Normalisation;
 use crate::gp::{fit_hyperparameters, FitOptions};
 use crate::seeding::rng_for;
 
@@ -113,29 +114,18 @@ pub fn cop_change_skill(
         }
         f
     };
-    let train_rows: Vec<Vec<f64>> = train.iter().map(|&i| features(i)).collect();
-    let test_rows: Vec<Vec<f64>> = test.iter().map(|&i| features(i)).collect();
-    let d = train_rows[0].len();
+    let rows = |set: &[usize]| {
+        let f: Vec<Vec<f64>> = set.iter().map(|&i| features(i)).collect();
+        Mat::from_fn(f.len(), f[0].len(), |r, j| f[r][j])
+    };
+    let (raw_train, raw_test) = (rows(train), rows(test));
+    let d = raw_train.ncols();
     let n = points as f64;
-    let mean: Vec<f64> = (0..d)
-        .map(|j| train_rows.iter().map(|r| r[j]).sum::<f64>() / n)
-        .collect();
-    let std: Vec<f64> = (0..d)
-        .map(|j| {
-            let v = train_rows
-                .iter()
-                .map(|r| (r[j] - mean[j]).powi(2))
-                .sum::<f64>()
-                / n;
-            if v.sqrt() > 1e-12 {
-                v.sqrt()
-            } else {
-                1.0
-            }
-        })
-        .collect();
-    let z = |rows: &[Vec<f64>]| Mat::from_fn(rows.len(), d, |r, j| (rows[r][j] - mean[j]) / std[j]);
-    let (x_train, x_test) = (z(&train_rows), z(&test_rows));
+    let norm = Normalisation::of_columns(raw_train.as_ref());
+    let (x_train, x_test) = (
+        norm.apply(raw_train.as_ref()),
+        norm.apply(raw_test.as_ref()),
+    );
     let fit_one = |coordinate: usize| -> Result<CopSkill, HgpError> {
         let c = COP_DIMS[coordinate];
         let change = |i: usize| t.next_state(i)[c] - t.state(i)[c];
@@ -144,32 +134,32 @@ pub fn cop_change_skill(
         let y_scaled: Vec<f64> = y.iter().map(|v| v / scale).collect();
         // Two starts, the data's heuristic and a generic one, the likelier fit kept: one fit
         // alone can stop in the noise-only optimum (no skill at all).
-        let mut best = None;
-        for init in [None, Some(default_init(d))] {
+        let fit_from = |init| {
             let options = FitOptions {
                 max_iters: 60,
                 init,
                 ..Default::default()
             };
-            let fit = fit_hyperparameters(x_train.as_ref(), &y_scaled, None, &options)?;
-            if best
-                .as_ref()
-                .is_none_or(|(_, r): &(_, crate::gp::FitReport)| fit.1.lml > r.lml)
-            {
-                best = Some(fit);
-            }
-        }
-        let (gp, report) = best.expect("two fits ran");
+            fit_hyperparameters(x_train.as_ref(), &y_scaled, None, &options)
+        };
+        let heuristic = fit_from(None)?;
+        let generic = fit_from(Some(default_init(d)))?;
+        let (gp, report) = if generic.1.lml > heuristic.1.lml {
+            generic
+        } else {
+            heuristic
+        };
         let predicted = gp.predict_mean(x_test.as_ref());
-        let rms = |e: &mut dyn Iterator<Item = f64>| (e.map(|v| v * v).sum::<f64>() / n).sqrt();
+        let rms = |e: Vec<f64>| (e.iter().map(|v| v * v).sum::<f64>() / n).sqrt();
         Ok(CopSkill {
             inputs: inputs.name(),
             coordinate,
-            rmse_m: rms(&mut test
+            rmse_m: rms(test
                 .iter()
                 .zip(&predicted)
-                .map(|(&i, p)| p * scale - change(i))),
-            rmse_no_change_m: rms(&mut test.iter().map(|&i| change(i))),
+                .map(|(&i, p)| p * scale - change(i))
+                .collect()),
+            rmse_no_change_m: rms(test.iter().map(|&i| change(i)).collect()),
             lml: report.lml,
         })
     };

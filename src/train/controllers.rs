@@ -59,6 +59,16 @@ pub fn prefill_replay(agent: &mut Ddpg, t: &Transitions) -> Result<(), RlError> 
     Ok(())
 }
 
+/// `hrl`'s start from the collected data: `t` in the replay buffer ([`prefill_replay`]), then
+/// `updates` updates on it before the first episode (`train.hrl_offline_updates`).
+fn warm_up(agent: &mut Ddpg, t: &Transitions, updates: usize) -> Result<(), RlError> {
+    prefill_replay(agent, t)?;
+    for _ in 0..updates {
+        agent.update()?;
+    }
+    Ok(())
+}
+
 /// Fails with the command that makes `path` if it is missing.
 pub(super) fn require(path: PathBuf, make_with: &'static str) -> Result<PathBuf, TrainError> {
     if path.exists() {
@@ -130,6 +140,11 @@ impl<'a> TrialControllers<'a> {
         })
     }
 
+    /// The baseline the learners act on, if any (what their policy files record).
+    pub fn residual(&self) -> Option<ResidualSpec> {
+        self.residual
+    }
+
     /// A fresh DDPG agent for the trial seeded `seed`.
     fn agent(&self, seed: u64) -> Result<Ddpg, TrainError> {
         let rng = rng_for(seed, &[STREAM_AGENT]);
@@ -154,10 +169,8 @@ impl<'a> TrialControllers<'a> {
             },
         })?;
         if let Some(t) = &self.prefill {
-            prefill_replay(&mut agent, t).map_err(TrainError::Prefill)?;
-            for _ in 0..self.job.train.hrl_offline_updates {
-                agent.update().map_err(TrainError::Prefill)?;
-            }
+            warm_up(&mut agent, t, self.job.train.hrl_offline_updates)
+                .map_err(TrainError::Prefill)?;
         }
         Ok(agent)
     }
@@ -222,7 +235,7 @@ impl<'a> TrialControllers<'a> {
 }
 
 /// The stage's `feedback` gains as the learners' baseline.
-pub fn residual_spec(job: &TrainJob) -> Result<ResidualSpec, TrainError> {
+fn residual_spec(job: &TrainJob) -> Result<ResidualSpec, TrainError> {
     ResidualSpec::from_config(job.feedback, job.stage.name()).map_err(|message| {
         TrainError::FeedbackGains {
             stage: job.stage,
@@ -328,5 +341,16 @@ mod tests {
             );
             assert_eq!((term, h), (terminated, horizon), "slot {slot}");
         }
+        // Off-line updates run on that buffer and count no environment step.
+        let config = DdpgConfig {
+            actor_hidden: vec![4],
+            critic_hidden: vec![4],
+            batch_size: 4,
+            ..DdpgConfig::default()
+        };
+        let mut agent =
+            Ddpg::new(config, Normalizer::identity(1), 1, 0.1, rng_for(1, &[])).unwrap();
+        warm_up(&mut agent, &two_episodes(), 5).unwrap();
+        assert_eq!((agent.updates(), agent.env_steps()), (5, 0));
     }
 }

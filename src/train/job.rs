@@ -266,8 +266,7 @@ impl PlannedJob<'_> {
                     job.train.learner_inputs().to_meta(),
                 ),
             ];
-            if job.train.residual_on_feedback {
-                let spec = super::controllers::residual_spec(job)?;
+            if let Some(spec) = self.controllers.residual() {
                 meta.push((crate::control::residual::RESIDUAL_META, spec.to_meta()));
             }
             agent
