@@ -39,6 +39,19 @@ pub struct CollectConfig {
     /// (`control::residual`), so the HGP models what a residual learner's action does. For
     /// `train.residual_on_feedback`; a departure from the paper (default false).
     pub residual_on_feedback: bool,
+    /// The joints that get random actions (`JOINT_NAMES`); the others get 0. Default all
+    /// ten (the paper). Fewer joints let a larger, held residual stand out of the gait's
+    /// own CoP change without felling the robot (README); `fit-hgp` then searches only
+    /// the joints the data varies.
+    pub action_joints: Vec<String>,
+}
+
+/// Every joint: the paper's collection.
+fn all_joints() -> Vec<String> {
+    crate::task::layout::JOINT_NAMES
+        .iter()
+        .map(|j| j.to_string())
+        .collect()
 }
 
 impl Default for CollectConfig {
@@ -51,12 +64,43 @@ impl Default for CollectConfig {
             stage: Stage::Uphill,
             action_hold_steps: 1,
             residual_on_feedback: false,
+            action_joints: all_joints(),
         }
     }
 }
 
 impl CollectConfig {
+    /// Which action components get random values, in `JOINT_NAMES` order (unknown names are
+    /// left out: [`CollectConfig::validate`] refuses them).
+    pub fn varied_joints(&self) -> Vec<bool> {
+        crate::task::layout::JOINT_NAMES
+            .iter()
+            .map(|j| self.action_joints.iter().any(|a| a == j))
+            .collect()
+    }
+
     pub fn validate(&self) -> Result<(), ConfigError> {
+        let names = crate::task::layout::JOINT_NAMES;
+        if self.action_joints.is_empty() {
+            return Err(ConfigError::invalid(
+                "collect.action_joints",
+                format!("is empty: list at least one of {names:?}"),
+            ));
+        }
+        for (i, joint) in self.action_joints.iter().enumerate() {
+            if !names.contains(&joint.as_str()) {
+                return Err(ConfigError::invalid(
+                    "collect.action_joints",
+                    format!("\"{joint}\" is not a joint: the joints are {names:?}"),
+                ));
+            }
+            if self.action_joints[..i].contains(joint) {
+                return Err(ConfigError::invalid(
+                    "collect.action_joints",
+                    format!("\"{joint}\" is listed twice"),
+                ));
+            }
+        }
         if self.episodes == 0 {
             return Err(ConfigError::invalid(
                 "collect.episodes",
@@ -136,6 +180,27 @@ mod tests {
                     ..Default::default()
                 },
                 "collect.action_levels",
+            ),
+            (
+                CollectConfig {
+                    action_joints: vec![],
+                    ..Default::default()
+                },
+                "collect.action_joints",
+            ),
+            (
+                CollectConfig {
+                    action_joints: vec!["LAnklePitch".into(), "Nose".into()],
+                    ..Default::default()
+                },
+                "collect.action_joints",
+            ),
+            (
+                CollectConfig {
+                    action_joints: vec!["LAnklePitch".into(), "LAnklePitch".into()],
+                    ..Default::default()
+                },
+                "collect.action_joints",
             ),
             (
                 CollectConfig {

@@ -43,6 +43,8 @@ pub enum CollectError {
     NoSteps,
     #[error("collect.action_hold_steps is 0: an action is held at least one step")]
     NoHold,
+    #[error("collect.action_joints {0:?} names none of the joints {names:?}", names = crate::task::layout::JOINT_NAMES)]
+    NoJoints(Vec<String>),
     #[error("collect.action_levels is {0}: need at least 2 levels (-bound and +bound)")]
     TooFewLevels(usize),
     #[error("cannot build the environment: {0}")]
@@ -205,6 +207,9 @@ fn check(collect: &CollectConfig) -> Result<(), CollectError> {
     }
     if collect.action_hold_steps == 0 {
         return Err(CollectError::NoHold);
+    }
+    if !collect.varied_joints().contains(&true) {
+        return Err(CollectError::NoJoints(collect.action_joints.clone()));
     }
     Ok(())
 }
@@ -410,7 +415,8 @@ fn write_episode(
 #[derive(Clone)]
 struct RandomLevels {
     levels: Vec<f64>,
-    action_dim: usize,
+    /// Per action component: drawn at random (true) or held at 0.
+    varied: Vec<bool>,
     rng: seeding::Rng,
     episode: u32,
     steps_per_episode: usize,
@@ -442,8 +448,18 @@ impl Controller for RandomLevels {
 
     fn act(&mut self, observation: &[f64], info: &StepInfo) -> Result<Vec<f64>, ControlError> {
         if self.records.len() % self.hold_steps == 0 {
-            self.held = (0..self.action_dim)
-                .map(|_| self.levels[self.rng.random_range(0..self.levels.len())])
+            // Only the varied joints draw, so that all joints draw the stream as before.
+            let (levels, rng) = (&self.levels, &mut self.rng);
+            self.held = self
+                .varied
+                .iter()
+                .map(|&v| {
+                    if v {
+                        levels[rng.random_range(0..levels.len())]
+                    } else {
+                        0.0
+                    }
+                })
                 .collect();
         }
         match &mut self.baseline {
@@ -500,7 +516,7 @@ fn run_episode<E: Env<Info = StepInfo>>(
     let seed = seeding::derive_seed(root_seed, &[stream::COLLECT, u64::from(episode)]);
     let mut controller = RandomLevels {
         levels: levels.to_vec(),
-        action_dim: env.action_dim(),
+        varied: collect.varied_joints(),
         rng: seeding::rng_for(seed, &[ACTION_STREAM]),
         episode,
         steps_per_episode: collect.steps_per_episode,
@@ -573,7 +589,7 @@ mod tests {
             let on_baseline = baseline.is_some();
             let mut c = RandomLevels {
                 levels: action_levels(5, 0.02),
-                action_dim: 10,
+                varied: vec![true; 10],
                 rng: seeding::rng_for(1, &[]),
                 episode: 0,
                 steps_per_episode: 10,
@@ -606,6 +622,41 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn only_the_listed_joints_get_random_actions() {
+        use crate::control::feedback::ANKLE_PITCH;
+        // Held one step and nothing recorded: every call draws afresh.
+        let collect = CollectConfig {
+            action_joints: vec!["RAnklePitch".into(), "LAnklePitch".into()],
+            ..Default::default()
+        };
+        let varied = collect.varied_joints();
+        let mut c = RandomLevels {
+            levels: action_levels(5, 0.02),
+            varied: varied.clone(),
+            rng: seeding::rng_for(1, &[]),
+            episode: 0,
+            steps_per_episode: 50,
+            hold_steps: 1,
+            held: Vec::new(),
+            baseline: None,
+            records: Vec::new(),
+        };
+        let info = StepInfo::standing(crate::task::Foot::Left);
+        let mut seen_nonzero = [false; 10];
+        for _ in 0..50 {
+            let a = c.act(&[0.0; 12], &info).unwrap();
+            for k in 0..10 {
+                if !varied[k] {
+                    assert_eq!(a[k], 0.0, "joint {k} is not listed");
+                }
+                seen_nonzero[k] |= a[k] != 0.0;
+            }
+        }
+        let listed: Vec<usize> = (0..10).filter(|&k| seen_nonzero[k]).collect();
+        assert_eq!(listed, vec![ANKLE_PITCH[0], ANKLE_PITCH[1]]);
     }
 
     #[test]

@@ -26,6 +26,10 @@ pub struct Args {
     /// model.
     #[arg(long)]
     pub run_model: bool,
+    /// cop-skill: predict the CoP's change over this many control steps with the action
+    /// held throughout (1: the next step's, layer 1's target).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=250))]
+    pub horizon_steps: u64,
 }
 
 pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
@@ -35,13 +39,13 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
         BenchTarget::Hgp => super::bench_hgp::execute(ctx, args.run_model),
         BenchTarget::Nn => super::bench_nn::execute(ctx),
         BenchTarget::Train => super::bench_train::execute(ctx),
-        BenchTarget::CopSkill => cop_skill(ctx),
+        BenchTarget::CopSkill => cop_skill(ctx, args.horizon_steps as usize),
     }
 }
 
 /// `bench cop-skill`: [`crate::hgp::skill`] for every input set, 2000 training and 2000
 /// held-out transitions of the run's dataset.
-fn cop_skill(ctx: &super::Ctx) -> anyhow::Result<()> {
+fn cop_skill(ctx: &super::Ctx, horizon_steps: usize) -> anyhow::Result<()> {
     use crate::hgp::skill::{cop_change_skill, SkillInputs};
     use anyhow::Context;
     let path = ctx.require(crate::artifact::DATASET_FILE, "naohrl collect")?;
@@ -49,11 +53,12 @@ fn cop_skill(ctx: &super::Ctx) -> anyhow::Result<()> {
         .with_context(|| format!("reading {}", path.display()))?;
     let pool = ctx.pool()?;
     for inputs in SkillInputs::ALL {
-        let skills = pool.install(|| cop_change_skill(&t, inputs, 2000, ctx.config.seed))?;
+        let skills =
+            pool.install(|| cop_change_skill(&t, inputs, horizon_steps, 2000, ctx.config.seed))?;
         for s in skills {
             ctx.emit(&serde_json::json!({ "bench": "cop_skill", "skill": s }), || {
                 format!(
-                    "CoP {} change from [{}]: held-out RMSE {:.3} cm (no change {:.3} cm), LML {:.1}",
+                    "CoP {} change over {horizon_steps} step(s) from [{}]: held-out RMSE {:.3} cm (no change {:.3} cm), LML {:.1}",
                     ["x", "y"][s.coordinate],
                     s.inputs,
                     100.0 * s.rmse_m,

@@ -86,6 +86,8 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
     let transitions = dataset.transitions;
     let mut hgp_resolved = ctx.config.hgp.clone();
     hgp_resolved.action_range_rad = hgp_resolved.resolve_action_range(&transitions.actions);
+    hgp_resolved.searched_joints =
+        hgp_resolved.resolve_searched_joints(&transitions.actions, transitions.action_dim);
     let hgp = &hgp_resolved;
     ctx.log(format!(
         "fit-hgp: {} transitions from {}; layer 1 on at most {}, {} representative states × {} candidate actions in ±{} rad",

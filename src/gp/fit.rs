@@ -67,6 +67,10 @@ pub struct FitOptions {
     /// last `stall_window` iterations is below `stall_window · lml_stall_per_point · N`
     /// (1: a single slow iteration stops it).
     pub stall_window: usize,
+    /// Also search from [`default_init`] and keep the likelier of the two fits: a fit from
+    /// the data's heuristic alone can stop in the noise-only optimum (every length scale
+    /// long, no skill), as layer 1 does on held residual data (README). Doubles the cost.
+    pub generic_start: bool,
 }
 
 impl Default for FitOptions {
@@ -78,6 +82,7 @@ impl Default for FitOptions {
             noise_var_bounds: (1e-6, 1e1),
             init: None,
             lml_stall_per_point: 1e-5,
+            generic_start: false,
             warm_start_points: 500,
             warm_start_shrink: 2,
             stall_window: 1,
@@ -493,7 +498,34 @@ pub fn fit_hyperparameters(
             "initial values: wrong size or NaN".into(),
         ));
     }
-    let found = search(x, y, extra_noise, options, &bounds, init.to_vec())?;
+    let first = fit_from(x, y, extra_noise, options, &bounds, init)?;
+    if !options.generic_start {
+        return Ok(first);
+    }
+    let second = fit_from(x, y, extra_noise, options, &bounds, default_init(d))?;
+    // Ties keep the first start, so a fit with one start is reproduced when both agree.
+    let (mut best, other) = if second.1.lml > first.1.lml {
+        (second, first)
+    } else {
+        (first, second)
+    };
+    best.1.iterations += other.1.iterations;
+    best.1.evaluations += other.1.evaluations;
+    best.1.warm_start_evaluations += other.1.warm_start_evaluations;
+    best.1.max_jitter = best.1.max_jitter.max(other.1.max_jitter);
+    Ok(best)
+}
+
+/// One L-BFGS search from `init`, and the GP factored at its best point.
+fn fit_from(
+    x: MatRef<'_, f64>,
+    y: &[f64],
+    extra_noise: Option<&[f64]>,
+    options: &FitOptions,
+    bounds: &Bounds,
+    init: SeArd,
+) -> Result<(ExactGp, FitReport), GpError> {
+    let found = search(x, y, extra_noise, options, bounds, init.to_vec())?;
     let hyper = SeArd::from_vec(&found.theta);
     let gp = ExactGp::fit(x, y, extra_noise, hyper)?;
     let report = FitReport {
@@ -545,6 +577,46 @@ mod tests {
         let (lml0, _, _) =
             log_marginal_likelihood(x.as_ref(), &y, None, &default_init(4), false).unwrap();
         assert!(report.lml > lml0);
+    }
+
+    #[test]
+    fn a_generic_second_start_keeps_the_likelier_fit() {
+        let mut rng = rng_for(11, &[3]);
+        let n = 120;
+        let x = Mat::from_fn(n, 3, |_, _| rng.random_range(-2.0..2.0_f64));
+        let y: Vec<f64> = (0..n)
+            .map(|i| {
+                let e: f64 = StandardNormal.sample(&mut rng);
+                (2.0 * x[(i, 0)]).sin() * x[(i, 1)] + 0.3 * e
+            })
+            .collect();
+        let options = FitOptions {
+            max_iters: 40,
+            ..Default::default()
+        };
+        let fit = |o: &FitOptions| fit_hyperparameters(x.as_ref(), &y, None, o).unwrap();
+        let heuristic = fit(&options);
+        let generic = fit(&FitOptions {
+            init: Some(default_init(3)),
+            ..options.clone()
+        });
+        let both = fit(&FitOptions {
+            generic_start: true,
+            ..options.clone()
+        });
+        let best = heuristic.1.lml.max(generic.1.lml);
+        assert_eq!(both.1.lml, best);
+        let kept = if generic.1.lml > heuristic.1.lml {
+            &generic
+        } else {
+            &heuristic
+        };
+        assert_eq!(both.0.hyper.to_vec(), kept.0.hyper.to_vec());
+        // Both searches are counted.
+        assert_eq!(
+            both.1.evaluations,
+            heuristic.1.evaluations + generic.1.evaluations
+        );
     }
 
     #[test]

@@ -36,6 +36,11 @@ pub struct HgpConfig {
     pub inducing_points: usize,
     /// L-BFGS iterations per hyperparameter fit. Default 60.
     pub max_iters: u64,
+    /// Fit every hyperparameter set from two starts (the data's heuristic and a generic
+    /// one) and keep the likelier (`gp::FitOptions::generic_start`): from the heuristic
+    /// alone layer 1 can stop with no skill on the CoP. Doubles fit-hgp's time. Default
+    /// false (one start).
+    pub fit_generic_start: bool,
     /// Representative states M (k-means over the visited states). Default 40.
     pub representative_states: usize,
     /// Candidate actions per representative state for layer 2 (random discrete actions,
@@ -48,6 +53,12 @@ pub struct HgpConfig {
     /// |action| in the dataset, so the search never asks the model about actions it has no
     /// data for; `fit-hgp` writes the resolved value into `hgp/model.json`.
     pub action_range_rad: f64,
+    /// Joints the action search moves (`JOINT_NAMES`); the others stay at 0. Empty (the
+    /// default): the joints whose actions vary in the dataset (all ten for the paper's
+    /// collection; fewer with `collect.action_joints`), so the search never asks the model
+    /// about a joint it has no data on; `fit-hgp` writes the resolved list into
+    /// `hgp/model.json`.
+    pub searched_joints: Vec<String>,
     /// Coordinate-descent sweeps of the action search. Default 3.
     pub search_sweeps: usize,
     /// Cross-entropy iterations after coordinate descent. Default 8.
@@ -86,10 +97,12 @@ impl Default for HgpConfig {
             max_exact_points: 2000,
             inducing_points: 500,
             max_iters: 60,
+            fit_generic_start: false,
             representative_states: 40,
             candidate_actions: 24,
             action_levels: 11,
             action_range_rad: 0.0,
+            searched_joints: Vec::new(),
             decide_every: 1,
             search_sweeps: 3,
             cem_iterations: 8,
@@ -132,8 +145,63 @@ impl HgpConfig {
         }
     }
 
+    /// Per action component (`JOINT_NAMES` order, `action_dim` long): searched or held at
+    /// 0. An empty `searched_joints` (unresolved) searches every component.
+    pub fn searched_mask(&self, action_dim: usize) -> Vec<bool> {
+        if self.searched_joints.is_empty() {
+            return vec![true; action_dim];
+        }
+        let names = crate::task::layout::JOINT_NAMES;
+        (0..action_dim)
+            .map(|k| {
+                names
+                    .get(k)
+                    .is_some_and(|j| self.searched_joints.iter().any(|s| s == j))
+            })
+            .collect()
+    }
+
+    /// `searched_joints` resolved against a dataset's actions (row-major, `action_dim`
+    /// wide): the configured list, or the joints with a non-zero action somewhere (every
+    /// joint if none has one, or if the actions are not the task's ten).
+    pub fn resolve_searched_joints(&self, actions: &[f64], action_dim: usize) -> Vec<String> {
+        let names = crate::task::layout::JOINT_NAMES;
+        if !self.searched_joints.is_empty() {
+            return names
+                .iter()
+                .filter(|j| self.searched_joints.iter().any(|s| s == *j))
+                .map(|j| j.to_string())
+                .collect();
+        }
+        if action_dim != names.len() {
+            return Vec::new();
+        }
+        let varied: Vec<&str> = (0..action_dim)
+            .filter(|&k| actions.chunks(action_dim).any(|a| a[k] != 0.0))
+            .map(|k| names[k])
+            .collect();
+        let chosen = if varied.is_empty() {
+            names.to_vec()
+        } else {
+            varied
+        };
+        chosen.into_iter().map(String::from).collect()
+    }
+
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |key: &str, msg: &str| Err(ConfigError::invalid(format!("hgp.{key}"), msg));
+        let names = crate::task::layout::JOINT_NAMES;
+        for (i, joint) in self.searched_joints.iter().enumerate() {
+            if !names.contains(&joint.as_str()) {
+                return bad(
+                    "searched_joints",
+                    &format!("\"{joint}\" is not a joint: the joints are {names:?}"),
+                );
+            }
+            if self.searched_joints[..i].contains(joint) {
+                return bad("searched_joints", &format!("\"{joint}\" is listed twice"));
+            }
+        }
         if !(self.cost_sigma_m.is_finite() && self.cost_sigma_m > 0.0 && self.cost_sigma_m < 1.0) {
             return bad("cost_sigma_m", "must be in (0, 1) m");
         }
@@ -206,6 +274,7 @@ impl HgpConfig {
             inducing_points: self.inducing_points,
             fit: crate::gp::FitOptions {
                 max_iters: self.max_iters,
+                generic_start: self.fit_generic_start,
                 ..Default::default()
             },
         }
@@ -215,6 +284,46 @@ impl HgpConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_searched_joints_resolve_to_those_the_data_varies() {
+        let names = crate::task::layout::JOINT_NAMES;
+        let mut actions = vec![0.0; 30];
+        actions[3] = 0.02; // row 0, LAnklePitch
+        actions[10 + 8] = -0.01; // row 1, RAnklePitch
+        let config = HgpConfig::default();
+        let resolved = config.resolve_searched_joints(&actions, 10);
+        assert_eq!(resolved, vec!["LAnklePitch", "RAnklePitch"]);
+        let resolved_config = HgpConfig {
+            searched_joints: resolved,
+            ..Default::default()
+        };
+        let mask = resolved_config.searched_mask(10);
+        assert_eq!((0..10).filter(|&k| mask[k]).collect::<Vec<_>>(), vec![3, 8]);
+        // No action anywhere, or unresolved: every joint.
+        assert_eq!(config.resolve_searched_joints(&[0.0; 20], 10).len(), 10);
+        assert_eq!(config.searched_mask(10), vec![true; 10]);
+        // A configured list wins over the data, in joint order.
+        let listed = HgpConfig {
+            searched_joints: vec![names[9].into(), names[0].into()],
+            ..Default::default()
+        };
+        assert_eq!(
+            listed.resolve_searched_joints(&actions, 10),
+            vec![names[0], names[9]]
+        );
+        for bad in [
+            vec!["Nose".to_string()],
+            vec![names[1].into(), names[1].into()],
+        ] {
+            let c = HgpConfig {
+                searched_joints: bad,
+                ..Default::default()
+            };
+            let e = c.validate().unwrap_err().to_string();
+            assert!(e.contains("hgp.searched_joints"), "{e}");
+        }
+    }
 
     #[test]
     fn defaults_are_valid_and_bad_values_are_rejected_by_name() {

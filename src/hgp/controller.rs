@@ -101,6 +101,7 @@ impl ModelBasedController {
             cem_iterations: 0,
             cem_population: 1,
             cem_elites: 1,
+            searched: config.searched_mask(model.action_dim),
         };
         let tables = LevelTables::new(&model, search.levels, search.range_rad);
         ModelBasedController {

@@ -352,16 +352,20 @@ fn split_rows(n: usize, config: &HgpConfig, seed: u64) -> (Vec<usize>, Vec<usize
 /// `hgp.candidate_actions` random level actions.
 fn layer2_inputs(reps: &[Vec<f64>], ad: usize, config: &HgpConfig, seed: u64) -> Mat<f64> {
     let (levels, range) = (config.action_levels, config.search_range_rad());
+    let searched = config.searched_mask(ad);
     let mut x2_rows: Vec<Vec<f64>> = Vec::new();
     for (i, s) in reps.iter().enumerate() {
         let mut r = rng_for(seed, &[stream::FIT_HGP, 3, i as u64]);
         for j in 0..=config.candidate_actions {
+            // Every component draws (the stream does not depend on the searched joints);
+            // an unsearched one is then 0, as the search holds it.
             let a: Vec<f64> = (0..ad)
-                .map(|_| {
-                    if j == 0 {
+                .map(|d| {
+                    let value = level_value(r.random_range(0..levels), levels, range);
+                    if j == 0 || !searched[d] {
                         0.0
                     } else {
-                        level_value(r.random_range(0..levels), levels, range)
+                        value
                     }
                 })
                 .collect();

@@ -29,6 +29,8 @@ pub struct SearchSettings {
     pub cem_elites: usize,
     /// The levels span [-range_rad, range_rad].
     pub range_rad: f64,
+    /// Per action component: searched, or held at 0 (empty: every component searched).
+    pub searched: Vec<bool>,
 }
 
 impl SearchSettings {
@@ -40,7 +42,13 @@ impl SearchSettings {
             cem_iterations: c.cem_iterations,
             cem_population: c.cem_population,
             cem_elites: c.cem_elites,
+            searched: c.searched_mask(crate::task::layout::ACTION_DIM),
         }
+    }
+
+    /// Whether the search moves component `d`.
+    fn searches(&self, d: usize) -> bool {
+        self.searched.get(d).copied().unwrap_or(true)
     }
 }
 
@@ -148,7 +156,7 @@ where
     if let Some(w) = warm_start_rad {
         cands.push(w.iter().map(|&v| nearest_level(v, levels, range)).collect());
     }
-    for d in 0..action_dim {
+    for d in (0..action_dim).filter(|&d| settings.searches(d)) {
         for k in (0..levels).filter(|&k| k != mid) {
             let mut c = vec![mid; action_dim];
             c[d] = k;
@@ -167,7 +175,7 @@ where
     // strictly beat itself).
     for _ in 0..settings.sweeps {
         let before = best.1.clone();
-        for d in 0..action_dim {
+        for d in (0..action_dim).filter(|&d| settings.searches(d)) {
             let cands: Vec<Vec<usize>> = (0..levels)
                 .filter(|&k| k != best.1[d])
                 .map(|k| {
@@ -185,8 +193,15 @@ where
     }
 
     // 3. Cross-entropy refinement (its elites define N(μ_A, σ_A)).
+    // An unsearched component keeps all its mass on 0 (its draws still consume the
+    // stream, so a search of every component is unchanged).
     let mut probs: Vec<Vec<f64>> = (0..action_dim)
         .map(|d| {
+            if !settings.searches(d) {
+                let mut p = vec![0.0; levels];
+                p[mid] = 1.0;
+                return p;
+            }
             let mut p = vec![0.4 / (levels - 1) as f64; levels];
             p[best.1[d]] = 0.6;
             p
@@ -207,7 +222,7 @@ where
             .take(settings.cem_elites)
             .map(|&i| pop[i].clone())
             .collect();
-        for d in 0..action_dim {
+        for d in (0..action_dim).filter(|&d| settings.searches(d)) {
             let mut freq = vec![0.0; levels];
             for e in &elites {
                 freq[e[d]] += 1.0 / elites.len() as f64;
@@ -290,6 +305,7 @@ mod tests {
             cem_population: 32,
             cem_elites: 4,
             range_rad: 0.1,
+            searched: Vec::new(),
         };
         let r = search_action(f, 10, &settings, None, &mut rng_for(1, &[0]));
         for d in 0..10 {
@@ -306,5 +322,33 @@ mod tests {
         assert_eq!(nearest_level(f64::NAN, 11, 0.1), 5);
         assert_eq!(nearest_level(0.012, 7, 0.03), 4);
         assert!((level_value(6, 7, 0.03) - 0.03).abs() < 1e-15);
+    }
+
+    #[test]
+    fn an_unsearched_joint_stays_at_zero_while_the_others_are_found() {
+        // The cost would pull every joint away from 0; joints 1 and 3 are not searched.
+        let target = [0.06, -0.08, 0.0, 0.1, -0.1];
+        let f = |acts: MatRef<'_, f64>, _incumbent: f64, _least: LeastCost| -> Vec<f64> {
+            rows_to_vecs(acts)
+                .iter()
+                .map(|a| a.iter().zip(&target).map(|(x, t)| (x - t).powi(2)).sum())
+                .collect()
+        };
+        let settings = SearchSettings {
+            levels: 11,
+            sweeps: 3,
+            cem_iterations: 4,
+            cem_population: 32,
+            cem_elites: 4,
+            range_rad: 0.1,
+            searched: vec![true, false, true, false, true],
+        };
+        let r = search_action(f, 5, &settings, None, &mut rng_for(1, &[0]));
+        for d in 0..5 {
+            let want = if settings.searched[d] { target[d] } else { 0.0 };
+            assert!((r.best_rad[d] - want).abs() < 1e-12, "{:?}", r.best_rad);
+            assert!((r.mean_rad[d] - want).abs() <= 0.02 + 1e-12);
+        }
+        assert_eq!((r.mean_rad[1], r.std_rad[1], r.std_rad[3]), (0.0, 0.0, 0.0));
     }
 }

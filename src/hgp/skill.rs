@@ -16,7 +16,6 @@ use rand::seq::SliceRandom;
 use super::model::COP_DIMS;
 use super::HgpError;
 use crate::dataset::Transitions;
-use crate::gp::fit::default_init;
 use crate::gp::model::Normalisation;
 use crate::gp::{fit_hyperparameters, FitOptions};
 use crate::seeding::rng_for;
@@ -79,27 +78,32 @@ pub struct CopSkill {
     pub lml: f64,
 }
 
-/// Transitions t with a predecessor t - 1 in the same episode, shuffled by `seed`.
-fn consecutive(t: &Transitions, seed: u64) -> Vec<usize> {
-    let mut idx: Vec<usize> = (1..t.len())
-        .filter(|&i| t.episode[i - 1] == t.episode[i] && t.step[i - 1] + 1 == t.step[i])
-        .collect();
+/// Transitions t with a predecessor t - 1 in the same episode and `horizon_steps - 1`
+/// successors there with the same action (held), shuffled by `seed`.
+fn consecutive(t: &Transitions, horizon_steps: usize, seed: u64) -> Vec<usize> {
+    let follows = |i: usize| t.episode[i - 1] == t.episode[i] && t.step[i - 1] + 1 == t.step[i];
+    let held = |i: usize| {
+        (i + 1..i + horizon_steps).all(|j| j < t.len() && follows(j) && t.action(j) == t.action(i))
+    };
+    let mut idx: Vec<usize> = (1..t.len()).filter(|&i| follows(i) && held(i)).collect();
     idx.shuffle(&mut rng_for(seed, &[crate::seeding::stream::BENCH, 0x534b]));
     idx
 }
 
-/// The skill of `inputs` on both CoP coordinates, `points` training and `points` held-out
-/// transitions.
+/// The skill of `inputs` on both CoP coordinates' change over the next `horizon_steps`
+/// control steps (1: the next step's, layer 1's target) with the action held throughout,
+/// `points` training and `points` held-out transitions.
 pub fn cop_change_skill(
     t: &Transitions,
     inputs: SkillInputs,
+    horizon_steps: usize,
     points: usize,
     seed: u64,
 ) -> Result<[CopSkill; 2], HgpError> {
-    let idx = consecutive(t, seed);
+    let idx = consecutive(t, horizon_steps.max(1), seed);
     if points < 2 || idx.len() < 2 * points {
         return Err(HgpError::Data(format!(
-            "{} consecutive transitions: the skill fit needs 2 × {points} (and points >= 2)",
+            "{} consecutive transitions with the action held {horizon_steps} steps: the skill fit needs 2 × {points} (and points >= 2)",
             idx.len()
         )));
     }
@@ -119,7 +123,6 @@ pub fn cop_change_skill(
         Mat::from_fn(f.len(), f[0].len(), |r, j| f[r][j])
     };
     let (raw_train, raw_test) = (rows(train), rows(test));
-    let d = raw_train.ncols();
     let n = points as f64;
     let norm = Normalisation::of_columns(raw_train.as_ref());
     let (x_train, x_test) = (
@@ -128,27 +131,18 @@ pub fn cop_change_skill(
     );
     let fit_one = |coordinate: usize| -> Result<CopSkill, HgpError> {
         let c = COP_DIMS[coordinate];
-        let change = |i: usize| t.next_state(i)[c] - t.state(i)[c];
+        let change = |i: usize| t.next_state(i + horizon_steps.max(1) - 1)[c] - t.state(i)[c];
         let y: Vec<f64> = train.iter().map(|&i| change(i)).collect();
         let scale = (y.iter().map(|v| v * v).sum::<f64>() / n).sqrt().max(1e-12);
         let y_scaled: Vec<f64> = y.iter().map(|v| v / scale).collect();
-        // Two starts, the data's heuristic and a generic one, the likelier fit kept: one fit
-        // alone can stop in the noise-only optimum (no skill at all).
-        let fit_from = |init| {
-            let options = FitOptions {
-                max_iters: 60,
-                init,
-                ..Default::default()
-            };
-            fit_hyperparameters(x_train.as_ref(), &y_scaled, None, &options)
+        // Two starts, the likelier fit kept: one fit alone can stop in the noise-only
+        // optimum (no skill at all).
+        let options = FitOptions {
+            max_iters: 60,
+            generic_start: true,
+            ..Default::default()
         };
-        let heuristic = fit_from(None)?;
-        let generic = fit_from(Some(default_init(d)))?;
-        let (gp, report) = if generic.1.lml > heuristic.1.lml {
-            generic
-        } else {
-            heuristic
-        };
+        let (gp, report) = fit_hyperparameters(x_train.as_ref(), &y_scaled, None, &options)?;
         let predicted = gp.predict_mean(x_test.as_ref());
         let rms = |e: Vec<f64>| (e.iter().map(|v| v * v).sum::<f64>() / n).sqrt();
         Ok(CopSkill {
@@ -211,8 +205,8 @@ mod tests {
     #[test]
     fn the_last_change_predicts_a_persistent_velocity_and_nothing_predicts_noise() {
         let t = moving_cop();
-        let [x_vel, y_vel] = cop_change_skill(&t, SkillInputs::StateVelocity, 200, 1).unwrap();
-        let [x_state, _] = cop_change_skill(&t, SkillInputs::State, 200, 1).unwrap();
+        let [x_vel, y_vel] = cop_change_skill(&t, SkillInputs::StateVelocity, 1, 200, 1).unwrap();
+        let [x_state, _] = cop_change_skill(&t, SkillInputs::State, 1, 200, 1).unwrap();
         assert!(
             x_vel.rmse_m < 0.6 * x_vel.rmse_no_change_m,
             "velocity input: {x_vel:?}"
@@ -226,6 +220,56 @@ mod tests {
             "noise: {y_vel:?}"
         );
         // Too few transitions for the split: an error, not a panic.
-        assert!(cop_change_skill(&t, SkillInputs::State, 1000, 1).is_err());
+        assert!(cop_change_skill(&t, SkillInputs::State, 1, 1000, 1).is_err());
+    }
+
+    /// Episodes in which a held action drifts CoP x by 0.001·a a step, under white noise
+    /// twice that size: one step hides the action, ten held steps show it.
+    fn held_drift() -> Transitions {
+        let mut t = Transitions {
+            state_dim: 2,
+            action_dim: 1,
+            ..Default::default()
+        };
+        let mut rng = rng_for(4, &[1]);
+        for episode in 0..80u32 {
+            let mut s = [0.0, 0.0];
+            let mut a = 0.0;
+            for step in 0..60u32 {
+                if step % 10 == 0 {
+                    a = 2.0 * rng.random::<f64>() - 1.0;
+                }
+                let next = [s[0] + 0.001 * a + 0.004 * (rng.random::<f64>() - 0.5), 0.0];
+                t.states.extend(s);
+                t.actions.push(a);
+                t.next_states.extend(next);
+                t.rewards.push(0.0);
+                t.terminated.push(false);
+                t.truncated.push(step == 59);
+                t.episode.push(episode);
+                t.step.push(step);
+                t.time_s.push(0.02 * step as f64);
+                t.platform_pitch_rad.push(0.0);
+                t.support_foot.push(Foot::Left);
+                s = next;
+            }
+        }
+        t
+    }
+
+    #[test]
+    fn a_held_action_shows_over_its_hold_and_not_in_one_step() {
+        let t = held_drift();
+        let [one, _] = cop_change_skill(&t, SkillInputs::StateAction, 1, 200, 1).unwrap();
+        let [ten, _] = cop_change_skill(&t, SkillInputs::StateAction, 10, 200, 1).unwrap();
+        assert!(one.rmse_m > 0.8 * one.rmse_no_change_m, "one step: {one:?}");
+        assert!(
+            ten.rmse_m < 0.7 * ten.rmse_no_change_m,
+            "ten steps: {ten:?}"
+        );
+        // Only a hold's first step has ten held steps ahead: 5 per episode (the first
+        // step has no predecessor), 400 in all, so 2 × 201 is too many.
+        assert_eq!(consecutive(&t, 10, 1).len(), 400);
+        assert!(cop_change_skill(&t, SkillInputs::StateAction, 10, 201, 1).is_err());
     }
 }
