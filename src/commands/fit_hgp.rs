@@ -136,6 +136,14 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
             )
         });
     }
+    if let Some(w) = &fit.window {
+        ctx.emit(&json!({ "window_model": w }), || {
+            format!(
+                "window model ({} steps): {} training / {} hold-out windows, hold-out RMSE of the window's mean reward {:.4} (the mean alone {:.4}), LML {:.1}; the action table is its best predicted actions",
+                w.window_steps, w.train_windows, w.holdout_windows, w.holdout_rmse, w.holdout_rmse_mean_only, w.lml
+            )
+        });
+    }
     let s = summary(&fit, hgp.action_levels, hgp.action_range_rad, wall_s);
     ctx.emit(&s, || {
         format!(

@@ -9,6 +9,14 @@ use crate::config_error::ConfigError;
 /// Largest `hgp.cost_horizon_steps` (1 s at the 50 Hz control rate, the gait's step).
 pub const MAX_COST_HORIZON_STEPS: usize = 50;
 
+/// The form of the window model (`hgp.window_model`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WindowModel {
+    Joint,
+    Additive,
+}
+
 /// `[hgp]`: every key has a default; units in the names.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -41,6 +49,20 @@ pub struct HgpConfig {
     /// alone layer 1 can stop with no skill on the CoP. Doubles fit-hgp's time. Default
     /// false (one start).
     pub fit_generic_start: bool,
+    /// Make the action table from the held windows (`hgp::window`, a departure): a GP of
+    /// the mean reward over each `window_steps`-step window of one held random action,
+    /// on the state at its start and the action, and each representative state's best
+    /// predicted action. 0 (the default): the table from the hierarchical model's expected
+    /// cost, the paper's. Needs data collected with `collect.action_hold_steps` equal to it.
+    pub window_steps: usize,
+    /// The window table's caution κ: it minimises −μ + κ·σ of the predicted window reward
+    /// (σ the latent standard deviation), so an action the data does not support is not
+    /// chosen for a guessed gain. Default 1.
+    pub window_risk: f64,
+    /// The window model's form: `joint` (one GP of state and action) or `additive` (a GP
+    /// of the state, then a GP of the action on what the state leaves: every state gets
+    /// the same best action). Default `joint`.
+    pub window_model: WindowModel,
     /// Representative states M (k-means over the visited states). Default 40.
     pub representative_states: usize,
     /// Candidate actions per representative state for layer 2 (random discrete actions,
@@ -98,6 +120,9 @@ impl Default for HgpConfig {
             inducing_points: 500,
             max_iters: 60,
             fit_generic_start: false,
+            window_steps: 0,
+            window_risk: 1.0,
+            window_model: WindowModel::Joint,
             representative_states: 40,
             candidate_actions: 24,
             action_levels: 11,
@@ -190,6 +215,15 @@ impl HgpConfig {
 
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |key: &str, msg: &str| Err(ConfigError::invalid(format!("hgp.{key}"), msg));
+        if !(self.window_risk.is_finite() && self.window_risk >= 0.0) {
+            return bad("window_risk", "must be finite and non-negative");
+        }
+        if self.window_steps > 250 {
+            return bad(
+                "window_steps",
+                "must be at most 250 control steps (0: the table from the model's cost)",
+            );
+        }
         let names = crate::task::layout::JOINT_NAMES;
         for (i, joint) in self.searched_joints.iter().enumerate() {
             if !names.contains(&joint.as_str()) {

@@ -48,6 +48,8 @@ pub struct HgpFit {
     pub holdout_points: usize,
     /// Action-search evaluations over all representative states.
     pub search_evaluations: usize,
+    /// The window model the table came from (`hgp.window_steps` > 0).
+    pub window: Option<super::window::WindowReport>,
 }
 
 fn check_transitions(t: &Transitions) -> Result<(), HgpError> {
@@ -315,8 +317,16 @@ pub fn fit_hgp(
         },
     };
 
-    let (table, search_evaluations) = initial_inputs(&model, &rep_feet, config, seed);
+    let (table, search_evaluations, window) = if config.window_steps > 0 {
+        let (table, report, evaluations) =
+            super::window::window_table(t, &model.representative_states, &rep_feet, config, seed)?;
+        (table, evaluations, Some(report))
+    } else {
+        let (table, evaluations) = initial_inputs(&model, &rep_feet, config, seed);
+        (table, evaluations, None)
+    };
     Ok(HgpFit {
+        window,
         model,
         table,
         holdout,

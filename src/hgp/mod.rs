@@ -22,6 +22,7 @@ pub mod model;
 pub mod online;
 pub mod search;
 pub mod skill;
+pub mod window;
 
 pub use batch::StateEvaluator;
 pub use controller::{EvalPath, ModelBasedController};
