@@ -186,6 +186,18 @@ impl Config {
                 }
             }
         }
+        let window = self.hgp.window_steps;
+        if window > 0 && self.collect.action_hold_steps % window != 0 {
+            return Err(ConfigError::invalid(
+                "hgp.window_steps",
+                format!(
+                    "is {window}, but collect.action_hold_steps = {} holds each random action \
+                     for a number of steps that is not a multiple of it, so the dataset has \
+                     few or no windows of one held action: set both to the same value",
+                    self.collect.action_hold_steps
+                ),
+            ));
+        }
         Ok(())
     }
 
@@ -305,6 +317,25 @@ mod tests {
     }
 
     #[test]
+    fn a_window_table_needs_windows_of_one_held_action() {
+        let err = Config::load(None, &["hgp.window_steps=25".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("hgp.window_steps") && err.contains("collect.action_hold_steps"),
+            "{err}"
+        );
+        let held = |k: &str| {
+            [
+                "hgp.window_steps=25".into(),
+                format!("collect.action_hold_steps={k}"),
+            ]
+        };
+        assert!(Config::load(None, &held("50")).is_ok());
+        assert!(Config::load(None, &held("30")).is_err());
+    }
+
+    #[test]
     fn a_model_of_residual_actions_leaves_the_model_based_controller_out() {
         let err = Config::load(None, &["collect.residual_on_feedback=true".into()])
             .unwrap_err()
@@ -358,6 +389,7 @@ mod shipped_configs {
             "all-stages",
             "long",
             "held-prior",
+            "window-prior",
         ] {
             let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("configs/{name}.toml"));
             let config = Config::load(Some(&path), &[]).unwrap_or_else(|e| panic!("{name}: {e}"));

@@ -14,6 +14,8 @@ pub enum BenchTarget {
     /// How well the next CoP change is predicted from the state, its last change and the
     /// action (exact GPs on the run directory's `dataset.mcap`).
     CopSkill,
+    /// The paired effect of a held residual on the CoP error (`control::effect`).
+    HeldEffect,
 }
 
 /// Arguments of `naohrl bench`.
@@ -30,6 +32,15 @@ pub struct Args {
     /// held throughout (1: the next step's, layer 1's target).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=250))]
     pub horizon_steps: u64,
+    /// held-effect: the stage (default uphill).
+    #[arg(long, value_enum)]
+    pub stage: Option<crate::task::Stage>,
+    /// held-effect: the residual on each joint pair (rad).
+    #[arg(long, default_value_t = 0.02)]
+    pub magnitude_rad: f64,
+    /// held-effect: control steps each residual is held (0: from reset to the step cap).
+    #[arg(long, default_value_t = 50)]
+    pub hold_steps: usize,
 }
 
 pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
@@ -40,6 +51,7 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
         BenchTarget::Nn => super::bench_nn::execute(ctx),
         BenchTarget::Train => super::bench_train::execute(ctx),
         BenchTarget::CopSkill => cop_skill(ctx, args.horizon_steps as usize),
+        BenchTarget::HeldEffect => held_effect(ctx, args),
     }
 }
 
@@ -68,6 +80,70 @@ fn cop_skill(ctx: &super::Ctx, horizon_steps: usize) -> anyhow::Result<()> {
             });
         }
     }
+    Ok(())
+}
+
+/// `bench held-effect`: [`crate::control::effect`] on 12 seeds; windows start at 2, 3.5,
+/// 5 and 6.5 s (the walk), or one window from reset with `--hold-steps 0`.
+fn held_effect(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
+    use crate::control::effect::{held_effects, EffectSettings};
+    use crate::control::residual::{FeedbackResidual, ResidualSpec};
+    let c = &ctx.config;
+    let stage = args.stage.unwrap_or(crate::task::Stage::Uphill);
+    let bound = crate::task::ACTION_BOUND_RAD;
+    if !(args.magnitude_rad > 0.0 && args.magnitude_rad <= bound) {
+        return Err(super::UsageError::Invalid(format!(
+            "--magnitude-rad {} must lie in (0, {bound}]",
+            args.magnitude_rad
+        ))
+        .into());
+    }
+    let spec = ResidualSpec::from_config(&c.feedback, stage.name())
+        .map_err(|e| super::UsageError::Invalid(format!("held-effect's baseline: {e}")))?;
+    let baseline = FeedbackResidual::new(spec, &c.task);
+    let cap = c.train.max_steps_per_episode;
+    let (starts, hold_steps) = if args.hold_steps == 0 {
+        (vec![0], cap)
+    } else {
+        (vec![100, 175, 250, 325], args.hold_steps)
+    };
+    let settings = EffectSettings {
+        magnitude_rad: args.magnitude_rad,
+        hold_steps,
+        starts,
+        seeds: (0..12)
+            .map(|i| {
+                crate::seeding::derive_seed(c.seed, &[crate::seeding::stream::BENCH, 0x4845, i])
+            })
+            .collect(),
+    };
+    let mut env = ctx.make_env(c.stages.platform(stage))?;
+    let (effects, base) = held_effects(&mut env, &baseline, &settings)?;
+    for e in &effects {
+        ctx.emit(&serde_json::json!({ "bench": "held_effect", "effect": e }), || {
+            format!(
+                "{:<14} change of the window's CoP error {:+.3} cm (sd {:.3}) over {} windows, {} falls",
+                e.name,
+                100.0 * e.mean_change_m,
+                100.0 * e.sd_change_m,
+                e.windows,
+                e.falls
+            )
+        });
+    }
+    let summary = serde_json::json!({
+        "summary": true, "bench": "held_effect", "stage": stage.name(),
+        "magnitude_rad": args.magnitude_rad, "hold_steps": hold_steps, "baseline_error_m": base,
+    });
+    ctx.emit(&summary, || {
+        format!(
+            "bench held-effect on {} (±{} rad held {} steps, paired with the feedback baseline alone): baseline window error {:.3} cm",
+            stage.name(),
+            args.magnitude_rad,
+            hold_steps,
+            100.0 * base
+        )
+    });
     Ok(())
 }
 

@@ -11,6 +11,7 @@
 //! over the gait clock's single-support steps (beside it), with the number of steps each
 //! counts.
 
+pub mod effect;
 pub mod feedback;
 pub mod inputs;
 pub mod residual;
