@@ -118,7 +118,7 @@ fn held_effect(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
             .collect(),
     };
     let mut env = ctx.make_env(c.stages.platform(stage))?;
-    let (effects, base) = held_effects(&mut env, &baseline, &settings)?;
+    let (effects, errors) = held_effects(&mut env, &baseline, &settings)?;
     for e in &effects {
         ctx.emit(&serde_json::json!({ "bench": "held_effect", "effect": e }), || {
             format!(
@@ -133,15 +133,16 @@ fn held_effect(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
     }
     let summary = serde_json::json!({
         "summary": true, "bench": "held_effect", "stage": stage.name(),
-        "magnitude_rad": args.magnitude_rad, "hold_steps": hold_steps, "baseline_error_m": base,
+        "magnitude_rad": args.magnitude_rad, "hold_steps": hold_steps, "errors": errors,
     });
     ctx.emit(&summary, || {
         format!(
-            "bench held-effect on {} (±{} rad held {} steps, paired with the feedback baseline alone): baseline window error {:.3} cm",
+            "bench held-effect on {} (±{} rad held {} steps, paired with the feedback baseline alone): window error {:.3} cm, {:.3} cm with the best residual chosen per window",
             stage.name(),
             args.magnitude_rad,
             hold_steps,
-            100.0 * base
+            100.0 * errors.baseline_m,
+            100.0 * errors.best_per_window_m
         )
     });
     Ok(())

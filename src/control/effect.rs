@@ -98,17 +98,25 @@ fn window_error<E: Env<Info = StepInfo>>(
     Ok((mean, false))
 }
 
-/// The paired effect of every candidate, and the mean error of the windows without a
-/// residual.
+/// The mean window error without a residual, and with the best candidate chosen per window
+/// (an oracle table of held residuals: a bound on what choosing among them can gain).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct WindowErrors {
+    pub baseline_m: f64,
+    pub best_per_window_m: f64,
+}
+
+/// The paired effect of every candidate, and the windows' errors.
 pub fn held_effects<E: Env<Info = StepInfo>>(
     env: &mut E,
     baseline: &FeedbackResidual,
     settings: &EffectSettings,
-) -> Result<(Vec<HeldEffect>, f64), ControlError> {
+) -> Result<(Vec<HeldEffect>, WindowErrors), ControlError> {
     let cands = candidates(settings.magnitude_rad, env.action_dim());
     let mut changes: Vec<Vec<f64>> = vec![Vec::new(); cands.len()];
     let mut falls = vec![0usize; cands.len()];
     let mut base_errors = Vec::new();
+    let mut best_errors = Vec::new();
     for &seed in &settings.seeds {
         for &start in &settings.starts {
             let (e0, fell0) =
@@ -117,6 +125,7 @@ pub fn held_effects<E: Env<Info = StepInfo>>(
                 continue;
             }
             base_errors.push(e0);
+            let mut best = e0;
             for (c, (_, residual)) in cands.iter().enumerate() {
                 let (e, fell) =
                     window_error(env, baseline, seed, start, settings.hold_steps, residual)?;
@@ -124,8 +133,10 @@ pub fn held_effects<E: Env<Info = StepInfo>>(
                     falls[c] += 1;
                 } else if e.is_finite() {
                     changes[c].push(e - e0);
+                    best = best.min(e);
                 }
             }
+            best_errors.push(best);
         }
     }
     let effects = cands
@@ -146,8 +157,12 @@ pub fn held_effects<E: Env<Info = StepInfo>>(
             }
         })
         .collect();
-    let base = base_errors.iter().sum::<f64>() / base_errors.len().max(1) as f64;
-    Ok((effects, base))
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let errors = WindowErrors {
+        baseline_m: mean(&base_errors),
+        best_per_window_m: mean(&best_errors),
+    };
+    Ok((effects, errors))
 }
 
 #[cfg(test)]
@@ -184,7 +199,10 @@ mod tests {
             starts: vec![100],
             seeds: vec![1, 2],
         };
-        let (effects, base) = held_effects(&mut env, &baseline, &settings).unwrap();
+        let (effects, errors) = held_effects(&mut env, &baseline, &settings).unwrap();
+        let base = errors.baseline_m;
+        // The best per window includes no residual: never above the baseline.
+        assert!(errors.best_per_window_m <= base);
         assert_eq!(effects.len(), 1 + 2 * JOINT_PAIRS.len());
         assert!(base > 0.0 && base < 0.05, "baseline error {base}");
         // Paired runs are identical without a residual: exactly no change.
