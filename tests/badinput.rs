@@ -685,6 +685,18 @@ fn corpus() -> Vec<Case> {
             2,
             &["'foo'", "sim, gp, nn"],
         ),
+        case(
+            "held residual beyond the action bound",
+            &["bench", "held-effect", "--magnitude-rad", "0.5"],
+            2,
+            &["--magnitude-rad 0.5", "(0, 0.1]"],
+        ),
+        case(
+            "a skill horizon of no steps",
+            &["bench", "cop-skill", "--horizon-steps", "0"],
+            2,
+            &["--horizon-steps", "0"],
+        ),
         case("unknown command", &["fly"], 2, &["'fly'", "--help"]),
         case(
             "--threads 0",
