@@ -12,7 +12,7 @@ use super::batch::{LevelTables, StateEvaluator};
 use super::config::HgpConfig;
 use super::cost::CopCost;
 use super::model::{HierarchicalGp, COP_DIMS};
-use super::search::{level_value, search_action, SearchSettings};
+use super::search::{level_value, search_action, SearchResult, SearchSettings};
 use super::HgpError;
 use crate::dataset::Transitions;
 use crate::gp::model::Normalisation;
@@ -413,15 +413,25 @@ fn initial_inputs(
             )
         })
         .collect();
-    let search_evaluations = results.iter().map(|r| r.evaluations).sum();
+    table_from_searches(sd, ad, &model.representative_states, &results, rep_feet)
+}
+
+/// The action table of one search per representative state (N(μ_A, σ_A) from each
+/// search's elites), and the evaluations the searches took.
+pub(super) fn table_from_searches(
+    state_dim: usize,
+    action_dim: usize,
+    states: &[Vec<f64>],
+    results: &[SearchResult],
+    feet: &[Foot],
+) -> (ActionTable, usize) {
     let table = ActionTable {
-        state_dim: sd,
-        action_dim: ad,
-        rows: model
-            .representative_states
+        state_dim,
+        action_dim,
+        rows: states
             .iter()
-            .zip(&results)
-            .zip(rep_feet)
+            .zip(results)
+            .zip(feet)
             .map(|((s, r), &foot)| ActionTableRow {
                 state: s.clone(),
                 mean_rad: r.mean_rad.clone(),
@@ -431,5 +441,5 @@ fn initial_inputs(
             })
             .collect(),
     };
-    (table, search_evaluations)
+    (table, results.iter().map(|r| r.evaluations).sum())
 }

@@ -14,7 +14,7 @@ use faer::Mat;
 use rand::seq::SliceRandom;
 use rayon::prelude::*;
 
-use super::action_table::{ActionTable, ActionTableRow};
+use super::action_table::ActionTable;
 use super::config::{HgpConfig, WindowModel};
 use super::search::{search_action, SearchSettings};
 use super::HgpError;
@@ -245,23 +245,8 @@ pub fn window_table(
             )
         })
         .collect();
-    let evaluations = results.iter().map(|r| r.evaluations).sum();
-    let table = ActionTable {
-        state_dim: t.state_dim,
-        action_dim: ad,
-        rows: reps
-            .iter()
-            .zip(&results)
-            .zip(rep_feet)
-            .map(|((s, r), &foot)| ActionTableRow {
-                state: s.clone(),
-                mean_rad: r.mean_rad.clone(),
-                std_rad: r.std_rad.clone(),
-                expected_cost: r.mean_cost,
-                support_foot: foot,
-            })
-            .collect(),
-    };
+    let (table, evaluations) =
+        super::fit::table_from_searches(t.state_dim, ad, reps, &results, rep_feet);
     Ok((table, report, evaluations))
 }
 
