@@ -186,6 +186,21 @@ impl Config {
                 }
             }
         }
+        let constant = &self.pretrain.constant_action_rad;
+        let bound = self.ddpg.action_bound_rad;
+        if !constant.is_empty()
+            && (constant.len() != crate::task::ACTION_DIM
+                || constant.iter().any(|a| !(a.is_finite() && a.abs() < bound)))
+        {
+            return Err(ConfigError::invalid(
+                "pretrain.constant_action_rad",
+                format!(
+                    "{constant:?}: give {} values, one per joint, each strictly inside \
+                     ±ddpg.action_bound_rad = {bound} (or [] for the fitted actor)",
+                    crate::task::ACTION_DIM
+                ),
+            ));
+        }
         let window = self.hgp.window_steps;
         if window > 0 && self.collect.action_hold_steps % window != 0 {
             return Err(ConfigError::invalid(
@@ -314,6 +329,24 @@ mod tests {
             crate::rl::ddpg_config::DEFAULT_ACTION_BOUND_RAD,
             crate::task::ACTION_BOUND_RAD
         );
+    }
+
+    #[test]
+    fn a_constant_prior_names_one_value_per_joint_inside_the_bound() {
+        let set = |v: &str| vec![format!("pretrain.constant_action_rad={v}")];
+        assert!(Config::load(
+            None,
+            &set("[0, 0, -0.019, -0.019, 0, 0, 0, -0.019, -0.019, 0]")
+        )
+        .is_ok());
+        for bad in [
+            "[0.01]",
+            "[0, 0, -0.02, 0, 0, 0, 0, 0, 0, 0]",
+            "[0, 0, nan, 0, 0, 0, 0, 0, 0, 0]",
+        ] {
+            let e = Config::load(None, &set(bad)).unwrap_err().to_string();
+            assert!(e.contains("pretrain.constant_action_rad"), "{bad}: {e}");
+        }
     }
 
     #[test]

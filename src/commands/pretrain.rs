@@ -73,8 +73,17 @@ pub fn execute(ctx: &Ctx, _args: &Args) -> anyhow::Result<()> {
         config.patience
     ));
     let started = std::time::Instant::now();
-    let (actor, report) =
+    let (mut actor, report) =
         crate::pretrain::fit(&problem, norm, hidden, bound, config, ctx.config.seed)?;
+    if !config.constant_action_rad.is_empty() {
+        actor = actor
+            .with_constant_output(&config.constant_action_rad)
+            .map_err(|e| UsageError::Invalid(format!("pretrain.constant_action_rad: {e}")))?;
+        ctx.log(format!(
+            "pretrain: the actor's output layer replaced: it outputs {:?} rad in every state",
+            config.constant_action_rad
+        ));
+    }
     let wall_s = started.elapsed().as_secs_f64();
     crate::pretrain::write_outputs(&ctx.run_dir, &actor, &report, config)?;
     let val_rmse_rad = report.best_val_mse.sqrt();

@@ -392,6 +392,44 @@ impl Actor<f32> {
         Self::from_parts(net, norm, self.action_bound())
     }
 
+    /// The same actor with its output layer replaced so that it outputs `action` in every
+    /// state (the layer's weights 0, its biases atanh(a / bound)); the hidden layers stay,
+    /// so that learning from it starts where the fitted features are. Every |a| must lie
+    /// below the bound (tanh never reaches it).
+    pub fn with_constant_output(&self, action: &[f64]) -> Result<Self, NnError> {
+        let layers = self.net.layers();
+        let last = layers.last().expect("an MLP has an output layer");
+        if action.len() != last.fan_out {
+            return Err(NnError::Dimension {
+                what: "constant action",
+                expected: last.fan_out,
+                got: action.len(),
+            });
+        }
+        let bound = self.action_bound();
+        // The bound is stored as f32: compare below it with room for its rounding.
+        if let Some(index) = action
+            .iter()
+            .position(|a| !(a.is_finite() && a.abs() < bound * (1.0 - 1e-6)))
+        {
+            return Err(NnError::Layout(format!(
+                "constant action entry {index} is {}: it must lie strictly inside ±{bound}",
+                action[index]
+            )));
+        }
+        let mut net = self.net.clone();
+        let (weights, biases) = (
+            last.weight_offset..last.bias_offset,
+            last.bias_offset..last.end(),
+        );
+        let params = net.params_mut();
+        params[weights].iter_mut().for_each(|w| *w = 0.0);
+        for (b, a) in params[biases].iter_mut().zip(action) {
+            *b = (a / bound).atanh() as f32;
+        }
+        Self::from_parts(net, self.norm.clone(), bound)
+    }
+
     /// Loads an actor file and checks it against the environment's dimensions and bound.
     pub fn load(
         path: &Path,

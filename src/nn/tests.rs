@@ -416,3 +416,29 @@ fn an_actor_with_extra_inputs_acts_as_before_whatever_the_extras_and_learns_on_t
     // Mismatched statistics are refused.
     assert!(actor.with_extra_inputs(&[0.0], &[1.0, 1.0]).is_err());
 }
+
+#[test]
+fn an_actor_with_a_constant_output_gives_it_in_every_state_and_can_still_learn() {
+    let mut r = rng(41);
+    let norm = Normalizer::<f32>::new(&[0.1, -0.2, 0.3], &[0.5, 1.0, 2.0]).unwrap();
+    let actor = Actor::<f32>::new(norm, &[8, 6], 2, 0.1, &mut r).unwrap();
+    let mut constant = actor.with_constant_output(&[-0.05, 0.09]).unwrap();
+    for _ in 0..20 {
+        let s = random_vec(&mut r, 3, 3.0);
+        let a = constant.act(&s).unwrap();
+        assert!(
+            (a[0] + 0.05).abs() < 1e-6 && (a[1] - 0.09).abs() < 1e-6,
+            "{a:?}"
+        );
+    }
+    // The output layer's weights have gradients: learning moves it off the constant.
+    constant.forward(&[0.2f32, 0.1, -0.3], 1).unwrap();
+    constant.backward(&[1.0, -1.0]).unwrap();
+    let last = *constant.net.layers().last().unwrap();
+    let g = &constant.net.grads()[last.weight_offset..last.bias_offset];
+    assert!(g.iter().any(|v| *v != 0.0));
+    // At or beyond the bound, or of the wrong length: refused.
+    assert!(actor.with_constant_output(&[0.1, 0.0]).is_err());
+    assert!(actor.with_constant_output(&[0.0]).is_err());
+    assert!(actor.with_constant_output(&[f64::NAN, 0.0]).is_err());
+}

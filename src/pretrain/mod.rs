@@ -196,6 +196,12 @@ pub struct PretrainConfig {
     pub validation_fraction: f64,
     /// `dataset` (default) or `action-table`: where the state normalisation comes from.
     pub normalisation: NormalisationSource,
+    /// A residual (rad, one per joint) the pretrained actor outputs in every state: after
+    /// the fit its output layer is replaced (`Actor::with_constant_output`). Empty (the
+    /// default): the fitted actor. A diagnostic prior, e.g. the constant `naohrl bench
+    /// held-effect --hold-steps 0` finds best; each entry strictly inside
+    /// ±`ddpg.action_bound_rad`.
+    pub constant_action_rad: Vec<f64>,
 }
 
 impl Default for PretrainConfig {
@@ -207,6 +213,7 @@ impl Default for PretrainConfig {
             patience: 200,
             validation_fraction: 0.2,
             normalisation: NormalisationSource::Dataset,
+            constant_action_rad: Vec::new(),
         }
     }
 }
