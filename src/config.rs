@@ -201,6 +201,12 @@ impl Config {
                 ),
             ));
         }
+        if self.pretrain.table_mean && !constant.is_empty() {
+            return Err(ConfigError::invalid(
+                "pretrain.table_mean",
+                "and pretrain.constant_action_rad both set the actor's output: keep one",
+            ));
+        }
         let window = self.hgp.window_steps;
         if window > 0 && self.collect.action_hold_steps % window != 0 {
             return Err(ConfigError::invalid(

@@ -75,13 +75,25 @@ pub fn execute(ctx: &Ctx, _args: &Args) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
     let (mut actor, report) =
         crate::pretrain::fit(&problem, norm, hidden, bound, config, ctx.config.seed)?;
-    if !config.constant_action_rad.is_empty() {
+    let constant = if config.table_mean {
+        Some((
+            "pretrain.table_mean",
+            crate::pretrain::table_mean_action(&table, bound),
+        ))
+    } else if !config.constant_action_rad.is_empty() {
+        Some((
+            "pretrain.constant_action_rad",
+            config.constant_action_rad.clone(),
+        ))
+    } else {
+        None
+    };
+    if let Some((key, action)) = constant {
         actor = actor
-            .with_constant_output(&config.constant_action_rad)
-            .map_err(|e| UsageError::Invalid(format!("pretrain.constant_action_rad: {e}")))?;
+            .with_constant_output(&action)
+            .map_err(|e| UsageError::Invalid(format!("{key}: {e}")))?;
         ctx.log(format!(
-            "pretrain: the actor's output layer replaced: it outputs {:?} rad in every state",
-            config.constant_action_rad
+            "pretrain: the actor's output layer replaced ({key}): it outputs {action:?} rad in every state"
         ));
     }
     let wall_s = started.elapsed().as_secs_f64();

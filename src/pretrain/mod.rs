@@ -155,6 +155,19 @@ fn plot_curve(path: &Path, report: &FitReport) -> Result<(), crate::plot::PlotEr
     )
 }
 
+/// The table's mean μ_A per joint, each clamped to 0.995 × `bound_rad` (inside the tanh's
+/// range).
+pub fn table_mean_action(table: &ActionTable, bound_rad: f64) -> Vec<f64> {
+    let n = table.rows.len().max(1) as f64;
+    let limit = 0.995 * bound_rad;
+    (0..table.action_dim)
+        .map(|k| {
+            let mean = table.rows.iter().map(|r| r.mean_rad[k]).sum::<f64>() / n;
+            mean.clamp(-limit, limit)
+        })
+        .collect()
+}
+
 /// The state normalisation from `states` (row-major, [`STATE_DIM`] wide).
 pub fn normaliser(states: &[f64]) -> Result<Normalizer<f32>, NnError> {
     Normalizer::fit(states, STATE_DIM)
@@ -202,6 +215,12 @@ pub struct PretrainConfig {
     /// held-effect --hold-steps 0` finds best; each entry strictly inside
     /// ±`ddpg.action_bound_rad`.
     pub constant_action_rad: Vec<f64>,
+    /// The pretrained actor outputs the action table's mean μ_A over its rows in every
+    /// state (each joint's mean clamped to 0.995 × the bound; the output layer replaced as
+    /// for `constant_action_rad`): the table's common direction without the per-state
+    /// scatter a 40-row fit passes on (README). Default false. Not with
+    /// `constant_action_rad`.
+    pub table_mean: bool,
 }
 
 impl Default for PretrainConfig {
@@ -214,6 +233,7 @@ impl Default for PretrainConfig {
             validation_fraction: 0.2,
             normalisation: NormalisationSource::Dataset,
             constant_action_rad: Vec::new(),
+            table_mean: false,
         }
     }
 }
@@ -253,5 +273,31 @@ impl PretrainConfig {
             patience: self.patience,
             validation_fraction: self.validation_fraction,
         }
+    }
+}
+
+#[cfg(test)]
+mod table_mean_tests {
+    use super::*;
+    use crate::hgp::action_table::ActionTableRow;
+    use crate::task::Foot;
+
+    #[test]
+    fn the_table_mean_averages_the_rows_inside_the_bound() {
+        let row = |mean_rad: Vec<f64>| ActionTableRow {
+            state: vec![0.0],
+            std_rad: vec![0.0; 2],
+            mean_rad,
+            expected_cost: 0.0,
+            support_foot: Foot::Left,
+        };
+        let table = ActionTable {
+            state_dim: 1,
+            action_dim: 2,
+            rows: vec![row(vec![-0.01, 0.03]), row(vec![-0.02, 0.03])],
+        };
+        let mean = table_mean_action(&table, 0.02);
+        assert!((mean[0] + 0.015).abs() < 1e-15);
+        assert!((mean[1] - 0.995 * 0.02).abs() < 1e-15, "{mean:?}");
     }
 }
