@@ -126,6 +126,8 @@ pub fn held_effects<E: Env<Info = StepInfo>>(
             }
             base_errors.push(e0);
             let mut best = e0;
+            // "none" runs again on purpose: its change must come out exactly 0, the check
+            // that the pairing holds (the runs are identical up to the window).
             for (c, (_, residual)) in cands.iter().enumerate() {
                 let (e, fell) =
                     window_error(env, baseline, seed, start, settings.hold_steps, residual)?;

@@ -51,4 +51,30 @@ impl Transitions {
     pub fn next_state(&self, i: usize) -> &[f64] {
         &self.next_states[i * self.state_dim..(i + 1) * self.state_dim]
     }
+
+    /// Test fixtures: appends one non-terminal step on flat ground, left foot, 50 Hz.
+    #[cfg(test)]
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn push_step(
+        &mut self,
+        episode: u32,
+        step: u32,
+        state: &[f64],
+        action: &[f64],
+        next_state: &[f64],
+        reward: f64,
+        truncated: bool,
+    ) {
+        self.states.extend(state);
+        self.actions.extend(action);
+        self.next_states.extend(next_state);
+        self.rewards.push(reward);
+        self.terminated.push(false);
+        self.truncated.push(truncated);
+        self.episode.push(episode);
+        self.step.push(step);
+        self.time_s.push(0.02 * f64::from(step));
+        self.platform_pitch_rad.push(0.0);
+        self.support_foot.push(crate::task::Foot::Left);
+    }
 }

@@ -100,7 +100,8 @@ pub fn cop_change_skill(
     points: usize,
     seed: u64,
 ) -> Result<[CopSkill; 2], HgpError> {
-    let idx = consecutive(t, horizon_steps.max(1), seed);
+    let horizon_steps = horizon_steps.max(1);
+    let idx = consecutive(t, horizon_steps, seed);
     if points < 2 || idx.len() < 2 * points {
         return Err(HgpError::Data(format!(
             "{} consecutive transitions with the action held {horizon_steps} steps: the skill fit needs 2 × {points} (and points >= 2)",
@@ -131,7 +132,7 @@ pub fn cop_change_skill(
     );
     let fit_one = |coordinate: usize| -> Result<CopSkill, HgpError> {
         let c = COP_DIMS[coordinate];
-        let change = |i: usize| t.next_state(i + horizon_steps.max(1) - 1)[c] - t.state(i)[c];
+        let change = |i: usize| t.next_state(i + horizon_steps - 1)[c] - t.state(i)[c];
         let y: Vec<f64> = train.iter().map(|&i| change(i)).collect();
         let scale = (y.iter().map(|v| v * v).sum::<f64>() / n).sqrt().max(1e-12);
         let y_scaled: Vec<f64> = y.iter().map(|v| v / scale).collect();
@@ -163,7 +164,6 @@ pub fn cop_change_skill(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::task::Foot;
     use rand::RngExt;
 
     /// Episodes in which CoP x moves with a persistent velocity (its change follows the
@@ -185,17 +185,8 @@ mod tests {
                     s[1] + 0.004 * (rng.random::<f64>() - 0.5),
                     s[2],
                 ];
-                t.states.extend(s);
-                t.actions.push(rng.random::<f64>() - 0.5);
-                t.next_states.extend(next);
-                t.rewards.push(0.0);
-                t.terminated.push(false);
-                t.truncated.push(step == 59);
-                t.episode.push(episode);
-                t.step.push(step);
-                t.time_s.push(0.02 * step as f64);
-                t.platform_pitch_rad.push(0.0);
-                t.support_foot.push(Foot::Left);
+                let a = rng.random::<f64>() - 0.5;
+                t.push_step(episode, step, &s, &[a], &next, 0.0, step == 59);
                 s = next;
             }
         }
@@ -240,17 +231,7 @@ mod tests {
                     a = 2.0 * rng.random::<f64>() - 1.0;
                 }
                 let next = [s[0] + 0.001 * a + 0.004 * (rng.random::<f64>() - 0.5), 0.0];
-                t.states.extend(s);
-                t.actions.push(a);
-                t.next_states.extend(next);
-                t.rewards.push(0.0);
-                t.terminated.push(false);
-                t.truncated.push(step == 59);
-                t.episode.push(episode);
-                t.step.push(step);
-                t.time_s.push(0.02 * step as f64);
-                t.platform_pitch_rad.push(0.0);
-                t.support_foot.push(Foot::Left);
+                t.push_step(episode, step, &s, &[a], &next, 0.0, step == 59);
                 s = next;
             }
         }

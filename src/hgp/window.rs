@@ -274,19 +274,17 @@ mod tests {
                     ];
                 }
                 let s = [0.01 * rng.random::<f64>(), 0.0];
-                t.states.extend(s);
-                t.actions.extend(a);
-                t.next_states.extend(s);
                 let reward = 3.0 - ((a[0] - 0.02).powi(2) + a[1] * a[1]) * 1e3
                     + 0.05 * (rng.random::<f64>() - 0.5);
-                t.rewards.push(reward);
-                t.terminated.push(false);
-                t.truncated.push(step as usize == 10 * k - 1);
-                t.episode.push(episode);
-                t.step.push(step);
-                t.time_s.push(0.02 * step as f64);
-                t.platform_pitch_rad.push(0.0);
-                t.support_foot.push(Foot::Left);
+                t.push_step(
+                    episode,
+                    step,
+                    &s,
+                    &a,
+                    &s,
+                    reward,
+                    step as usize == 10 * k - 1,
+                );
             }
         }
         t
