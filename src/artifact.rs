@@ -41,6 +41,9 @@ pub const CHECKPOINT_DIR: &str = "checkpoint";
 /// Inside `train/<stage>/` (besides the stage's `learning_curve.svg`).
 pub const TABLE1_CSV: &str = "table1.csv";
 pub const TABLE1_MD: &str = "table1.md";
+/// Per stage: every learner against every other method, paired by trial.
+pub const PAIRED_CSV: &str = "paired.csv";
+pub const PAIRED_MD: &str = "paired.md";
 
 /// `train/<stage>/`.
 pub fn train_stage_dir(run_dir: &Path, stage: &str) -> PathBuf {

@@ -198,6 +198,28 @@ fn a_tiny_train_of_each_method_writes_all_its_outputs() {
     }
     let md = std::fs::read_to_string(stage.join("table1.md")).unwrap();
     assert!(md.contains("| hrl |") && md.contains("| nominal |"), "{md}");
+    // Each learner against each other method, paired over both trials.
+    let paired = std::fs::read_to_string(stage.join("paired.csv")).unwrap();
+    let pairs: Vec<(&str, &str, &str)> = paired
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[0], f[1], f[2])
+        })
+        .collect();
+    assert_eq!(
+        pairs,
+        [
+            ("hrl", "ddpg", "2"),
+            ("hrl", "feedback", "2"),
+            ("hrl", "nominal", "2"),
+            ("ddpg", "hrl", "2"),
+            ("ddpg", "feedback", "2"),
+            ("ddpg", "nominal", "2"),
+        ],
+        "{paired}"
+    );
     let svg = std::fs::read_to_string(stage.join("learning_curve.svg")).unwrap();
     for name in [
         "hrl (2 trials",

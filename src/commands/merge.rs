@@ -14,6 +14,7 @@
 //! `naohrl run` then skips it; its wall time is the slowest shard's, summed over a stage's
 //! methods) and `report.md` is rewritten.
 
+use crate::train::table::SummaryOptions;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
@@ -265,7 +266,7 @@ fn write_units(
     robustness: Option<&RobustnessMerge>,
 ) -> anyhow::Result<Vec<serde_json::Value>> {
     let mut merged = Vec::new();
-    let mut stages: Vec<(Stage, f64)> = Vec::new();
+    let mut stages: Vec<(Stage, SummaryOptions)> = Vec::new();
     for t in trains {
         crate::train::outputs::write_method_outputs(
             &t.dir,
@@ -276,18 +277,18 @@ fn write_units(
             &t.evaluations,
         )?;
         if !stages.iter().any(|(s, _)| *s == t.stage) {
-            stages.push((t.stage, t.config.train.settle_tolerance));
+            stages.push((t.stage, SummaryOptions::of(&t.config.train)));
         }
         merged.push(json!({
             "unit": format!("train/{}/{}", t.stage, t.method), "shards": t.set.count,
             "trials": t.config.train.trials, "episodes": t.config.train.episodes(t.stage),
         }));
     }
-    for (stage, tolerance) in &stages {
+    for (stage, summary) in &stages {
         crate::train::outputs::write_stage_outputs(
             &run_dir.join("train").join(stage.name()),
             *stage,
-            *tolerance,
+            summary,
         )?;
     }
     if let Some(r) = robustness {

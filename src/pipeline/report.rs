@@ -227,6 +227,10 @@ pub fn write_report(
             config.stages.platform(*stage)
         );
         out.push_str(&table);
+        if let Ok(paired) = std::fs::read_to_string(run_dir.join(&dir).join(artifact::PAIRED_MD)) {
+            out.push('\n');
+            out.push_str(&paired);
+        }
         let _ = writeln!(
             out,
             "\nThe paper (Figures 8–10, Table 1): steady-state CoP error {hrl} m for HRL and \

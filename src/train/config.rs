@@ -47,6 +47,10 @@ pub struct TrainConfig {
     /// Relative band above the final evaluation's error inside which the evaluation curve
     /// counts as settled (Table 1's learning episodes and time). Default 0.1.
     pub settle_tolerance: f64,
+    /// Evaluations pooled into each trial's steady state (Table 1, `paired.md`): the last
+    /// this many, so that one evaluation's draw of the policy does not decide the figure.
+    /// Default 1 (the final evaluation alone).
+    pub steady_state_evals: usize,
     /// Greedy evaluation every this many training episodes, besides before the first and
     /// after the last (0: only those two). Default 5.
     pub eval_every: usize,
@@ -80,6 +84,7 @@ impl Default for TrainConfig {
             hrl_offline_updates: 0,
             cop_samples_per_foot: 100,
             settle_tolerance: 0.1,
+            steady_state_evals: 1,
             eval_every: 5,
             eval_episodes: 4,
             observation_extras: Vec::new(),
@@ -96,6 +101,7 @@ impl TrainConfig {
             ("train.episodes_rotating", self.episodes_rotating),
             ("train.trials", self.trials),
             ("train.cop_samples_per_foot", self.cop_samples_per_foot),
+            ("train.steady_state_evals", self.steady_state_evals),
         ] {
             if v == 0 {
                 return Err(ConfigError::invalid(key, "must be at least 1"));

@@ -292,7 +292,11 @@ impl PlannedJob<'_> {
             &records.episodes,
             &records.evaluations,
         )?;
-        write_stage_outputs(&job.stage_dir(), job.stage, job.train.settle_tolerance)
+        write_stage_outputs(
+            &job.stage_dir(),
+            job.stage,
+            &super::table::SummaryOptions::of(job.train),
+        )
     }
 
     /// A shard's own files: its trials' records and, last, its manifest; returns the

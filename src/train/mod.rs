@@ -31,13 +31,17 @@
 //! - *Curve*: for each evaluation, the mean, minimum and maximum over trials of the
 //!   per-trial mean evaluation error (the learning curves; training episodes are the faint
 //!   second line).
-//! - *Steady-state error*: per trial, the mean error of its final evaluation; Table 1 gives
+//! - *Steady-state error*: per trial, the mean error of its last `train.steady_state_evals`
+//!   evaluations (default 1: the final one; each evaluation weighs the same); Table 1 gives
 //!   its mean over trials (and min, max), with *walking velocity* and *fall rate* over the
 //!   same episodes, and *learned − nominal* paired by trial (the same seeds) with a 95% t
 //!   interval over trials. A run without evaluations (`train.eval_episodes = 0`) falls
 //!   back to the last 10% of its training episodes.
+//! - *Paired comparisons* (`paired.md`): each learner's steady-state error minus every other
+//!   method's, per trial (trial k of every method is evaluated on the same seeds), with the
+//!   95% t interval and the trials on which the learner is lower.
 //! - *Settling episode*: the training episodes done at the first evaluation from which
-//!   the trial-mean evaluation curve stays at or below its final value × (1 +
+//!   the trial-mean evaluation curve stays at or below the steady-state error × (1 +
 //!   `train.settle_tolerance`). (Without evaluations: the training curve smoothed over
 //!   max(1, K/20) episodes, one past the last episode above steady state × (1 + tolerance).)
 //! - *On-line learning time*: the simulated robot time (s) of the training episodes before

@@ -8,7 +8,10 @@ use super::record::{
     EpisodeRecord, EvalRecord,
 };
 use super::{figures, table, Method, TrainError};
-use crate::artifact::{EPISODES_FILE, EVALUATIONS_FILE, LEARNING_CURVE_SVG, TABLE1_CSV, TABLE1_MD};
+use crate::artifact::{
+    EPISODES_FILE, EVALUATIONS_FILE, LEARNING_CURVE_SVG, PAIRED_CSV, PAIRED_MD, TABLE1_CSV,
+    TABLE1_MD,
+};
 use crate::task::Stage;
 
 /// The method's `episodes.csv`, `evaluations.csv` and `learning_curve.svg` from every
@@ -40,7 +43,7 @@ pub fn write_method_outputs(
 pub fn write_stage_outputs(
     stage_dir: &Path,
     stage: Stage,
-    tolerance: f64,
+    summary: &table::SummaryOptions,
 ) -> Result<Vec<table::Table1Row>, TrainError> {
     let mut found = Vec::new();
     for m in Method::ALL {
@@ -65,10 +68,17 @@ pub fn write_stage_outputs(
     let mut rows = Vec::new();
     for (m, records, evals) in &found {
         let row = if evals.is_empty() {
-            table::table1_row(*m, records, tolerance)
+            table::table1_row(*m, records, summary.settle_tolerance)
         } else {
             let base = nominal.as_deref().filter(|_| *m != Method::Nominal);
-            table::table1_row_from_evaluations(*m, records, evals, base, tolerance)
+            table::table1_row_from_evaluations(
+                *m,
+                records,
+                evals,
+                base,
+                summary.settle_tolerance,
+                summary.steady_state_evals,
+            )
         };
         curves.push(figures::MethodCurves {
             method: *m,
@@ -86,5 +96,15 @@ pub fn write_stage_outputs(
         &stage_dir.join(TABLE1_MD),
         &rows,
     )?;
+    let evaluated: Vec<(Method, &[EvalRecord])> =
+        found.iter().map(|(m, _, e)| (*m, e.as_slice())).collect();
+    let paired = table::paired_rows(&evaluated, summary.steady_state_evals);
+    if !paired.is_empty() {
+        table::write_paired(
+            &stage_dir.join(PAIRED_CSV),
+            &stage_dir.join(PAIRED_MD),
+            &paired,
+        )?;
+    }
     Ok(rows)
 }

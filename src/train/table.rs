@@ -121,6 +121,24 @@ pub struct Table1Row {
     pub fall_rate: Option<f64>,
 }
 
+/// How Table 1 and the paired comparisons summarise a stage's runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SummaryOptions {
+    /// `train.settle_tolerance`.
+    pub settle_tolerance: f64,
+    /// `train.steady_state_evals`.
+    pub steady_state_evals: usize,
+}
+
+impl SummaryOptions {
+    pub fn of(train: &super::config::TrainConfig) -> SummaryOptions {
+        SummaryOptions {
+            settle_tolerance: train.settle_tolerance,
+            steady_state_evals: train.steady_state_evals,
+        }
+    }
+}
+
 /// One evaluation of one trial: means over its evaluation episodes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EvalPoint {
@@ -218,26 +236,59 @@ pub fn paired_interval(diffs: &[f64]) -> (Option<f64>, Option<f64>) {
     (m, half)
 }
 
-/// The final evaluation of each trial that has one.
-fn final_points(evals: &[EvalRecord]) -> BTreeMap<usize, EvalPoint> {
+/// Points pooled: errors, falls and velocity are the mean of the points' means (each
+/// evaluation weighs the same), step and episode counts their sums.
+fn pool(points: &[EvalPoint]) -> Option<EvalPoint> {
+    let sum = |f: fn(&EvalPoint) -> usize| points.iter().map(f).sum::<usize>();
+    (!points.is_empty()).then(|| EvalPoint {
+        error_m: mean(points.iter().filter_map(|p| p.error_m)),
+        clock_error_m: mean(points.iter().filter_map(|p| p.clock_error_m)),
+        ss_steps: sum(|p| p.ss_steps),
+        clock_ss_steps: sum(|p| p.clock_ss_steps),
+        steps: sum(|p| p.steps),
+        falls: mean(points.iter().map(|p| p.falls)).unwrap_or(0.0),
+        velocity_m_s: mean(points.iter().map(|p| p.velocity_m_s)).unwrap_or(0.0),
+        episodes: sum(|p| p.episodes),
+    })
+}
+
+/// Each trial's steady state: its last `last` evaluations pooled (`train.steady_state_evals`;
+/// 1: the final evaluation alone).
+pub fn steady_points(evals: &[EvalRecord], last: usize) -> BTreeMap<usize, EvalPoint> {
     eval_points(evals)
         .into_iter()
-        .filter_map(|(t, points)| points.into_iter().next_back().map(|(_, p)| (t, p)))
+        .filter_map(|(t, points)| {
+            let tail: Vec<EvalPoint> = points.into_values().rev().take(last.max(1)).collect();
+            pool(&tail).map(|p| (t, p))
+        })
         .collect()
 }
 
-/// Table 1's row from the greedy evaluations: the final evaluation of every trial, paired
-/// by trial with `nominal` (the nominal gait's evaluations on the same seeds) if given.
+/// `a − b` of the steady-state errors, paired by trial (the same evaluation seeds): the
+/// per-trial differences of the trials both have.
+pub fn paired_differences(
+    a: &BTreeMap<usize, EvalPoint>,
+    b: &BTreeMap<usize, EvalPoint>,
+) -> Vec<f64> {
+    a.iter()
+        .filter_map(|(t, p)| Some(p.error_m? - b.get(t)?.error_m?))
+        .collect()
+}
+
+/// Table 1's row from the greedy evaluations: each trial's steady state (its last
+/// `steady_state_evals` evaluations pooled), paired by trial with `nominal` (the nominal
+/// gait's evaluations on the same seeds) if given.
 pub fn table1_row_from_evaluations(
     method: Method,
     records: &[EpisodeRecord],
     evals: &[EvalRecord],
     nominal: Option<&[EvalRecord]>,
     settle_tolerance: f64,
+    steady_state_evals: usize,
 ) -> Table1Row {
     let trials = by_trial(records);
     let episodes = trials.iter().map(Vec::len).max().unwrap_or(0);
-    let finals = final_points(evals);
+    let finals = steady_points(evals, steady_state_evals);
     let errors: Vec<f64> = finals.values().filter_map(|p| p.error_m).collect();
     let fold = |f: fn(f64, f64) -> f64, init: f64| {
         (!errors.is_empty()).then(|| errors.iter().copied().fold(init, f))
@@ -246,11 +297,7 @@ pub fn table1_row_from_evaluations(
     let share = |n: usize| (steps > 0).then(|| n as f64 / steps as f64);
     let (vs_nominal_m, vs_nominal_ci95_m) = match nominal {
         Some(nominal) => {
-            let base = final_points(nominal);
-            let diffs: Vec<f64> = finals
-                .iter()
-                .filter_map(|(t, p)| Some(p.error_m? - base.get(t)?.error_m?))
-                .collect();
+            let diffs = paired_differences(&finals, &steady_points(nominal, steady_state_evals));
             if diffs.is_empty() {
                 (None, None)
             } else {
@@ -266,8 +313,9 @@ pub fn table1_row_from_evaluations(
     );
     let mut learning = (None, None, None);
     let curve = eval_curve(evals);
-    if let (true, Some(&last)) = (method.learns(), curve.mean.last()) {
-        let threshold = last * (1.0 + settle_tolerance);
+    let steady = mean(errors.iter().copied()).filter(|_| !curve.mean.is_empty());
+    if let (true, Some(steady)) = (method.learns(), steady) {
+        let threshold = steady * (1.0 + settle_tolerance);
         // The first evaluation from which the trial-mean curve stays within the band.
         let from = curve
             .mean
@@ -311,6 +359,98 @@ pub fn table1_row_from_evaluations(
         walking_velocity_m_s: mean(finals.values().map(|p| p.velocity_m_s)),
         fall_rate: mean(finals.values().map(|p| p.falls)),
     }
+}
+
+/// `method − against` of the steady-state errors, paired by trial (`paired.md`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PairedRow {
+    pub method: String,
+    pub against: String,
+    /// Trials both methods have.
+    pub trials: usize,
+    /// Mean per-trial difference (m) and the half-width of its 95% t interval (m; None
+    /// below 2 trials).
+    pub difference_m: Option<f64>,
+    pub ci95_m: Option<f64>,
+    /// Trials on which `method`'s error is below `against`'s.
+    pub trials_below: usize,
+}
+
+/// Every learning method against every other method with evaluations, in `methods`' order.
+pub fn paired_rows(
+    methods: &[(Method, &[EvalRecord])],
+    steady_state_evals: usize,
+) -> Vec<PairedRow> {
+    let steady: Vec<(Method, BTreeMap<usize, EvalPoint>)> = methods
+        .iter()
+        .filter(|(_, e)| !e.is_empty())
+        .map(|(m, e)| (*m, steady_points(e, steady_state_evals)))
+        .collect();
+    let mut rows = Vec::new();
+    for (m, a) in steady.iter().filter(|(m, _)| m.learns()) {
+        for (against, b) in steady.iter().filter(|(o, _)| o != m) {
+            let diffs = paired_differences(a, b);
+            let (difference_m, ci95_m) = paired_interval(&diffs);
+            rows.push(PairedRow {
+                method: m.name().into(),
+                against: against.name().into(),
+                trials: diffs.len(),
+                difference_m,
+                ci95_m,
+                trials_below: diffs.iter().filter(|d| **d < 0.0).count(),
+            });
+        }
+    }
+    rows
+}
+
+/// Writes `paired.csv` and `paired.md` atomically.
+pub fn write_paired(csv: &Path, md: &Path, rows: &[PairedRow]) -> Result<(), TrainError> {
+    crate::artifact::write_atomic(csv, |w| {
+        writeln!(w, "method,against,trials,difference_m,ci95_m,trials_below")?;
+        for r in rows {
+            writeln!(
+                w,
+                "{},{},{},{},{},{}",
+                r.method,
+                r.against,
+                r.trials,
+                opt(r.difference_m),
+                opt(r.ci95_m),
+                r.trials_below
+            )?;
+        }
+        Ok(())
+    })?;
+    crate::artifact::write_atomic(md, |w| write_paired_md(w, rows))?;
+    Ok(())
+}
+
+/// The paired comparisons as Markdown (also in `report.md`).
+pub fn write_paired_md(w: &mut dyn Write, rows: &[PairedRow]) -> std::io::Result<()> {
+    writeln!(
+        w,
+        "| method | − against | steady-state difference (m, 95% CI) | trials below / trials |"
+    )?;
+    writeln!(w, "|---|---|---|---|")?;
+    for r in rows {
+        let diff = match (r.difference_m, r.ci95_m) {
+            (Some(m), Some(h)) => format!("{m:+.4} ± {h:.4}"),
+            (Some(m), None) => format!("{m:+.4}"),
+            _ => "–".into(),
+        };
+        writeln!(
+            w,
+            "| {} | {} | {} | {} / {} |",
+            r.method, r.against, diff, r.trials_below, r.trials
+        )?;
+    }
+    writeln!(
+        w,
+        "\nEach learner's steady-state error minus the other method's, paired by trial (the \
+         same evaluation seeds); negative: the learner is lower. An interval that excludes 0 \
+         resolves the difference."
+    )
 }
 
 /// Table 1's row for `method` from its training records alone (a run without
@@ -509,10 +649,10 @@ pub fn write_table1_md(w: &mut dyn Write, rows: &[Table1Row]) -> std::io::Result
     if source == "evaluation" {
         writeln!(
             w,
-            "\nErrors over physical single support (the swing foot unloaded), from the final \
-             greedy evaluation of every trial ({} episodes each, the same seeds for every \
-             method); learned − nominal is paired by trial. Definitions: module doc of \
-             `naohrl::train`.",
+            "\nErrors over physical single support (the swing foot unloaded), from each \
+             trial's steady state: its last `train.steady_state_evals` greedy evaluations \
+             ({} episodes in all, the same seeds for every method); learned − nominal is \
+             paired by trial. Definitions: module doc of `naohrl::train`.",
             rows.first().map_or(0, |r| r.steady_window)
         )
     } else {
@@ -620,7 +760,8 @@ mod tests {
                 records.push(rec(t, e, 0.05));
             }
         }
-        let row = table1_row_from_evaluations(Method::Hrl, &records, &learned, Some(&nominal), 0.1);
+        let row =
+            table1_row_from_evaluations(Method::Hrl, &records, &learned, Some(&nominal), 0.1, 1);
         assert_eq!(row.source, "evaluation");
         assert_eq!((row.trials, row.episodes, row.steady_window), (3, 15, 2));
         assert!((row.steady_state_error_m.unwrap() - 0.021).abs() < 1e-12);
@@ -634,9 +775,52 @@ mod tests {
         // Within 10% of the final 0.021 from the evaluation after 10 episodes on.
         assert_eq!(row.learning_episodes, Some(10));
         assert!((row.online_learning_time_sim_s.unwrap() - 20.0).abs() < 1e-12);
-        let flat = table1_row_from_evaluations(Method::Feedback, &records, &nominal, None, 0.1);
+        let flat = table1_row_from_evaluations(Method::Feedback, &records, &nominal, None, 0.1, 1);
         assert_eq!((flat.learning_episodes, flat.vs_nominal_m), (None, None));
         assert_eq!(t_975(1), 12.706);
         assert_eq!(paired_interval(&[0.5]), (Some(0.5), None));
+
+        // The last 3 evaluations pooled: trial t's steady state is (0.03 + 2·(0.02 +
+        // 0.001·t)) / 3, their mean 0.024, over 3 × 2 episodes.
+        let pooled =
+            table1_row_from_evaluations(Method::Hrl, &records, &learned, Some(&nominal), 0.1, 3);
+        assert!((pooled.steady_state_error_m.unwrap() - 0.024).abs() < 1e-12);
+        assert_eq!(pooled.steady_window, 6);
+        // Per trial −0.02/3 − 0.004·t/3: mean −0.008.
+        assert!((pooled.vs_nominal_m.unwrap() + 0.008).abs() < 1e-12);
+        // Settled once within 10% of 0.024: after 10 episodes (0.03 at 5 is above 0.0264).
+        assert_eq!(pooled.learning_episodes, Some(10));
+
+        // Paired rows: every learner against every other method; non-learners only as
+        // the other side.
+        let methods = [(Method::Hrl, &learned[..]), (Method::Nominal, &nominal[..])];
+        let rows = paired_rows(&methods, 1);
+        assert_eq!(rows.len(), 1);
+        assert_eq!(
+            (rows[0].method.as_str(), rows[0].against.as_str()),
+            ("hrl", "nominal")
+        );
+        assert_eq!((rows[0].trials, rows[0].trials_below), (3, 3));
+        assert!((rows[0].difference_m.unwrap() + 0.011).abs() < 1e-12);
+        assert!((rows[0].ci95_m.unwrap() - half).abs() < 1e-9);
+        let rows = paired_rows(&methods, 3);
+        assert!((rows[0].difference_m.unwrap() + 0.008).abs() < 1e-12);
+        // A learner above the other on one trial of three.
+        let mut worse = learned.clone();
+        for e in worse
+            .iter_mut()
+            .filter(|e| e.trial == 2 && e.after_episodes == 15)
+        {
+            e.measured.mean_ss_cop_error_m = Some(0.05);
+        }
+        let methods = [(Method::Ddpg, &worse[..]), (Method::Hrl, &learned[..])];
+        let rows = paired_rows(&methods, 1);
+        let names: Vec<(&str, &str)> = rows
+            .iter()
+            .map(|r| (r.method.as_str(), r.against.as_str()))
+            .collect();
+        assert_eq!(names, [("ddpg", "hrl"), ("hrl", "ddpg")]);
+        assert_eq!((rows[0].trials_below, rows[1].trials_below), (0, 1));
+        assert!((rows[1].difference_m.unwrap() + 0.028 / 3.0).abs() < 1e-12);
     }
 }
