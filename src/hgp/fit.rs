@@ -367,15 +367,19 @@ fn layer2_inputs(reps: &[Vec<f64>], ad: usize, config: &HgpConfig, seed: u64) ->
     for (i, s) in reps.iter().enumerate() {
         let mut r = rng_for(seed, &[stream::FIT_HGP, 3, i as u64]);
         for j in 0..=config.candidate_actions {
-            // Every component draws (the stream does not depend on the searched joints);
-            // an unsearched one is then 0, as the search holds it.
+            // The zero action draws nothing; every other component draws, so that the
+            // stream does not depend on the searched joints (an unsearched one is then 0, as
+            // the search holds it) and is the one fit-hgp drew before they existed.
             let a: Vec<f64> = (0..ad)
                 .map(|d| {
+                    if j == 0 {
+                        return 0.0;
+                    }
                     let value = level_value(r.random_range(0..levels), levels, range);
-                    if j == 0 || !searched[d] {
-                        0.0
-                    } else {
+                    if searched[d] {
                         value
+                    } else {
+                        0.0
                     }
                 })
                 .collect();
@@ -442,4 +446,55 @@ pub(super) fn table_from_searches(
             .collect(),
     };
     (table, results.iter().map(|r| r.evaluations).sum())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Layer 2's candidates as fit-hgp drew them before `hgp.searched_joints` existed: the
+    /// zero action, then `candidate_actions` actions of `ad` draws each. Every stored prior
+    /// (and the README's figures made from them) depends on this stream.
+    #[test]
+    fn layer2_candidates_keep_their_stream_and_zero_the_unsearched_joints() {
+        let (seed, ad) = (11, 10);
+        let reps = vec![vec![0.5, -0.25], vec![1.0, 2.0]];
+        let mut config = HgpConfig {
+            candidate_actions: 4,
+            ..HgpConfig::default()
+        };
+        let (levels, range) = (config.action_levels, config.search_range_rad());
+        let x2 = layer2_inputs(&reps, ad, &config, seed);
+        assert_eq!((x2.nrows(), x2.ncols()), (2 * 5, 2 + ad));
+        for (i, s) in reps.iter().enumerate() {
+            let mut r = rng_for(seed, &[stream::FIT_HGP, 3, i as u64]);
+            for j in 0..5 {
+                let row = i * 5 + j;
+                assert_eq!((x2[(row, 0)], x2[(row, 1)]), (s[0], s[1]));
+                for d in 0..ad {
+                    let want = if j == 0 {
+                        0.0
+                    } else {
+                        level_value(r.random_range(0..levels), levels, range)
+                    };
+                    assert_eq!(
+                        x2[(row, 2 + d)],
+                        want,
+                        "state {i}, candidate {j}, joint {d}"
+                    );
+                }
+            }
+        }
+        // Searching the knees alone keeps their values and zeroes the other joints.
+        config.searched_joints = vec!["LKneePitch".into(), "RKneePitch".into()];
+        let knees = layer2_inputs(&reps, ad, &config, seed);
+        let mask = config.searched_mask(ad);
+        assert_eq!(mask.iter().filter(|m| **m).count(), 2);
+        for row in 0..x2.nrows() {
+            for d in 0..ad {
+                let want = if mask[d] { x2[(row, 2 + d)] } else { 0.0 };
+                assert_eq!(knees[(row, 2 + d)], want);
+            }
+        }
+    }
 }
