@@ -18,7 +18,14 @@
 //! default is 1. Nor is the optimiser what separates that figure from GPyTorch's 0.1195
 //! (exact Cholesky, L-BFGS, ℓ started at 5): the converged optimum predicts at 0.1222 with
 //! the targets centred too (LML 1419.55), and started where GPyTorch starts (ℓ = 5,
-//! σ_f² = σ_n² = 0.693) L-BFGS ends in a worse basin (LML 368, RMSE 0.22).
+//! σ_f² = σ_n² = 0.693) L-BFGS ends in a worse basin (LML 368, RMSE 0.22). Eight more starts
+//! (six with random ℓ_d in [1, 100], ℓ = 20, ℓ = 50) end at 1419.52 or in a worse basin
+//! (LML 700, RMSE 0.182). GPyTorch 1.15 itself on this task's data (float64, exact Cholesky,
+//! `torch.optim.LBFGS` with strong Wolfe, ℓ started at 5, one thread) does not reach 0.1195
+//! either: 0.1220 after 100 iterations with a constant mean (LML 1427.8; 0.1224 with a zero
+//! mean, LML 1430.1), 0.1226 converged (LML 1433.5), about 50× our fit's time. Its higher LML
+//! lies outside the bounds below (σ_f² ≈ 4000, ℓ_d up to 3·10⁴: the linear term −0.3·x₃
+//! asks for an infinitely long, infinitely tall kernel) and predicts no better.
 //!
 //! | option | default | meaning (normalised units: inputs and targets have unit variance) |
 //! |---|---|---|
