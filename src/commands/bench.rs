@@ -41,12 +41,20 @@ pub struct Args {
     /// held-effect: control steps each residual is held (0: from reset to the step cap).
     #[arg(long, default_value_t = 50)]
     pub hold_steps: usize,
+    /// gp: write the task's N = 2000 training set and its held-out set as CSV into this
+    /// directory (22 inputs, then the target; for another GP library, e.g.
+    /// `scripts/gpytorch_bench_gp.py`) instead of timing.
+    #[arg(long)]
+    pub export_dir: Option<std::path::PathBuf>,
 }
 
 pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
     match args.target {
         BenchTarget::Sim => super::bench_sim::execute(ctx),
-        BenchTarget::Gp => super::bench_gp::execute(ctx),
+        BenchTarget::Gp => match &args.export_dir {
+            Some(dir) => super::bench_gp::export(ctx, dir),
+            None => super::bench_gp::execute(ctx),
+        },
         BenchTarget::Hgp => super::bench_hgp::execute(ctx, args.run_model),
         BenchTarget::Nn => super::bench_nn::execute(ctx),
         BenchTarget::Train => super::bench_train::execute(ctx),
