@@ -434,15 +434,14 @@ pub fn write_paired_md(w: &mut dyn Write, rows: &[PairedRow]) -> std::io::Result
     )?;
     writeln!(w, "|---|---|---|---|")?;
     for r in rows {
-        let diff = match (r.difference_m, r.ci95_m) {
-            (Some(m), Some(h)) => format!("{m:+.4} ± {h:.4}"),
-            (Some(m), None) => format!("{m:+.4}"),
-            _ => "–".into(),
-        };
         writeln!(
             w,
             "| {} | {} | {} | {} / {} |",
-            r.method, r.against, diff, r.trials_below, r.trials
+            r.method,
+            r.against,
+            plus_minus(r.difference_m, r.ci95_m),
+            r.trials_below,
+            r.trials
         )?;
     }
     writeln!(
@@ -566,6 +565,15 @@ online_learning_time_sim_s,online_learning_time_wall_s,steady_state_error_m,\
 steady_state_error_min_m,steady_state_error_max_m,steady_state_clock_error_m,ss_share,\
 clock_ss_share,vs_nominal_m,vs_nominal_ci95_m,first_eval_error_m,walking_velocity_m_s,fall_rate";
 
+/// A paired difference and its 95% half-width, as the Markdown tables print them (m).
+fn plus_minus(mean_m: Option<f64>, half_width_m: Option<f64>) -> String {
+    match (mean_m, half_width_m) {
+        (Some(m), Some(h)) => format!("{m:+.4} ± {h:.4}"),
+        (Some(m), None) => format!("{m:+.4}"),
+        _ => "–".into(),
+    }
+}
+
 fn opt<T: ToString>(v: Option<T>) -> String {
     v.map_or(String::new(), |v| v.to_string())
 }
@@ -609,11 +617,6 @@ pub fn write_table1_md(w: &mut dyn Write, rows: &[Table1Row]) -> std::io::Result
     let f = |v: Option<f64>, scale: f64, digits: usize| {
         v.map_or("–".to_string(), |v| format!("{:.*}", digits, v * scale))
     };
-    let pm = |m: Option<f64>, h: Option<f64>| match (m, h) {
-        (Some(m), Some(h)) => format!("{m:+.4} ± {h:.4}"),
-        (Some(m), None) => format!("{m:+.4}"),
-        _ => "–".into(),
-    };
     writeln!(
         w,
         "| method | trials | episodes | steady-state CoP error (m) [min, max over trials] | \
@@ -633,7 +636,7 @@ pub fn write_table1_md(w: &mut dyn Write, rows: &[Table1Row]) -> std::io::Result
             f(r.steady_state_error_m, 1.0, 4),
             f(r.steady_state_error_min_m, 1.0, 4),
             f(r.steady_state_error_max_m, 1.0, 4),
-            pm(r.vs_nominal_m, r.vs_nominal_ci95_m),
+            plus_minus(r.vs_nominal_m, r.vs_nominal_ci95_m),
             f(r.steady_state_clock_error_m, 1.0, 4),
             f(r.ss_share, 1.0, 2),
             f(r.clock_ss_share, 1.0, 2),
