@@ -33,6 +33,16 @@ fn data(n: usize, seed: u64, index: u64) -> (Mat<f64>, Vec<f64>) {
     (x, y)
 }
 
+/// The task's training set of `n` points (each N its own draw).
+fn training_set(n: usize, seed: u64) -> (Mat<f64>, Vec<f64>) {
+    data(n, seed, n as u64)
+}
+
+/// The held-out set every model predicts.
+fn test_set(seed: u64) -> (Mat<f64>, Vec<f64>) {
+    data(TEST_POINTS, seed, 99)
+}
+
 fn rms_diff(a: &[f64], b: &[f64]) -> f64 {
     (a.iter().zip(b).map(|(p, q)| (p - q).powi(2)).sum::<f64>() / a.len().max(1) as f64).sqrt()
 }
@@ -64,7 +74,7 @@ pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
         ..Default::default()
     };
     let pool = ctx.pool()?;
-    let (x, y) = data(TEST_POINTS, seed, 99);
+    let (x, y) = test_set(seed);
     let std = std_dev(&y);
     let test = TestSet { x, y, std };
     let mut fits = Vec::new();
@@ -96,8 +106,8 @@ pub fn export(ctx: &super::Ctx, dir: &std::path::Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let seed = ctx.config.seed;
     for (name, (x, y)) in [
-        ("train_2000.csv", data(2000, seed, 2000)),
-        ("test.csv", data(TEST_POINTS, seed, 99)),
+        ("train_2000.csv", training_set(2000, seed)),
+        ("test.csv", test_set(seed)),
     ] {
         let path = dir.join(name);
         crate::artifact::write_atomic(&path, |w| {
@@ -133,7 +143,7 @@ fn bench_exact(
     n: usize,
 ) -> anyhow::Result<(serde_json::Value, ExactFit)> {
     let seed = ctx.config.seed;
-    let (x, y) = data(n, seed, n as u64);
+    let (x, y) = training_set(n, seed);
     let start = Instant::now();
     let (gp, report) = fit_hyperparameters(x.as_ref(), &y, None, options)?;
     let fit_s = start.elapsed().as_secs_f64();

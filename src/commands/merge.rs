@@ -14,7 +14,6 @@
 //! `naohrl run` then skips it; its wall time is the slowest shard's, summed over a stage's
 //! methods) and `report.md` is rewritten.
 
-use crate::train::table::SummaryOptions;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
@@ -27,6 +26,7 @@ use crate::robustness::merge::{load_shards, write_merged, Merged};
 use crate::shard::{read_shard_set, ShardSet, ShardSpec};
 use crate::task::Stage;
 use crate::train::record::{read_episodes_csv, read_evaluations_csv, EpisodeRecord, EvalRecord};
+use crate::train::table::SummaryOptions;
 use crate::train::Method;
 
 /// Arguments of `naohrl merge`.

@@ -296,14 +296,10 @@ pub fn table1_row_from_evaluations(
     let steps: usize = finals.values().map(|p| p.steps).sum();
     let share = |n: usize| (steps > 0).then(|| n as f64 / steps as f64);
     let (vs_nominal_m, vs_nominal_ci95_m) = match nominal {
-        Some(nominal) => {
-            let diffs = paired_differences(&finals, &steady_points(nominal, steady_state_evals));
-            if diffs.is_empty() {
-                (None, None)
-            } else {
-                paired_interval(&diffs)
-            }
-        }
+        Some(nominal) => paired_interval(&paired_differences(
+            &finals,
+            &steady_points(nominal, steady_state_evals),
+        )),
         None => (None, None),
     };
     let first = mean(
@@ -793,6 +789,18 @@ mod tests {
         assert!((pooled.vs_nominal_m.unwrap() + 0.008).abs() < 1e-12);
         // Settled once within 10% of 0.024: after 10 episodes (0.03 at 5 is above 0.0264).
         assert_eq!(pooled.learning_episodes, Some(10));
+
+        // Settling is judged against the pooled steady state, not the final evaluation:
+        // 0.04, 0.023, 0.02, 0.02 is settled after 10 episodes against the final 0.02 (0.023
+        // > 0.022) and after 5 against the last three pooled (0.021, band 0.0231).
+        let settling: Vec<EvalRecord> = [(0, 0.04), (5, 0.023), (10, 0.02), (15, 0.02)]
+            .into_iter()
+            .map(|(after, err)| eval(0, after, 0, err))
+            .collect();
+        let single = &records[..15];
+        let at = |k| table1_row_from_evaluations(Method::Hrl, single, &settling, None, 0.1, k);
+        assert_eq!(at(1).learning_episodes, Some(10));
+        assert_eq!(at(3).learning_episodes, Some(5));
 
         // Paired rows: every learner against every other method; non-learners only as
         // the other side.
