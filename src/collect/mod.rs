@@ -42,8 +42,29 @@ pub struct CollectConfig {
     /// The joints that get random actions (`JOINT_NAMES`); the others get 0. Default all
     /// ten (the paper). Fewer joints let a larger, held residual stand out of the gait's
     /// own CoP change without felling the robot (README); `fit-hgp` then searches only
-    /// the joints the data varies.
+    /// the joints the data varies. A pair name without its side (`AnklePitch`, one of
+    /// [`PAIR_NAMES`]) names both legs' joint with one draw: the same offset on both, as the
+    /// `feedback` baseline applies it.
     pub action_joints: Vec<String>,
+    /// Hold each random action for a whole gait step: a new one is drawn where each step
+    /// starts (the middle of the double support in which the feet swap roles) and held
+    /// until the next. The gait-step model (`hgp.planner = "gait-step"`) learns from these
+    /// steps. Needs `action_hold_steps = 1`. Default false (the paper: a draw every step).
+    pub hold_per_gait_step: bool,
+}
+
+/// Names of the five joint pairs (both legs' joint of one name, `JOINT_NAMES` without the
+/// side letter).
+pub const PAIR_NAMES: [&str; 5] = ["HipRoll", "HipPitch", "KneePitch", "AnklePitch", "AnkleRoll"];
+
+/// The action components an `action_joints` entry names: one joint, or a pair's two.
+pub fn joints_of(name: &str) -> Option<Vec<usize>> {
+    let names = crate::task::layout::JOINT_NAMES;
+    if let Some(i) = names.iter().position(|j| *j == name) {
+        return Some(vec![i]);
+    }
+    let pair: Vec<usize> = (0..names.len()).filter(|&i| &names[i][1..] == name).collect();
+    (pair.len() == 2).then_some(pair)
 }
 
 /// Every joint: the paper's collection.
@@ -65,6 +86,7 @@ impl Default for CollectConfig {
             action_hold_steps: 1,
             residual_on_feedback: false,
             action_joints: all_joints(),
+            hold_per_gait_step: false,
         }
     }
 }
@@ -73,9 +95,18 @@ impl CollectConfig {
     /// Which action components get random values, in `JOINT_NAMES` order (unknown names are
     /// left out: [`CollectConfig::validate`] refuses them).
     pub fn varied_joints(&self) -> Vec<bool> {
-        crate::task::layout::JOINT_NAMES
+        let mut varied = vec![false; crate::task::layout::JOINT_NAMES.len()];
+        for joint in self.action_groups().into_iter().flatten() {
+            varied[joint] = true;
+        }
+        varied
+    }
+
+    /// The action components of each draw, in `action_joints` order: one joint, or a pair.
+    pub fn action_groups(&self) -> Vec<Vec<usize>> {
+        self.action_joints
             .iter()
-            .map(|j| self.action_joints.iter().any(|a| a == j))
+            .filter_map(|name| joints_of(name))
             .collect()
     }
 
@@ -87,19 +118,34 @@ impl CollectConfig {
                 format!("is empty: list at least one of {names:?}"),
             ));
         }
-        for (i, joint) in self.action_joints.iter().enumerate() {
-            if !names.contains(&joint.as_str()) {
+        let mut seen = vec![false; names.len()];
+        for joint in &self.action_joints {
+            let Some(components) = joints_of(joint) else {
                 return Err(ConfigError::invalid(
                     "collect.action_joints",
-                    format!("\"{joint}\" is not a joint: the joints are {names:?}"),
+                    format!(
+                        "\"{joint}\" is not a joint: the joints are {names:?}, the pairs (both legs) {PAIR_NAMES:?}"
+                    ),
                 ));
+            };
+            for c in components {
+                if seen[c] {
+                    return Err(ConfigError::invalid(
+                        "collect.action_joints",
+                        format!("\"{joint}\" lists {} a second time", names[c]),
+                    ));
+                }
+                seen[c] = true;
             }
-            if self.action_joints[..i].contains(joint) {
-                return Err(ConfigError::invalid(
-                    "collect.action_joints",
-                    format!("\"{joint}\" is listed twice"),
-                ));
-            }
+        }
+        if self.hold_per_gait_step && self.action_hold_steps != 1 {
+            return Err(ConfigError::invalid(
+                "collect.hold_per_gait_step",
+                format!(
+                    "holds each action for a gait step, so collect.action_hold_steps must be 1 (it is {})",
+                    self.action_hold_steps
+                ),
+            ));
         }
         if self.episodes == 0 {
             return Err(ConfigError::invalid(

@@ -415,13 +415,18 @@ fn write_episode(
 #[derive(Clone)]
 struct RandomLevels {
     levels: Vec<f64>,
-    /// Per action component: drawn at random (true) or held at 0.
-    varied: Vec<bool>,
+    /// The components of each draw (one joint, or a pair given the same value); the others
+    /// stay 0.
+    groups: Vec<Vec<usize>>,
     rng: seeding::Rng,
     episode: u32,
     steps_per_episode: usize,
     /// Each drawn action is applied this many control steps before the next draw.
     hold_steps: usize,
+    /// Draw where each gait step starts instead (`collect.hold_per_gait_step`); the gait
+    /// step half (0 or 1) the held action was drawn in.
+    per_gait_step: bool,
+    drawn_in_half: Option<bool>,
     held: Vec<f64>,
     /// The random action is a residual on this baseline; the record holds the residual.
     baseline: Option<FeedbackResidual>,
@@ -441,26 +446,32 @@ impl Controller for RandomLevels {
     }
 
     fn begin_episode(&mut self) {
+        self.drawn_in_half = None;
         if let Some(b) = &mut self.baseline {
             b.begin_episode();
         }
     }
 
     fn act(&mut self, observation: &[f64], info: &StepInfo) -> Result<Vec<f64>, ControlError> {
-        if self.records.len() % self.hold_steps == 0 {
-            // Only the varied joints draw, so that all joints draw the stream as before.
+        let draw = if self.per_gait_step {
+            let half = crate::task::gait_step_half(info.gait_cycle_phase);
+            let new_step = self.drawn_in_half != Some(half);
+            self.drawn_in_half = Some(half);
+            new_step
+        } else {
+            self.records.len() % self.hold_steps == 0
+        };
+        if draw {
+            // One draw per group, in joint order when every group is one joint, so that
+            // the paper's collection draws the stream as before.
             let (levels, rng) = (&self.levels, &mut self.rng);
-            self.held = self
-                .varied
-                .iter()
-                .map(|&v| {
-                    if v {
-                        levels[rng.random_range(0..levels.len())]
-                    } else {
-                        0.0
-                    }
-                })
-                .collect();
+            self.held = vec![0.0; crate::task::ACTION_DIM];
+            for group in &self.groups {
+                let value = levels[rng.random_range(0..levels.len())];
+                for &j in group {
+                    self.held[j] = value;
+                }
+            }
         }
         match &mut self.baseline {
             Some(b) => b.compose(observation, info, &self.held),
@@ -501,9 +512,19 @@ impl Controller for RandomLevels {
             platform_roll_rad: info.platform_roll_rad,
             support_foot: info.support_foot,
             phase: info.phase,
+            gait_cycle_phase: info.gait_cycle_phase,
+            physical_single_support: info.physical_single_support,
         });
         Ok(())
     }
+}
+
+/// The groups of one draw each, ordered by their first joint (`JOINT_NAMES` order), so that
+/// the listed order never changes the stream.
+fn draw_groups(collect: &CollectConfig) -> Vec<Vec<usize>> {
+    let mut groups = collect.action_groups();
+    groups.sort_by_key(|g| g[0]);
+    groups
 }
 
 /// One episode: reset with the episode's seed, random actions until it ends.
@@ -516,11 +537,13 @@ fn run_episode<E: Env<Info = StepInfo>>(
     let seed = seeding::derive_seed(root_seed, &[stream::COLLECT, u64::from(episode)]);
     let mut controller = RandomLevels {
         levels: levels.to_vec(),
-        varied: collect.varied_joints(),
+        groups: draw_groups(collect),
         rng: seeding::rng_for(seed, &[ACTION_STREAM]),
         episode,
         steps_per_episode: collect.steps_per_episode,
         hold_steps: collect.action_hold_steps,
+        per_gait_step: collect.hold_per_gait_step,
+        drawn_in_half: None,
         held: Vec::new(),
         baseline: baseline.cloned(),
         records: Vec::with_capacity(collect.steps_per_episode.min(4096)),
@@ -589,11 +612,13 @@ mod tests {
             let on_baseline = baseline.is_some();
             let mut c = RandomLevels {
                 levels: action_levels(5, 0.02),
-                varied: vec![true; 10],
+                groups: (0..10).map(|j| vec![j]).collect(),
                 rng: seeding::rng_for(1, &[]),
                 episode: 0,
                 steps_per_episode: 10,
                 hold_steps: 1,
+                per_gait_step: false,
+                drawn_in_half: None,
                 held: Vec::new(),
                 baseline,
                 records: Vec::new(),
@@ -635,11 +660,13 @@ mod tests {
         let varied = collect.varied_joints();
         let mut c = RandomLevels {
             levels: action_levels(5, 0.02),
-            varied: varied.clone(),
+            groups: draw_groups(&collect),
             rng: seeding::rng_for(1, &[]),
             episode: 0,
             steps_per_episode: 50,
             hold_steps: 1,
+            per_gait_step: false,
+            drawn_in_half: None,
             held: Vec::new(),
             baseline: None,
             records: Vec::new(),
@@ -657,6 +684,69 @@ mod tests {
         }
         let listed: Vec<usize> = (0..10).filter(|&k| seen_nonzero[k]).collect();
         assert_eq!(listed, vec![ANKLE_PITCH[0], ANKLE_PITCH[1]]);
+    }
+
+    /// A pair name draws once for both legs; held per gait step, the action changes exactly
+    /// where the gait step half changes.
+    #[test]
+    fn pairs_share_a_draw_and_gait_step_holds_change_only_at_step_starts() {
+        use crate::control::feedback::{ANKLE_PITCH, ANKLE_ROLL};
+        let collect = CollectConfig {
+            action_joints: vec!["AnklePitch".into(), "AnkleRoll".into()],
+            hold_per_gait_step: true,
+            ..Default::default()
+        };
+        collect.validate().unwrap();
+        let mut c = RandomLevels {
+            levels: action_levels(11, 0.1),
+            groups: draw_groups(&collect),
+            rng: seeding::rng_for(1, &[]),
+            episode: 0,
+            steps_per_episode: 200,
+            hold_steps: 1,
+            per_gait_step: true,
+            drawn_in_half: None,
+            held: Vec::new(),
+            baseline: None,
+            records: Vec::new(),
+        };
+        c.begin_episode();
+        let mut last: Option<(bool, Vec<f64>)> = None;
+        let mut changes = 0;
+        for step in 0..200 {
+            let info = StepInfo {
+                gait_cycle_phase: (step as f64 / 100.0).fract(),
+                ..StepInfo::standing(crate::task::Foot::Left)
+            };
+            let a = c.act(&[0.0; 12], &info).unwrap();
+            assert_eq!(a[ANKLE_PITCH[0]], a[ANKLE_PITCH[1]]);
+            assert_eq!(a[ANKLE_ROLL[0]], a[ANKLE_ROLL[1]]);
+            for k in [0, 1, 2, 5, 6, 7] {
+                assert_eq!(a[k], 0.0);
+            }
+            let half = crate::task::gait_step_half(info.gait_cycle_phase);
+            if let Some((last_half, last_a)) = &last {
+                if *last_half == half {
+                    assert_eq!(&a, last_a, "step {step}: changed inside a gait step");
+                } else if &a != last_a {
+                    changes += 1;
+                }
+            }
+            last = Some((half, a));
+        }
+        // 4 gait steps (each 50 control steps here): 3 new draws, most of them different.
+        assert!(changes >= 2, "{changes}");
+        let bad = CollectConfig {
+            hold_per_gait_step: true,
+            action_hold_steps: 5,
+            ..Default::default()
+        };
+        assert!(bad.validate().unwrap_err().to_string().contains("action_hold_steps"));
+        let twice = CollectConfig {
+            action_joints: vec!["AnklePitch".into(), "LAnklePitch".into()],
+            ..Default::default()
+        };
+        assert!(twice.validate().unwrap_err().to_string().contains("second time"));
     }
 
     #[test]

@@ -84,6 +84,9 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
         .with_context(|| format!("reading {}", path.display()))?;
     let residual_actions = dataset.meta.residual_actions();
     let transitions = dataset.transitions;
+    if ctx.config.hgp.planner == crate::hgp::config::Planner::GaitStep {
+        return fit_gait_step(ctx, &transitions, &path, &dir, residual_actions, start);
+    }
     let mut hgp_resolved = ctx.config.hgp.clone();
     hgp_resolved.action_range_rad = hgp_resolved.resolve_action_range(&transitions.actions);
     hgp_resolved.searched_joints =
@@ -127,6 +130,8 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
     }
     artifact::save(&dir, &fit, hgp, residual_actions)
         .with_context(|| format!("writing {}", dir.display()))?;
+    crate::hgp::gait_step_artifact::remove(&dir)
+        .with_context(|| format!("writing {}", dir.display()))?;
     let wall_s = start.elapsed().as_secs_f64();
     for acc in &fit.holdout {
         ctx.emit(&json!({ "holdout": acc }), || {
@@ -157,6 +162,118 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
             100.0 * s["sigma_a_over_full_range"].as_f64().unwrap_or(0.0),
             full_range_std_rad(hgp.action_levels),
             s["mean_expected_cost"].as_f64().unwrap_or(0.0),
+            wall_s,
+            dir.display()
+        )
+    });
+    Ok(())
+}
+
+/// `fit-hgp` with `hgp.planner = "gait-step"`: the gait steps of the dataset, both layers,
+/// the planner's action table.
+fn fit_gait_step(
+    ctx: &super::Ctx,
+    transitions: &crate::dataset::Transitions,
+    path: &std::path::Path,
+    dir: &std::path::Path,
+    residual_actions: bool,
+    start: Instant,
+) -> anyhow::Result<()> {
+    use crate::hgp::gait_step::{self, FitSettings, OffsetGrid};
+    let hgp = &ctx.config.hgp;
+    let groups = gait_step::action_groups(transitions);
+    let offset = ctx.config.task.desired_cop_offset_m;
+    let steps = gait_step::extract_steps(transitions, &groups, |foot| {
+        crate::task::target::desired_cop_m(foot, offset)
+    })
+    .with_context(|| format!("reading the gait steps of {}", path.display()))?;
+    let names = crate::task::layout::JOINT_NAMES;
+    let group_names: Vec<String> = groups
+        .iter()
+        .map(|g| g.iter().map(|&j| names[j]).collect::<Vec<_>>().join("+"))
+        .collect();
+    let control_steps_per_gait_step =
+        (ctx.config.gait.step_period_s * ctx.config.sim.control_hz).round() as usize;
+    ctx.log(format!(
+        "fit-hgp (gait-step): {} gait steps from {} ({} transitions); offsets on {}; {} representative step states × {} candidates in ±{} rad",
+        steps.len(),
+        path.display(),
+        transitions.len(),
+        group_names.join(", "),
+        hgp.representative_states,
+        hgp.candidate_actions + 1,
+        hgp.search_range_rad()
+    ));
+    let settings = FitSettings {
+        model: hgp.model_settings(),
+        representative_states: hgp.representative_states,
+        candidate_actions: hgp.candidate_actions,
+        holdout_fraction: hgp.holdout_fraction,
+        cost_sigma_m: hgp.cost_sigma_m,
+        grid: OffsetGrid {
+            levels: hgp.action_levels,
+            range_rad: hgp.search_range_rad(),
+        },
+        control_steps_per_gait_step,
+    };
+    let seed = ctx.config.seed;
+    let (fit, table) = ctx
+        .pool()?
+        .install(|| -> Result<_, crate::hgp::HgpError> {
+            let fit = gait_step::fit(&steps, groups, &settings, seed)?;
+            let table = gait_step::action_table(
+                transitions,
+                &steps,
+                &fit.model,
+                hgp.representative_states * 5,
+            );
+            Ok((fit, table))
+        })
+        .context("fitting the gait-step model")?;
+    crate::hgp::gait_step_artifact::save(dir, &fit, hgp, residual_actions)
+        .and_then(|()| Ok(table.write_csv(&dir.join(artifact::TABLE_FILE))?))
+        .with_context(|| format!("writing {}", dir.display()))?;
+    let wall_s = start.elapsed().as_secs_f64();
+    if let Some(a) = &fit.accuracy {
+        ctx.emit(&json!({ "gait_step_accuracy": a }), || {
+            let mut lines = vec![format!(
+                "hold-out ({} gait steps): mean CoP error RMSE x {:.2} mm, y {:.2} mm (no change {:.2} / {:.2}, the mean {:.2} / {:.2})",
+                a.holdout_steps,
+                1e3 * a.rmse_m[0], 1e3 * a.rmse_m[1],
+                1e3 * a.rmse_no_change_m[0], 1e3 * a.rmse_no_change_m[1],
+                1e3 * a.rmse_mean_m[0], 1e3 * a.rmse_mean_m[1],
+            )];
+            for o in &a.open_loop {
+                lines.push(format!(
+                    "  open loop {} gait steps ({} control steps, {} runs): RMSE x {:.2} mm, y {:.2} mm (no change {:.2} / {:.2})",
+                    o.gait_steps, o.control_steps, o.runs,
+                    1e3 * o.rmse_m[0], 1e3 * o.rmse_m[1],
+                    1e3 * o.rmse_no_change_m[0], 1e3 * o.rmse_no_change_m[1],
+                ));
+            }
+            lines.push(format!(
+                "  answer of CoP x to {}: measured {:+.4} m/rad, predicted {:+.4} m/rad",
+                group_names[0], a.measured_slope_m_per_rad, a.predicted_slope_m_per_rad
+            ));
+            lines.join("\n")
+        });
+    }
+    let summary = json!({
+        "summary": "fit-hgp",
+        "planner": "gait-step",
+        "gait_steps": steps.len(),
+        "train_steps": fit.train_steps,
+        "groups": group_names,
+        "layer2_points": fit.model.layer2_x.nrows(),
+        "table_rows": table.rows.len(),
+        "wall_s": wall_s,
+    });
+    ctx.emit(&summary, || {
+        format!(
+            "fit-hgp: {} training gait steps, layer 2 {} points, {} rows in the action table, wall {:.1} s -> {}",
+            fit.train_steps,
+            fit.model.layer2_x.nrows(),
+            table.rows.len(),
             wall_s,
             dir.display()
         )

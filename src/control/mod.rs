@@ -209,7 +209,9 @@ impl LoadedController {
                 Ok(LoadedController::Policy(Box::new(policy)))
             }
             ControllerSpec::Hgp(dir) => {
-                if !dir.join(crate::hgp::artifact::MODEL_FILE).exists() {
+                if !dir.join(crate::hgp::artifact::MODEL_FILE).exists()
+                    && !crate::hgp::gait_step_artifact::is_gait_step(dir)
+                {
                     return Err(ControllerLoadError::Missing { path: dir.clone() });
                 }
                 Ok(LoadedController::Hgp(Box::new(HgpController::load(
@@ -316,12 +318,21 @@ impl Controller for PolicyController {
     }
 }
 
-/// The model-based controller of `fit-hgp` (`hgp::ModelBasedController`, Algorithm 1),
-/// which adapts on-line: every transition goes to its `observe`.
+/// The model-based controller of `fit-hgp` (Algorithm 1) on either planner's model.
+#[derive(Clone)]
+pub enum ModelBased {
+    /// `hgp::ModelBasedController`: an action every control step.
+    ControlStep(crate::hgp::ModelBasedController),
+    /// `hgp::gait_step_controller::GaitStepController`: offsets held over each gait step.
+    GaitStep(crate::hgp::gait_step_controller::GaitStepController),
+}
+
+/// The model-based controller of `fit-hgp`, which adapts on-line: every transition (or
+/// walked gait step) goes to its model.
 #[derive(Clone)]
 pub struct HgpController {
     pub name: String,
-    pub inner: crate::hgp::ModelBasedController,
+    pub inner: ModelBased,
     /// Off in a [`Controller::frozen`] copy: transitions are not added to the model.
     pub learning: bool,
     /// A refit at an episode start failed; reported by the next `act`.
@@ -329,30 +340,55 @@ pub struct HgpController {
 }
 
 impl HgpController {
-    /// Loads an `hgp/` artifact; `seed` names the controller's random stream.
+    /// Loads an `hgp/` artifact (either planner's); `seed` names the control-step
+    /// controller's random stream.
     pub fn load(dir: &std::path::Path, seed: u64) -> Result<Self, ControllerLoadError> {
         let name = format!("hgp:{}", dir.display());
-        let loaded = crate::hgp::artifact::load(dir).map_err(|e| ControllerLoadError::Invalid {
+        let invalid = |message: String| ControllerLoadError::Invalid {
             name: name.clone(),
-            message: e.to_string(),
-        })?;
-        if loaded.meta.residual_actions {
-            return Err(ControllerLoadError::Invalid {
-                name,
-                message: "its model was fitted on residual actions (collect.residual_on_feedback \
-                          = true), but the model-based controller acts alone on the gait: \
-                          collect with collect.residual_on_feedback = false, or leave \
-                          model-based out of train.methods and robustness.controllers"
+            message,
+        };
+        let (inner, residual) = if crate::hgp::gait_step_artifact::is_gait_step(dir) {
+            let loaded = crate::hgp::gait_step_artifact::load(dir)
+                .map_err(|e| invalid(e.to_string()))?;
+            let residual = loaded.meta.residual_actions;
+            (
+                ModelBased::GaitStep(crate::hgp::gait_step_controller::GaitStepController::new(
+                    loaded,
+                )),
+                residual,
+            )
+        } else {
+            let loaded =
+                crate::hgp::artifact::load(dir).map_err(|e| invalid(e.to_string()))?;
+            let residual = loaded.meta.residual_actions;
+            (
+                ModelBased::ControlStep(crate::hgp::ModelBasedController::new(loaded, seed)),
+                residual,
+            )
+        };
+        if residual {
+            return Err(invalid(
+                "its model was fitted on residual actions (collect.residual_on_feedback \
+                 = true), but the model-based controller acts alone on the gait: \
+                 collect with collect.residual_on_feedback = false, or leave \
+                 model-based out of train.methods and robustness.controllers"
                     .into(),
-            });
+            ));
         }
-        let inner = crate::hgp::ModelBasedController::new(loaded, seed);
         Ok(HgpController {
             name,
             inner,
             learning: true,
             pending_error: None,
         })
+    }
+
+    fn learn_error(&self, message: String) -> ControlError {
+        ControlError::Learn {
+            name: self.name.clone(),
+            message,
+        }
     }
 }
 
@@ -362,30 +398,43 @@ impl Controller for HgpController {
     }
 
     fn begin_episode(&mut self) {
-        if self.learning {
+        let result = match &mut self.inner {
             // Counts the episode before and refits on schedule (the new model acts from
             // this episode on); also forgets the held action.
-            if let Err(e) = self.inner.begin_episode() {
-                self.pending_error = Some(e.to_string());
-            }
-        } else {
+            ModelBased::ControlStep(c) if self.learning => c.begin_episode(),
             // A held action belongs to its episode.
-            self.inner.end_episode();
+            ModelBased::ControlStep(c) => {
+                c.end_episode();
+                Ok(())
+            }
+            ModelBased::GaitStep(c) => c.begin_episode(self.learning),
+        };
+        if let Err(e) = result {
+            self.pending_error = Some(e.to_string());
         }
     }
 
     fn act(&mut self, observation: &[f64], info: &StepInfo) -> Result<Vec<f64>, ControlError> {
         if let Some(message) = self.pending_error.take() {
-            return Err(ControlError::Learn {
-                name: self.name.clone(),
-                message,
-            });
+            return Err(self.learn_error(message));
         }
-        Ok(self.inner.act(observation, info.support_foot))
+        match &mut self.inner {
+            ModelBased::ControlStep(c) => Ok(c.act(observation, info.support_foot)),
+            ModelBased::GaitStep(c) => {
+                let learning = self.learning;
+                c.act(info, learning).map_err(|e| ControlError::Learn {
+                    name: self.name.clone(),
+                    message: e.to_string(),
+                })
+            }
+        }
     }
 
     fn checkpoint_state(&self) -> Option<serde_json::Value> {
-        serde_json::to_value(self.inner.checkpoint()).ok()
+        match &self.inner {
+            ModelBased::ControlStep(c) => serde_json::to_value(c.checkpoint()).ok(),
+            ModelBased::GaitStep(c) => serde_json::to_value(c.checkpoint()).ok(),
+        }
     }
 
     fn restore_state(&mut self, state: &serde_json::Value) -> Result<(), ControlError> {
@@ -393,9 +442,18 @@ impl Controller for HgpController {
             name: self.name.clone(),
             message: format!("cannot restore from the checkpoint: {message}"),
         };
-        let c: crate::hgp::controller::Checkpoint =
-            serde_json::from_value(state.clone()).map_err(|e| fail(e.to_string()))?;
-        self.inner.restore(&c).map_err(|e| fail(e.to_string()))
+        match &mut self.inner {
+            ModelBased::ControlStep(inner) => {
+                let c: crate::hgp::controller::Checkpoint =
+                    serde_json::from_value(state.clone()).map_err(|e| fail(e.to_string()))?;
+                inner.restore(&c).map_err(|e| fail(e.to_string()))
+            }
+            ModelBased::GaitStep(inner) => {
+                let c: crate::hgp::gait_step_controller::GaitStepCheckpoint =
+                    serde_json::from_value(state.clone()).map_err(|e| fail(e.to_string()))?;
+                inner.restore(&c).map_err(|e| fail(e.to_string()))
+            }
+        }
     }
 
     fn frozen(&self) -> Box<dyn Controller> {
@@ -413,12 +471,16 @@ impl Controller for HgpController {
         if !self.learning {
             return Ok(());
         }
-        self.inner
-            .observe(observation, action, next_observation)
-            .map_err(|e| ControlError::Learn {
-                name: self.name.clone(),
-                message: e.to_string(),
-            })
+        match &mut self.inner {
+            ModelBased::ControlStep(c) => c
+                .observe(observation, action, next_observation)
+                .map_err(|e| ControlError::Learn {
+                    name: self.name.clone(),
+                    message: e.to_string(),
+                }),
+            // Learns from whole gait steps, closed in `act`.
+            ModelBased::GaitStep(_) => Ok(()),
+        }
     }
 }
 

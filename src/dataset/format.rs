@@ -15,7 +15,11 @@ use serde::{Deserialize, Serialize};
 use crate::task::layout::{self, Foot, SupportPhase};
 
 /// Bumped whenever the message fields or the metadata keys change meaning.
-pub const FORMAT_VERSION: u32 = 1;
+/// 2: each record carries the gait phase and physical single support (the gait-step model's
+/// windows); a version-1 file reads with those fields absent.
+pub const FORMAT_VERSION: u32 = 2;
+/// The oldest version the reader accepts.
+pub const OLDEST_READABLE_VERSION: u32 = 1;
 /// The channel the transitions are on.
 pub const TRANSITION_TOPIC: &str = "/naohrl/transition";
 /// Name of the JSON schema of a transition message.
@@ -56,6 +60,14 @@ pub struct TransitionRecord {
     pub platform_roll_rad: f64,
     pub support_foot: Foot,
     pub phase: SupportPhase,
+    /// Where the gait is in its two-step cycle at the end of the step, in [0, 1)
+    /// (`StepInfo::gait_cycle_phase`); 0 in a version-1 file.
+    #[serde(default)]
+    pub gait_cycle_phase: f64,
+    /// The step ended in physical single support (the steps the metric counts); false in a
+    /// version-1 file.
+    #[serde(default)]
+    pub physical_single_support: bool,
 }
 
 /// The JSON schema (draft 2020-12) of [`TransitionRecord`], for the MCAP schema record.
@@ -90,6 +102,10 @@ pub fn transition_json_schema(state_dim: usize, action_dim: usize) -> serde_json
             "platform_roll_rad": {"type": "number", "description": "platform roll (rad)"},
             "support_foot": {"type": "string", "enum": ["left", "right"]},
             "phase": {"type": "string", "enum": ["double", "single"]},
+            "gait_cycle_phase": {"type": "number", "minimum": 0, "maximum": 1,
+                                 "description": "gait cycle phase at the end of the step, [0, 1)"},
+            "physical_single_support": {"type": "boolean",
+                                        "description": "the step ended in physical single support"},
         },
     })
 }

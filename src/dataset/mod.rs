@@ -29,6 +29,10 @@ pub struct Transitions {
     pub time_s: Vec<f64>,
     pub platform_pitch_rad: Vec<f64>,
     pub support_foot: Vec<Foot>,
+    /// Gait cycle phase at the end of each step (0 in a version-1 file).
+    pub gait_cycle_phase: Vec<f64>,
+    /// The step ended in physical single support (false in a version-1 file).
+    pub physical_single_support: Vec<bool>,
 }
 
 impl Transitions {
@@ -76,5 +80,7 @@ impl Transitions {
         self.time_s.push(0.02 * f64::from(step));
         self.platform_pitch_rad.push(0.0);
         self.support_foot.push(crate::task::Foot::Left);
+        self.gait_cycle_phase.push(0.0);
+        self.physical_single_support.push(false);
     }
 }

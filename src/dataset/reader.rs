@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use super::format::{
-    DatasetMeta, TransitionRecord, FORMAT_VERSION, METADATA_NAME, TRANSITION_SCHEMA_NAME,
+    DatasetMeta, TransitionRecord, FORMAT_VERSION, METADATA_NAME, OLDEST_READABLE_VERSION, TRANSITION_SCHEMA_NAME,
     TRANSITION_TOPIC,
 };
 use super::Transitions;
@@ -166,7 +166,7 @@ fn read_dataset_bytes(bytes: &[u8], path: &Path) -> Result<Dataset, DatasetError
         .map_err(|e| corrupt(format!("cannot read the {METADATA_NAME:?} metadata: {e}")))?;
     if let Some(found) = record.metadata.get("format_version") {
         match found.parse::<u32>() {
-            Ok(v) if v == FORMAT_VERSION => {}
+            Ok(v) if (OLDEST_READABLE_VERSION..=FORMAT_VERSION).contains(&v) => {}
             Ok(v) => {
                 return Err(DatasetError::Version {
                     path: path_buf(),
@@ -243,6 +243,8 @@ fn read_dataset_bytes(bytes: &[u8], path: &Path) -> Result<Dataset, DatasetError
         t.time_s.push(r.time_s);
         t.platform_pitch_rad.push(r.platform_pitch_rad);
         t.support_foot.push(r.support_foot);
+        t.gait_cycle_phase.push(r.gait_cycle_phase);
+        t.physical_single_support.push(r.physical_single_support);
     }
     if let Some(expected) = expected_count {
         if expected != t.len() as u64 {
@@ -346,6 +348,8 @@ mod tests {
                         Foot::Right
                     },
                     phase: SupportPhase::Single,
+                    gait_cycle_phase: f64::from(step % 50) / 50.0,
+                    physical_single_support: step % 3 == 0,
                 })
             }
         }
@@ -395,6 +399,8 @@ mod tests {
             );
             assert_eq!((t.episode[i], t.step[i]), (r.episode, r.step));
             assert_eq!(t.support_foot[i], r.support_foot);
+            assert_eq!(t.gait_cycle_phase[i].to_bits(), r.gait_cycle_phase.to_bits());
+            assert_eq!(t.physical_single_support[i], r.physical_single_support);
         }
         // Only the finished file remains: the temporary one was renamed.
         let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();

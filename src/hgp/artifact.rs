@@ -113,24 +113,7 @@ pub fn save(
         m.representative_states[i][j]
     });
     arrays.push(matrix_array("representative_states", &reps));
-    let bytes: Vec<(String, Vec<usize>, Vec<u8>)> = arrays
-        .into_iter()
-        .map(|(n, shape, v)| (n, shape, v.iter().flat_map(|x| x.to_le_bytes()).collect()))
-        .collect();
-    let views: Vec<(String, TensorView<'_>)> = bytes
-        .iter()
-        .map(|(n, shape, b)| {
-            TensorView::new(Dtype::F64, shape.clone(), b)
-                .map(|v| (n.clone(), v))
-                .map_err(|e| artifact_err(dir, e.to_string()))
-        })
-        .collect::<Result<_, _>>()?;
-    let mut info = HashMap::new();
-    info.insert("format".to_string(), FORMAT.to_string());
-    let blob =
-        safetensors::serialize(views, Some(info)).map_err(|e| artifact_err(dir, e.to_string()))?;
-    let sha = sha256_hex(&blob);
-    crate::artifact::write_bytes_atomic(&dir.join(ARRAYS_FILE), &blob)?;
+    let sha = write_arrays(dir, ARRAYS_FILE, arrays)?;
     fit.table.write_csv(&dir.join(TABLE_FILE))?;
     let (state_names, action_names) = names(m.state_dim, m.action_dim);
     let meta = ModelJson {
@@ -158,7 +141,65 @@ pub fn save(
     Ok(())
 }
 
-fn artifact_err(dir: &Path, message: String) -> HgpError {
+/// Writes named F64 arrays as `dir/file` (safetensors, atomic); returns the file's SHA-256.
+pub(crate) fn write_arrays(
+    dir: &Path,
+    file: &str,
+    arrays: Vec<NamedArray>,
+) -> Result<String, HgpError> {
+    let bytes: Vec<(String, Vec<usize>, Vec<u8>)> = arrays
+        .into_iter()
+        .map(|(n, shape, v)| (n, shape, v.iter().flat_map(|x| x.to_le_bytes()).collect()))
+        .collect();
+    let views: Vec<(String, TensorView<'_>)> = bytes
+        .iter()
+        .map(|(n, shape, b)| {
+            TensorView::new(Dtype::F64, shape.clone(), b)
+                .map(|v| (n.clone(), v))
+                .map_err(|e| artifact_err(dir, e.to_string()))
+        })
+        .collect::<Result<_, _>>()?;
+    let mut info = HashMap::new();
+    info.insert("format".to_string(), FORMAT.to_string());
+    let blob =
+        safetensors::serialize(views, Some(info)).map_err(|e| artifact_err(dir, e.to_string()))?;
+    let sha = sha256_hex(&blob);
+    crate::artifact::write_bytes_atomic(&dir.join(file), &blob)?;
+    Ok(sha)
+}
+
+/// The F64 arrays of `dir/file` by name (shape, row-major values), after checking that the
+/// file is the one `meta_file` names by its hash.
+pub(crate) fn read_arrays(
+    dir: &Path,
+    file: &str,
+    meta_file: &str,
+    sha256: &str,
+) -> Result<HashMap<String, (Vec<usize>, Vec<f64>)>, HgpError> {
+    let err = |m: String| artifact_err(dir, m);
+    let blob = crate::artifact::read_bytes(&dir.join(file))?;
+    if sha256_hex(&blob) != sha256 {
+        return Err(err(format!(
+            "{file} does not match {meta_file} (interrupted write?): fit again"
+        )));
+    }
+    let tensors = SafeTensors::deserialize(&blob).map_err(|e| err(format!("{file}: {e}")))?;
+    Ok(tensors
+        .tensors()
+        .into_iter()
+        .filter(|(_, t)| t.dtype() == Dtype::F64)
+        .map(|(name, t)| {
+            let v = t
+                .data()
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+                .collect();
+            (name, (t.shape().to_vec(), v))
+        })
+        .collect())
+}
+
+pub(crate) fn artifact_err(dir: &Path, message: String) -> HgpError {
     HgpError::Artifact {
         path: dir.display().to_string(),
         message,
@@ -184,26 +225,8 @@ pub fn load(dir: &Path) -> Result<LoadedHgp, HgpError> {
             meta.cost.horizon_steps
         )));
     }
-    let blob = crate::artifact::read_bytes(&dir.join(ARRAYS_FILE))?;
-    if sha256_hex(&blob) != meta.arrays_sha256 {
-        return Err(err(format!(
-            "{ARRAYS_FILE} does not match {MODEL_FILE} (interrupted write?): fit again"
-        )));
-    }
-    let tensors =
-        SafeTensors::deserialize(&blob).map_err(|e| err(format!("{ARRAYS_FILE}: {e}")))?;
-    let get = |name: &str| -> Option<(Vec<usize>, Vec<f64>)> {
-        let t = tensors.tensor(name).ok()?;
-        if t.dtype() != Dtype::F64 {
-            return None;
-        }
-        let v = t
-            .data()
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
-            .collect();
-        Some((t.shape().to_vec(), v))
-    };
+    let arrays = read_arrays(dir, ARRAYS_FILE, MODEL_FILE, &meta.arrays_sha256)?;
+    let get = |name: &str| arrays.get(name).cloned();
     let matrix = |name: &str, cols: usize| -> Result<Mat<f64>, HgpError> {
         let (shape, v) = get(name).ok_or_else(|| err(format!("missing array {name}")))?;
         if shape.len() != 2 || shape[1] != cols || v.iter().any(|x| !x.is_finite()) {

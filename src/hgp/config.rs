@@ -17,10 +17,25 @@ pub enum WindowModel {
     Additive,
 }
 
+/// What the model-based controller plans with (`hgp.planner`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Planner {
+    /// The paper's: the next control step's CoP (`hgp::model`), an action every step.
+    ControlStep,
+    /// The gait step's mean CoP error under offsets held over it (`hgp::gait_step`).
+    GaitStep,
+}
+
 /// `[hgp]`: every key has a default; units in the names.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct HgpConfig {
+    /// The model and planner (`control-step`, the paper's one-step model, or `gait-step`,
+    /// a departure: a model of each gait step's mean CoP error under offsets held over it,
+    /// which sees the lasting answer the one-step model misses; needs data collected with
+    /// `collect.hold_per_gait_step`). Default `control-step`.
+    pub planner: Planner,
     /// Width σ_e (m) of the saturating cost c = 1 - exp(-d²/(2σ_e²)), d the CoP error.
     /// Default 0.01 m: the cost then varies across the errors that occur (0–3 cm).
     pub cost_sigma_m: f64,
@@ -112,6 +127,7 @@ pub struct HgpConfig {
 impl Default for HgpConfig {
     fn default() -> Self {
         HgpConfig {
+            planner: Planner::ControlStep,
             cost_sigma_m: 0.01,
             cost_horizon_steps: 1,
             max_transitions: 20_000,

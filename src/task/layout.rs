@@ -66,6 +66,13 @@ pub struct StepInfo {
     pub cop_error_sum_m: [f64; 2],
 }
 
+/// Which half of the two-step gait cycle `gait_cycle_phase` lies in: false in a
+/// left-support step (and before the walk), true in a right-support one. A gait step starts
+/// where this changes, in the middle of the double support in which the feet swap roles.
+pub fn gait_step_half(gait_cycle_phase: f64) -> bool {
+    gait_cycle_phase >= 0.5
+}
+
 impl StepInfo {
     /// The info of a robot standing still at t = 0 on `foot`, nothing measured yet.
     pub fn standing(foot: Foot) -> StepInfo {

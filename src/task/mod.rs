@@ -9,5 +9,7 @@ pub mod stage;
 pub mod target;
 
 pub use env::{BalanceEnv, EnvSpec, EpisodeEnd, TaskError};
-pub use layout::{Foot, StepInfo, SupportPhase, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
+pub use layout::{
+    gait_step_half, Foot, StepInfo, SupportPhase, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM,
+};
 pub use stage::{Stage, StagesConfig};

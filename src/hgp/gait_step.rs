@@ -1,0 +1,896 @@
+//! The gait-step model (`hgp.planner = "gait-step"`, a departure): the hierarchical GP on
+//! the time scale of the CoP's answer to an action.
+//!
+//! Why: the CoP's first answer to an ankle offset has the other sign than its lasting one
+//! (about 35 control steps), so a model of the next control step, fitted on actions drawn
+//! afresh each step, points the controller the wrong way whatever its search (README). Here
+//! one model step is one gait step (from the middle of one double support to the middle of
+//! the next, 50 control steps by default), the action is an offset held over it
+//! (`collect.hold_per_gait_step`), and the target is what the metric counts: the mean CoP
+//! error (measured − desired, support-foot frame) over the step's physical single-support
+//! control steps.
+//!
+//! A gait step k is described by z_k = (ē_{k−1}, side_k, o_{k−1}): the previous step's mean
+//! error (zero for the first step of an episode, whose predecessor is the weight shift with
+//! no single support), the support side (+1 left, −1 right) and the offsets held in the
+//! previous step; the action o_k is one value per action group (a joint, or a pair of
+//! both legs' joints drawn together). The two layers are the paper's:
+//!
+//! - **layer 1** (data layer): one GP per error coordinate on the collected steps,
+//!   (z_k, o_k) → ē_k;
+//! - **layer 2** (design layer): at M representative step states (k-means over z), N
+//!   candidate offsets (random levels, and zero) predicted by layer 1, with layer 1's
+//!   latent variance as each point's noise; the model the planner queries and the
+//!   controller extends on line with the steps it walks (`GaitStepController`).
+//!
+//! The planner's decision for z is the offset of least expected saturating cost of ē_k
+//! (the paper's cost, closed form), over every level combination when there are at most
+//! [`MAX_EXHAUSTIVE`] and by coordinate descent otherwise.
+
+use faer::Mat;
+use rand::RngExt;
+use serde::{Deserialize, Serialize};
+
+use super::action_table::{ActionTable, ActionTableRow};
+use super::cost::SaturatingCost;
+use super::HgpError;
+use crate::dataset::Transitions;
+use crate::gp::model::Normalisation;
+use crate::gp::{FitReport, GpModel, ModelSettings};
+use crate::seeding::{rng_for, stream, Rng};
+use crate::task::{gait_step_half, Foot};
+
+/// Fewest physical single-support steps for a gait step's mean error to be a target.
+pub const MIN_COUNTED_STEPS: usize = 5;
+/// Fewest gait steps layer 1 is fitted on.
+pub const MIN_STEPS: usize = 20;
+/// Largest number of level combinations searched exhaustively.
+pub const MAX_EXHAUSTIVE: usize = 4096;
+
+/// One walked gait step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GaitStep {
+    /// The previous step's mean CoP error (m; zero if it had no counted step).
+    pub prev_error_m: [f64; 2],
+    pub side: Foot,
+    /// Offsets held in the previous step and in this one, one per action group (rad).
+    pub prev_offset_rad: Vec<f64>,
+    pub offset_rad: Vec<f64>,
+    /// This step's mean CoP error (m) and the control steps it averages.
+    pub error_m: [f64; 2],
+    pub counted_steps: usize,
+    /// The dataset rows of the step (empty for a walked, on-line step).
+    #[serde(skip)]
+    pub rows: std::ops::Range<usize>,
+}
+
+/// +1 for a left-support step, −1 for a right one.
+pub fn side_sign(foot: Foot) -> f64 {
+    match foot {
+        Foot::Left => 1.0,
+        Foot::Right => -1.0,
+    }
+}
+
+/// The model input of a step state z and an offset: [ē_prev, side, o_prev, o].
+pub fn input_row(prev_error_m: [f64; 2], side: Foot, prev: &[f64], offset: &[f64]) -> Vec<f64> {
+    let mut x = vec![prev_error_m[0], prev_error_m[1], side_sign(side)];
+    x.extend_from_slice(prev);
+    x.extend_from_slice(offset);
+    x
+}
+
+impl GaitStep {
+    pub fn input(&self) -> Vec<f64> {
+        input_row(
+            self.prev_error_m,
+            self.side,
+            &self.prev_offset_rad,
+            &self.offset_rad,
+        )
+    }
+}
+
+/// The action groups of a dataset: the varied joints, those whose actions are equal in
+/// every transition forming one group (a pair drawn once for both legs).
+pub fn action_groups(t: &Transitions) -> Vec<Vec<usize>> {
+    let ad = t.action_dim;
+    let column = |k: usize| (0..t.len()).map(move |i| t.action(i)[k]);
+    let varied: Vec<usize> = (0..ad).filter(|&k| column(k).any(|v| v != 0.0)).collect();
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    for k in varied {
+        match groups
+            .iter_mut()
+            .find(|g| column(g[0]).zip(column(k)).all(|(a, b)| a == b))
+        {
+            Some(g) => g.push(k),
+            None => groups.push(vec![k]),
+        }
+    }
+    groups
+}
+
+/// The gait steps of `t` (collected with `collect.hold_per_gait_step`), in order. A step
+/// is a run of transitions of one episode that start in the same gait-step half; its
+/// offset is its (held) action on each group. Steps with fewer than
+/// [`MIN_COUNTED_STEPS`] counted control steps, or in which the robot fell, are no target
+/// (they still give the next step its predecessor). `desired_m(foot)` is the desired CoP.
+pub fn extract_steps(
+    t: &Transitions,
+    groups: &[Vec<usize>],
+    desired_m: impl Fn(Foot) -> [f64; 2],
+) -> Result<Vec<GaitStep>, HgpError> {
+    if t.gait_cycle_phase.len() != t.len() || t.physical_single_support.len() != t.len() {
+        return Err(HgpError::Data(
+            "the dataset has no gait phase (collected before format 2): run naohrl collect again"
+                .into(),
+        ));
+    }
+    let offset_of = |i: usize| -> Vec<f64> { groups.iter().map(|g| t.action(i)[g[0]]).collect() };
+    let mut steps = Vec::new();
+    let mut i = 0;
+    while i < t.len() {
+        // One episode: rows i..end.
+        let mut end = i + 1;
+        while end < t.len() && t.episode[end] == t.episode[i] && t.step[end] == t.step[end - 1] + 1
+        {
+            end += 1;
+        }
+        let mut prev_error = [0.0; 2];
+        let mut prev_offset = vec![0.0; groups.len()];
+        let mut start = i;
+        while start < end {
+            // A transition starts in the half its predecessor ended in (0 at the reset).
+            let half_at = |r: usize| r > i && gait_step_half(t.gait_cycle_phase[r - 1]);
+            let half = half_at(start);
+            let mut stop = start + 1;
+            while stop < end && half_at(stop) == half {
+                stop += 1;
+            }
+            let offset = offset_of(start);
+            if (start..stop).any(|r| offset_of(r) != offset) {
+                return Err(HgpError::Data(format!(
+                    "episode {}: the action changes inside a gait step (steps {}–{}): the \
+                     gait-step model needs data collected with collect.hold_per_gait_step = true",
+                    t.episode[start],
+                    t.step[start],
+                    t.step[stop - 1]
+                )));
+            }
+            let mut sum = [0.0; 2];
+            let mut counted = 0;
+            let mut side = t.support_foot[start];
+            for r in start..stop {
+                if t.physical_single_support[r] && !t.terminated[r] {
+                    let d = desired_m(t.support_foot[r]);
+                    let s = t.next_state(r);
+                    sum[0] += s[0] - d[0];
+                    sum[1] += s[1] - d[1];
+                    if counted == 0 {
+                        side = t.support_foot[r];
+                    }
+                    counted += 1;
+                }
+            }
+            let fell = (start..stop).any(|r| t.terminated[r]);
+            let error = if counted > 0 {
+                [sum[0] / counted as f64, sum[1] / counted as f64]
+            } else {
+                [0.0; 2]
+            };
+            // A step cut by the episode's end is not the whole step (the controller never
+            // closes one either).
+            let whole = stop < end;
+            if counted >= MIN_COUNTED_STEPS && !fell && whole {
+                steps.push(GaitStep {
+                    prev_error_m: prev_error,
+                    side,
+                    prev_offset_rad: prev_offset.clone(),
+                    offset_rad: offset.clone(),
+                    error_m: error,
+                    counted_steps: counted,
+                    rows: start..stop,
+                });
+            }
+            prev_error = error;
+            prev_offset = offset;
+            start = stop;
+        }
+        i = end;
+    }
+    Ok(steps)
+}
+
+/// The discrete offsets the planner searches: `levels` values evenly spaced in ±range.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OffsetGrid {
+    pub levels: usize,
+    pub range_rad: f64,
+}
+
+impl OffsetGrid {
+    pub fn value(&self, k: usize) -> f64 {
+        -self.range_rad + 2.0 * self.range_rad * k as f64 / (self.levels - 1) as f64
+    }
+
+    /// The level nearest `value`.
+    pub fn nearest(&self, value: f64) -> usize {
+        let x = (value + self.range_rad) / (2.0 * self.range_rad) * (self.levels - 1) as f64;
+        (x.round().max(0.0) as usize).min(self.levels - 1)
+    }
+}
+
+/// The fitted gait-step model.
+#[derive(Debug, Clone)]
+pub struct GaitStepModel {
+    /// Action groups (joint indices of each), in the order of the offsets.
+    pub groups: Vec<Vec<usize>>,
+    pub layer1: GpModel,
+    pub layer2: GpModel,
+    /// D2 (raw units): inputs, mean-error targets (m), per-point noise variances (m²).
+    pub layer2_x: Mat<f64>,
+    pub layer2_y: Mat<f64>,
+    pub layer2_noise: Mat<f64>,
+    /// What a walked step's mean error scatters by (m²): layer 1's noise variance.
+    pub obs_noise_var: [f64; 2],
+    /// The saturating cost's width σ_e (m); its target is zero error.
+    pub cost_sigma_m: f64,
+    pub grid: OffsetGrid,
+}
+
+/// The planner's choice for one step state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decision {
+    /// One offset per group (rad).
+    pub offset_rad: Vec<f64>,
+    pub expected_cost: f64,
+    /// Candidates whose cost was computed.
+    pub evaluations: usize,
+}
+
+impl GaitStepModel {
+    pub fn groups_len(&self) -> usize {
+        self.groups.len()
+    }
+
+    /// Width of a model input row.
+    pub fn input_dim(&self) -> usize {
+        3 + 2 * self.groups.len()
+    }
+
+    /// The ten-joint action of one offset per group.
+    pub fn action(&self, offset_rad: &[f64], action_dim: usize) -> Vec<f64> {
+        let mut a = vec![0.0; action_dim];
+        for (g, &v) in self.groups.iter().zip(offset_rad) {
+            for &j in g {
+                a[j] = v;
+            }
+        }
+        a
+    }
+
+    /// Predicted mean error and its variance (a walked step's: latent + observation noise)
+    /// under layer 2, for every candidate offset at one step state.
+    pub fn predict(
+        &self,
+        prev_error_m: [f64; 2],
+        side: Foot,
+        prev: &[f64],
+        candidates: &[Vec<f64>],
+    ) -> Vec<([f64; 2], [f64; 2])> {
+        predict_with(
+            &self.layer2,
+            self.obs_noise_var,
+            prev_error_m,
+            side,
+            prev,
+            candidates,
+        )
+    }
+
+    /// Expected saturating cost of each candidate offset.
+    pub fn expected_costs(
+        &self,
+        prev_error_m: [f64; 2],
+        side: Foot,
+        prev: &[f64],
+        candidates: &[Vec<f64>],
+    ) -> Vec<f64> {
+        let cost = SaturatingCost {
+            target_m: [0.0, 0.0],
+            sigma_m: self.cost_sigma_m,
+        };
+        self.predict(prev_error_m, side, prev, candidates)
+            .into_iter()
+            .map(|(mean, var)| cost.expected_diag(mean, var))
+            .collect()
+    }
+
+    /// The offset of least expected cost (module doc); ties go to the earlier candidate.
+    pub fn decide(&self, prev_error_m: [f64; 2], side: Foot, prev: &[f64]) -> Decision {
+        let g = self.groups.len();
+        let levels = self.grid.levels;
+        let combos = levels.checked_pow(g as u32).unwrap_or(usize::MAX);
+        let argmin = |costs: &[f64]| {
+            costs
+                .iter()
+                .enumerate()
+                .fold((0, f64::INFINITY), |best, (i, &c)| {
+                    if c < best.1 {
+                        (i, c)
+                    } else {
+                        best
+                    }
+                })
+        };
+        if combos <= MAX_EXHAUSTIVE {
+            let candidates: Vec<Vec<f64>> = (0..combos)
+                .map(|mut c| {
+                    (0..g)
+                        .map(|_| {
+                            let k = c % levels;
+                            c /= levels;
+                            self.grid.value(k)
+                        })
+                        .collect()
+                })
+                .collect();
+            let costs = self.expected_costs(prev_error_m, side, prev, &candidates);
+            let (best, cost) = argmin(&costs);
+            return Decision {
+                offset_rad: candidates[best].clone(),
+                expected_cost: cost,
+                evaluations: candidates.len(),
+            };
+        }
+        // Coordinate descent from zero: each group's levels with the others held.
+        let mut current: Vec<f64> = vec![0.0; g];
+        let mut best_cost = f64::INFINITY;
+        let mut evaluations = 0;
+        for _sweep in 0..3 {
+            let before = best_cost;
+            for d in 0..g {
+                let candidates: Vec<Vec<f64>> = (0..levels)
+                    .map(|k| {
+                        let mut c = current.clone();
+                        c[d] = self.grid.value(k);
+                        c
+                    })
+                    .collect();
+                let costs = self.expected_costs(prev_error_m, side, prev, &candidates);
+                evaluations += candidates.len();
+                let (k, c) = argmin(&costs);
+                if c < best_cost {
+                    best_cost = c;
+                    current = candidates[k].clone();
+                }
+            }
+            if best_cost >= before {
+                break;
+            }
+        }
+        Decision {
+            offset_rad: current,
+            expected_cost: best_cost,
+            evaluations,
+        }
+    }
+}
+
+/// HRL's initial control inputs from the planner: for up to `rows` steps of `steps`
+/// (evenly spaced), the control state at the step's first counted transition and the
+/// planner's offsets for the step's state, as a ten-joint action; σ_A is half a level on the
+/// planned joints (the planner keeps one action, not a distribution).
+pub fn action_table(
+    t: &Transitions,
+    steps: &[GaitStep],
+    model: &GaitStepModel,
+    rows: usize,
+) -> ActionTable {
+    let (sd, ad) = (t.state_dim, t.action_dim);
+    let chosen: Vec<&GaitStep> = if steps.len() <= rows {
+        steps.iter().collect()
+    } else {
+        (0..rows).map(|i| &steps[i * steps.len() / rows]).collect()
+    };
+    let half_level = model.grid.range_rad / (model.grid.levels - 1) as f64;
+    let planned = model.action(&vec![half_level; model.groups_len()], ad);
+    let table_rows = chosen
+        .into_iter()
+        .filter_map(|s| {
+            let r = s.rows.clone().find(|&r| t.physical_single_support[r])?;
+            let d = model.decide(s.prev_error_m, s.side, &s.prev_offset_rad);
+            Some(ActionTableRow {
+                state: t.next_state(r).to_vec(),
+                mean_rad: model.action(&d.offset_rad, ad),
+                std_rad: planned.clone(),
+                expected_cost: d.expected_cost,
+                support_foot: t.support_foot[r],
+            })
+        })
+        .collect();
+    ActionTable {
+        state_dim: sd,
+        action_dim: ad,
+        rows: table_rows,
+    }
+}
+
+/// Predictions of `gp` (inputs [z, o]) for candidates at one step state.
+pub fn predict_with(
+    gp: &GpModel,
+    obs_noise_var: [f64; 2],
+    prev_error_m: [f64; 2],
+    side: Foot,
+    prev: &[f64],
+    candidates: &[Vec<f64>],
+) -> Vec<([f64; 2], [f64; 2])> {
+    if candidates.is_empty() {
+        return Vec::new();
+    }
+    let rows: Vec<Vec<f64>> = candidates
+        .iter()
+        .map(|o| input_row(prev_error_m, side, prev, o))
+        .collect();
+    let x = rows_matrix(&rows);
+    let p = gp.predict_all(x.as_ref());
+    (0..candidates.len())
+        .map(|i| {
+            (
+                [p[0].mean[i], p[1].mean[i]],
+                [
+                    p[0].var[i] + obs_noise_var[0],
+                    p[1].var[i] + obs_noise_var[1],
+                ],
+            )
+        })
+        .collect()
+}
+
+pub fn rows_matrix(rows: &[Vec<f64>]) -> Mat<f64> {
+    let width = rows.first().map_or(0, Vec::len);
+    Mat::from_fn(rows.len(), width, |i, j| rows[i][j])
+}
+
+/// How well a model predicts held-out gait steps, beside "no change" (ē_k = ē_{k−1}) and
+/// the training mean; and how the predicted and the measured answer to the first group's
+/// offset compare.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepAccuracy {
+    pub holdout_steps: usize,
+    /// RMSE of the held-out steps' mean error, per coordinate (m).
+    pub rmse_m: [f64; 2],
+    pub rmse_no_change_m: [f64; 2],
+    pub rmse_mean_m: [f64; 2],
+    /// Open-loop predictions k gait steps ahead (each step's predicted error fed as the
+    /// next one's ē_prev, the offsets as walked): (k, RMSE per coordinate), against no
+    /// change over the same k steps.
+    pub open_loop: Vec<OpenLoopAccuracy>,
+    /// d ē_x / d o of the first group, in m per rad: the measured one (least squares of
+    /// the held-out steps' error on their offsets and state) and the model's (central
+    /// difference of its mean at those steps, averaged).
+    pub measured_slope_m_per_rad: f64,
+    pub predicted_slope_m_per_rad: f64,
+}
+
+/// The open-loop error k gait steps ahead.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OpenLoopAccuracy {
+    pub gait_steps: usize,
+    pub control_steps: usize,
+    pub runs: usize,
+    pub rmse_m: [f64; 2],
+    pub rmse_no_change_m: [f64; 2],
+}
+
+/// Everything `fit` produced.
+#[derive(Debug, Clone)]
+pub struct GaitStepFit {
+    pub model: GaitStepModel,
+    pub train_steps: usize,
+    pub accuracy: Option<StepAccuracy>,
+    pub layer1_reports: Vec<FitReport>,
+    pub layer2_reports: Vec<FitReport>,
+    /// The representative step states (inputs without the offset) of layer 2.
+    pub representative: Vec<Vec<f64>>,
+}
+
+/// Settings of [`fit`].
+#[derive(Debug, Clone)]
+pub struct FitSettings {
+    pub model: ModelSettings,
+    pub representative_states: usize,
+    pub candidate_actions: usize,
+    pub holdout_fraction: f64,
+    pub cost_sigma_m: f64,
+    pub grid: OffsetGrid,
+    /// Control steps per gait step (for the report).
+    pub control_steps_per_gait_step: usize,
+}
+
+fn column_matrix(steps: &[&GaitStep]) -> (Mat<f64>, Mat<f64>) {
+    let rows: Vec<Vec<f64>> = steps.iter().map(|s| s.input()).collect();
+    (
+        rows_matrix(&rows),
+        Mat::from_fn(steps.len(), 2, |i, c| steps[i].error_m[c]),
+    )
+}
+
+/// Fits both layers on the walked steps (episodes held out whole for the accuracy).
+pub fn fit(
+    steps: &[GaitStep],
+    groups: Vec<Vec<usize>>,
+    settings: &FitSettings,
+    seed: u64,
+) -> Result<GaitStepFit, HgpError> {
+    if groups.is_empty() {
+        return Err(HgpError::Data(
+            "the dataset's actions are all zero: nothing for the gait-step model to learn".into(),
+        ));
+    }
+    let (holdout, train) = split_holdout(steps, settings.holdout_fraction, seed);
+    if train.len() < MIN_STEPS {
+        return Err(HgpError::Data(format!(
+            "the dataset has {} gait steps with at least {MIN_COUNTED_STEPS} counted control \
+             steps to fit on (needs {MIN_STEPS}): collect more or longer episodes",
+            train.len()
+        )));
+    }
+    let (x1, y1) = column_matrix(&train);
+    let mut rng1 = rng_for(seed, &[stream::FIT_HGP, 0x6753_0001]);
+    let (layer1, layer1_reports) = GpModel::fit(
+        x1.as_ref(),
+        y1.as_ref(),
+        None,
+        &settings.model,
+        &mut rng1,
+    )?;
+    let obs_noise_var = [layer1.noise_var(0), layer1.noise_var(1)];
+
+    // Layer 2: representative step states × candidate offsets, predicted by layer 1.
+    let g = groups.len();
+    let states: Vec<Vec<f64>> = train
+        .iter()
+        .map(|s| s.input()[..3 + g].to_vec())
+        .collect();
+    let mut rng2 = rng_for(seed, &[stream::FIT_HGP, 0x6753_0002]);
+    let representative = kmeans_rows(&states, settings.representative_states, &mut rng2);
+    let mut rows = Vec::new();
+    for z in &representative {
+        for c in 0..=settings.candidate_actions {
+            let offset: Vec<f64> = (0..g)
+                .map(|_| {
+                    if c == 0 {
+                        0.0
+                    } else {
+                        settings
+                            .grid
+                            .value(rng2.random_range(0..settings.grid.levels))
+                    }
+                })
+                .collect();
+            let mut row = z.clone();
+            row.extend(offset);
+            rows.push(row);
+        }
+    }
+    let x2 = rows_matrix(&rows);
+    let p = layer1.predict_all(x2.as_ref());
+    let y2 = Mat::from_fn(rows.len(), 2, |i, c| p[c].mean[i]);
+    let noise2 = Mat::from_fn(rows.len(), 2, |i, c| p[c].var[i].max(0.0));
+    let mut rng3 = rng_for(seed, &[stream::FIT_HGP, 0x6753_0003]);
+    let (layer2, layer2_reports) = GpModel::fit(
+        x2.as_ref(),
+        y2.as_ref(),
+        Some(noise2.as_ref()),
+        &settings.model,
+        &mut rng3,
+    )?;
+    let model = GaitStepModel {
+        groups,
+        layer1,
+        layer2,
+        layer2_x: x2,
+        layer2_y: y2,
+        layer2_noise: noise2,
+        obs_noise_var,
+        cost_sigma_m: settings.cost_sigma_m,
+        grid: settings.grid,
+    };
+    let accuracy = (!holdout.is_empty())
+        .then(|| accuracy(&model, &train, &holdout, steps, settings));
+    Ok(GaitStepFit {
+        model,
+        train_steps: train.len(),
+        accuracy,
+        layer1_reports,
+        layer2_reports,
+        representative,
+    })
+}
+
+/// Holds out a seeded fraction of the steps, whole episodes at a time (consecutive steps
+/// of one episode share the predecessor chain: [`GaitStep::prev_error_m`]).
+fn split_holdout(steps: &[GaitStep], fraction: f64, seed: u64) -> (Vec<&GaitStep>, Vec<&GaitStep>) {
+    let mut rng = rng_for(seed, &[stream::FIT_HGP, 0x6753_0004]);
+    let episodes = episode_runs(steps);
+    let mut holdout = Vec::new();
+    let mut train = Vec::new();
+    for run in episodes {
+        let out = fraction > 0.0 && rng.random::<f64>() < fraction;
+        for s in &steps[run] {
+            if out {
+                holdout.push(s);
+            } else {
+                train.push(s);
+            }
+        }
+    }
+    (holdout, train)
+}
+
+/// Index ranges of consecutive steps that chain (each step's predecessor is the one before
+/// it): a new run starts where a step's ē_prev is not the step before's error.
+fn episode_runs(steps: &[GaitStep]) -> Vec<std::ops::Range<usize>> {
+    let mut runs = Vec::new();
+    let mut start = 0;
+    for i in 1..=steps.len() {
+        let chained = i < steps.len()
+            && steps[i].prev_error_m == steps[i - 1].error_m
+            && steps[i].prev_offset_rad == steps[i - 1].offset_rad;
+        if !chained {
+            runs.push(start..i);
+            start = i;
+        }
+    }
+    runs
+}
+
+fn rmse(pairs: impl Iterator<Item = ([f64; 2], [f64; 2])>) -> [f64; 2] {
+    let (mut se, mut n) = ([0.0; 2], 0usize);
+    for (a, b) in pairs {
+        for c in 0..2 {
+            se[c] += (a[c] - b[c]).powi(2);
+        }
+        n += 1;
+    }
+    let n = n.max(1) as f64;
+    [(se[0] / n).sqrt(), (se[1] / n).sqrt()]
+}
+
+fn accuracy(
+    model: &GaitStepModel,
+    train: &[&GaitStep],
+    holdout: &[&GaitStep],
+    all: &[GaitStep],
+    settings: &FitSettings,
+) -> StepAccuracy {
+    let g = model.groups.len();
+    let (xh, _) = column_matrix(holdout);
+    let p = model.layer2.predict_all(xh.as_ref());
+    let predicted: Vec<[f64; 2]> = (0..holdout.len())
+        .map(|i| [p[0].mean[i], p[1].mean[i]])
+        .collect();
+    let nt = train.len() as f64;
+    let mean = [
+        train.iter().map(|s| s.error_m[0]).sum::<f64>() / nt,
+        train.iter().map(|s| s.error_m[1]).sum::<f64>() / nt,
+    ];
+    let rmse_m = rmse(holdout.iter().zip(&predicted).map(|(s, p)| (s.error_m, *p)));
+    let rmse_no_change_m = rmse(holdout.iter().map(|s| (s.error_m, s.prev_error_m)));
+    let rmse_mean_m = rmse(holdout.iter().map(|s| (s.error_m, mean)));
+
+    // Open loop over the held-out episodes' chains.
+    let held: std::collections::HashSet<*const GaitStep> =
+        holdout.iter().map(|s| *s as *const GaitStep).collect();
+    let chains: Vec<&[GaitStep]> = episode_runs(all)
+        .into_iter()
+        .map(|r| &all[r])
+        .filter(|c| held.contains(&(&c[0] as *const GaitStep)))
+        .collect();
+    let open_loop = [1usize, 2, 4]
+        .iter()
+        .map(|&k| {
+            let (mut model_pairs, mut flat_pairs) = (Vec::new(), Vec::new());
+            for chain in &chains {
+                for start in 0..chain.len().saturating_sub(k - 1) {
+                    let mut e = chain[start].prev_error_m;
+                    for s in &chain[start..start + k] {
+                        let pred = predict_with(
+                            &model.layer2,
+                            [0.0; 2],
+                            e,
+                            s.side,
+                            &s.prev_offset_rad,
+                            std::slice::from_ref(&s.offset_rad),
+                        );
+                        e = pred[0].0;
+                    }
+                    let last = &chain[start + k - 1];
+                    model_pairs.push((last.error_m, e));
+                    flat_pairs.push((last.error_m, chain[start].prev_error_m));
+                }
+            }
+            OpenLoopAccuracy {
+                gait_steps: k,
+                control_steps: k * settings.control_steps_per_gait_step,
+                runs: model_pairs.len(),
+                rmse_m: rmse(model_pairs.into_iter()),
+                rmse_no_change_m: rmse(flat_pairs.into_iter()),
+            }
+        })
+        .collect();
+
+    // The answer to the first group's offset: measured by least squares on the held-out
+    // steps (error x on [1, z, o]), predicted by the model's central difference.
+    let rows: Vec<Vec<f64>> = holdout
+        .iter()
+        .map(|s| {
+            let mut r = vec![1.0];
+            r.extend(s.input());
+            r
+        })
+        .collect();
+    let targets: Vec<f64> = holdout.iter().map(|s| s.error_m[0]).collect();
+    let measured_slope_m_per_rad = least_squares(&rows, &targets)
+        .map(|beta| beta[1 + 3 + g])
+        .unwrap_or(f64::NAN);
+    let h = 0.01;
+    let mut slope_sum = 0.0;
+    for s in holdout {
+        let mut up = s.offset_rad.clone();
+        let mut down = s.offset_rad.clone();
+        up[0] += h;
+        down[0] -= h;
+        let p = model.predict(s.prev_error_m, s.side, &s.prev_offset_rad, &[up, down]);
+        slope_sum += (p[0].0[0] - p[1].0[0]) / (2.0 * h);
+    }
+    StepAccuracy {
+        holdout_steps: holdout.len(),
+        rmse_m,
+        rmse_no_change_m,
+        rmse_mean_m,
+        open_loop,
+        measured_slope_m_per_rad,
+        predicted_slope_m_per_rad: slope_sum / holdout.len() as f64,
+    }
+}
+
+/// Ordinary least squares by the normal equations (small, well-conditioned designs);
+/// `None` when they are singular.
+fn least_squares(rows: &[Vec<f64>], y: &[f64]) -> Option<Vec<f64>> {
+    let p = rows.first()?.len();
+    let mut a = vec![vec![0.0; p + 1]; p];
+    for (r, &t) in rows.iter().zip(y) {
+        for i in 0..p {
+            for j in 0..p {
+                a[i][j] += r[i] * r[j];
+            }
+            a[i][p] += r[i] * t;
+        }
+    }
+    // Gauss-Jordan with partial pivoting.
+    for col in 0..p {
+        let pivot = (col..p).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
+        if a[pivot][col].abs() < 1e-12 {
+            return None;
+        }
+        a.swap(col, pivot);
+        for i in 0..p {
+            if i != col {
+                let f = a[i][col] / a[col][col];
+                for j in col..=p {
+                    a[i][j] -= f * a[col][j];
+                }
+            }
+        }
+    }
+    Some((0..p).map(|i| a[i][p] / a[i][i]).collect())
+}
+
+/// k-means (k-means++ seeding, Lloyd iterations) on normalised rows; the row nearest each
+/// centre (distinct), raw.
+fn kmeans_rows(rows: &[Vec<f64>], k: usize, rng: &mut Rng) -> Vec<Vec<f64>> {
+    let m = rows_matrix(rows);
+    let norm = Normalisation::of_columns(m.as_ref());
+    let pts: Vec<Vec<f64>> = rows
+        .iter()
+        .map(|r| {
+            r.iter()
+                .enumerate()
+                .map(|(j, v)| (v - norm.mean[j]) / norm.std[j])
+                .collect()
+        })
+        .collect();
+    let dist2 = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>();
+    let k = k.min(pts.len());
+    let mut centres: Vec<Vec<f64>> = vec![pts[rng.random_range(0..pts.len())].clone()];
+    let mut d2: Vec<f64> = pts.iter().map(|p| dist2(p, &centres[0])).collect();
+    while centres.len() < k {
+        let total: f64 = d2.iter().sum();
+        if total <= 0.0 {
+            break;
+        }
+        let mut u = rng.random_range(0.0..total);
+        let mut pick = pts.len() - 1;
+        for (i, &w) in d2.iter().enumerate() {
+            if u < w {
+                pick = i;
+                break;
+            }
+            u -= w;
+        }
+        centres.push(pts[pick].clone());
+        let last = centres.len() - 1;
+        for (i, p) in pts.iter().enumerate() {
+            d2[i] = d2[i].min(dist2(p, &centres[last]));
+        }
+    }
+    let nearest = |p: &[f64], centres: &[Vec<f64>]| -> usize {
+        (0..centres.len())
+            .min_by(|&a, &b| dist2(p, &centres[a]).total_cmp(&dist2(p, &centres[b])))
+            .unwrap_or(0)
+    };
+    let dim = pts[0].len();
+    for _ in 0..25 {
+        let mut sums = vec![vec![0.0; dim]; centres.len()];
+        let mut counts = vec![0usize; centres.len()];
+        for p in &pts {
+            let c = nearest(p, &centres);
+            counts[c] += 1;
+            for j in 0..dim {
+                sums[c][j] += p[j];
+            }
+        }
+        for c in 0..centres.len() {
+            if counts[c] > 0 {
+                centres[c] = sums[c].iter().map(|s| s / counts[c] as f64).collect();
+            }
+        }
+    }
+    let mut chosen: Vec<usize> = Vec::new();
+    for c in &centres {
+        let i = (0..pts.len())
+            .min_by(|&a, &b| dist2(&pts[a], c).total_cmp(&dist2(&pts[b], c)))
+            .unwrap_or(0);
+        if !chosen.contains(&i) {
+            chosen.push(i);
+        }
+    }
+    chosen.into_iter().map(|i| rows[i].clone()).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid() -> OffsetGrid {
+        OffsetGrid {
+            levels: 11,
+            range_rad: 0.1,
+        }
+    }
+
+    #[test]
+    fn grid_values_and_nearest_levels_round_trip() {
+        let g = grid();
+        for k in 0..11 {
+            assert_eq!(g.nearest(g.value(k)), k);
+        }
+        assert!((g.value(5)).abs() < 1e-15);
+        assert_eq!(g.nearest(-5.0), 0);
+        assert_eq!(g.nearest(5.0), 10);
+    }
+
+    #[test]
+    fn least_squares_recovers_a_linear_law() {
+        let rows: Vec<Vec<f64>> = (0..30)
+            .map(|i| vec![1.0, (i as f64).sin(), (i as f64 * 0.7).cos()])
+            .collect();
+        let y: Vec<f64> = rows.iter().map(|r| 0.5 - 2.0 * r[1] + 3.0 * r[2]).collect();
+        let b = least_squares(&rows, &y).unwrap();
+        for (got, want) in b.iter().zip([0.5, -2.0, 3.0]) {
+            assert!((got - want).abs() < 1e-9, "{b:?}");
+        }
+    }
+}
