@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""GPyTorch on `naohrl bench gp`'s task, for the comparison in README ("The exact GP fit
-against GPyTorch"). Needs torch and gpytorch (pip install torch gpytorch numpy).
+"""GPyTorch on `naohrl bench gp`'s task, for the comparison in docs/results.md ("The exact
+GP fit against GPyTorch"). Needs torch and gpytorch (pip install torch gpytorch numpy).
 
     naohrl bench gp --export-dir gp-task
     python3 scripts/gpytorch_bench_gp.py gp-task [constant|zero] [iterations] [rounds]

@@ -1,6 +1,6 @@
-//! The command line (DESIGN.md 8b): `naohrl <command> [--config FILE] [--set key=value]...
-//! [--run-dir DIR] [--seed N] [--threads N] [--json]`. Parsing happens here; validation
-//! builds the [`Ctx`] once, before any work starts.
+//! The command line (docs/design.md section 9): `naohrl <command> [--config FILE]
+//! [--set key=value]... [--run-dir DIR] [--seed N] [--threads N] [--json]`. Parsing happens
+//! here; validation builds the [`Ctx`] once, before any work starts.
 
 use std::path::PathBuf;
 
@@ -108,9 +108,9 @@ impl CommonArgs {
     }
 }
 
-/// A command-line parse error on one line (DESIGN.md 8b: every error is one line): clap's
-/// message, its hints (possible values, tips) and where to read more, without the usage
-/// block.
+/// A command-line parse error on one line (docs/design.md section 9: every error is one
+/// line): clap's message, its hints (possible values, tips) and where to read more, without
+/// the usage block.
 pub fn one_line_usage_error(error: &clap::Error) -> String {
     let text = error.render().to_string();
     let parts: Vec<&str> = text

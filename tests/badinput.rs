@@ -2,9 +2,9 @@
 //! types, out-of-range values, bad `--set`s, missing and corrupt artifacts, mismatched
 //! dimensions, unknown names and unwritable outputs. Each case must
 //!
-//! - exit with the status of DESIGN.md 8b: 2 for bad usage, bad config and input artifacts
-//!   that are missing, corrupt or of the wrong shape (the fix is the user's: remake them);
-//!   1 for failures to write;
+//! - exit with the status of docs/design.md section 9: 2 for bad usage, bad config and
+//!   input artifacts that are missing, corrupt or of the wrong shape (the fix is the
+//!   user's: remake them); 1 for failures to write;
 //! - print exactly one stderr line, `error: ...`, naming the file, key or artifact and what
 //!   to do (the case's needles), never a panic;
 //! - leave every file of the run directory as it was (same bytes, same modification time:
@@ -953,11 +953,11 @@ fn restore_permissions(dir: &Path) {
 }
 
 /// Every key of the config (the embedded default, serialised whole) appears in the
-/// README's configuration reference as `section.key`.
+/// configuration reference, `docs/config.md`, as `section.key`.
 #[test]
-fn the_readme_documents_every_config_key() {
-    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md"))
-        .expect("README.md");
+fn docs_config_md_documents_every_config_key() {
+    let reference = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/config.md"))
+        .expect("docs/config.md");
     let config = naohrl::config::Config::embedded_default();
     let table: toml::Table = toml::from_str(&config.to_toml()).unwrap();
     let mut missing = Vec::new();
@@ -967,13 +967,13 @@ fn the_readme_documents_every_config_key() {
             None => vec![section.clone()],
         };
         for key in keys {
-            if !readme.contains(&format!("`{key}`")) {
+            if !reference.contains(&format!("`{key}`")) {
                 missing.push(key);
             }
         }
     }
     assert!(
         missing.is_empty(),
-        "README.md does not document {missing:?}"
+        "docs/config.md does not document {missing:?}"
     );
 }

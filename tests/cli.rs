@@ -1,4 +1,4 @@
-//! Command-line conventions shared by every command (DESIGN.md 8b).
+//! Command-line conventions shared by every command (docs/design.md section 9).
 
 use crate::util::TestDir;
 

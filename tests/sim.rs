@@ -30,7 +30,7 @@ fn the_model_has_the_nao_mass_and_the_ten_published_joint_limits() {
         "{}",
         model.total_mass_kg
     );
-    // nao-model.md, in JOINT_NAMES order.
+    // The NAO H25 V5 joint limits (assets/gen_nao_urdf.py), in JOINT_NAMES order.
     let limits = [
         (-0.379435, 0.79046),
         (-1.53589, 0.48398),

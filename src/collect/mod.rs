@@ -1,4 +1,4 @@
-//! The `collect` stage (DESIGN.md section 3): random discrete actions on the walking robot,
+//! The `collect` stage (docs/design.md section 3): random discrete actions on the walking robot,
 //! written as the dataset. Owns `[collect]`; the loop is [`run`], the storage `dataset`.
 
 pub mod run;
@@ -19,8 +19,8 @@ pub struct CollectConfig {
     /// Control steps per episode before it is cut (truncated); an episode also ends at a
     /// fall. Default 250 (5 s at the 50 Hz control rate).
     pub steps_per_episode: usize,
-    /// Discrete levels per action component, evenly spaced in [-0.1, 0.1] rad (the paper:
-    /// 11). At least 2. Default 11.
+    /// Discrete levels per action component, evenly spaced in ±`action_range_rad` (the
+    /// paper: 11, in ±0.1 rad). At least 2. Default 11.
     pub action_levels: usize,
     /// Largest random action (rad per joint, in (0, 0.1], default 0.03). The paper's full
     /// ±0.1 rad, drawn afresh every control step, topples the gait within about 1 s, so the
@@ -41,7 +41,8 @@ pub struct CollectConfig {
     pub residual_on_feedback: bool,
     /// The joints that get random actions (`JOINT_NAMES`); the others get 0. Default all
     /// ten (the paper). Fewer joints let a larger, held residual stand out of the gait's
-    /// own CoP change without felling the robot (README); `fit-hgp` then searches only
+    /// own CoP change without felling the robot (docs/results.md, "What a held residual
+    /// does"); `fit-hgp` then searches only
     /// the joints the data varies.
     pub action_joints: Vec<String>,
 }

@@ -1,4 +1,4 @@
-//! The off-line random-action collection (DESIGN.md section 3): each episode resets the
+//! The off-line random-action collection (docs/design.md section 3): each episode resets the
 //! environment, then applies random discrete actions (every component uniform over
 //! `action_levels` evenly spaced levels in [-bound, bound]) until a fall, a cut, or the step
 //! limit; the next episode starts with a fresh reset.

@@ -1,4 +1,4 @@
-//! naohrl collect: random discrete actions on the walking robot (DESIGN.md section 3),
+//! naohrl collect: random discrete actions on the walking robot (docs/design.md section 3),
 //! written to `<run dir>/dataset.mcap` by [`crate::collect::collect_dataset`].
 
 use std::sync::atomic::{AtomicU64, Ordering};

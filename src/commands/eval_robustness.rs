@@ -1,4 +1,4 @@
-//! naohrl eval-robustness (DESIGN.md section 7; Figures 11 and 12 of the paper): each
+//! naohrl eval-robustness (docs/design.md section 7; Figures 11 and 12 of the paper): each
 //! configured controller on the slope grids (uphill, downhill) and the oscillation grids
 //! (pitch; pitch and roll), `robustness.rounds` rounds per cell, written to
 //! `<run dir>/robustness/` (see [`crate::robustness::output`] for the files and

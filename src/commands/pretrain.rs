@@ -1,4 +1,4 @@
-//! naohrl pretrain: the actor fitted to the initial control inputs (DESIGN.md section 5,
+//! naohrl pretrain: the actor fitted to the initial control inputs (docs/design.md section 5,
 //! equation (8) of Xi & Chen): state s_i of the action table → μ_A of s_i, mean squared
 //! error, train/validation split, early stopping on the validation error.
 //!

@@ -3,7 +3,8 @@
 //! plus one constant residual held for a window; the difference of the window's mean
 //! physical single-support CoP error is the residual's own effect, free of the gait's
 //! episode-to-episode variation (common random numbers: the runs are identical up to the
-//! window's start). Unpaired random data hides an effect of this size (README).
+//! window's start). Unpaired random data hides an effect of this size (docs/results.md,
+//! "The action's effect is there; random data hides it").
 
 use super::residual::FeedbackResidual;
 use super::ControlError;

@@ -16,7 +16,7 @@
 //!
 //! Signs, measured: a negative ankle-pitch offset moves the CoP forward, so k_pitch > 0
 //! pulls a CoP that lies behind the target (e_x < 0) forward. The gains per stage come from
-//! `naohrl sweep-feedback` (README, "The feedback baseline").
+//! `naohrl sweep-feedback` (docs/results.md, "The feedback baseline's gains").
 
 use std::collections::BTreeMap;
 

@@ -76,7 +76,8 @@ pub struct FitOptions {
     pub stall_window: usize,
     /// Also search from [`default_init`] and keep the likelier of the two fits: a fit from
     /// the data's heuristic alone can stop in the noise-only optimum (every length scale
-    /// long, no skill), as layer 1 does on held residual data (README). Doubles the cost.
+    /// long, no skill), as layer 1 does on held residual data (docs/results.md, "What a
+    /// held residual does"). Doubles the cost.
     pub generic_start: bool,
 }
 

@@ -29,8 +29,8 @@ pub struct HgpConfig {
     /// for all H steps (the state mean propagated through the model, the support foot
     /// fixed: `HierarchicalGp::expected_costs`). Default 1: the next CoP only, the paper's
     /// one-step cost. Larger H sees the sustained response of the CoP to a held action,
-    /// which can have the other sign than its first step's (README, "Where the
-    /// reproduction stands"). In [1, 50]; a search costs about H times as much.
+    /// which can have the other sign than its first step's (docs/results.md, "A cost over
+    /// H steps"). In [1, 50]; a search costs about H times as much.
     pub cost_horizon_steps: usize,
     /// Transitions used by layer 1 at most (a seeded random subset above it). Default 20000.
     pub max_transitions: usize,

@@ -1,5 +1,5 @@
 //! The saturating cost of the CoP error and its expectation under a Gaussian prediction
-//! (DESIGN.md section 2; PILCO's closed form, the paper's equation (7) with the "1 -"):
+//! (docs/design.md section 2; PILCO's closed form, the paper's equation (7) with the "1 -"):
 //!
 //! c(x) = 1 - exp(-|x - x₀|² / (2σ_e²)),
 //! E[c] = 1 - |I + ΣΛ⁻¹|^{-1/2} exp(-½ (μ - x₀)ᵀ S (μ - x₀)),  Λ = σ_e² I,

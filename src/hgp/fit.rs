@@ -454,7 +454,7 @@ mod tests {
 
     /// Layer 2's candidates as fit-hgp drew them before `hgp.searched_joints` existed: the
     /// zero action, then `candidate_actions` actions of `ad` draws each. Every stored prior
-    /// (and the README's figures made from them) depends on this stream.
+    /// (and the figures of docs/results.md made from them) depends on this stream.
     #[test]
     fn layer2_candidates_keep_their_stream_and_zero_the_unsearched_joints() {
         let (seed, ad) = (11, 10);

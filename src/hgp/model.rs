@@ -1,4 +1,4 @@
-//! The fitted two-layer model (DESIGN.md section 4):
+//! The fitted two-layer model (docs/design.md section 4):
 //!
 //! - **Layer 1** (data layer): one GP per state dimension on the raw transitions,
 //!   inputs (s_t, a_t), targets the change s_{t+1} - s_t; sparse when the data are large.

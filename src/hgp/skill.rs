@@ -1,8 +1,8 @@
 //! How much of the next CoP change a GP can predict from a given set of inputs: the
 //! question behind layer 1's CoP outputs (`naohrl bench cop-skill`). The paper's state has
 //! no velocities, and under held actions layer 1's CoP error equals that of predicting no
-//! change (README, "A prior from held residuals"); this measures which inputs would change
-//! that, before any model or training run is built on them.
+//! change (docs/results.md, "What the prior is made from"); this measures which inputs
+//! would change that, before any model or training run is built on them.
 //!
 //! Consecutive transitions of one episode give (s_{t-1}, s_t, a_t, s_{t+1}). An exact GP
 //! (hyperparameters by [`fit_hyperparameters`], from two starts, the likelier kept) is

@@ -8,7 +8,8 @@
 //! is dominated by the gait's own step-to-step change, and the table's cost propagates the
 //! model's mean for H steps. The held window's reward is the quantity the table is for, and
 //! on `configs/held-prior.toml`'s data a plain linear fit of it on the ten actions already
-//! finds most joints' effects at 2.5–6 standard errors (README).
+//! finds most joints' effects at 2.4–4.4 standard errors (docs/results.md, "A table from
+//! the held windows").
 
 use faer::Mat;
 use rand::seq::SliceRandom;

@@ -1,4 +1,4 @@
-//! The `pretrain` stage (DESIGN.md section 5, equation (8) of Xi & Chen): the actor fitted
+//! The `pretrain` stage (docs/design.md section 5, equation (8) of Xi & Chen): the actor fitted
 //! to the initial control inputs, state s_i of the action table → μ_A of s_i, mean squared
 //! error, train/validation split, early stopping on the validation error. Owns
 //! `[pretrain]` and its outputs: the actor (see [`crate::nn::policy`] for the names) and
@@ -218,7 +218,8 @@ pub struct PretrainConfig {
     /// The pretrained actor outputs the action table's mean μ_A over its rows in every
     /// state (each joint's mean clamped to 0.995 × the bound; the output layer replaced as
     /// for `constant_action_rad`): the table's common direction without the per-state
-    /// scatter a 40-row fit passes on (README). Default false. Not with
+    /// scatter a 40-row fit passes on (docs/results.md, "Does a better prior give a better
+    /// HRL?"). Default false. Not with
     /// `constant_action_rad`.
     pub table_mean: bool,
 }

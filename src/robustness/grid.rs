@@ -1,4 +1,4 @@
-//! The robustness grids (DESIGN.md section 7): which platforms a controller is tried on.
+//! The robustness grids (docs/design.md section 7): which platforms a controller is tried on.
 //!
 //! - `uphill`: static pitch +θ for each angle θ (degrees, ≥ 0), with the uphill controller;
 //! - `downhill`: static pitch −θ for each angle θ (given as the slope's magnitude, ≥ 0),

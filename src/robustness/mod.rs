@@ -1,4 +1,4 @@
-//! Robustness of the learned controllers beyond their training platform (DESIGN.md
+//! Robustness of the learned controllers beyond their training platform (docs/design.md
 //! section 7, Figures 11 and 12 of the paper): static slope grids and oscillating-platform
 //! grids, each cell tried for a number of rounds.
 //!

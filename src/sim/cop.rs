@@ -12,7 +12,7 @@
 use crate::sim::joints::Foot;
 
 /// FSR positions (x, y) in the ankle frame (m): front-left, front-right, rear-left,
-/// rear-right (nao-model.md).
+/// rear-right (the NAO's published sensor positions).
 pub const FSR_LEFT: [[f64; 2]; 4] = [
     [0.07025, 0.0299],
     [0.07025, -0.0231],

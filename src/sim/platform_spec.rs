@@ -1,4 +1,4 @@
-//! The platform's motion as a short text spec (DESIGN.md 8b): `flat`, `pitch:7`,
+//! The platform's motion as a short text spec (docs/design.md section 9): `flat`, `pitch:7`,
 //! `roll:-5`, `sine-pitch:7@0.25`, `sine-roll:5@0.1`, `sine-both:7@0.25,5@0.1`.
 //! Angles in degrees, frequencies in Hz; positive pitch rises along +x (uphill).
 

@@ -87,7 +87,8 @@ pub struct TaskConfig {
     /// Bonus added to the shaped term inside the stable region around the desired CoP
     /// (default +10, the paper's; ≥ 0, so that the reward never pays less closer to the
     /// target; `task::reward`). The shipped configs use 0: measured, the +10 spikes make
-    /// DDPG's actor drift into falls (README).
+    /// DDPG's actor drift into falls (docs/results.md, "Findings from before the
+    /// measurement change").
     pub stable_reward: f64,
     /// Radius of the stable region (m, default 0.005).
     pub stable_radius_m: f64,
@@ -108,7 +109,7 @@ pub struct TaskConfig {
     /// reward) when the swing foot carries less than this share of the summed FSR load
     /// (default 0.02). An unloaded foot reads about 0.3% of the robot's weight in FSR
     /// noise (σ = 0.1 N per sensor, clamped at 0); 2% (about 1 N) is above that noise and
-    /// below any real contact (README: the measured distribution).
+    /// below any real contact (docs/results.md, "The physical single-support threshold").
     pub single_support_max_swing_load: f64,
     /// Where a sinusoidal platform starts its cycle at reset (default "zero"; see
     /// [`PlatformPhase`]).

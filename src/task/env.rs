@@ -1,4 +1,4 @@
-//! The balance environment (DESIGN.md section 2): NAO walking its nominal gait on the
+//! The balance environment (docs/design.md section 2): NAO walking its nominal gait on the
 //! platform, corrected by the action. One `step` is one control period (physics substeps
 //! at `sim.physics_hz`, the gait's targets re-evaluated at every substep).
 //!

@@ -1,4 +1,4 @@
-//! The state and action layout shared by every stage (DESIGN.md section 2), and the per-step
+//! The state and action layout shared by every stage (docs/design.md section 2), and the per-step
 //! info the environment reports. Datasets and weight files record these names so that a
 //! mismatch is caught when an artifact is loaded.
 

@@ -24,7 +24,7 @@ pub struct TrainConfig {
     /// Control steps after which an episode is cut (truncated, not terminal); 0 = no cap
     /// beyond `task.max_episode_s`. Default 0.
     pub max_steps_per_episode: usize,
-    /// Methods `naohrl run` trains, in order (hrl, model-based, ddpg, nominal).
+    /// Methods `naohrl run` trains, in order (hrl, model-based, ddpg, feedback, nominal).
     pub methods: Vec<String>,
     /// `ddpg.random_steps` for `hrl`: uniform random actions would throw away what the
     /// pretrained actor knows, so by default it explores with its noise from the start.

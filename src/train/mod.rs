@@ -1,4 +1,4 @@
-//! The on-line stage (`naohrl train`, DESIGN.md section 6): one method on one stage for K
+//! The on-line stage (`naohrl train`, docs/design.md section 6): one method on one stage for K
 //! episodes × T trials, its per-episode records, checkpoints, and the stage-level comparison
 //! (learning curves, Table 1).
 //!
