@@ -688,7 +688,7 @@ fn accuracy(
         .map(|r| &all[r])
         .filter(|c| held.contains(&(&c[0] as *const GaitStep)))
         .collect();
-    let open_loop = [1usize, 2, 4]
+    let open_loop = [1usize, 2, 3]
         .iter()
         .map(|&k| {
             let (mut model_pairs, mut flat_pairs) = (Vec::new(), Vec::new());
