@@ -655,3 +655,76 @@ fn an_interrupted_model_based_run_resumed_gives_the_bits_of_an_uninterrupted_one
         std::fs::read(b.join("evaluations.csv")).unwrap()
     );
 }
+
+/// The gait-step model's settings on a tiny real collection (3 walked gait steps per
+/// 250-step episode), with a pool small enough to fill and a hyperparameter refit every
+/// second episode.
+const GAIT_STEP: [&str; 14] = [
+    "collect.episodes=12",
+    "collect.steps_per_episode=250",
+    "collect.action_joints=[\"AnklePitch\", \"AnkleRoll\"]",
+    "collect.hold_per_gait_step=true",
+    "hgp.planner=\"gait-step\"",
+    "hgp.action_range_rad=0.1",
+    "hgp.representative_states=8",
+    "hgp.candidate_actions=4",
+    "hgp.max_iters=15",
+    "hgp.refit_every=1",
+    "hgp.max_online_points=5",
+    "hgp.refit_every_episodes=2",
+    "train.max_steps_per_episode=250",
+    "train.eval_every=2",
+];
+
+/// The gait-step controller's on-line state (pool, refits, layer 2) is in the checkpoint:
+/// a run interrupted and resumed gives the bits of an uninterrupted one.
+#[test]
+fn an_interrupted_gait_step_model_based_run_resumed_gives_the_bits_of_an_uninterrupted_one() {
+    let whole = TestDir::new();
+    let parts = TestDir::new();
+    for t in [&whole, &parts] {
+        for command in ["collect", "fit-hgp"] {
+            let mut args = vec!["--run-dir", "run"];
+            for set in GAIT_STEP {
+                args.extend(["--set", set]);
+            }
+            args.push(command);
+            let out = t.naohrl(&args);
+            assert_eq!(out.status, 0, "{command}: {}", out.stderr);
+        }
+        assert!(t.join("run/hgp/gait_step.json").exists());
+    }
+    let common = [
+        "--stage",
+        "uphill",
+        "--method",
+        "model-based",
+        "--episodes",
+        "4",
+        "--trials",
+        "1",
+    ];
+    let out = train_with(&whole, &GAIT_STEP, &common);
+    assert_eq!(out.status, 0, "{}", out.stderr);
+    let mut args = vec!["--interrupt-after", "3"];
+    args.extend(common);
+    let out = train_with(&parts, &GAIT_STEP, &args);
+    assert_ne!(out.status, 0);
+    let mut args = vec!["--resume"];
+    args.extend(common);
+    let out = train_with(&parts, &GAIT_STEP, &args);
+    assert_eq!(out.status, 0, "{}", out.stderr);
+    assert!(out.stderr.contains("resuming"), "{}", out.stderr);
+    let (a, b) = (
+        whole.join("run/train/uphill/model-based"),
+        parts.join("run/train/uphill/model-based"),
+    );
+    assert_eq!(
+        episodes_csv_without_wall_time(&a.join("episodes.csv")),
+        episodes_csv_without_wall_time(&b.join("episodes.csv"))
+    );
+    assert_eq!(
+        std::fs::read(a.join("evaluations.csv")).unwrap(),
+        std::fs::read(b.join("evaluations.csv")).unwrap()
+    );
+}

@@ -55,7 +55,13 @@ pub struct CollectConfig {
 
 /// Names of the five joint pairs (both legs' joint of one name, `JOINT_NAMES` without the
 /// side letter).
-pub const PAIR_NAMES: [&str; 5] = ["HipRoll", "HipPitch", "KneePitch", "AnklePitch", "AnkleRoll"];
+pub const PAIR_NAMES: [&str; 5] = [
+    "HipRoll",
+    "HipPitch",
+    "KneePitch",
+    "AnklePitch",
+    "AnkleRoll",
+];
 
 /// The action components an `action_joints` entry names: one joint, or a pair's two.
 pub fn joints_of(name: &str) -> Option<Vec<usize>> {
@@ -63,7 +69,9 @@ pub fn joints_of(name: &str) -> Option<Vec<usize>> {
     if let Some(i) = names.iter().position(|j| *j == name) {
         return Some(vec![i]);
     }
-    let pair: Vec<usize> = (0..names.len()).filter(|&i| &names[i][1..] == name).collect();
+    let pair: Vec<usize> = (0..names.len())
+        .filter(|&i| &names[i][1..] == name)
+        .collect();
     (pair.len() == 2).then_some(pair)
 }
 

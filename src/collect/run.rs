@@ -741,12 +741,20 @@ mod tests {
             action_hold_steps: 5,
             ..Default::default()
         };
-        assert!(bad.validate().unwrap_err().to_string().contains("action_hold_steps"));
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("action_hold_steps"));
         let twice = CollectConfig {
             action_joints: vec!["AnklePitch".into(), "LAnklePitch".into()],
             ..Default::default()
         };
-        assert!(twice.validate().unwrap_err().to_string().contains("second time"));
+        assert!(twice
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("second time"));
     }
 
     #[test]

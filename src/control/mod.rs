@@ -349,8 +349,8 @@ impl HgpController {
             message,
         };
         let (inner, residual) = if crate::hgp::gait_step_artifact::is_gait_step(dir) {
-            let loaded = crate::hgp::gait_step_artifact::load(dir)
-                .map_err(|e| invalid(e.to_string()))?;
+            let loaded =
+                crate::hgp::gait_step_artifact::load(dir).map_err(|e| invalid(e.to_string()))?;
             let residual = loaded.meta.residual_actions;
             (
                 ModelBased::GaitStep(crate::hgp::gait_step_controller::GaitStepController::new(
@@ -359,8 +359,7 @@ impl HgpController {
                 residual,
             )
         } else {
-            let loaded =
-                crate::hgp::artifact::load(dir).map_err(|e| invalid(e.to_string()))?;
+            let loaded = crate::hgp::artifact::load(dir).map_err(|e| invalid(e.to_string()))?;
             let residual = loaded.meta.residual_actions;
             (
                 ModelBased::ControlStep(crate::hgp::ModelBasedController::new(loaded, seed)),
@@ -472,12 +471,13 @@ impl Controller for HgpController {
             return Ok(());
         }
         match &mut self.inner {
-            ModelBased::ControlStep(c) => c
-                .observe(observation, action, next_observation)
-                .map_err(|e| ControlError::Learn {
-                    name: self.name.clone(),
-                    message: e.to_string(),
-                }),
+            ModelBased::ControlStep(c) => {
+                c.observe(observation, action, next_observation)
+                    .map_err(|e| ControlError::Learn {
+                        name: self.name.clone(),
+                        message: e.to_string(),
+                    })
+            }
             // Learns from whole gait steps, closed in `act`.
             ModelBased::GaitStep(_) => Ok(()),
         }

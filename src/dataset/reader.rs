@@ -5,8 +5,8 @@
 use std::path::{Path, PathBuf};
 
 use super::format::{
-    DatasetMeta, TransitionRecord, FORMAT_VERSION, METADATA_NAME, OLDEST_READABLE_VERSION, TRANSITION_SCHEMA_NAME,
-    TRANSITION_TOPIC,
+    DatasetMeta, TransitionRecord, FORMAT_VERSION, METADATA_NAME, OLDEST_READABLE_VERSION,
+    TRANSITION_SCHEMA_NAME, TRANSITION_TOPIC,
 };
 use super::Transitions;
 use crate::task::layout;
@@ -399,7 +399,10 @@ mod tests {
             );
             assert_eq!((t.episode[i], t.step[i]), (r.episode, r.step));
             assert_eq!(t.support_foot[i], r.support_foot);
-            assert_eq!(t.gait_cycle_phase[i].to_bits(), r.gait_cycle_phase.to_bits());
+            assert_eq!(
+                t.gait_cycle_phase[i].to_bits(),
+                r.gait_cycle_phase.to_bits()
+            );
             assert_eq!(t.physical_single_support[i], r.physical_single_support);
         }
         // Only the finished file remains: the temporary one was renamed.

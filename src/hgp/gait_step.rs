@@ -315,13 +315,16 @@ impl GaitStepModel {
             costs
                 .iter()
                 .enumerate()
-                .fold((0, f64::INFINITY), |best, (i, &c)| {
-                    if c < best.1 {
-                        (i, c)
-                    } else {
-                        best
-                    }
-                })
+                .fold(
+                    (0, f64::INFINITY),
+                    |best, (i, &c)| {
+                        if c < best.1 {
+                            (i, c)
+                        } else {
+                            best
+                        }
+                    },
+                )
         };
         if combos <= MAX_EXHAUSTIVE {
             let candidates: Vec<Vec<f64>> = (0..combos)
@@ -538,21 +541,13 @@ pub fn fit(
     }
     let (x1, y1) = column_matrix(&train);
     let mut rng1 = rng_for(seed, &[stream::FIT_HGP, 0x6753_0001]);
-    let (layer1, layer1_reports) = GpModel::fit(
-        x1.as_ref(),
-        y1.as_ref(),
-        None,
-        &settings.model,
-        &mut rng1,
-    )?;
+    let (layer1, layer1_reports) =
+        GpModel::fit(x1.as_ref(), y1.as_ref(), None, &settings.model, &mut rng1)?;
     let obs_noise_var = [layer1.noise_var(0), layer1.noise_var(1)];
 
     // Layer 2: representative step states × candidate offsets, predicted by layer 1.
     let g = groups.len();
-    let states: Vec<Vec<f64>> = train
-        .iter()
-        .map(|s| s.input()[..3 + g].to_vec())
-        .collect();
+    let states: Vec<Vec<f64>> = train.iter().map(|s| s.input()[..3 + g].to_vec()).collect();
     let mut rng2 = rng_for(seed, &[stream::FIT_HGP, 0x6753_0002]);
     let representative = kmeans_rows(&states, settings.representative_states, &mut rng2);
     let mut rows = Vec::new();
@@ -597,8 +592,8 @@ pub fn fit(
         cost_sigma_m: settings.cost_sigma_m,
         grid: settings.grid,
     };
-    let accuracy = (!holdout.is_empty())
-        .then(|| accuracy(&model, &train, &holdout, steps, settings));
+    let accuracy =
+        (!holdout.is_empty()).then(|| accuracy(&model, &train, &holdout, steps, settings));
     Ok(GaitStepFit {
         model,
         train_steps: train.len(),
@@ -756,8 +751,9 @@ fn accuracy(
     }
 }
 
-/// Ordinary least squares by the normal equations (small, well-conditioned designs);
-/// `None` when they are singular.
+/// Least squares by the normal equations with a vanishing ridge (a constant column, such
+/// as a coordinate the data never varies, gets a zero coefficient instead of a singular
+/// system); `None` when they are still singular.
 fn least_squares(rows: &[Vec<f64>], y: &[f64]) -> Option<Vec<f64>> {
     let p = rows.first()?.len();
     let mut a = vec![vec![0.0; p + 1]; p];
@@ -769,10 +765,13 @@ fn least_squares(rows: &[Vec<f64>], y: &[f64]) -> Option<Vec<f64>> {
             a[i][p] += r[i] * t;
         }
     }
+    for (i, row) in a.iter_mut().enumerate() {
+        row[i] += 1e-12 * (1.0 + row[i]);
+    }
     // Gauss-Jordan with partial pivoting.
     for col in 0..p {
         let pivot = (col..p).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
-        if a[pivot][col].abs() < 1e-12 {
+        if a[pivot][col].abs() < 1e-300 {
             return None;
         }
         a.swap(col, pivot);
@@ -863,12 +862,213 @@ fn kmeans_rows(rows: &[Vec<f64>], k: usize, rng: &mut Rng) -> Vec<Vec<f64>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::task::target::desired_cop_m;
+    use crate::task::StepInfo;
+    use rand_distr::{Distribution, Normal};
+
+    /// A linear plant with a non-minimum-phase answer, on the gait's clock: the CoP error
+    /// relaxes toward bias + K·u (K > 0, so the lasting answer to u > 0 is up), but its first
+    /// answer to a change of u is −C·Δu, larger than the relaxation's 0.06·K·u: one step
+    /// after a change, the error moves the other way. 50 control steps per gait step, the
+    /// middle 30 counted, the sides alternating.
+    struct Plant;
+    const BIAS_M: f64 = -0.02;
+    const K_M_PER_RAD: f64 = 0.3;
+    const C_M_PER_RAD: f64 = 0.05;
+    const STEPS_PER_GAIT_STEP: u32 = 50;
+
+    impl Plant {
+        /// `held`: one random offset per gait step; otherwise one per control step.
+        fn transitions(held: bool, episodes: u32, seed: u64) -> Transitions {
+            let mut rng = rng_for(seed, &[]);
+            let noise = Normal::new(0.0, 0.0005).unwrap();
+            let mut t = Transitions {
+                state_dim: 2,
+                action_dim: crate::task::ACTION_DIM,
+                ..Transitions::default()
+            };
+            let level = |rng: &mut Rng| -0.03 + 0.006 * rng.random_range(0..11) as f64;
+            for episode in 0..episodes {
+                let (mut e, mut u_prev, mut u) = (BIAS_M, 0.0, 0.0);
+                for step in 0..250u32 {
+                    let gait_step = step / STEPS_PER_GAIT_STEP;
+                    if !held || step % STEPS_PER_GAIT_STEP == 0 {
+                        u = level(&mut rng);
+                    }
+                    let foot = if gait_step % 2 == 0 {
+                        Foot::Left
+                    } else {
+                        Foot::Right
+                    };
+                    let d = desired_cop_m(foot, [0.0; 2]);
+                    let state = [d[0] + e, d[1]];
+                    let next_e = 0.94 * e + 0.06 * (BIAS_M + K_M_PER_RAD * u)
+                        - C_M_PER_RAD * (u - u_prev)
+                        + noise.sample(&mut rng);
+                    let end = step + 1;
+                    let within = end % STEPS_PER_GAIT_STEP;
+                    let next_foot = if (end / STEPS_PER_GAIT_STEP) % 2 == 0 {
+                        Foot::Left
+                    } else {
+                        Foot::Right
+                    };
+                    let dn = desired_cop_m(next_foot, [0.0; 2]);
+                    let mut action = vec![0.0; crate::task::ACTION_DIM];
+                    action[3] = u;
+                    action[8] = u;
+                    t.states.extend(state);
+                    t.actions.extend(&action);
+                    t.next_states.extend([dn[0] + next_e, dn[1]]);
+                    t.rewards.push(0.0);
+                    t.terminated.push(false);
+                    t.truncated.push(end == 250);
+                    t.episode.push(episode);
+                    t.step.push(step);
+                    t.time_s.push(0.02 * f64::from(end));
+                    t.platform_pitch_rad.push(0.0);
+                    t.support_foot.push(next_foot);
+                    t.gait_cycle_phase.push(
+                        f64::from(end % (2 * STEPS_PER_GAIT_STEP))
+                            / f64::from(2 * STEPS_PER_GAIT_STEP),
+                    );
+                    t.physical_single_support.push((10..40).contains(&within));
+                    e = next_e;
+                    u_prev = u;
+                }
+            }
+            t
+        }
+    }
+
+    /// The one-step model's table points the offset the wrong way (its first answer); the
+    /// gait-step planner, on held data of the same plant, finds the lasting answer's sign.
+    #[test]
+    fn the_gait_step_planner_finds_the_sign_the_one_step_argmin_misses() {
+        // The one-step (control-step) HGP on per-step random actions.
+        let per_step = Plant::transitions(false, 12, 1);
+        let config = crate::hgp::config::HgpConfig {
+            max_transitions: 800,
+            max_iters: 40,
+            representative_states: 8,
+            candidate_actions: 8,
+            action_range_rad: 0.03,
+            searched_joints: vec!["LAnklePitch".into(), "RAnklePitch".into()],
+            ..Default::default()
+        };
+        let one_step = crate::hgp::fit_hgp(&per_step, &config, [0.0; 2], 3).unwrap();
+        let behind: Vec<f64> = one_step
+            .table
+            .rows
+            .iter()
+            .filter(|r| r.state[0] - desired_cop_m(r.support_foot, [0.0; 2])[0] < -0.01)
+            .map(|r| r.mean_rad[3])
+            .collect();
+        assert!(!behind.is_empty());
+        let mean_one_step = behind.iter().sum::<f64>() / behind.len() as f64;
+        assert!(
+            mean_one_step < 0.0,
+            "the one-step table should push the wrong way here: {behind:?}"
+        );
+
+        // The gait-step model on held offsets.
+        let held = Plant::transitions(true, 40, 2);
+        let groups = action_groups(&held);
+        assert_eq!(groups, vec![vec![3, 8]]);
+        let steps = extract_steps(&held, &groups, |f| desired_cop_m(f, [0.0; 2])).unwrap();
+        // 5 gait steps an episode: the weight-shift-free first one counts, the cut last not.
+        assert_eq!(steps.len(), 40 * 4);
+        let settings = FitSettings {
+            model: ModelSettings::default(),
+            representative_states: 10,
+            candidate_actions: 8,
+            holdout_fraction: 0.1,
+            cost_sigma_m: 0.01,
+            grid: grid(),
+            control_steps_per_gait_step: 50,
+        };
+        let fit = fit(&steps, groups, &settings, 4).unwrap();
+        let d = fit.model.decide([BIAS_M, 0.0], Foot::Left, &[0.0]);
+        // The lasting answer: bias + K·u = 0 at u ≈ +0.067 rad.
+        assert!(
+            d.offset_rad[0] > 0.02,
+            "the gait-step planner should push the right way: {d:?}"
+        );
+        let a = fit.accuracy.as_ref().unwrap();
+        assert!(a.rmse_m[0] < a.rmse_mean_m[0], "{a:?}");
+        assert!(
+            a.measured_slope_m_per_rad > 0.0 && a.predicted_slope_m_per_rad > 0.0,
+            "{a:?}"
+        );
+    }
 
     fn grid() -> OffsetGrid {
         OffsetGrid {
             levels: 11,
             range_rad: 0.1,
         }
+    }
+
+    /// The controller on the plant: every gait step it walks joins the pool, which never
+    /// holds more than its cap, and layer 2 is always D2 plus the pool; a frozen copy
+    /// (learning off) adds nothing.
+    #[test]
+    fn the_controller_learns_from_walked_steps_within_its_memory_bound() {
+        use crate::hgp::config::HgpConfig;
+        use crate::hgp::gait_step_controller::GaitStepController;
+        let held = Plant::transitions(true, 20, 5);
+        let groups = action_groups(&held);
+        let steps = extract_steps(&held, &groups, |f| desired_cop_m(f, [0.0; 2])).unwrap();
+        let settings = FitSettings {
+            model: ModelSettings::default(),
+            representative_states: 5,
+            candidate_actions: 4,
+            holdout_fraction: 0.0,
+            cost_sigma_m: 0.01,
+            grid: grid(),
+            control_steps_per_gait_step: 50,
+        };
+        let fit = fit(&steps, groups, &settings, 6).unwrap();
+        let base = fit.model.layer2_x.nrows();
+        let config = HgpConfig {
+            refit_every: 1,
+            max_online_points: 7,
+            refit_every_episodes: 2,
+            max_iters: 10,
+            ..Default::default()
+        };
+        let mut c = GaitStepController::from_parts(fit.model, config);
+        let mut frozen = c.clone();
+        for episode in 0..6 {
+            c.begin_episode(true).unwrap();
+            frozen.begin_episode(false).unwrap();
+            for step in 0..250u32 {
+                let within = step % STEPS_PER_GAIT_STEP;
+                let foot = if (step / STEPS_PER_GAIT_STEP) % 2 == 0 {
+                    Foot::Left
+                } else {
+                    Foot::Right
+                };
+                let info = StepInfo {
+                    gait_cycle_phase: f64::from(step % 100) / 100.0,
+                    physical_single_support: (10..40).contains(&within),
+                    support_foot: foot,
+                    measured_cop_m: [0.01 * f64::from(episode) - 0.02, 0.0],
+                    desired_cop_m: [0.0, 0.0],
+                    ..StepInfo::standing(foot)
+                };
+                let a = c.act(&info, true).unwrap();
+                assert_eq!(a[3], a[8]);
+                frozen.act(&info, false).unwrap();
+                assert!(c.online().len() <= 7);
+                assert_eq!(c.model().layer2_x.nrows(), base + c.online().len());
+            }
+        }
+        // 4 complete gait steps an episode (the fifth is cut), the first episode's too.
+        assert_eq!(c.online().seen(), 6 * 4);
+        assert_eq!(c.online().len(), 7);
+        assert!(c.hyper_refits() >= 2, "{}", c.hyper_refits());
+        assert_eq!(frozen.online().seen(), 0);
+        assert_eq!(frozen.model().layer2_x.nrows(), base);
     }
 
     #[test]

@@ -113,7 +113,10 @@ pub fn save(
         let path = dir.join(other);
         if path.exists() {
             std::fs::remove_file(&path).map_err(|e| {
-                artifact_err(dir, format!("cannot remove the other planner's {other}: {e}"))
+                artifact_err(
+                    dir,
+                    format!("cannot remove the other planner's {other}: {e}"),
+                )
             })?;
         }
     }
@@ -126,7 +129,10 @@ pub fn remove(dir: &Path) -> Result<(), HgpError> {
         let path = dir.join(file);
         if path.exists() {
             std::fs::remove_file(&path).map_err(|e| {
-                artifact_err(dir, format!("cannot remove the other planner's {file}: {e}"))
+                artifact_err(
+                    dir,
+                    format!("cannot remove the other planner's {file}: {e}"),
+                )
             })?;
         }
     }
@@ -161,7 +167,10 @@ pub fn load(dir: &Path) -> Result<LoadedGaitStep, HgpError> {
         || meta.grid.levels < 2
         || !(meta.grid.range_rad > 0.0 && meta.grid.range_rad <= crate::task::ACTION_BOUND_RAD)
         || !(meta.cost_sigma_m.is_finite() && meta.cost_sigma_m > 0.0)
-        || meta.obs_noise_var.iter().any(|v| !(v.is_finite() && *v >= 0.0))
+        || meta
+            .obs_noise_var
+            .iter()
+            .any(|v| !(v.is_finite() && *v >= 0.0))
     {
         return Err(err(format!(
             "{JSON_FILE}: groups, grid, cost width or noise out of range"
@@ -186,9 +195,7 @@ pub fn load(dir: &Path) -> Result<LoadedGaitStep, HgpError> {
         || layer1.output_dim() != 2
         || layer2.output_dim() != 2
     {
-        return Err(err(
-            "layer dimensions do not match the action groups".into()
-        ));
+        return Err(err("layer dimensions do not match the action groups".into()));
     }
     let layer2_x = matrix("layer2.design_x", width)?;
     let layer2_y = matrix("layer2.design_y", 2)?;
