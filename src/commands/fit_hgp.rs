@@ -226,6 +226,9 @@ fn fit_gait_step(
                 &steps,
                 &fit.model,
                 hgp.representative_states * 5,
+                gait_step::Search::CoordinateDescent {
+                    sweeps: hgp.search_sweeps,
+                },
             );
             Ok((fit, table))
         })

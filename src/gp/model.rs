@@ -284,6 +284,54 @@ impl GpModel {
         })
     }
 
+    /// Refits every output as an exact GP on new data (raw units) with its hyperparameters
+    /// fitted again, starting from the current ones and keeping the normalisation: when the
+    /// data grew by a little, the optimum is near and the search short.
+    pub fn refit_hyperparameters(
+        &self,
+        x: MatRef<'_, f64>,
+        y: MatRef<'_, f64>,
+        extra_noise: Option<MatRef<'_, f64>>,
+        options: &FitOptions,
+    ) -> Result<(GpModel, Vec<FitReport>), GpError> {
+        check_raw(x, y, extra_noise)?;
+        if x.ncols() != self.input_dim() || y.ncols() != self.output_dim() {
+            return Err(GpError::Dimension {
+                what: "refit data columns".into(),
+                expected: self.input_dim() + self.output_dim(),
+                got: x.ncols() + y.ncols(),
+            });
+        }
+        let xn = self.input.apply(x);
+        let yn = self.target.apply(y);
+        let n = x.nrows();
+        let fitted: Result<Vec<(OutputGp, FitReport)>, GpError> = (0..y.ncols())
+            .into_par_iter()
+            .map(|k| {
+                let yk: Vec<f64> = (0..n).map(|i| yn[(i, k)]).collect();
+                let s2 = self.target.std[k] * self.target.std[k];
+                let vk: Option<Vec<f64>> =
+                    extra_noise.map(|v| (0..n).map(|i| v[(i, k)] / s2).collect());
+                let options = FitOptions {
+                    init: Some(self.outputs[k].hyper().clone()),
+                    generic_start: false,
+                    ..options.clone()
+                };
+                let (gp, report) = fit_hyperparameters(xn.as_ref(), &yk, vk.as_deref(), &options)?;
+                Ok((OutputGp::Exact(gp), report))
+            })
+            .collect();
+        let (outputs, reports) = fitted?.into_iter().unzip();
+        Ok((
+            GpModel {
+                input: self.input.clone(),
+                target: self.target.clone(),
+                outputs,
+            },
+            reports,
+        ))
+    }
+
     /// Exact GPs with stored normalisation and hyperparameters factored on data (raw
     /// units): the model [`GpModel::refit_exact`] or [`GpModel::fit`] made on these data
     /// with them, bit for bit (what a checkpoint restores).

@@ -306,51 +306,61 @@ impl GaitStepModel {
             .collect()
     }
 
-    /// The offset of least expected cost (module doc); ties go to the earlier candidate.
-    pub fn decide(&self, prev_error_m: [f64; 2], side: Foot, prev: &[f64]) -> Decision {
+    /// The offset of least expected cost (module doc) by `search`; coordinate descent
+    /// starts at `start` (the offsets held in the step before: the incumbent) and moves one
+    /// group at a time to its best level, the others held, until a sweep gains nothing.
+    /// Ties go to the earlier candidate.
+    pub fn decide(
+        &self,
+        prev_error_m: [f64; 2],
+        side: Foot,
+        prev: &[f64],
+        search: Search,
+    ) -> Decision {
         let g = self.groups.len();
         let levels = self.grid.levels;
-        let combos = levels.checked_pow(g as u32).unwrap_or(usize::MAX);
         let argmin = |costs: &[f64]| {
             costs
                 .iter()
                 .enumerate()
-                .fold(
-                    (0, f64::INFINITY),
-                    |best, (i, &c)| {
-                        if c < best.1 {
-                            (i, c)
-                        } else {
-                            best
-                        }
-                    },
-                )
-        };
-        if combos <= MAX_EXHAUSTIVE {
-            let candidates: Vec<Vec<f64>> = (0..combos)
-                .map(|mut c| {
-                    (0..g)
-                        .map(|_| {
-                            let k = c % levels;
-                            c /= levels;
-                            self.grid.value(k)
-                        })
-                        .collect()
+                .fold((0, f64::INFINITY), |best, (i, &c)| {
+                    if c < best.1 {
+                        (i, c)
+                    } else {
+                        best
+                    }
                 })
-                .collect();
-            let costs = self.expected_costs(prev_error_m, side, prev, &candidates);
-            let (best, cost) = argmin(&costs);
-            return Decision {
-                offset_rad: candidates[best].clone(),
-                expected_cost: cost,
-                evaluations: candidates.len(),
-            };
-        }
-        // Coordinate descent from zero: each group's levels with the others held.
-        let mut current: Vec<f64> = vec![0.0; g];
-        let mut best_cost = f64::INFINITY;
-        let mut evaluations = 0;
-        for _sweep in 0..3 {
+        };
+        let sweeps = match search {
+            Search::Exhaustive => {
+                let combos = levels.checked_pow(g as u32).unwrap_or(usize::MAX);
+                let candidates: Vec<Vec<f64>> = (0..combos.min(MAX_EXHAUSTIVE))
+                    .map(|mut c| {
+                        (0..g)
+                            .map(|_| {
+                                let k = c % levels;
+                                c /= levels;
+                                self.grid.value(k)
+                            })
+                            .collect()
+                    })
+                    .collect();
+                let costs = self.expected_costs(prev_error_m, side, prev, &candidates);
+                let (best, cost) = argmin(&costs);
+                return Decision {
+                    offset_rad: candidates[best].clone(),
+                    expected_cost: cost,
+                    evaluations: candidates.len(),
+                };
+            }
+            Search::CoordinateDescent { sweeps } => sweeps,
+        };
+        let snap = |v: f64| self.grid.value(self.grid.nearest(v));
+        let mut current: Vec<f64> = prev.iter().map(|&v| snap(v)).collect();
+        current.resize(g, self.grid.value(self.grid.nearest(0.0)));
+        let mut best_cost = self.expected_costs(prev_error_m, side, prev, &[current.clone()])[0];
+        let mut evaluations = 1;
+        for _sweep in 0..sweeps {
             let before = best_cost;
             for d in 0..g {
                 let candidates: Vec<Vec<f64>> = (0..levels)
@@ -380,6 +390,15 @@ impl GaitStepModel {
     }
 }
 
+/// How [`GaitStepModel::decide`] searches the offsets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Search {
+    /// Every level combination (at most [`MAX_EXHAUSTIVE`]).
+    Exhaustive,
+    /// Coordinate descent from the step before's offsets, at most this many sweeps.
+    CoordinateDescent { sweeps: usize },
+}
+
 /// HRL's initial control inputs from the planner: for up to `rows` steps of `steps`
 /// (evenly spaced), the control state at the step's first counted transition and the
 /// planner's offsets for the step's state, as a ten-joint action; σ_A is half a level on the
@@ -389,6 +408,7 @@ pub fn action_table(
     steps: &[GaitStep],
     model: &GaitStepModel,
     rows: usize,
+    search: Search,
 ) -> ActionTable {
     let (sd, ad) = (t.state_dim, t.action_dim);
     let chosen: Vec<&GaitStep> = if steps.len() <= rows {
@@ -402,7 +422,7 @@ pub fn action_table(
         .into_iter()
         .filter_map(|s| {
             let r = s.rows.clone().find(|&r| t.physical_single_support[r])?;
-            let d = model.decide(s.prev_error_m, s.side, &s.prev_offset_rad);
+            let d = model.decide(s.prev_error_m, s.side, &s.prev_offset_rad, search);
             Some(ActionTableRow {
                 state: t.next_state(r).to_vec(),
                 mean_rad: model.action(&d.offset_rad, ad),
@@ -987,12 +1007,28 @@ mod tests {
             control_steps_per_gait_step: 50,
         };
         let fit = fit(&steps, groups, &settings, 4).unwrap();
-        let d = fit.model.decide([BIAS_M, 0.0], Foot::Left, &[0.0]);
+        let d = fit.model.decide([BIAS_M, 0.0], Foot::Left, &[0.0], Search::Exhaustive);
         // The lasting answer: bias + K·u = 0 at u ≈ +0.067 rad.
         assert!(
             d.offset_rad[0] > 0.02,
             "the gait-step planner should push the right way: {d:?}"
         );
+        // Coordinate descent from the other side (the step before held −0.1): its cost falls
+        // with every sweep (never rises), down to the exhaustive search's from there.
+        let best = fit
+            .model
+            .decide([BIAS_M, 0.0], Foot::Left, &[-0.1], Search::Exhaustive);
+        let costs: Vec<f64> = (0..=2)
+            .map(|sweeps| {
+                fit.model
+                    .decide([BIAS_M, 0.0], Foot::Left, &[-0.1], Search::CoordinateDescent { sweeps })
+                    .expected_cost
+            })
+            .collect();
+        assert!(costs[1] < costs[0], "{costs:?}");
+        assert!(costs[2] <= costs[1], "{costs:?}");
+        assert!((costs[2] - best.expected_cost).abs() < 1e-12, "{costs:?} vs {best:?}");
+        assert!(best.offset_rad[0] > 0.02, "{best:?}");
         let a = fit.accuracy.as_ref().unwrap();
         assert!(a.rmse_m[0] < a.rmse_mean_m[0], "{a:?}");
         assert!(

@@ -15,13 +15,12 @@ use faer::Mat;
 use serde::{Deserialize, Serialize};
 
 use super::config::HgpConfig;
-use super::gait_step::{GaitStep, GaitStepModel, MIN_COUNTED_STEPS};
+use super::gait_step::{GaitStep, GaitStepModel, Search, MIN_COUNTED_STEPS};
 use super::gait_step_artifact::LoadedGaitStep;
 use super::online::{OnlinePoint, OnlinePool};
 use super::HgpError;
 use crate::gp::model::{from_row_major, to_row_major, StoredModel};
 use crate::gp::GpModel;
-use crate::seeding::{rng_for, stream};
 use crate::task::{gait_step_half, Foot, StepInfo, ACTION_DIM};
 
 /// The step being walked.
@@ -159,9 +158,14 @@ impl GaitStepController {
                 }
                 None => ([0.0; 2], vec![0.0; self.model.groups_len()]),
             };
-            let decision = self
-                .model
-                .decide(prev_error_m, info.support_foot, &prev_offset_rad);
+            let decision = self.model.decide(
+                prev_error_m,
+                info.support_foot,
+                &prev_offset_rad,
+                Search::CoordinateDescent {
+                    sweeps: self.config.search_sweeps,
+                },
+            );
             self.decisions += 1;
             self.step = Some(StepInProgress {
                 half,
@@ -203,19 +207,15 @@ impl GaitStepController {
         Ok(())
     }
 
-    /// Refits layer 2 with its hyperparameters on D2 ∪ pool.
+    /// Refits layer 2's hyperparameters on D2 ∪ pool, from the current ones (its
+    /// normalisation kept).
     pub fn refit_hyperparameters(&mut self) -> Result<(), HgpError> {
         let (x, y, noise) = self.design_data();
-        let mut settings = self.config.model_settings();
-        settings.max_exact_points = usize::MAX;
-        let mut rng = rng_for(self.hyper_refits as u64, &[stream::TRAIN, 0x6753_5001]);
-        let (layer2, _) = GpModel::fit(
-            x.as_ref(),
-            y.as_ref(),
-            Some(noise.as_ref()),
-            &settings,
-            &mut rng,
-        )?;
+        let options = self.config.model_settings().fit;
+        let (layer2, _) =
+            self.model
+                .layer2
+                .refit_hyperparameters(x.as_ref(), y.as_ref(), Some(noise.as_ref()), &options)?;
         self.model.layer2 = layer2;
         self.set_design(x, y, noise);
         self.since_refit = 0;
