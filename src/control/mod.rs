@@ -478,9 +478,27 @@ impl Controller for HgpController {
                         message: e.to_string(),
                     })
             }
-            // Learns from whole gait steps, closed in `act`.
+            // Learns from whole gait steps, closed in `act` (or here, at a fall).
             ModelBased::GaitStep(_) => Ok(()),
         }
+    }
+
+    fn learn(
+        &mut self,
+        observation: &[f64],
+        action: &[f64],
+        step: &Step<StepInfo>,
+    ) -> Result<(), ControlError> {
+        if let ModelBased::GaitStep(c) = &mut self.inner {
+            if step.terminated {
+                let learning = self.learning;
+                return c.fell(learning).map_err(|e| ControlError::Learn {
+                    name: self.name.clone(),
+                    message: e.to_string(),
+                });
+            }
+        }
+        self.observe(observation, action, &step.observation)
     }
 }
 

@@ -44,6 +44,24 @@ use crate::task::{gait_step_half, Foot};
 pub const MIN_COUNTED_STEPS: usize = 5;
 /// Fewest gait steps layer 1 is fitted on.
 pub const MIN_STEPS: usize = 20;
+/// The mean error a step in which the robot fell is recorded with (m): beyond every error
+/// a walking robot shows (its CoP then lies at the sole's edge), so the saturating cost of
+/// the offsets that felled it is about 1 and the planner avoids them. Without it a fall
+/// leaves no trace in the model, and a planner that fells the robot early in every step
+/// never learns otherwise.
+pub const FALL_ERROR_M: f64 = 0.05;
+
+/// The recorded error of a fall: [`FALL_ERROR_M`] in the direction of `toward` (the step's
+/// mean error so far, or the last measured one), straight back if that is zero.
+pub fn fall_error(toward: [f64; 2]) -> [f64; 2] {
+    let norm = toward[0].hypot(toward[1]);
+    if norm > 0.0 && norm.is_finite() {
+        [FALL_ERROR_M * toward[0] / norm, FALL_ERROR_M * toward[1] / norm]
+    } else {
+        [-FALL_ERROR_M, 0.0]
+    }
+}
+
 /// Largest number of level combinations searched exhaustively.
 pub const MAX_EXHAUSTIVE: usize = 4096;
 
@@ -113,8 +131,9 @@ pub fn action_groups(t: &Transitions) -> Vec<Vec<usize>> {
 /// The gait steps of `t` (collected with `collect.hold_per_gait_step`), in order. A step
 /// is a run of transitions of one episode that start in the same gait-step half; its
 /// offset is its (held) action on each group. Steps with fewer than
-/// [`MIN_COUNTED_STEPS`] counted control steps, or in which the robot fell, are no target
-/// (they still give the next step its predecessor). `desired_m(foot)` is the desired CoP.
+/// [`MIN_COUNTED_STEPS`] counted control steps, and the step the episode's end cuts, are no
+/// target (they still give the next step its predecessor); a step in which the robot fell
+/// is, with the error [`fall_error`]. `desired_m(foot)` is the desired CoP.
 pub fn extract_steps(
     t: &Transitions,
     groups: &[Vec<usize>],
@@ -173,15 +192,25 @@ pub fn extract_steps(
                 }
             }
             let fell = (start..stop).any(|r| t.terminated[r]);
-            let error = if counted > 0 {
+            let mut error = if counted > 0 {
                 [sum[0] / counted as f64, sum[1] / counted as f64]
             } else {
                 [0.0; 2]
             };
+            if fell {
+                let last = stop - 1;
+                let d = desired_m(t.support_foot[last]);
+                let s = t.next_state(last);
+                error = fall_error(if counted > 0 {
+                    error
+                } else {
+                    [s[0] - d[0], s[1] - d[1]]
+                });
+            }
             // A step cut by the episode's end is not the whole step (the controller never
-            // closes one either).
+            // closes one either); a fall is recorded ([`FALL_ERROR_M`]).
             let whole = stop < end;
-            if counted >= MIN_COUNTED_STEPS && !fell && whole {
+            if fell || (counted >= MIN_COUNTED_STEPS && whole) {
                 steps.push(GaitStep {
                     prev_error_m: prev_error,
                     side,

@@ -41,6 +41,8 @@ pub struct GaitStepJson {
     pub layer2: StoredModel,
     pub arrays_sha256: String,
     pub train_steps: usize,
+    /// Layer 2's design points D2 as fitted.
+    pub layer2_points: usize,
     pub accuracy: Option<StepAccuracy>,
     pub layer1_reports: Vec<FitReport>,
     pub layer2_reports: Vec<FitReport>,
@@ -102,6 +104,7 @@ pub fn save(
         layer2: m.layer2.stored(),
         arrays_sha256: sha,
         train_steps: fit.train_steps,
+        layer2_points: m.layer2_x.nrows(),
         accuracy: fit.accuracy.clone(),
         layer1_reports: fit.layer1_reports.clone(),
         layer2_reports: fit.layer2_reports.clone(),

@@ -7,15 +7,17 @@
 //! 1, lines 5–12, on the gait step's time scale).
 //!
 //! The pool is the control-step controller's [`OnlinePool`] (capped at
-//! `hgp.max_online_points`, diversity-preserving). A step cut by the episode's end or by a
-//! fall is not added (its mean error is not the step's). [`GaitStepCheckpoint`] is
+//! `hgp.max_online_points`, diversity-preserving). A step cut by the episode's end is not
+//! added (its mean error is not the step's); a step in which the robot fell is, with the
+//! error `gait_step::fall_error` ([`GaitStepController::fell`]), and layer 2 is refactored
+//! at once. [`GaitStepCheckpoint`] is
 //! everything that changes on line; checkpoints fall between episodes.
 
 use faer::Mat;
 use serde::{Deserialize, Serialize};
 
 use super::config::HgpConfig;
-use super::gait_step::{GaitStep, GaitStepModel, Search, MIN_COUNTED_STEPS};
+use super::gait_step::{fall_error, GaitStep, GaitStepModel, Search, MIN_COUNTED_STEPS};
 use super::gait_step_artifact::LoadedGaitStep;
 use super::online::{OnlinePoint, OnlinePool};
 use super::HgpError;
@@ -33,6 +35,8 @@ struct StepInProgress {
     offset_rad: Vec<f64>,
     error_sum_m: [f64; 2],
     counted: usize,
+    /// The last measured CoP error (m), counted or not.
+    last_error_m: [f64; 2],
 }
 
 /// Algorithm 1 on a fitted gait-step model.
@@ -124,6 +128,10 @@ impl GaitStepController {
         let half = gait_step_half(info.gait_cycle_phase);
         if let Some(step) = &mut self.step {
             // `info` ends a control step of the gait step in progress.
+            step.last_error_m = [
+                info.measured_cop_m[0] - info.desired_cop_m[0],
+                info.measured_cop_m[1] - info.desired_cop_m[1],
+            ];
             if info.physical_single_support && !info.fell {
                 step.error_sum_m[0] += info.measured_cop_m[0] - info.desired_cop_m[0];
                 step.error_sum_m[1] += info.measured_cop_m[1] - info.desired_cop_m[1];
@@ -175,10 +183,40 @@ impl GaitStepController {
                 offset_rad: decision.offset_rad,
                 error_sum_m: [0.0; 2],
                 counted: 0,
+                last_error_m: [0.0; 2],
             });
         }
         let offset = &self.step.as_ref().expect("a step in progress").offset_rad;
         Ok(self.model.action(offset, ACTION_DIM))
+    }
+
+    /// The robot fell in the step in progress (the episode's last step): learning, the step
+    /// joins the pool with the fall's error and layer 2 is refactored now, so that the next
+    /// episode does not repeat it.
+    pub fn fell(&mut self, learning: bool) -> Result<(), HgpError> {
+        let Some(step) = self.step.take() else {
+            return Ok(());
+        };
+        if !learning {
+            return Ok(());
+        }
+        let toward = if step.counted > 0 {
+            let n = step.counted as f64;
+            [step.error_sum_m[0] / n, step.error_sum_m[1] / n]
+        } else {
+            step.last_error_m
+        };
+        self.online.insert(OnlinePoint {
+            x: super::gait_step::input_row(
+                step.prev_error_m,
+                step.side,
+                &step.prev_offset_rad,
+                &step.offset_rad,
+            ),
+            dcop: fall_error(toward),
+        });
+        self.episode_steps += 1;
+        self.refit()
     }
 
     fn add(&mut self, step: GaitStep) -> Result<(), HgpError> {

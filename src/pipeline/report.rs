@@ -155,6 +155,52 @@ fn heat_tables(path: &Path) -> Option<String> {
     Some(out)
 }
 
+/// The gait-step model's hold-out accuracy (`hgp/gait_step.json`): one gait step and open
+/// loop over several against "no change" and the mean, and the measured against the
+/// predicted answer of the CoP to the first action group's offset.
+fn gait_step_section(out: &mut String, run_dir: &Path) {
+    let path = run_dir.join("hgp").join(crate::hgp::gait_step_artifact::JSON_FILE);
+    let Some(meta) = std::fs::read_to_string(&path).ok().and_then(|text| {
+        serde_json::from_str::<crate::hgp::gait_step_artifact::GaitStepJson>(&text).ok()
+    }) else {
+        return;
+    };
+    let groups: Vec<String> = meta.groups.iter().map(|g| g.join("+")).collect();
+    let _ = writeln!(
+        out,
+        "## Hierarchical GP (gait-step planner)\n\n{} training gait steps; offsets held over each step on {}; layer 2: {} design points.\n",
+        meta.train_steps,
+        groups.join(", "),
+        meta.layer2_points
+    );
+    let Some(a) = meta.accuracy else {
+        out.push_str("No gait step was held out (`hgp.holdout_fraction = 0`).\n\n");
+        return;
+    };
+    let mm = |v: [f64; 2]| format!("{:.2} / {:.2}", 1e3 * v[0], 1e3 * v[1]);
+    out.push_str("Hold-out RMSE of a gait step's mean CoP error, x / y (mm), predicted open loop over k gait steps (each step's predicted error fed to the next, the offsets as walked):\n\n");
+    out.push_str("| gait steps ahead | control steps | runs | model | \"no change\" |\n|---|---|---|---|---|\n");
+    for o in &a.open_loop {
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} | {} | {} |",
+            o.gait_steps,
+            o.control_steps,
+            o.runs,
+            mm(o.rmse_m),
+            mm(o.rmse_no_change_m)
+        );
+    }
+    let _ = writeln!(
+        out,
+        "\nThe training mean alone: {} mm. The CoP x answer to {} (m per rad of offset): measured {:+.4} (least squares on the hold-out steps), predicted {:+.4}.\n",
+        mm(a.rmse_mean_m),
+        groups.first().map_or("?", String::as_str),
+        a.measured_slope_m_per_rad,
+        a.predicted_slope_m_per_rad
+    );
+}
+
 fn image(out: &mut String, run_dir: &Path, relative: &str, caption: &str) {
     if run_dir.join(relative).exists() {
         let _ = writeln!(out, "![{caption}]({relative})\n");
@@ -205,6 +251,7 @@ pub fn write_report(
             out.push_str("\nAction table: [`hgp/action_table.csv`](hgp/action_table.csv).\n\n");
         }
     }
+    gait_step_section(&mut out, run_dir);
     if run_dir.join(artifact::PRETRAIN_CURVE_SVG).exists() {
         out.push_str("## Pre-training\n\n");
         image(
