@@ -124,7 +124,32 @@ pub fn one_line_usage_error(error: &clap::Error) -> String {
     if !line.starts_with("error:") {
         line = format!("error: {line}");
     }
+    if error.kind() == clap::error::ErrorKind::InvalidSubcommand {
+        if let Some(names) = subcommands_of_usage(&text) {
+            line = format!("{line}; expected one of {}", names.join(", "));
+        }
+    }
     format!("{line} (see --help)")
+}
+
+/// The subcommands of the command whose usage line `text` shows (`Usage: naohrl bench
+/// [OPTIONS] <COMMAND>`): clap names the unknown word but not what it expected.
+fn subcommands_of_usage(text: &str) -> Option<Vec<String>> {
+    let usage = text.lines().find_map(|l| l.trim().strip_prefix("Usage:"))?;
+    let mut command = <Cli as clap::CommandFactory>::command();
+    for word in usage
+        .split_whitespace()
+        .skip(1)
+        .take_while(|w| !w.starts_with(['[', '<', '-']))
+    {
+        command = command.find_subcommand(word)?.clone();
+    }
+    let names: Vec<String> = command
+        .get_subcommands()
+        .map(|c| c.get_name().to_string())
+        .filter(|name| name != "help")
+        .collect();
+    (!names.is_empty()).then_some(names)
 }
 
 /// Runs the parsed command line.

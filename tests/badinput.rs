@@ -683,7 +683,19 @@ fn corpus() -> Vec<Case> {
             "unknown bench",
             &["bench", "foo"],
             2,
-            &["'foo'", "sim, gp, nn"],
+            &["'foo'", "sim, gp, nn, hgp, train"],
+        ),
+        case(
+            "an argument of another bench target",
+            &["bench", "gp", "--run-model"],
+            2,
+            &["'--run-model'"],
+        ),
+        case(
+            "the export of bench gp, removed",
+            &["bench", "gp", "--export-dir", "x"],
+            2,
+            &["'--export-dir'"],
         ),
         case(
             "held residual beyond the action bound",
@@ -697,7 +709,12 @@ fn corpus() -> Vec<Case> {
             2,
             &["--horizon-steps", "0"],
         ),
-        case("unknown command", &["fly"], 2, &["'fly'", "--help"]),
+        case(
+            "unknown command",
+            &["fly"],
+            2,
+            &["'fly'", "--help", "collect, fit-hgp, pretrain"],
+        ),
         case(
             "--threads 0",
             &["--threads", "0", "rollout"],

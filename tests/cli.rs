@@ -41,29 +41,3 @@ fn bad_config_inputs_exit_2_with_a_message_naming_the_problem() {
         assert!(!out.stderr.contains("panicked"), "{all:?}: {}", out.stderr);
     }
 }
-
-#[test]
-fn bench_gp_exports_its_task_for_another_gp_library() {
-    let t = TestDir::new();
-    let dir = t.path().join("gp-task");
-    let out = t.naohrl(&["bench", "gp", "--export-dir", dir.to_str().unwrap()]);
-    assert_eq!(out.status, 0, "{}", out.stderr);
-    for (name, rows) in [("train_2000.csv", 2000), ("test.csv", 10_000)] {
-        let text = std::fs::read_to_string(dir.join(name)).unwrap();
-        let lines: Vec<&str> = text.lines().collect();
-        assert_eq!(lines.len(), rows, "{name}");
-        for line in [lines[0], lines[rows - 1]] {
-            let values: Vec<f64> = line.split(',').map(|v| v.parse().unwrap()).collect();
-            assert_eq!(values.len(), 23, "{name}: 22 inputs and the target");
-            assert!(values.iter().all(|v| v.is_finite()));
-        }
-    }
-    // The same seed gives the same task, bit for bit.
-    let again = t.path().join("again");
-    let out = t.naohrl(&["bench", "gp", "--export-dir", again.to_str().unwrap()]);
-    assert_eq!(out.status, 0, "{}", out.stderr);
-    assert_eq!(
-        std::fs::read(dir.join("test.csv")).unwrap(),
-        std::fs::read(again.join("test.csv")).unwrap()
-    );
-}

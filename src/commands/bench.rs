@@ -1,65 +1,76 @@
-//! naohrl bench: the performance figures (sim, gp, nn, hgp, train), printed last as one
-//! line each.
+//! naohrl bench: the performance figures, one subcommand per target (sim, gp, nn, hgp,
+//! train) with only that target's arguments, each printed last as one line; and two
+//! research probes of the HGP work (cop-skill, held-effect).
+
+/// Arguments of `naohrl bench`: one subcommand per target, each with its own arguments.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    pub target: Target,
+}
 
 /// What to benchmark.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum BenchTarget {
+#[derive(Debug, Clone, clap::Subcommand)]
+pub enum Target {
+    /// Control steps per second of the balance environment (one thread, flat and
+    /// sine-pitch).
     Sim,
+    /// Exact and sparse GP fits and predictions on synthetic 22-d data.
     Gp,
+    /// The networks' products and a DDPG update at the config's sizes.
     Nn,
     /// The model-based controller's decision (batched against the reference path).
-    Hgp,
+    Hgp(HgpArgs),
     /// One DDPG learning trial, with and without updates.
     Train,
     /// How well the next CoP change is predicted from the state, its last change and the
     /// action (exact GPs on the run directory's `dataset.mcap`).
-    CopSkill,
+    CopSkill(CopSkillArgs),
     /// The paired effect of a held residual on the CoP error (`control::effect`).
-    HeldEffect,
+    HeldEffect(HeldEffectArgs),
 }
 
-/// Arguments of `naohrl bench`.
+/// Arguments of `naohrl bench hgp`.
 #[derive(Debug, Clone, clap::Args)]
-pub struct Args {
-    #[arg(value_enum)]
-    pub target: BenchTarget,
-    /// hgp: time the run directory's model (`hgp/`, fit by `naohrl fit-hgp`), with the
-    /// on-line points and states taken from its `dataset.mcap`, instead of the synthetic
-    /// model.
+pub struct HgpArgs {
+    /// Time the run directory's model (`hgp/`, fit by `naohrl fit-hgp`), with the on-line
+    /// points and states taken from its `dataset.mcap`, instead of the synthetic model.
     #[arg(long)]
     pub run_model: bool,
-    /// cop-skill: predict the CoP's change over this many control steps with the action
-    /// held throughout (1: the next step's, layer 1's target).
+}
+
+/// Arguments of `naohrl bench cop-skill`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CopSkillArgs {
+    /// Predict the CoP's change over this many control steps with the action held
+    /// throughout (1: the next step's, layer 1's target).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=250))]
     pub horizon_steps: u64,
-    /// held-effect: the stage (default uphill).
+}
+
+/// Arguments of `naohrl bench held-effect`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct HeldEffectArgs {
+    /// The stage (default uphill).
     #[arg(long, value_enum)]
     pub stage: Option<crate::task::Stage>,
-    /// held-effect: the residual on each joint pair (rad).
+    /// The residual on each joint pair (rad).
     #[arg(long, default_value_t = 0.02)]
     pub magnitude_rad: f64,
-    /// held-effect: control steps each residual is held (0: from reset to the step cap).
+    /// Control steps each residual is held (0: from reset to the step cap).
     #[arg(long, default_value_t = 50)]
     pub hold_steps: usize,
-    /// gp: write the task's N = 2000 training set and its held-out set as CSV into this
-    /// directory (22 inputs, then the target; for another GP library, e.g.
-    /// `scripts/gpytorch_bench_gp.py`) instead of timing.
-    #[arg(long)]
-    pub export_dir: Option<std::path::PathBuf>,
 }
 
 pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
-    match args.target {
-        BenchTarget::Sim => super::bench_sim::execute(ctx),
-        BenchTarget::Gp => match &args.export_dir {
-            Some(dir) => super::bench_gp::export(ctx, dir),
-            None => super::bench_gp::execute(ctx),
-        },
-        BenchTarget::Hgp => super::bench_hgp::execute(ctx, args.run_model),
-        BenchTarget::Nn => super::bench_nn::execute(ctx),
-        BenchTarget::Train => super::bench_train::execute(ctx),
-        BenchTarget::CopSkill => cop_skill(ctx, args.horizon_steps as usize),
-        BenchTarget::HeldEffect => held_effect(ctx, args),
+    match &args.target {
+        Target::Sim => super::bench_sim::execute(ctx),
+        Target::Gp => super::bench_gp::execute(ctx),
+        Target::Nn => super::bench_nn::execute(ctx),
+        Target::Hgp(a) => super::bench_hgp::execute(ctx, a.run_model),
+        Target::Train => super::bench_train::execute(ctx),
+        Target::CopSkill(a) => cop_skill(ctx, a.horizon_steps as usize),
+        Target::HeldEffect(a) => held_effect(ctx, a),
     }
 }
 
@@ -93,7 +104,7 @@ fn cop_skill(ctx: &super::Ctx, horizon_steps: usize) -> anyhow::Result<()> {
 
 /// `bench held-effect`: [`crate::control::effect`] on 12 seeds; windows start at 2, 3.5,
 /// 5 and 6.5 s (the walk), or one window from reset with `--hold-steps 0`.
-fn held_effect(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
+fn held_effect(ctx: &super::Ctx, args: &HeldEffectArgs) -> anyhow::Result<()> {
     use crate::control::effect::{held_effects, EffectSettings};
     use crate::control::residual::{FeedbackResidual, ResidualSpec};
     let c = &ctx.config;

@@ -99,40 +99,6 @@ pub fn execute(ctx: &super::Ctx) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `bench gp --export-dir`: the N = 2000 training set and the held-out set as CSV.
-pub fn export(ctx: &super::Ctx, dir: &std::path::Path) -> anyhow::Result<()> {
-    use anyhow::Context;
-    use std::io::Write;
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let seed = ctx.config.seed;
-    for (name, (x, y)) in [
-        ("train_2000.csv", training_set(2000, seed)),
-        ("test.csv", test_set(seed)),
-    ] {
-        let path = dir.join(name);
-        crate::artifact::write_atomic(&path, |w| {
-            for (i, target) in y.iter().enumerate() {
-                for j in 0..DIM {
-                    write!(w, "{:e},", x[(i, j)])?;
-                }
-                writeln!(w, "{target:e}")?;
-            }
-            Ok(())
-        })
-        .with_context(|| format!("writing {}", path.display()))?;
-    }
-    ctx.emit(
-        &json!({ "summary": "bench gp export", "dir": dir.display().to_string() }),
-        || {
-            format!(
-                "bench gp: the N = 2000 training set and the held-out set in {}",
-                dir.display()
-            )
-        },
-    );
-    Ok(())
-}
-
 /// The exact GP at N = `n`: fit, prediction of the test set and its held-out error;
 /// emits its line.
 fn bench_exact(

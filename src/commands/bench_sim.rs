@@ -13,9 +13,6 @@ use crate::sim::PlatformSpec;
 /// Control steps timed per platform.
 const STEPS: usize = 3000;
 
-/// Kept for `bench train`, which reads the thread CPU time from here.
-pub use super::bench::thread_cpu_s;
-
 pub fn execute(ctx: &Ctx) -> anyhow::Result<()> {
     let mut parts = Vec::new();
     let mut results = Vec::new();

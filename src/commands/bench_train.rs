@@ -1,3 +1,7 @@
+//! naohrl bench train: environment steps per second of one DDPG learning trial on the
+//! uphill stage, on one thread, with updates and without them (the learning cost's ratio),
+//! at the config's network and batch sizes. Printed last as one line.
+
 use std::time::Instant;
 
 use crate::commands::Ctx;
@@ -79,10 +83,10 @@ fn bench_variant(
     };
     run_steps(&mut env, &mut learner, warm, &mut next_seed)?;
     let start = Instant::now();
-    let cpu_start = super::bench_sim::thread_cpu_s();
+    let cpu_start = super::bench::thread_cpu_s();
     run_steps(&mut env, &mut learner, STEPS, &mut next_seed)?;
     let wall = start.elapsed().as_secs_f64();
-    let cpu = match (cpu_start, super::bench_sim::thread_cpu_s()) {
+    let cpu = match (cpu_start, super::bench::thread_cpu_s()) {
         (Some(a), Some(b)) if b > a => Some(b - a),
         _ => None,
     };
