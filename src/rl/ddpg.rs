@@ -2,18 +2,22 @@
 //! target copies of both updated by Polyak averaging, a replay buffer, Gaussian
 //! exploration noise and uniform random actions until learning starts.
 //!
-//! One update on a minibatch of N transitions:
-//! 1. y = r + γ (1 − terminated) Q'(s', μ'(s')) (a time-limit cut bootstraps);
-//! 2. critic: one Adam step on (1/N) Σ (Q(s, a) − y)²;
-//! 3. actor: one Adam step on −(1/N) Σ Q(s, μ(s)), the gradient reaching μ through
-//!    ∂Q/∂a of the just-updated critic (from the `actor_delay_updates`-th update on;
-//!    before that the actor is not evaluated);
-//! 4. θ' ← τ θ + (1 − τ) θ' for both targets.
+//! One update ([`Ddpg::update`]) on a minibatch of N transitions, one method per part:
+//! 1. `bootstrap`: y = r + γ (1 − terminated) Q'(s', μ'(s')) (a time-limit cut
+//!    bootstraps; an n-step transition discounts by γ^n);
+//! 2. `critic_step`: one Adam step on (1/N) Σ (Q(s, a) − y)²;
+//! 3. `actor_step`, on its turns (`is_actor_turn`: from the `actor_delay_updates`-th
+//!    update on; before that the actor is not evaluated): one Adam step on
+//!    −(1/N) Σ Q(s, μ(s)), the gradient reaching μ through ∂Q/∂a of the just-updated
+//!    critic, plus the penalties on the actions (`add_action_penalties`);
+//! 4. `update_targets`: θ' ← τ θ + (1 − τ) θ' for both targets.
 //!
-//! TD3 options (`ddpg.twin_critics`, `ddpg.target_noise_std`, `ddpg.actor_update_every`):
-//! a second critic, y = r + γ (1 − terminated) min(Q1', Q2')(s', ã) with ã the target
-//! action plus clipped noise, both critics regressed to y, the actor (through Q1) and all
-//! targets updated every k-th update. Off, the update is the one above, bit for bit.
+//! TD3's parts (Fujimoto et al. 2018), each off by default and then the update is the one
+//! above, bit for bit: clipped double Q (`ddpg.twin_critics`: a second critic, both
+//! regressed to y, y bootstrapped from the smaller target value, the actor following the
+//! first), target policy smoothing (`ddpg.target_noise_std`: `smooth_target_actions`) and
+//! the delayed policy update (`ddpg.actor_update_every`: the actor and all targets every
+//! k-th update, `is_actor_turn`, `is_target_turn`).
 //!
 //! The agent's whole state (four networks, two Adam states, replay buffer, its random
 //! generator and counters) is written to one safetensors checkpoint and restored bit for
@@ -86,13 +90,7 @@ pub struct Ddpg {
     env_steps: u64,
     /// Gradient updates done.
     updates: u64,
-    // Scratch (not part of the state).
-    batch: Batch,
-    target: Vec<f32>,
-    grad: Vec<f32>,
-    /// Scratch: μ(s) over the minibatch and ∂L/∂a for the actor step.
-    policy_actions: Vec<f32>,
-    action_grad: Vec<f32>,
+    scratch: Scratch,
 }
 
 /// TD3's second critic.
@@ -101,6 +99,47 @@ struct TwinCritic {
     critic: Critic<f32>,
     target: Critic<f32>,
     opt: Adam<f32>,
+}
+
+/// Buffers every update reuses (not part of the agent's state).
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    /// The minibatch.
+    batch: Batch,
+    /// y, the critics' regression targets.
+    target: Vec<f32>,
+    /// ∂L/∂(network output) for the backward pass under way.
+    grad: Vec<f32>,
+    /// Actions over the minibatch: the target actor's at s', then μ(s) in the actor step.
+    actions: Vec<f32>,
+    /// ∂L/∂a of the actor step.
+    action_grad: Vec<f32>,
+}
+
+/// One Adam step of `critic` on (1/N) Σ (Q(s, a) − y)²; returns that loss and the mean
+/// Q(s, a) (`grad`: scratch).
+fn regress(
+    critic: &mut Critic<f32>,
+    opt: &mut Adam<f32>,
+    batch: &Batch,
+    target: &[f32],
+    grad: &mut Vec<f32>,
+) -> Result<(f64, f64), RlError> {
+    let n = batch.len;
+    let inv_n = 1.0 / n as f32;
+    let q = critic.forward(&batch.obs, &batch.action, n)?;
+    let (mut loss, mut sum_q) = (0.0f64, 0.0f64);
+    grad.clear();
+    for k in 0..n {
+        let e = q[k] - target[k];
+        loss += (e * e) as f64;
+        sum_q += q[k] as f64;
+        grad.push(2.0 * e * inv_n);
+    }
+    critic.backward(grad)?;
+    let (p, g) = critic.net.params_and_grads_mut();
+    opt.step(p, g)?;
+    Ok((loss / n as f64, sum_q / n as f64))
 }
 
 /// y_k = r_k + γ^h_k (1 − terminated_k) min(q1_k, q2_k) (q2 absent: q1; h_k the
@@ -250,11 +289,7 @@ impl Ddpg {
             config,
             env_steps: 0,
             updates: 0,
-            batch: Batch::default(),
-            target: Vec::new(),
-            grad: Vec::new(),
-            policy_actions: Vec::new(),
-            action_grad: Vec::new(),
+            scratch: Scratch::default(),
         })
     }
 
@@ -434,43 +469,59 @@ impl Ddpg {
         Ok(stats)
     }
 
-    /// One DDPG update on a fresh minibatch (see the module doc).
+    /// One update on a fresh minibatch (see the module doc): the critic step towards the
+    /// bootstrapped targets, the actor step on its turns, then the target networks.
     pub fn update(&mut self) -> Result<UpdateStats, RlError> {
         if self.replay.is_empty() {
             return Err(RlError::Setup("update with an empty replay buffer".into()));
         }
-        let n = self.config.batch_size;
-        let inv_n = 1.0 / n as f32;
-        self.replay.sample(n, &mut self.rng, &mut self.batch);
-        let batch = &self.batch;
-        let gamma = self.config.gamma as f32;
+        // The batch leaves the scratch while the steps read it beside the other buffers.
+        let mut batch = std::mem::take(&mut self.scratch.batch);
+        self.replay
+            .sample(self.config.batch_size, &mut self.rng, &mut batch);
+        let stats = self.update_on(&batch);
+        self.scratch.batch = batch;
+        stats
+    }
 
-        // 1. Targets from the target networks (TD3: smoothed target action, the smaller
-        //    of the two target critics).
-        let next_action = self.actor_target.forward(&batch.next_obs, n)?;
-        self.policy_actions.clear();
-        self.policy_actions.extend_from_slice(next_action);
-        if self.config.target_noise_std > 0.0 {
-            let b = self.action_bound;
-            let (sigma, clip) = (
-                self.config.target_noise_std * b,
-                self.config.target_noise_clip * b,
-            );
-            for a in self.policy_actions.iter_mut() {
-                let e: f64 = self.rng.sample(StandardNormal);
-                *a = (f64::from(*a) + (sigma * e).clamp(-clip, clip)).clamp(-b, b) as f32;
-            }
+    fn update_on(&mut self, batch: &Batch) -> Result<UpdateStats, RlError> {
+        self.bootstrap(batch)?;
+        let (critic_loss, mean_q) = self.critic_step(batch)?;
+        let actor_loss = if self.is_actor_turn() {
+            Some(self.actor_step(batch)?)
+        } else {
+            None
+        };
+        if self.is_target_turn() {
+            self.update_targets()?;
         }
+        self.updates += 1;
+        Ok(UpdateStats {
+            critic_loss,
+            actor_loss,
+            mean_q,
+        })
+    }
+
+    /// The regression targets y = r + γ^h (1 − terminated) Q'(s', a') into
+    /// `scratch.target`, a' = μ'(s') (TD3: smoothed), Q' the target critic (TD3: the
+    /// smaller of the two).
+    fn bootstrap(&mut self, batch: &Batch) -> Result<(), RlError> {
+        let n = batch.len;
+        let s = &mut self.scratch;
+        let next_action = self.actor_target.forward(&batch.next_obs, n)?;
+        s.actions.clear();
+        s.actions.extend_from_slice(next_action);
+        if self.config.target_noise_std > 0.0 {
+            self.smooth_target_actions();
+        }
+        let s = &mut self.scratch;
         let next_q = self
             .critic_target
-            .forward(&batch.next_obs, &self.policy_actions, n)?
+            .forward(&batch.next_obs, &s.actions, n)?
             .to_vec();
         let next_q2 = match &mut self.twin {
-            Some(t) => Some(
-                t.target
-                    .forward(&batch.next_obs, &self.policy_actions, n)?
-                    .to_vec(),
-            ),
+            Some(t) => Some(t.target.forward(&batch.next_obs, &s.actions, n)?.to_vec()),
             None => None,
         };
         bootstrap_targets(
@@ -479,98 +530,128 @@ impl Ddpg {
             (self.config.n_step > 1).then_some(&batch.horizon[..]),
             &next_q,
             next_q2.as_deref(),
-            gamma,
-            &mut self.target,
+            self.config.gamma as f32,
+            &mut s.target,
         );
+        Ok(())
+    }
 
-        // 2. Critic step.
-        let q = self.critic.forward(&batch.obs, &batch.action, n)?;
-        let mut critic_loss = 0.0f64;
-        let mut mean_q = 0.0f64;
-        self.grad.clear();
-        for k in 0..n {
-            let e = q[k] - self.target[k];
-            critic_loss += (e * e) as f64;
-            mean_q += q[k] as f64;
-            self.grad.push(2.0 * e * inv_n);
+    /// TD3's target policy smoothing: a' ← clip(a' + clip(σ·b·ε, ±c·b), ±b) on the target
+    /// actions in `scratch.actions`, ε ~ N(0, 1) per component.
+    fn smooth_target_actions(&mut self) {
+        let b = self.action_bound;
+        let (sigma, clip) = (
+            self.config.target_noise_std * b,
+            self.config.target_noise_clip * b,
+        );
+        for a in self.scratch.actions.iter_mut() {
+            let e: f64 = self.rng.sample(StandardNormal);
+            *a = (f64::from(*a) + (sigma * e).clamp(-clip, clip)).clamp(-b, b) as f32;
         }
-        self.critic.backward(&self.grad)?;
-        let (p, g) = self.critic.net.params_and_grads_mut();
-        self.critic_opt.step(p, g)?;
+    }
+
+    /// One Adam step of the critic on (1/N) Σ (Q(s, a) − y)² (TD3: of the twin critic
+    /// too, on the same y). Returns that loss and the mean Q(s, a), the first critic's.
+    fn critic_step(&mut self, batch: &Batch) -> Result<(f64, f64), RlError> {
+        let s = &mut self.scratch;
+        let stats = regress(
+            &mut self.critic,
+            &mut self.critic_opt,
+            batch,
+            &s.target,
+            &mut s.grad,
+        )?;
         if let Some(t) = &mut self.twin {
-            let q2 = t.critic.forward(&batch.obs, &batch.action, n)?;
-            self.grad.clear();
-            self.grad
-                .extend((0..n).map(|k| 2.0 * (q2[k] - self.target[k]) * inv_n));
-            t.critic.backward(&self.grad)?;
-            let (p, g) = t.critic.net.params_and_grads_mut();
-            t.opt.step(p, g)?;
+            regress(&mut t.critic, &mut t.opt, batch, &s.target, &mut s.grad)?;
         }
+        Ok(stats)
+    }
 
-        // 3. Actor step through ∂Q/∂a of the updated critic, plus the action penalty
-        //    λ·mean_d (a_d/b)², once the critic has had its head start (before that the
-        //    actor is not evaluated at all).
-        let mut actor_loss = None;
+    /// Whether the actor steps in this update: not during the critic's head start
+    /// (`actor_delay_updates`), then every `actor_update_every`-th update (TD3's delayed
+    /// policy update; every update when it is 1).
+    fn is_actor_turn(&self) -> bool {
+        let (delay, every) = (
+            self.config.actor_delay_updates,
+            self.config.actor_update_every as u64,
+        );
+        self.updates >= delay && (self.updates - delay) % every == 0
+    }
+
+    /// Whether the targets follow in this update: with TD3's delayed policy, on every
+    /// `actor_update_every`-th update only.
+    fn is_target_turn(&self) -> bool {
         let every = self.config.actor_update_every as u64;
-        let policy_turn = self.updates >= self.config.actor_delay_updates
-            && (self.updates - self.config.actor_delay_updates) % every == 0;
-        if policy_turn {
-            let action = self.actor.forward(&batch.obs, n)?;
-            self.policy_actions.clear();
-            self.policy_actions.extend_from_slice(action);
-            let q_pi = self.critic.forward(&batch.obs, &self.policy_actions, n)?;
-            let mut loss = -q_pi.iter().map(|&v| v as f64).sum::<f64>() / n as f64;
-            self.grad.clear();
-            self.grad.resize(n, -inv_n);
-            self.critic.backward(&self.grad)?;
-            let lambda = self.config.action_l2 as f32;
-            let mut action_grad = std::mem::take(&mut self.action_grad);
-            action_grad.clear();
-            action_grad.extend_from_slice(self.critic.action_grad());
-            if lambda > 0.0 {
-                let b = self.action_bound as f32;
-                let scale = 2.0 * lambda * inv_n / (self.action_dim as f32 * b * b);
-                let mut penalty = 0.0f64;
-                for (g, &a) in action_grad.iter_mut().zip(&self.policy_actions) {
-                    *g += scale * a;
-                    penalty += (a / b).powi(2) as f64;
-                }
-                loss += self.config.action_l2 * penalty / (n * self.action_dim) as f64;
-            }
-            if let Some(prior) = &mut self.prior {
-                let lambda = self.config.prior_l2 as f32;
-                let b = self.action_bound as f32;
-                let scale = 2.0 * lambda * inv_n / (self.action_dim as f32 * b * b);
-                let start = prior.forward(&batch.obs, n)?;
-                let mut distance = 0.0f64;
-                for ((g, &a), &a0) in action_grad.iter_mut().zip(&self.policy_actions).zip(start) {
-                    *g += scale * (a - a0);
-                    distance += ((a - a0) / b).powi(2) as f64;
-                }
-                loss += self.config.prior_l2 * distance / (n * self.action_dim) as f64;
-            }
-            self.actor.backward(&action_grad)?;
-            self.action_grad = action_grad;
-            let (p, g) = self.actor.net.params_and_grads_mut();
-            self.actor_opt.step(p, g)?;
-            actor_loss = Some(loss);
-        }
+        every == 1 || self.updates % every == 0
+    }
 
-        // 4. Targets follow (with a delayed policy, on its turns only, as in TD3).
-        if every == 1 || self.updates % every == 0 {
-            let tau = self.config.tau as f32;
-            self.actor_target.soft_update_from(&self.actor, tau)?;
-            self.critic_target.soft_update_from(&self.critic, tau)?;
-            if let Some(t) = &mut self.twin {
-                t.target.soft_update_from(&t.critic, tau)?;
+    /// One Adam step of the actor on −(1/N) Σ Q(s, μ(s)) plus the action penalties, the
+    /// gradient reaching μ through ∂Q/∂a of the just-updated critic (TD3: the first).
+    /// Returns that loss.
+    fn actor_step(&mut self, batch: &Batch) -> Result<f64, RlError> {
+        let n = batch.len;
+        let inv_n = 1.0 / n as f32;
+        let s = &mut self.scratch;
+        let action = self.actor.forward(&batch.obs, n)?;
+        s.actions.clear();
+        s.actions.extend_from_slice(action);
+        let q_pi = self.critic.forward(&batch.obs, &s.actions, n)?;
+        let mut loss = -q_pi.iter().map(|&v| v as f64).sum::<f64>() / n as f64;
+        s.grad.clear();
+        s.grad.resize(n, -inv_n);
+        self.critic.backward(&s.grad)?;
+        s.action_grad.clear();
+        s.action_grad.extend_from_slice(self.critic.action_grad());
+        self.add_action_penalties(batch, &mut loss)?;
+        self.actor.backward(&self.scratch.action_grad)?;
+        let (p, g) = self.actor.net.params_and_grads_mut();
+        self.actor_opt.step(p, g)?;
+        Ok(loss)
+    }
+
+    /// The regularisers of the actor's loss on a = μ(s) (`scratch.actions`), b the bound:
+    /// `ddpg.action_l2` · mean (a/b)² and `ddpg.prior_l2` · mean ((a − μ₀(s))/b)², each
+    /// added to `loss` and its gradient to `scratch.action_grad`.
+    fn add_action_penalties(&mut self, batch: &Batch, loss: &mut f64) -> Result<(), RlError> {
+        let n = batch.len;
+        let b = self.action_bound as f32;
+        let per_value = (n * self.action_dim) as f64;
+        // ∂/∂a of λ·mean (x/b)² is 2λx / (N·d·b²): the 1/N is the minibatch mean's.
+        let scale =
+            |lambda: f32| 2.0 * lambda * (1.0 / n as f32) / (self.action_dim as f32 * b * b);
+        let s = &mut self.scratch;
+        let lambda = self.config.action_l2 as f32;
+        if lambda > 0.0 {
+            let scale = scale(lambda);
+            let mut penalty = 0.0f64;
+            for (g, &a) in s.action_grad.iter_mut().zip(&s.actions) {
+                *g += scale * a;
+                penalty += (a / b).powi(2) as f64;
             }
+            *loss += self.config.action_l2 * penalty / per_value;
         }
-        self.updates += 1;
-        Ok(UpdateStats {
-            critic_loss: critic_loss / n as f64,
-            actor_loss,
-            mean_q: mean_q / n as f64,
-        })
+        if let Some(prior) = &mut self.prior {
+            let scale = scale(self.config.prior_l2 as f32);
+            let start = prior.forward(&batch.obs, n)?;
+            let mut distance = 0.0f64;
+            for ((g, &a), &a0) in s.action_grad.iter_mut().zip(&s.actions).zip(start) {
+                *g += scale * (a - a0);
+                distance += ((a - a0) / b).powi(2) as f64;
+            }
+            *loss += self.config.prior_l2 * distance / per_value;
+        }
+        Ok(())
+    }
+
+    /// θ' ← τ θ + (1 − τ) θ' for every target network.
+    fn update_targets(&mut self) -> Result<(), RlError> {
+        let tau = self.config.tau as f32;
+        self.actor_target.soft_update_from(&self.actor, tau)?;
+        self.critic_target.soft_update_from(&self.critic, tau)?;
+        if let Some(t) = &mut self.twin {
+            t.target.soft_update_from(&t.critic, tau)?;
+        }
+        Ok(())
     }
 
     /// Writes the whole state. Tensors: `actor.*`, `actor_target.*`, `critic.*`,
@@ -711,11 +792,7 @@ impl Ddpg {
             rng,
             env_steps: r.meta_parse("env_steps")?,
             updates: r.meta_parse("updates")?,
-            batch: Batch::default(),
-            target: Vec::new(),
-            grad: Vec::new(),
-            policy_actions: Vec::new(),
-            action_grad: Vec::new(),
+            scratch: Scratch::default(),
         })
     }
 
