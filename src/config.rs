@@ -1,9 +1,11 @@
 //! The experiment config: one TOML file composed of each module's own section, unknown keys
 //! rejected everywhere. Without `--config` the embedded default (`configs/default.toml`) is
-//! used; `--set key.path=value` overrides one value and goes through the same validation.
+//! used; a file may extend another (`base = "default.toml"`, [`BASE_KEY`]), and the config
+//! that runs, that the run directory records and that the step hashes see is the resolved
+//! one; `--set key.path=value` overrides one value and goes through the same validation.
 
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 pub use crate::config_error::ConfigError;
 #[cfg(test)]
@@ -101,29 +103,18 @@ impl Config {
         Ok(config)
     }
 
-    /// Loads the config file (or the embedded default) and applies `--set` overrides.
+    /// Loads the config file (or the embedded default), with its `base` chain resolved
+    /// ([`resolve_file`]), and applies `--set` overrides.
     pub fn load(path: Option<&Path>, sets: &[String]) -> Result<Config, ConfigError> {
-        let (text, origin) = match path {
-            Some(p) => (
-                std::fs::read_to_string(p).map_err(|cause| ConfigError::Read {
-                    path: p.to_path_buf(),
-                    cause,
-                })?,
-                p.display().to_string(),
-            ),
-            None => (
-                DEFAULT_CONFIG_TOML.to_string(),
-                "<embedded default>".to_string(),
-            ),
+        let files = match path {
+            Some(p) => resolve_file(p)?,
+            None => ConfigFiles::single(DEFAULT_CONFIG_TOML, "<embedded default>")?,
         };
-        let config = Self::from_toml_str(&text, &origin)?;
+        let config = files.config()?;
         if sets.is_empty() {
             return Ok(config);
         }
-        let mut table: toml::Table = toml::from_str(&text).map_err(|e| ConfigError::Parse {
-            origin: origin.clone(),
-            message: located_message(&text, &e),
-        })?;
+        let mut table = files.table;
         let mut config = config;
         // Deserialised after each assignment so that an error names the one at fault.
         for assignment in sets {
@@ -234,6 +225,173 @@ impl Config {
     /// The config as TOML, as written into every run directory.
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).expect("config serialises")
+    }
+}
+
+/// The key of a config file naming the config it extends: its path, relative to the
+/// including file's directory. The file's keys replace the base's, sections merged key by
+/// key (an array or a value replaced whole); bases may have bases of their own.
+pub const BASE_KEY: &str = "base";
+
+/// A config file with its `base` chain: the merged table, and each file's text (the named
+/// file first, then its base, ...) to locate an error in.
+struct ConfigFiles {
+    table: toml::Table,
+    texts: Vec<(String, String)>,
+}
+
+impl ConfigFiles {
+    /// One text without a base.
+    fn single(text: &str, origin: &str) -> Result<ConfigFiles, ConfigError> {
+        Ok(ConfigFiles {
+            table: parse_table(text, origin)?,
+            texts: vec![(origin.to_string(), text.to_string())],
+        })
+    }
+
+    /// The validated config of the merged table. An unknown key or a wrong type is
+    /// reported at its line in the file that holds it.
+    fn config(&self) -> Result<Config, ConfigError> {
+        if let [(origin, text)] = &self.texts[..] {
+            return Config::from_toml_str(text, origin);
+        }
+        let config: Config = toml::Value::Table(self.table.clone())
+            .try_into()
+            .map_err(|e: toml::de::Error| self.locate(e))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// The error of the merged table, at the line of the first file (the named one first)
+    /// that fails on its own for another reason than a key left to its base.
+    fn locate(&self, merged: toml::de::Error) -> ConfigError {
+        for (origin, text) in &self.texts {
+            // serde reports a missing field only after every key present has been read,
+            // so a file that fails with one holds no unknown key and no wrong type.
+            let own = strip_base(text);
+            if let Err(e) = toml::from_str::<Config>(&own) {
+                if !e.message().starts_with("missing field") {
+                    return ConfigError::Parse {
+                        origin: origin.clone(),
+                        message: located_message(&own, &e),
+                    };
+                }
+            }
+        }
+        ConfigError::Parse {
+            origin: format!("{} (with its bases)", self.texts[0].0),
+            message: merged.message().trim().replace('\n', " "),
+        }
+    }
+}
+
+/// `text` with its `base` line blanked (the line count kept), so that the file can be read
+/// as a config on its own.
+fn strip_base(text: &str) -> String {
+    let mut in_section = false;
+    text.lines()
+        .map(|line| {
+            let trimmed = line.trim_start();
+            in_section |= trimmed.starts_with('[');
+            let is_base = trimmed
+                .strip_prefix(BASE_KEY)
+                .is_some_and(|rest| rest.trim_start().starts_with('='));
+            if is_base && !in_section {
+                ""
+            } else {
+                line
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+fn parse_table(text: &str, origin: &str) -> Result<toml::Table, ConfigError> {
+    toml::from_str(text).map_err(|e| ConfigError::Parse {
+        origin: origin.to_string(),
+        message: located_message(text, &e),
+    })
+}
+
+/// Reads the config file at `path` and, if it names a `base`, the chain of files it
+/// extends, merged into one table. A missing or unreadable base, a `base` that is not a
+/// string, and a cycle are errors naming the file.
+fn resolve_file(path: &Path) -> Result<ConfigFiles, ConfigError> {
+    let mut files = ConfigFiles {
+        table: toml::Table::new(),
+        texts: Vec::new(),
+    };
+    let mut visited: Vec<PathBuf> = Vec::new();
+    let mut layers: Vec<toml::Table> = Vec::new();
+    let mut next = Some(path.to_path_buf());
+    while let Some(path) = next.take() {
+        let origin = path.display().to_string();
+        let text = std::fs::read_to_string(&path).map_err(|cause| match visited.last() {
+            None => ConfigError::Read {
+                path: path.clone(),
+                cause,
+            },
+            Some(_) => ConfigError::Base {
+                origin: files
+                    .texts
+                    .last()
+                    .map_or(origin.clone(), |(o, _)| o.clone()),
+                message: format!("cannot read its base {origin}: {cause}"),
+            },
+        })?;
+        let canonical = std::fs::canonicalize(&path).unwrap_or_else(|_| path.clone());
+        if visited.contains(&canonical) {
+            let mut cycle: Vec<String> = files.texts.iter().map(|(o, _)| o.clone()).collect();
+            cycle.push(origin);
+            return Err(ConfigError::Base {
+                origin: files.texts[0].0.clone(),
+                message: format!("its bases form a cycle: {}", cycle.join(" → ")),
+            });
+        }
+        visited.push(canonical);
+        let mut table = parse_table(&text, &origin)?;
+        if let Some(base) = table.remove(BASE_KEY) {
+            let Some(name) = base.as_str() else {
+                return Err(ConfigError::Base {
+                    origin,
+                    message: format!(
+                        "base = {base} must be the path of the config it extends, relative \
+                         to this file's directory, e.g. base = \"default.toml\""
+                    ),
+                });
+            };
+            let dir = path.parent().unwrap_or(Path::new(""));
+            next = Some(dir.join(name));
+        }
+        layers.push(table);
+        files.texts.push((origin, text));
+    }
+    if layers.len() > 1 && !layers[0].contains_key("name") {
+        return Err(ConfigError::Base {
+            origin: files.texts[0].0.clone(),
+            message: "extends a base but sets no `name`: give it its own, so that it does \
+                      not share its base's run directory runs/<name>/"
+                .into(),
+        });
+    }
+    // The last file read is the root; each file on top replaces what it sets.
+    for layer in layers.into_iter().rev() {
+        merge_into(&mut files.table, layer);
+    }
+    Ok(files)
+}
+
+/// `over`'s keys replace `base`'s; a section present in both is merged key by key.
+fn merge_into(base: &mut toml::Table, over: toml::Table) {
+    for (key, value) in over {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(below)), toml::Value::Table(above)) => {
+                merge_into(below, above)
+            }
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
     }
 }
 
@@ -429,10 +587,136 @@ mod shipped_configs {
             "long",
             "held-prior",
             "window-prior",
+            "measure",
+            "ablation-uphill",
         ] {
             let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("configs/{name}.toml"));
             let config = Config::load(Some(&path), &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
             assert_eq!(config.name, name);
         }
+    }
+}
+
+#[cfg(test)]
+mod base_tests {
+    use super::*;
+
+    fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+        let path = dir.join(name);
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+
+    fn load_err(path: &Path) -> String {
+        Config::load(Some(path), &[]).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn a_base_chain_resolves_each_base_from_its_own_files_directory() {
+        let dir = tempfile::tempdir().unwrap();
+        write(
+            dir.path(),
+            "a/root.toml",
+            "name = \"root\"\nseed = 7\n[ddpg]\ngamma = 0.9\n[train]\ntrials = 3\n\
+             [feedback.gains.uphill]\npitch_rad_per_m_step = 0.5\nroll_rad_per_m_step = 0.1\n",
+        );
+        write(
+            dir.path(),
+            "b/mid.toml",
+            "base = \"../a/root.toml\"\nname = \"mid\"\n[ddpg]\ntau = 0.01\n",
+        );
+        let child = write(
+            dir.path(),
+            "child.toml",
+            "base = \"b/mid.toml\"\nname = \"child\"\n[train]\ntrials = 5\n\
+             [feedback.gains.uphill]\nroll_rad_per_m_step = -0.2\n",
+        );
+        let c = Config::load(Some(&child), &["ddpg.tau=0.02".into()]).unwrap();
+        assert_eq!((c.name.as_str(), c.seed), ("child", 7));
+        assert_eq!((c.ddpg.gamma, c.ddpg.tau), (0.9, 0.02));
+        assert_eq!(c.train.trials, 5);
+        // A section set in two files is merged key by key.
+        let gains = &c.feedback.gains["uphill"];
+        assert_eq!(
+            (gains.pitch_rad_per_m_step, gains.roll_rad_per_m_step),
+            (0.5, -0.2)
+        );
+        // What no file sets keeps its default.
+        assert_eq!(
+            c.ddpg.batch_size,
+            crate::rl::ddpg_config::DdpgConfig::default().batch_size
+        );
+    }
+
+    #[test]
+    fn a_cycle_a_missing_base_and_a_bad_base_name_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let a = write(dir.path(), "a.toml", "base = \"b.toml\"\nname = \"a\"\n");
+        write(dir.path(), "b.toml", "base = \"a.toml\"\nname = \"b\"\n");
+        let e = load_err(&a);
+        assert!(
+            e.contains("cycle") && e.contains("a.toml") && e.contains("b.toml"),
+            "{e}"
+        );
+        let own = write(
+            dir.path(),
+            "own.toml",
+            "base = \"own.toml\"\nname = \"own\"\n",
+        );
+        assert!(load_err(&own).contains("cycle"));
+
+        let lost = write(
+            dir.path(),
+            "lost.toml",
+            "base = \"gone.toml\"\nname = \"lost\"\n",
+        );
+        let e = load_err(&lost);
+        assert!(e.contains("lost.toml") && e.contains("gone.toml"), "{e}");
+
+        let bad = write(dir.path(), "bad.toml", "base = 3\nname = \"bad\"\n");
+        let e = load_err(&bad);
+        assert!(e.contains("bad.toml") && e.contains("base = 3"), "{e}");
+
+        let root = write(dir.path(), "root.toml", "name = \"root\"\nseed = 1\n");
+        let nameless = write(
+            dir.path(),
+            "nameless.toml",
+            "base = \"root.toml\"\nseed = 2\n",
+        );
+        let e = load_err(&nameless);
+        assert!(e.contains("nameless.toml") && e.contains("name"), "{e}");
+        assert_eq!(Config::load(Some(&root), &[]).unwrap().seed, 1);
+    }
+
+    #[test]
+    fn an_unknown_key_or_a_wrong_type_is_located_in_the_file_that_holds_it() {
+        let dir = tempfile::tempdir().unwrap();
+        write(
+            dir.path(),
+            "root.toml",
+            "name = \"root\"\nseed = 1\n\n[ddpg]\nbogus_root = 1\n",
+        );
+        let child = write(
+            dir.path(),
+            "child.toml",
+            "base = \"root.toml\"\nname = \"child\"\n",
+        );
+        let e = load_err(&child);
+        assert!(
+            e.contains("root.toml") && e.contains("line 5") && e.contains("bogus_root"),
+            "{e}"
+        );
+        write(dir.path(), "root.toml", "name = \"root\"\nseed = 1\n");
+        let child = write(
+            dir.path(),
+            "child.toml",
+            "base = \"root.toml\"\nname = \"child\"\n[train]\ntrials = \"five\"\n",
+        );
+        let e = load_err(&child);
+        assert!(
+            e.contains("child.toml") && e.contains("line 4") && e.contains("trials"),
+            "{e}"
+        );
     }
 }

@@ -15,6 +15,9 @@ pub enum ConfigError {
     },
     #[error("config {origin}, {message}")]
     Parse { origin: String, message: String },
+    /// A `base` that cannot be followed: missing, not a path, or part of a cycle.
+    #[error("config {origin}: {message}")]
+    Base { origin: String, message: String },
     #[error("--set {assignment:?}: {message} (write --set section.key=value)")]
     Set { assignment: String, message: String },
     #[error("config key {key}: {message}")]
