@@ -3,18 +3,14 @@
 use crate::util::TestDir;
 use naohrl::hgp::action_table::{ActionTable, ActionTableRow};
 
-/// A table whose μ_A is a smooth function of the state (within ±0.1 rad).
-fn write_table(t: &TestDir, rows: usize) {
+/// A table of these states whose μ_A is a smooth function of the state (within ±0.1 rad).
+fn write_table(t: &TestDir, states: Vec<Vec<f64>>) {
     let table = ActionTable {
         state_dim: 12,
         action_dim: 10,
-        rows: (0..rows)
-            .map(|i| {
-                let state: Vec<f64> = (0..12)
-                    .map(|k| {
-                        ((i * 7 + k * 13) as f64 * 0.37).sin() * if k < 2 { 0.02 } else { 0.5 }
-                    })
-                    .collect();
+        rows: states
+            .into_iter()
+            .map(|state| {
                 let mean_rad = (0..10)
                     .map(|j| 0.06 * (state[j + 2] * 2.0 + state[0] * 30.0 + j as f64).sin())
                     .collect();
@@ -34,11 +30,43 @@ fn write_table(t: &TestDir, rows: usize) {
         .unwrap();
 }
 
-const QUICK: [&str; 10] = [
+/// `rows` synthetic states near the gait's scale.
+fn synthetic_states(rows: usize) -> Vec<Vec<f64>> {
+    (0..rows)
+        .map(|i| {
+            (0..12)
+                .map(|k| ((i * 7 + k * 13) as f64 * 0.37).sin() * if k < 2 { 0.02 } else { 0.5 })
+                .collect()
+        })
+        .collect()
+}
+
+/// A tiny dataset in `run/` (the actor's normalisation comes from its states) and `rows`
+/// of its states, spread over it.
+fn collect_states(t: &TestDir, rows: usize) -> Vec<Vec<f64>> {
+    let out = t.naohrl(&[
+        "collect",
+        "--run-dir",
+        "run",
+        "--set",
+        "collect.episodes=3",
+        "--set",
+        "collect.steps_per_episode=150",
+    ]);
+    assert_eq!(out.status, 0, "{}", out.stderr);
+    let data = naohrl::dataset::read_transitions(&t.join("run/dataset.mcap")).unwrap();
+    assert!(data.len() >= rows, "{} transitions", data.len());
+    (0..rows)
+        .map(|i| {
+            let k = i * data.len() / rows;
+            data.states[k * 12..(k + 1) * 12].to_vec()
+        })
+        .collect()
+}
+
+const QUICK: [&str; 8] = [
     "--run-dir",
     "run",
-    "--set",
-    "pretrain.normalisation=action-table",
     "--set",
     "ddpg.actor_hidden=[32,32]",
     "--set",
@@ -50,7 +78,8 @@ const QUICK: [&str; 10] = [
 #[test]
 fn pretrain_fits_the_table_and_writes_a_readable_actor() {
     let t = TestDir::new();
-    write_table(&t, 200);
+    let states = collect_states(&t, 200);
+    write_table(&t, states);
     let mut args = vec!["pretrain", "--json"];
     args.extend(QUICK);
     let out = t.naohrl(&args);
@@ -78,7 +107,7 @@ fn pretrain_fits_the_table_and_writes_a_readable_actor() {
     assert_eq!(header["layers.2.bias"]["dtype"], "F32");
     assert_eq!(header["obs_mean"]["shape"], serde_json::json!([12]));
     assert_eq!(header["__metadata__"]["format"], "naohrl-actor-v1");
-    assert_eq!(header["__metadata__"]["normalisation"], "action-table");
+    assert_eq!(header["__metadata__"]["normalisation"], "dataset");
 
     let csv = std::fs::read_to_string(t.join("run/pretrain/loss_curve.csv")).unwrap();
     assert!(csv.starts_with("epoch,train_mse_rad2,val_mse_rad2"));
@@ -103,7 +132,7 @@ fn pretrain_names_the_command_that_makes_a_missing_input() {
     assert_eq!(out.status, 2);
     assert!(out.stderr.contains("naohrl fit-hgp"), "{}", out.stderr);
 
-    write_table(&t, 20);
+    write_table(&t, synthetic_states(20));
     let out = t.naohrl(&["pretrain", "--run-dir", "run"]);
     assert_eq!(out.status, 2, "{}", out.stderr);
     assert!(out.stderr.contains("naohrl collect"), "{}", out.stderr);
@@ -128,13 +157,7 @@ fn pretrain_names_the_command_that_makes_a_missing_input() {
         "s0,mu0,sigma0,expected_cost\n1,2,3,4\n",
     )
     .unwrap();
-    let out = t.naohrl(&[
-        "pretrain",
-        "--run-dir",
-        "run",
-        "--set",
-        "pretrain.normalisation=action-table",
-    ]);
+    let out = t.naohrl(&["pretrain", "--run-dir", "run"]);
     assert_eq!(out.status, 2, "{}", out.stderr);
     assert!(out.stderr.contains("action_table.csv"), "{}", out.stderr);
 }

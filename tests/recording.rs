@@ -21,11 +21,7 @@ use crate::util::TestDir;
 const SHORT: [&str; 2] = ["--set", "task.max_episode_s=1"];
 
 fn urdf_links() -> BTreeSet<String> {
-    RobotModel::load("")
-        .unwrap()
-        .link_names
-        .into_iter()
-        .collect()
+    RobotModel::nao().unwrap().link_names.into_iter().collect()
 }
 
 /// The message types a protobuf schema record (a `FileDescriptorSet`) defines.

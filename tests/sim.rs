@@ -15,7 +15,7 @@ fn steps_in(seconds: f64) -> usize {
 
 fn standing_world(spec: &str) -> (World, [f64; 10]) {
     let sim = SimConfig::default();
-    let model = RobotModel::load("").unwrap();
+    let model = RobotModel::nao().unwrap();
     let gait = NominalGait::new(&GaitConfig::default()).unwrap();
     let q = gait.sample(0.0).unwrap().q;
     let spec: PlatformSpec = spec.parse().unwrap();
@@ -24,7 +24,7 @@ fn standing_world(spec: &str) -> (World, [f64; 10]) {
 
 #[test]
 fn the_model_has_the_nao_mass_and_the_ten_published_joint_limits() {
-    let model = RobotModel::load("").unwrap();
+    let model = RobotModel::nao().unwrap();
     assert!(
         (5.2..=5.4).contains(&model.total_mass_kg),
         "{}",
@@ -270,13 +270,6 @@ fn rollout_reports_json_episodes_and_records_a_readable_mcap() {
 #[test]
 fn bad_simulator_inputs_exit_2_with_a_message_naming_the_problem() {
     let t = TestDir::new();
-    let broken = t.write("broken.urdf", "<robot name=\"x\"><link name=\"torso\">");
-    let no_joints = t.write(
-        "nojoints.urdf",
-        "<robot name=\"x\"><link name=\"torso\"/></robot>",
-    );
-    let broken_arg = format!("sim.urdf={}", broken.display());
-    let no_joints_arg = format!("sim.urdf={}", no_joints.display());
     let cases: Vec<(Vec<&str>, &str)> = vec![
         (vec!["--set", "sim.bogus=1", "rollout"], "bogus"),
         (
@@ -293,12 +286,7 @@ fn bad_simulator_inputs_exit_2_with_a_message_naming_the_problem() {
             vec!["rollout", "--platform", "sine-pitch:7"],
             "sine-pitch:7",
         ),
-        (
-            vec!["--set", "sim.urdf=missing.urdf", "rollout"],
-            "missing.urdf",
-        ),
-        (vec!["--set", broken_arg.as_str(), "rollout"], "broken.urdf"),
-        (vec!["--set", no_joints_arg.as_str(), "rollout"], "LFoot"),
+        (vec!["--set", "sim.urdf=nao.urdf", "rollout"], "urdf"),
         (vec!["rollout", "--controller", "magic"], "magic"),
     ];
     for (args, needle) in cases {
@@ -307,4 +295,18 @@ fn bad_simulator_inputs_exit_2_with_a_message_naming_the_problem() {
         assert!(out.stderr.contains(needle), "{args:?}: {}", out.stderr);
         assert!(!out.stderr.contains("panicked"), "{args:?}: {}", out.stderr);
     }
+}
+
+#[test]
+fn a_urdf_without_the_robots_links_and_joints_is_refused_by_name() {
+    let broken =
+        RobotModel::from_urdf_str("<robot name=\"x\"><link name=\"torso\">", "broken.urdf");
+    let e = broken.unwrap_err().to_string();
+    assert!(e.contains("broken.urdf"), "{e}");
+    let bare = RobotModel::from_urdf_str(
+        "<robot name=\"x\"><link name=\"torso\"/></robot>",
+        "bare.urdf",
+    );
+    let e = bare.unwrap_err().to_string();
+    assert!(e.contains("bare.urdf") && e.contains("LFoot"), "{e}");
 }

@@ -4,10 +4,8 @@
 //!
 //! Reads `<run dir>/hgp/action_table.csv` (from `fit-hgp`) and, for the state
 //! normalisation, `<run dir>/dataset.mcap` (from `collect`): the statistics of all visited
-//! states, which are also what DDPG will see on line. The table's own states are k-means
-//! centres, whose spread is smaller than the data's; `pretrain.normalisation =
-//! "action-table"` uses them anyway (for tests or a table without its dataset), and the
-//! choice is recorded in the weight file.
+//! states, which are also what DDPG will see on line (the table's own states are k-means
+//! centres, whose spread is smaller than the data's).
 //!
 //! Writes `<run dir>/actor_pretrained.safetensors` (see [`crate::nn::policy`] for the
 //! names), `<run dir>/pretrain/loss_curve.csv` (epoch, train_mse_rad2, val_mse_rad2) and
@@ -19,36 +17,28 @@ use super::{Ctx, UsageError};
 use crate::artifact::{ACTION_TABLE_FILE, DATASET_FILE, PRETRAINED_ACTOR_FILE, PRETRAIN_CURVE_CSV};
 use crate::hgp::action_table::ActionTable;
 use crate::nn::Normalizer;
-use crate::pretrain::{FitProblem, NormalisationSource};
+use crate::pretrain::{FitProblem, NORMALISATION};
 use crate::task::layout::{ACTION_DIM, STATE_DIM};
 
 /// Arguments of `naohrl pretrain` beyond the common ones (none).
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {}
 
-fn normaliser(
-    ctx: &Ctx,
-    source: NormalisationSource,
-    table_states: &[f64],
-) -> anyhow::Result<Normalizer<f32>> {
-    match source {
-        NormalisationSource::ActionTable => Ok(crate::pretrain::normaliser(table_states)?),
-        NormalisationSource::Dataset => {
-            let path = ctx.require(DATASET_FILE, "naohrl collect")?;
-            let data = crate::dataset::read_transitions(&path)
-                .with_context(|| format!("reading the state statistics from {}", path.display()))?;
-            if data.state_dim != STATE_DIM || data.is_empty() {
-                return Err(UsageError::Invalid(format!(
-                    "{} holds {} states of dimension {}, expected dimension {STATE_DIM}",
-                    path.display(),
-                    data.len(),
-                    data.state_dim
-                ))
-                .into());
-            }
-            Ok(crate::pretrain::normaliser(&data.states)?)
-        }
+/// The state normalisation from every state of the run's dataset.
+fn normaliser(ctx: &Ctx) -> anyhow::Result<Normalizer<f32>> {
+    let path = ctx.require(DATASET_FILE, "naohrl collect")?;
+    let data = crate::dataset::read_transitions(&path)
+        .with_context(|| format!("reading the state statistics from {}", path.display()))?;
+    if data.state_dim != STATE_DIM || data.is_empty() {
+        return Err(UsageError::Invalid(format!(
+            "{} holds {} states of dimension {}, expected dimension {STATE_DIM}",
+            path.display(),
+            data.len(),
+            data.state_dim
+        ))
+        .into());
     }
+    Ok(crate::pretrain::normaliser(&data.states)?)
 }
 
 pub fn execute(ctx: &Ctx, _args: &Args) -> anyhow::Result<()> {
@@ -59,14 +49,14 @@ pub fn execute(ctx: &Ctx, _args: &Args) -> anyhow::Result<()> {
     let bound = ctx.config.ddpg.action_bound_rad;
     let problem = FitProblem::new(&table, bound)
         .map_err(|e| UsageError::Invalid(format!("{}: {e}", table_path.display())))?;
-    let norm = normaliser(ctx, config.normalisation, &problem.states)?;
+    let norm = normaliser(ctx)?;
     crate::pretrain::ensure_output_dirs(&ctx.run_dir)?;
     let hidden = &ctx.config.ddpg.actor_hidden;
     ctx.log(format!(
         "pretrain: {} rows, actor {STATE_DIM}-{}-{ACTION_DIM}, normalisation from {}, lr {}, batch {}, up to {} epochs (patience {})",
         problem.rows,
         hidden.iter().map(|h| h.to_string()).collect::<Vec<_>>().join("-"),
-        config.normalisation.name(),
+        NORMALISATION,
         config.learning_rate,
         config.batch_size,
         config.max_epochs,
@@ -97,7 +87,7 @@ pub fn execute(ctx: &Ctx, _args: &Args) -> anyhow::Result<()> {
         ));
     }
     let wall_s = started.elapsed().as_secs_f64();
-    crate::pretrain::write_outputs(&ctx.run_dir, &actor, &report, config)?;
+    crate::pretrain::write_outputs(&ctx.run_dir, &actor, &report)?;
     let val_rmse_rad = report.best_val_mse.sqrt();
     let out_path = ctx.path(PRETRAINED_ACTOR_FILE);
     let summary = serde_json::json!({
@@ -110,7 +100,7 @@ pub fn execute(ctx: &Ctx, _args: &Args) -> anyhow::Result<()> {
         "stopped_early": report.stopped_early,
         "val_mse_rad2": report.best_val_mse,
         "val_rmse_rad": val_rmse_rad,
-        "normalisation": config.normalisation.name(),
+        "normalisation": NORMALISATION,
         "wall_s": wall_s,
         "actor": out_path.display().to_string(),
         "loss_curve": ctx.path(PRETRAIN_CURVE_CSV).display().to_string(),

@@ -142,7 +142,6 @@ pub struct FeedbackController {
     gains: FeedbackGains,
     max_offset_rad: f64,
     mode: ActionMode,
-    beta: f64,
     /// Integrated (pitch, roll) offsets (rad) and what the environment holds now.
     offset: [f64; 2],
     applied: [f64; 2],
@@ -164,7 +163,6 @@ impl FeedbackController {
             gains,
             max_offset_rad: max_offset_rad.min(ACTION_BOUND_RAD),
             mode: task.action_mode,
-            beta: task.action_lowpass_beta,
             offset: [0.0; 2],
             applied: [0.0; 2],
         }
@@ -199,10 +197,8 @@ impl Controller for FeedbackController {
                 (self.offset[1] + self.gains.roll_rad_per_m_step * e[1]).clamp(-lim, lim);
         }
         let out = [
-            self.mode
-                .action_for(self.applied[0], self.offset[0], self.beta),
-            self.mode
-                .action_for(self.applied[1], self.offset[1], self.beta),
+            self.mode.action_for(self.applied[0], self.offset[0]),
+            self.mode.action_for(self.applied[1], self.offset[1]),
         ];
         self.applied = self.offset;
         let mut action = vec![0.0; ACTION_DIM];
@@ -262,30 +258,28 @@ mod tests {
     }
 
     #[test]
-    fn in_every_action_mode_the_environment_holds_the_same_offset() {
+    fn accumulated_the_environment_holds_the_same_offset_as_per_step() {
         let gains = FeedbackGains {
             pitch_rad_per_m_step: 0.3,
             roll_rad_per_m_step: 0.2,
         };
+        let mode = ActionMode::Accumulated;
+        let task = TaskConfig {
+            action_mode: mode,
+            ..TaskConfig::default()
+        };
         let mut per_step = FeedbackController::new("a", gains, &TaskConfig::default());
-        for mode in [ActionMode::Accumulated, ActionMode::LowPass] {
-            let task = TaskConfig {
-                action_mode: mode,
-                ..TaskConfig::default()
-            };
-            per_step.begin_episode();
-            let mut other = FeedbackController::new("b", gains, &task);
-            // The environment's offsets of ankle pitch and roll under `mode`.
-            let mut held = [0.0; 2];
-            for k in 0..20 {
-                let i = info([0.001 * k as f64 - 0.01, 0.003], k % 3 != 0);
-                let a = per_step.act(&[0.0; 12], &i).unwrap();
-                let d = other.act(&[0.0; 12], &i).unwrap();
-                for (h, idx) in held.iter_mut().zip([3, 4]) {
-                    *h = mode.next_offset(*h, d[idx], task.action_lowpass_beta, 0.3);
-                }
-                assert!((held[0] - a[3]).abs() < 1e-15 && (held[1] - a[4]).abs() < 1e-15);
+        let mut accumulated = FeedbackController::new("b", gains, &task);
+        // The environment's offsets of ankle pitch and roll when accumulated.
+        let mut held = [0.0; 2];
+        for k in 0..20 {
+            let i = info([0.001 * k as f64 - 0.01, 0.003], k % 3 != 0);
+            let a = per_step.act(&[0.0; 12], &i).unwrap();
+            let d = accumulated.act(&[0.0; 12], &i).unwrap();
+            for (h, idx) in held.iter_mut().zip([3, 4]) {
+                *h = mode.next_offset(*h, d[idx], 0.3);
             }
+            assert!((held[0] - a[3]).abs() < 1e-15 && (held[1] - a[4]).abs() < 1e-15);
         }
     }
 }

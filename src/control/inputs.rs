@@ -7,9 +7,9 @@
 //! - `support-foot` (1): +1 on the left foot, −1 on the right.
 //! - `swing-load` (1): the swing foot's share of the FSR load, which tells physical single
 //!   support (the steps the reward counts) from double support.
-//! - `offset` (10): the offset the action holds on each joint. In the `low-pass` and
-//!   `accumulated` action modes the offset is state the policy builds up; without it the
-//!   policy cannot see how far it has already leaned.
+//! - `offset` (10): the offset the action holds on each joint. In the `accumulated`
+//!   action mode the offset is state the policy builds up; without it the policy cannot
+//!   see how far it has already leaned.
 //!
 //! - `cop-error-sum` (2): Σ of the CoP error over the physical single-support steps since
 //!   reset, the memory the `feedback` baseline integrates: with it, the actor can

@@ -1,6 +1,5 @@
 //! Adam (Kingma & Ba 2015) with bias correction, in PyTorch's form
-//! `θ ← θ − (lr / (1 − β₁ᵗ)) · m / (√v / √(1 − β₂ᵗ) + ε)`, and optional clipping of the
-//! global gradient norm before the moments are updated.
+//! `θ ← θ − (lr / (1 − β₁ᵗ)) · m / (√v / √(1 − β₂ᵗ) + ε)`.
 
 use serde::{Deserialize, Serialize};
 
@@ -19,8 +18,6 @@ pub struct AdamConfig {
     pub beta2: f64,
     /// Added to the denominator for stability.
     pub eps: f64,
-    /// If positive, gradients are rescaled so their global L2 norm is at most this.
-    pub max_grad_norm: f64,
 }
 
 impl Default for AdamConfig {
@@ -30,7 +27,6 @@ impl Default for AdamConfig {
             beta1: 0.9,
             beta2: 0.999,
             eps: 1e-8,
-            max_grad_norm: 0.0,
         }
     }
 }
@@ -49,14 +45,12 @@ impl AdamConfig {
             && (0.0..1.0).contains(&self.beta1)
             && (0.0..1.0).contains(&self.beta2)
             && self.eps > 0.0
-            && self.eps.is_finite()
-            && self.max_grad_norm >= 0.0
-            && self.max_grad_norm.is_finite();
+            && self.eps.is_finite();
         if ok {
             Ok(())
         } else {
             Err(NnError::Layout(format!(
-                "Adam config {self:?}: need lr > 0, 0 <= beta < 1, eps > 0, max_grad_norm >= 0"
+                "Adam config {self:?}: need lr > 0, 0 <= beta < 1, eps > 0"
             )))
         }
     }
@@ -91,7 +85,7 @@ impl<T: Real> Adam<T> {
         self.step
     }
 
-    /// One update of `params` with `grads`. Returns the gradient norm before clipping.
+    /// One update of `params` with `grads`. Returns the gradient's global L2 norm.
     /// Non-finite gradients are rejected and nothing changes.
     pub fn step(&mut self, params: &mut [T], grads: &[T]) -> Result<f64, NnError> {
         if params.len() != self.m.len() || grads.len() != self.m.len() {
@@ -123,11 +117,6 @@ impl<T: Real> Adam<T> {
                 index,
             });
         }
-        let scale = if self.config.max_grad_norm > 0.0 && norm > self.config.max_grad_norm {
-            T::from_f64(self.config.max_grad_norm / norm)
-        } else {
-            T::ONE
-        };
         self.step += 1;
         let t = self.step as i32;
         let c = &self.config;
@@ -137,7 +126,7 @@ impl<T: Real> Adam<T> {
         let sqrt_bc2 = T::from_f64((1.0 - c.beta2.powi(t)).sqrt());
         let eps = T::from_f64(c.eps);
         for i in 0..params.len() {
-            let g = grads[i] * scale;
+            let g = grads[i];
             self.m[i] = b1 * self.m[i] + one_b1 * g;
             self.v[i] = b2 * self.v[i] + one_b2 * g * g;
             params[i] -= step_size * self.m[i] / (self.v[i].sqrt() / sqrt_bc2 + eps);

@@ -207,29 +207,17 @@ fn adam_steps_on_a_quadratic_equal_hand_computed_values() {
 }
 
 #[test]
-fn adam_clips_the_global_gradient_norm_and_rejects_nan() {
-    let config = AdamConfig {
-        max_grad_norm: 1.0,
-        ..AdamConfig::with_lr(0.1)
-    };
-    // Clipping rescales (3, 4) to (0.6, 0.8): then the second step sees m = 0.1·(0.6, 0.8)
-    // + 0.1 g₂, which differs from the unclipped run.
-    let mut clipped = Adam::<f64>::new(config, 2).unwrap();
-    let mut reference = Adam::<f64>::new(AdamConfig::with_lr(0.1), 2).unwrap();
-    let (mut x, mut y) = (vec![0.0, 0.0], vec![0.0, 0.0]);
-    let norm = clipped.step(&mut x, &[3.0, 4.0]).unwrap();
-    assert_eq!(norm, 5.0);
-    reference.step(&mut y, &[0.6, 0.8]).unwrap();
-    clipped.step(&mut x, &[0.3, 0.4]).unwrap();
-    reference.step(&mut y, &[0.3, 0.4]).unwrap();
-    assert_eq!(x, y);
-
+fn adam_reports_the_gradient_norm_and_rejects_nan() {
+    let mut adam = Adam::<f64>::new(AdamConfig::with_lr(0.1), 2).unwrap();
+    let mut x = vec![0.0, 0.0];
+    assert_eq!(adam.step(&mut x, &[3.0, 4.0]).unwrap(), 5.0);
     let before = x.clone();
     assert!(matches!(
-        clipped.step(&mut x, &[f64::NAN, 0.0]),
+        adam.step(&mut x, &[f64::NAN, 0.0]),
         Err(NnError::NonFinite { .. })
     ));
     assert_eq!(x, before);
+    assert_eq!(adam.steps(), 1, "the rejected step is not counted");
     assert!(Adam::<f64>::new(AdamConfig::with_lr(-1.0), 2).is_err());
 }
 

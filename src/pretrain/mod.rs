@@ -100,7 +100,6 @@ pub fn write_outputs(
     run_dir: &Path,
     actor: &Actor<f32>,
     report: &FitReport,
-    config: &PretrainConfig,
 ) -> Result<(), PretrainError> {
     ensure_output_dirs(run_dir)?;
     actor.save(
@@ -108,7 +107,7 @@ pub fn write_outputs(
         &[
             ("state_names", state_names().join(",")),
             ("action_names", action_names().join(",")),
-            ("normalisation", config.normalisation.name().to_string()),
+            ("normalisation", NORMALISATION.to_string()),
             ("pretrain.best_epoch", report.best_epoch.to_string()),
             (
                 "pretrain.val_rmse_rad",
@@ -168,28 +167,14 @@ pub fn table_mean_action(table: &ActionTable, bound_rad: f64) -> Vec<f64> {
         .collect()
 }
 
+/// Where the actor's state normalisation comes from, as its file records it: every state
+/// of `dataset.mcap`, what DDPG will see on line (the table's states are k-means centres,
+/// whose spread is smaller).
+pub const NORMALISATION: &str = "dataset";
+
 /// The state normalisation from `states` (row-major, [`STATE_DIM`] wide).
 pub fn normaliser(states: &[f64]) -> Result<Normalizer<f32>, NnError> {
     Normalizer::fit(states, STATE_DIM)
-}
-
-/// Where the state normalisation statistics come from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum NormalisationSource {
-    /// Mean and std of every state in `dataset.mcap`.
-    Dataset,
-    /// Mean and std of the action table's states.
-    ActionTable,
-}
-
-impl NormalisationSource {
-    pub fn name(self) -> &'static str {
-        match self {
-            NormalisationSource::Dataset => "dataset",
-            NormalisationSource::ActionTable => "action-table",
-        }
-    }
 }
 
 /// `[pretrain]`: the supervised fit. The actor's hidden widths are `ddpg.actor_hidden`
@@ -207,8 +192,6 @@ pub struct PretrainConfig {
     pub patience: usize,
     /// Share of the table's rows held out for validation (default 0.2; in (0, 1)).
     pub validation_fraction: f64,
-    /// `dataset` (default) or `action-table`: where the state normalisation comes from.
-    pub normalisation: NormalisationSource,
     /// A residual (rad, one per joint) the pretrained actor outputs in every state: after
     /// the fit its output layer is replaced (`Actor::with_constant_output`). Empty (the
     /// default): the fitted actor. A diagnostic prior, e.g. the constant `naohrl bench
@@ -231,7 +214,6 @@ impl Default for PretrainConfig {
             max_epochs: 3000,
             patience: 200,
             validation_fraction: 0.2,
-            normalisation: NormalisationSource::Dataset,
             constant_action_rad: Vec::new(),
             table_mean: false,
         }

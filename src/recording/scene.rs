@@ -17,8 +17,6 @@
 //! The whole scene is sent at every step rather than once: a player that seeks in a
 //! recording only sees the messages after the seek point.
 
-use std::path::Path;
-
 use foxglove::messages::{
     ArrowPrimitive, Color, CubePrimitive, CylinderPrimitive, KeyValuePair, Pose, Quaternion,
     SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3,
@@ -131,17 +129,9 @@ fn shifted_z(base: &Pose, offset_z: f64) -> Pose {
 }
 
 impl SceneModel {
-    /// The geometry of the robot named by `sim.urdf` (empty: the embedded NAO) and the
-    /// platform of `sim`.
+    /// The geometry of the embedded NAO and the platform of `sim`.
     pub fn load(sim: &SimConfig) -> Result<SceneModel, SceneError> {
-        if sim.urdf.is_empty() {
-            return Self::from_urdf_str(NAO_URDF, "<embedded assets/nao.urdf>", sim);
-        }
-        let text = std::fs::read_to_string(Path::new(&sim.urdf)).map_err(|e| SceneError::Urdf {
-            origin: sim.urdf.clone(),
-            message: format!("cannot read: {e}"),
-        })?;
-        Self::from_urdf_str(&text, &sim.urdf, sim)
+        Self::from_urdf_str(NAO_URDF, "<embedded assets/nao.urdf>", sim)
     }
 
     pub fn from_urdf_str(

@@ -9,7 +9,7 @@
 //! 3. `actor_step`, on its turns (`is_actor_turn`: from the `actor_delay_updates`-th
 //!    update on; before that the actor is not evaluated): one Adam step on
 //!    −(1/N) Σ Q(s, μ(s)), the gradient reaching μ through ∂Q/∂a of the just-updated
-//!    critic, plus the penalties on the actions (`add_action_penalties`);
+//!    critic, plus the pull to the starting actor (`ddpg.prior_l2`, `add_prior_pull`);
 //! 4. `update_targets`: θ' ← τ θ + (1 − τ) θ' for both targets.
 //!
 //! TD3's parts (Fujimoto et al. 2018), each off by default and then the update is the one
@@ -55,7 +55,7 @@ pub enum RlError {
 pub struct UpdateStats {
     /// (1/N) Σ (Q − y)².
     pub critic_loss: f64,
-    /// −(1/N) Σ Q(s, μ(s)) (plus the action penalty); `None` during the critic-only
+    /// −(1/N) Σ Q(s, μ(s)) (plus the prior pull); `None` during the critic-only
     /// warm-up (`actor_delay_updates`), when the actor is not evaluated.
     pub actor_loss: Option<f64>,
     /// Mean Q(s, a) over the minibatch.
@@ -246,10 +246,7 @@ impl Ddpg {
             bound,
             &mut rng,
         )?;
-        let adam = |lr: f64| AdamConfig {
-            max_grad_norm: config.max_grad_norm,
-            ..AdamConfig::with_lr(lr)
-        };
+        let adam = AdamConfig::with_lr;
         let actor_opt = Adam::new(adam(config.actor_lr), actor.net.num_params())?;
         let critic_opt = Adam::new(adam(config.critic_lr), critic.net.num_params())?;
         let twin = if config.twin_critics {
@@ -333,7 +330,7 @@ impl Ddpg {
                 .map(|_| self.rng.random_range(-b..b))
                 .collect());
         }
-        let sigma = self.config.noise_std_at(self.env_steps) * b;
+        let sigma = self.config.noise_std * b;
         let mut action = self.actor.act(obs)?;
         for a in &mut action {
             let z: f64 = self.rng.sample(StandardNormal);
@@ -585,7 +582,7 @@ impl Ddpg {
         every == 1 || self.updates % every == 0
     }
 
-    /// One Adam step of the actor on −(1/N) Σ Q(s, μ(s)) plus the action penalties, the
+    /// One Adam step of the actor on −(1/N) Σ Q(s, μ(s)) plus the prior pull, the
     /// gradient reaching μ through ∂Q/∂a of the just-updated critic (TD3: the first).
     /// Returns that loss.
     fn actor_step(&mut self, batch: &Batch) -> Result<f64, RlError> {
@@ -602,44 +599,33 @@ impl Ddpg {
         self.critic.backward(&s.grad)?;
         s.action_grad.clear();
         s.action_grad.extend_from_slice(self.critic.action_grad());
-        self.add_action_penalties(batch, &mut loss)?;
+        self.add_prior_pull(batch, &mut loss)?;
         self.actor.backward(&self.scratch.action_grad)?;
         let (p, g) = self.actor.net.params_and_grads_mut();
         self.actor_opt.step(p, g)?;
         Ok(loss)
     }
 
-    /// The regularisers of the actor's loss on a = μ(s) (`scratch.actions`), b the bound:
-    /// `ddpg.action_l2` · mean (a/b)² and `ddpg.prior_l2` · mean ((a − μ₀(s))/b)², each
-    /// added to `loss` and its gradient to `scratch.action_grad`.
-    fn add_action_penalties(&mut self, batch: &Batch, loss: &mut f64) -> Result<(), RlError> {
+    /// `ddpg.prior_l2`'s pull to the starting actor μ₀ on a = μ(s) (`scratch.actions`), b
+    /// the bound: λ₀ · mean ((a − μ₀(s))/b)² added to `loss`, its gradient to
+    /// `scratch.action_grad`.
+    fn add_prior_pull(&mut self, batch: &Batch, loss: &mut f64) -> Result<(), RlError> {
+        let Some(prior) = &mut self.prior else {
+            return Ok(());
+        };
         let n = batch.len;
         let b = self.action_bound as f32;
-        let per_value = (n * self.action_dim) as f64;
-        // ∂/∂a of λ·mean (x/b)² is 2λx / (N·d·b²): the 1/N is the minibatch mean's.
-        let scale =
-            |lambda: f32| 2.0 * lambda * (1.0 / n as f32) / (self.action_dim as f32 * b * b);
+        let lambda = self.config.prior_l2 as f32;
+        // ∂/∂a of λ₀ · mean (x/b)² is 2λ₀x / (N·d·b²).
+        let scale = 2.0 * lambda * (1.0 / n as f32) / (self.action_dim as f32 * b * b);
         let s = &mut self.scratch;
-        let lambda = self.config.action_l2 as f32;
-        if lambda > 0.0 {
-            let scale = scale(lambda);
-            let mut penalty = 0.0f64;
-            for (g, &a) in s.action_grad.iter_mut().zip(&s.actions) {
-                *g += scale * a;
-                penalty += (a / b).powi(2) as f64;
-            }
-            *loss += self.config.action_l2 * penalty / per_value;
+        let start = prior.forward(&batch.obs, n)?;
+        let mut distance = 0.0f64;
+        for ((g, &a), &a0) in s.action_grad.iter_mut().zip(&s.actions).zip(start) {
+            *g += scale * (a - a0);
+            distance += ((a - a0) / b).powi(2) as f64;
         }
-        if let Some(prior) = &mut self.prior {
-            let scale = scale(self.config.prior_l2 as f32);
-            let start = prior.forward(&batch.obs, n)?;
-            let mut distance = 0.0f64;
-            for ((g, &a), &a0) in s.action_grad.iter_mut().zip(&s.actions).zip(start) {
-                *g += scale * (a - a0);
-                distance += ((a - a0) / b).powi(2) as f64;
-            }
-            *loss += self.config.prior_l2 * distance / per_value;
-        }
+        *loss += self.config.prior_l2 * distance / (n * self.action_dim) as f64;
         Ok(())
     }
 

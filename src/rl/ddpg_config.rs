@@ -15,14 +15,14 @@
 //! | `learning_starts` | stored transitions before the first update | 1000 | ≥ batch_size |
 //! | `updates_per_step` | gradient updates per environment step | 1 | ≥ 1 |
 //! | `noise_std` | Gaussian exploration noise σ, as a fraction of the action bound | 0.1 | ≥ 0 |
-//! | `noise_std_final` | σ after `noise_decay_steps` (linear decay) | 0.1 | ≥ 0 |
-//! | `noise_decay_steps` | environment steps over which σ decays; 0 = constant σ | 0 | ≥ 0 |
-//! | `max_grad_norm` | clip each network's global gradient norm to this; 0 = off | 0 | ≥ 0 |
 //! | `actor_delay_updates` | critic-only updates before the actor learns | 0 | ≥ 0 |
-//! | `action_l2` | weight λ of λ·mean (a/bound)² in the actor's loss | 0 | ≥ 0 |
 //! | `n_step` | steps per stored transition: r = Σ_{k<n} γ^k r_k, bootstrap γ^n Q' | 1 | [1, 100] |
 //! | `prior_l2` | weight λ₀ of λ₀·mean ((a − μ₀(s))/bound)² in the actor's loss, μ₀ the starting actor | 0 | ≥ 0 |
 //! | `action_bound_rad` | output bound of the robot's actor (rad per joint) | 0.1 | (0, 0.1] |
+//! | `twin_critics` | TD3's clipped double Q: two critics, the smaller target value | false | |
+//! | `target_noise_std` | TD3's target policy smoothing σ, fraction of the bound | 0 | [0, 10] |
+//! | `target_noise_clip` | clip of that noise, fraction of the bound | 0.5 | [0, 10] |
+//! | `actor_update_every` | TD3's delayed policy: actor and targets every k-th update | 1 | ≥ 1 |
 //!
 //! The paper's L2 weight decay on the critic (1e-2) and Ornstein-Uhlenbeck noise are left
 //! out, as in the Stable-Baselines3 and cleanrl implementations.
@@ -59,20 +59,10 @@ pub struct DdpgConfig {
     pub updates_per_step: usize,
     /// Exploration noise σ as a fraction of the action bound (default 0.1).
     pub noise_std: f64,
-    /// Noise σ at the end of the decay, fraction of the bound (default 0.1).
-    pub noise_std_final: f64,
-    /// Steps of linear noise decay; 0 keeps σ = noise_std (default 0).
-    pub noise_decay_steps: u64,
-    /// Global gradient-norm clip for both networks; 0 = off (default 0).
-    pub max_grad_norm: f64,
     /// Critic-only updates before the actor's first step (default 0). A fresh critic's
     /// ∂Q/∂a is noise, and Adam turns even tiny gradients into full-size steps, so an
     /// actor updated from the start can saturate before the critic knows anything.
     pub actor_delay_updates: u64,
-    /// Weight λ of the action penalty λ·mean_d (a_d / bound)² added to the actor's loss
-    /// (default 0). It keeps the policy at the nominal gait (a = 0) wherever the critic
-    /// does not show a clear gain.
-    pub action_l2: f64,
     /// Weight λ₀ of λ₀·mean_d ((a_d − μ₀(s)_d) / bound)² added to the actor's loss, μ₀ the
     /// actor the agent started from (for `hrl` the pretrained one; default 0: the paper's
     /// DDPG). The actor then moves from its start only where the critic's gain outweighs
@@ -124,11 +114,7 @@ impl Default for DdpgConfig {
             learning_starts: 1000,
             updates_per_step: 1,
             noise_std: 0.1,
-            noise_std_final: 0.1,
-            noise_decay_steps: 0,
-            max_grad_norm: 0.0,
             actor_delay_updates: 0,
-            action_l2: 0.0,
             prior_l2: 0.0,
             n_step: 1,
             action_bound_rad: DEFAULT_ACTION_BOUND_RAD,
@@ -235,13 +221,7 @@ impl DdpgConfig {
             "n_step",
             &format!("{} must lie in [1, 100]", self.n_step),
         )?;
-        for (k, s) in [
-            ("noise_std", self.noise_std),
-            ("noise_std_final", self.noise_std_final),
-            ("max_grad_norm", self.max_grad_norm),
-            ("action_l2", self.action_l2),
-            ("prior_l2", self.prior_l2),
-        ] {
+        for (k, s) in [("noise_std", self.noise_std), ("prior_l2", self.prior_l2)] {
             check(
                 s >= 0.0 && s.is_finite(),
                 k,
@@ -249,15 +229,6 @@ impl DdpgConfig {
             )?;
         }
         Ok(())
-    }
-
-    /// Exploration σ (fraction of the bound) after `step` environment steps.
-    pub fn noise_std_at(&self, step: u64) -> f64 {
-        if self.noise_decay_steps == 0 {
-            return self.noise_std;
-        }
-        let f = (step as f64 / self.noise_decay_steps as f64).min(1.0);
-        self.noise_std + f * (self.noise_std_final - self.noise_std)
     }
 }
 
@@ -291,14 +262,5 @@ mod tests {
             ..Default::default()
         };
         assert!(bad.validate().is_err());
-        let decaying = DdpgConfig {
-            noise_std: 0.3,
-            noise_std_final: 0.1,
-            noise_decay_steps: 100,
-            ..Default::default()
-        };
-        assert_eq!(decaying.noise_std_at(0), 0.3);
-        assert!((decaying.noise_std_at(50) - 0.2).abs() < 1e-12);
-        assert_eq!(decaying.noise_std_at(1000), 0.1);
     }
 }

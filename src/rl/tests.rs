@@ -237,39 +237,24 @@ fn prior_regularised_checkpoint_and_resume_continue_bit_identically() {
 }
 
 #[test]
-fn the_prior_penalty_holds_the_actor_between_its_start_and_the_action_penalty() {
-    // On the action-blind task the actor minimises λ·a² + λ₀·(a − a₀)² (bound 1), whose
-    // minimum is a = λ₀·a₀ / (λ + λ₀): with λ = λ₀ = 1, half way from a₀ ≈ 0.6 to 0.
-    let base = DdpgConfig {
-        noise_std: 0.0,
-        noise_std_final: 0.0,
-        random_steps: 0,
-        action_l2: 1.0,
-        ..tiny_config()
+fn the_prior_pull_holds_the_actor_between_its_start_and_the_critics_optimum() {
+    // With Q = −a² the actor minimises a² + λ₀·(a − a₀)² (bound 1), whose minimum is
+    // a = λ₀·a₀ / (1 + λ₀): with λ₀ = 1, half way from a₀ ≈ 0.6 to 0.
+    let base = pull_config();
+    let (start, pulled) = actor_output_after(base.clone(), 4000, quadratic);
+    let with_prior = DdpgConfig {
+        prior_l2: 1.0,
+        ..base
     };
-    let (start, pulled) = actor_output_after(base.clone(), 3000);
-    let (_, held) = actor_output_after(
-        DdpgConfig {
-            prior_l2: 1.0,
-            ..base.clone()
-        },
-        3000,
-    );
+    let (_, held) = actor_output_after(with_prior.clone(), 4000, quadratic);
     let expected = 0.5 * start;
     assert!(pulled.abs() < 0.05, "without the prior: {pulled}");
     assert!(
         (held - expected).abs() < 0.05,
         "with the prior: {held}, expected {expected}"
     );
-    // Only the prior penalty: the actor stays at its start.
-    let (start, kept) = actor_output_after(
-        DdpgConfig {
-            action_l2: 0.0,
-            prior_l2: 1.0,
-            ..base
-        },
-        3000,
-    );
+    // On an action-blind Q only the prior acts: the actor stays at its start.
+    let (start, kept) = actor_output_after(with_prior, 4000, action_blind);
     assert!((kept - start).abs() < 0.05, "{kept} vs {start}");
 }
 
@@ -368,19 +353,15 @@ pub fn pendulum_config() -> DdpgConfig {
         learning_starts: 1000,
         updates_per_step: 1,
         noise_std: 0.1,
-        noise_std_final: 0.1,
-        noise_decay_steps: 0,
-        max_grad_norm: 0.0,
         actor_delay_updates: 0,
-        action_l2: 0.0,
         action_bound_rad: 0.1,
         ..DdpgConfig::default()
     }
 }
 
-/// A one-state task whose reward ignores the action, from an actor pushed to +0.6·bound:
-/// the critic's ∂Q/∂a carries no signal, so only the action penalty moves the actor.
-fn actor_output_after(config: DdpgConfig, updates: usize) -> (f64, f64) {
+/// A one-state task of terminal steps (so Q(s, a) = reward(a)), from an actor pushed to
+/// +0.6·bound: the actor's output after `steps` environment steps.
+fn actor_output_after(config: DdpgConfig, steps: usize, reward: fn(f64) -> f64) -> (f64, f64) {
     let mut rng = rng_for(3, &[]);
     let mut actor = Actor::new(
         Normalizer::identity(1),
@@ -396,41 +377,56 @@ fn actor_output_after(config: DdpgConfig, updates: usize) -> (f64, f64) {
     let mut agent = Ddpg::with_actor(config, actor, rng).unwrap();
     let obs = [0.5];
     let before = agent.act_greedy(&obs).unwrap()[0];
-    for _ in 0..updates {
+    for _ in 0..steps {
         let a = agent.act(&obs).unwrap();
-        agent.observe(&obs, &a, 0.0, &obs, true).unwrap();
+        agent.observe(&obs, &a, reward(a[0]), &obs, true).unwrap();
     }
     (before, agent.act_greedy(&obs).unwrap()[0])
 }
 
-#[test]
-fn actor_waits_for_the_critic_then_the_action_penalty_pulls_it_to_zero() {
-    let base = DdpgConfig {
-        noise_std: 0.0,
-        noise_std_final: 0.0,
-        random_steps: 0,
+/// Q(s, a) = −a²: the critic's ∂Q/∂a pulls the actor to 0.
+fn quadratic(a: f64) -> f64 {
+    -a * a
+}
+
+/// Q(s, a) = 0: the critic's ∂Q/∂a carries no signal.
+fn action_blind(_: f64) -> f64 {
+    0.0
+}
+
+/// Uniform random actions over the whole range first, so that the critic knows Q(s, ·)
+/// everywhere before the actor follows its gradient.
+fn pull_config() -> DdpgConfig {
+    DdpgConfig {
+        noise_std: 0.3,
+        random_steps: 1000,
+        learning_starts: 1000,
+        critic_hidden: vec![32],
+        batch_size: 64,
+        replay_capacity: 5000,
         ..tiny_config()
-    };
-    // Delayed: 300 updates (the first 32 steps only fill the buffer) change nothing.
+    }
+}
+
+#[test]
+fn actor_waits_for_the_critic_then_the_critics_gradient_pulls_it() {
+    let base = pull_config();
+    // Delayed: 300 updates (the first 1000 steps only fill the buffer) change nothing.
     let delayed = DdpgConfig {
         actor_delay_updates: 1000,
-        action_l2: 1.0,
         ..base.clone()
     };
-    let (before, after) = actor_output_after(delayed, 332);
+    let (before, after) = actor_output_after(delayed, 1300, quadratic);
     assert_eq!(before, after, "the actor moved before actor_delay_updates");
-    // Penalised: the output shrinks towards 0; unpenalised it stays far from 0.
-    let (before, penalised) = actor_output_after(
-        DdpgConfig {
-            action_l2: 1.0,
-            ..base.clone()
-        },
-        1500,
-    );
-    let (_, free) = actor_output_after(base, 1500);
+    // Then the critic's gradient moves it to the optimum; an action-blind one does not.
+    let (before, pulled) = actor_output_after(base.clone(), 2500, quadratic);
+    let (_, free) = actor_output_after(base, 2500, action_blind);
     assert!(before > 0.55, "{before}");
-    assert!(penalised.abs() < 0.1, "penalised actor output {penalised}");
-    assert!(free.abs() > 0.3, "unpenalised actor output {free}");
+    assert!(pulled.abs() < 0.1, "actor output on Q = -a²: {pulled}");
+    assert!(
+        free.abs() > 0.3,
+        "actor output on an action-blind Q: {free}"
+    );
 }
 
 /// Issue 6's check: mean return over the last 10 episodes ≥ −200 within 20,000 steps,

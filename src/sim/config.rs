@@ -10,8 +10,6 @@ use crate::config_error::ConfigError;
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimConfig {
-    /// URDF of the robot; empty = the embedded `assets/nao.urdf` (default "").
-    pub urdf: String,
     /// Physics rate (Hz, default 100). With 8 Gauss-Seidel iterations, 100 Hz stands,
     /// walks and fails like 200 Hz with 4 (same falls and distances, CoP errors within
     /// 0.15 cm over the six platforms of `naohrl rollout`, 5–10 episodes each) at half
@@ -27,15 +25,10 @@ pub struct SimConfig {
     pub solver_iterations: usize,
     /// Projected Gauss-Seidel iterations inside each solver iteration (default 8).
     pub pgs_iterations: usize,
-    /// Stabilization iterations (default 0: with more, the feet creep, friction is not
-    /// applied in that pass).
-    pub stabilization_iterations: usize,
     /// Position-servo stiffness (N·m/rad, default 100).
     pub servo_kp: f64,
     /// Position-servo damping (N·m·s/rad, default 1).
     pub servo_kd: f64,
-    /// Servo torque limit as a fraction of the URDF effort (default 1.0).
-    pub torque_limit_scale: f64,
     /// Reflected rotor inertia per joint (kg·m², default 0.005): removes jitter.
     pub armature: f64,
     /// Sole/platform friction coefficient (default 0.8).
@@ -63,15 +56,12 @@ pub struct SimConfig {
 impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {
-            urdf: String::new(),
             physics_hz: 100.0,
             control_hz: 50.0,
             solver_iterations: 1,
             pgs_iterations: 8,
-            stabilization_iterations: 0,
             servo_kp: 100.0,
             servo_kd: 1.0,
-            torque_limit_scale: 1.0,
             armature: 0.005,
             friction: 0.8,
             platform_length_m: 2.0,
@@ -178,7 +168,6 @@ impl SimConfig {
         }
         positive("sim.servo_kp", self.servo_kp)?;
         non_negative("sim.servo_kd", self.servo_kd)?;
-        positive("sim.torque_limit_scale", self.torque_limit_scale)?;
         non_negative("sim.armature", self.armature)?;
         non_negative("sim.friction", self.friction)?;
         positive("sim.platform_length_m", self.platform_length_m)?;

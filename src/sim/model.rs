@@ -1,6 +1,6 @@
-//! The robot model: `assets/nao.urdf` (embedded) or a URDF file named in config, parsed
-//! once and checked for the ten controlled joints, the torso and the two feet with their
-//! sole colliders. Each world is built from a clone of the parsed model.
+//! The robot model: `assets/nao.urdf` (embedded), parsed once and checked for the ten
+//! controlled joints, the torso and the two feet with their sole colliders. Each world is
+//! built from a clone of the parsed model.
 
 use std::path::Path;
 
@@ -49,16 +49,9 @@ impl std::fmt::Debug for RobotModel {
 }
 
 impl RobotModel {
-    /// The embedded model (`urdf` empty) or the file it names.
-    pub fn load(urdf: &str) -> Result<RobotModel, SimError> {
-        if urdf.is_empty() {
-            return Self::from_urdf_str(NAO_URDF, "<embedded assets/nao.urdf>");
-        }
-        let text = std::fs::read_to_string(urdf).map_err(|e| SimError::Urdf {
-            origin: urdf.to_string(),
-            message: format!("cannot read: {e}"),
-        })?;
-        Self::from_urdf_str(&text, urdf)
+    /// The embedded NAO model.
+    pub fn nao() -> Result<RobotModel, SimError> {
+        Self::from_urdf_str(NAO_URDF, "<embedded assets/nao.urdf>")
     }
 
     pub fn from_urdf_str(text: &str, origin: &str) -> Result<RobotModel, SimError> {

@@ -113,7 +113,8 @@ impl World {
         params.dt = sim.physics_dt_s() as f32;
         params.num_solver_iterations = sim.solver_iterations;
         params.num_internal_pgs_iterations = sim.pgs_iterations;
-        params.num_internal_stabilization_iterations = sim.stabilization_iterations;
+        // No stabilization pass: friction is not applied there, and with it the feet creep.
+        params.num_internal_stabilization_iterations = 0;
 
         let rotation = platform_rotation(&spec, platform_t0_s);
         let half_h = (sim.platform_thickness_m / 2.0) as f32;
@@ -178,9 +179,7 @@ impl World {
             link_bodies,
             multibody,
             joint_links,
-            joint_effort_nm: std::array::from_fn(|k| {
-                model.joints[k].effort_nm * sim.torque_limit_scale
-            }),
+            joint_effort_nm: std::array::from_fn(|k| model.joints[k].effort_nm),
             spec,
             platform_length_m: sim.platform_length_m,
             platform_width_m: sim.platform_width_m,

@@ -17,36 +17,28 @@ use crate::config_error::ConfigError;
 /// - `accumulated`: target(t) = gait(t) + Σ_{k≤t} a_k, the sum clamped to
 ///   ±`offset_limit_rad`. Unbounded persistence with small actions, at the cost of drift
 ///   under exploration and a transition that depends on the hidden sum.
-/// - `low-pass`: target(t) = gait(t) + o_t with o_t = (1 − β)·o_{t−1} + a_t, clamped to
-///   ±`offset_limit_rad` (β = `action_lowpass_beta`). A constant action a holds the
-///   offset a/β, so a small action bound reaches a lean a slope needs; white exploration
-///   noise is averaged over about 1/β steps instead of shaking the joints every step; and
-///   the offset decays back to the gait when the actions stop. β = 1 is `per-step`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ActionMode {
     PerStep,
     Accumulated,
-    LowPass,
 }
 
 impl ActionMode {
     /// The offset after applying `action` (already clipped) to `offset`.
-    pub fn next_offset(self, offset: f64, action: f64, beta: f64, limit: f64) -> f64 {
+    pub fn next_offset(self, offset: f64, action: f64, limit: f64) -> f64 {
         match self {
             ActionMode::PerStep => action,
             ActionMode::Accumulated => (offset + action).clamp(-limit, limit),
-            ActionMode::LowPass => ((1.0 - beta) * offset + action).clamp(-limit, limit),
         }
     }
 
     /// The action that moves `offset` to `desired` (a controller that plans offsets, like
     /// the feedback baseline, acts through this).
-    pub fn action_for(self, offset: f64, desired: f64, beta: f64) -> f64 {
+    pub fn action_for(self, offset: f64, desired: f64) -> f64 {
         match self {
             ActionMode::PerStep => desired,
             ActionMode::Accumulated => desired - offset,
-            ActionMode::LowPass => desired - (1.0 - beta) * offset,
         }
     }
 }
@@ -71,12 +63,8 @@ pub enum PlatformPhase {
 pub struct TaskConfig {
     /// How actions combine with the gait (default "per-step"; see [`ActionMode`]).
     pub action_mode: ActionMode,
-    /// Clamp of the accumulated or low-pass offset per joint (rad, default 0.3;
-    /// `accumulated` and `low-pass` only).
+    /// Clamp of the accumulated offset per joint (rad, default 0.3; `accumulated` only).
     pub offset_limit_rad: f64,
-    /// β of the `low-pass` mode: o ← (1 − β)·o + a (in (0, 1], default 0.2: a constant
-    /// action holds 5× itself, the offset's time constant is 5 control steps = 0.1 s).
-    pub action_lowpass_beta: f64,
     /// Episode time limit (s, default 40): reaching it truncates the episode.
     pub max_episode_s: f64,
     /// The episode is truncated when the front toe comes this close to the platform's
@@ -113,11 +101,6 @@ pub struct TaskConfig {
     /// Where a sinusoidal platform starts its cycle at reset (default "zero"; see
     /// [`PlatformPhase`]).
     pub platform_phase: PlatformPhase,
-    /// Joints the action moves (names from `task::layout::JOINT_NAMES`; default all ten,
-    /// the paper's action space). The action stays 10-d; the components of the other
-    /// joints are ignored (their offset is 0). A narrower set is a departure from the
-    /// paper: the feedback baseline moves the four ankle joints only.
-    pub active_joints: Vec<String>,
 }
 
 impl Default for TaskConfig {
@@ -125,7 +108,6 @@ impl Default for TaskConfig {
         TaskConfig {
             action_mode: ActionMode::PerStep,
             offset_limit_rad: 0.3,
-            action_lowpass_beta: 0.2,
             max_episode_s: 40.0,
             end_margin_m: 0.02,
             fall_reward: -10.0,
@@ -137,20 +119,11 @@ impl Default for TaskConfig {
             desired_cop_offset_m: [0.0, 0.0],
             single_support_max_swing_load: 0.02,
             platform_phase: PlatformPhase::Zero,
-            active_joints: crate::task::layout::JOINT_NAMES
-                .iter()
-                .map(|j| j.to_string())
-                .collect(),
         }
     }
 }
 
 impl TaskConfig {
-    /// Per joint (`JOINT_NAMES` order): whether the action moves it.
-    pub fn active_mask(&self) -> [bool; crate::task::layout::ACTION_DIM] {
-        crate::task::layout::JOINT_NAMES.map(|j| self.active_joints.iter().any(|a| a == j))
-    }
-
     pub fn validate(&self) -> Result<(), ConfigError> {
         let check = |key: &str, v: f64, positive: bool| {
             if !v.is_finite() || (positive && v <= 0.0) || v < 0.0 {
@@ -166,12 +139,6 @@ impl TaskConfig {
             }
         };
         check("task.offset_limit_rad", self.offset_limit_rad, true)?;
-        if !(self.action_lowpass_beta > 0.0 && self.action_lowpass_beta <= 1.0) {
-            return Err(ConfigError::invalid(
-                "task.action_lowpass_beta",
-                format!("{} must be in (0, 1]", self.action_lowpass_beta),
-            ));
-        }
         check("task.max_episode_s", self.max_episode_s, true)?;
         check("task.end_margin_m", self.end_margin_m, false)?;
         check("task.stable_radius_m", self.stable_radius_m, false)?;
@@ -192,23 +159,6 @@ impl TaskConfig {
             return Err(ConfigError::invalid(
                 "task.single_support_max_swing_load",
                 format!("{share} must be a share of the load in (0, 0.5]"),
-            ));
-        }
-        for joint in &self.active_joints {
-            if !crate::task::layout::JOINT_NAMES.contains(&joint.as_str()) {
-                return Err(ConfigError::invalid(
-                    "task.active_joints",
-                    format!(
-                        "{joint:?} is not a joint: expected some of {}",
-                        crate::task::layout::JOINT_NAMES.join(", ")
-                    ),
-                ));
-            }
-        }
-        if self.active_joints.is_empty() {
-            return Err(ConfigError::invalid(
-                "task.active_joints",
-                "needs at least one joint",
             ));
         }
         if !self
@@ -238,32 +188,17 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_low_pass_offset_has_the_first_order_step_response() {
-        // A unit step of action: o_t = (1 − (1 − β)^t) / β, settling at 1/β.
-        let beta = 0.2;
-        let mut o = 0.0;
-        for t in 1..=60 {
-            o = ActionMode::LowPass.next_offset(o, 0.01, beta, 1.0);
-            let expected = 0.01 * (1.0 - (1.0f64 - beta).powi(t)) / beta;
-            assert!((o - expected).abs() < 1e-15, "step {t}: {o} vs {expected}");
+    fn action_for_inverts_next_offset_in_every_mode() {
+        for mode in [ActionMode::PerStep, ActionMode::Accumulated] {
+            for (offset, desired) in [(0.04, 0.05), (-0.02, 0.1), (0.29, -0.3)] {
+                let a = mode.action_for(offset, desired);
+                assert!(
+                    (mode.next_offset(offset, a, 0.3) - desired).abs() < 1e-15,
+                    "{mode:?}"
+                );
+            }
         }
-        assert!((o - 0.05).abs() < 1e-7);
-        // Clamped at the limit; decays by (1 − β) per step once the action stops.
-        let high = ActionMode::LowPass.next_offset(0.29, 0.1, beta, 0.3);
-        assert_eq!(high, 0.3);
-        assert!((ActionMode::LowPass.next_offset(0.1, 0.0, beta, 0.3) - 0.08).abs() < 1e-15);
-        // β = 1 is per-step; action_for inverts next_offset in every mode.
-        assert_eq!(ActionMode::LowPass.next_offset(0.07, 0.02, 1.0, 0.3), 0.02);
-        for mode in [
-            ActionMode::PerStep,
-            ActionMode::Accumulated,
-            ActionMode::LowPass,
-        ] {
-            let a = mode.action_for(0.04, 0.05, beta);
-            assert!(
-                (mode.next_offset(0.04, a, beta, 0.3) - 0.05).abs() < 1e-15,
-                "{mode:?}"
-            );
-        }
+        // Accumulated offsets stop at the limit.
+        assert_eq!(ActionMode::Accumulated.next_offset(0.29, 0.1, 0.3), 0.3);
     }
 }

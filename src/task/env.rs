@@ -69,8 +69,6 @@ pub struct BalanceEnv {
     sensors: Sensors,
     substeps: usize,
     offset: [f64; ACTION_DIM],
-    /// `task.active_joints` as a mask (resolved once: `step` is the hot path).
-    active_joints: [bool; ACTION_DIM],
     observation: [f64; STATE_DIM],
     measured_cop: [f64; 2],
     /// Σ (measured − desired CoP) over the physical single-support steps since reset (m).
@@ -117,7 +115,7 @@ impl BalanceEnv {
         sim.validate()?;
         gait.validate()?;
         task.validate()?;
-        let model = RobotModel::load(&sim.urdf)?;
+        let model = RobotModel::nao()?;
         let gait = NominalGait::new(gait)?;
         let first = gait.sample(0.0)?;
         let world = World::new(&model, sim, platform, sim.start_x_min_m, &first.q)?;
@@ -131,7 +129,6 @@ impl BalanceEnv {
             sensors: Sensors::new(rng_for(0, &[STREAM_NOISE]), 0.0, 0.0),
             substeps: sim.substeps(),
             offset: [0.0; ACTION_DIM],
-            active_joints: task.active_mask(),
             observation: [0.0; STATE_DIM],
             measured_cop: [0.0; 2],
             cop_error_sum: [0.0; 2],
@@ -370,25 +367,9 @@ impl Env for BalanceEnv {
         if self.done {
             return Err(EnvError::EpisodeOver);
         }
-        let active = self.active_joints;
-        let clipped: Vec<f64> = action
-            .iter()
-            .zip(active)
-            .map(|(a, on)| {
-                if on {
-                    a.clamp(-ACTION_BOUND_RAD, ACTION_BOUND_RAD)
-                } else {
-                    0.0
-                }
-            })
-            .collect();
-        let (mode, beta, lim) = (
-            self.task.action_mode,
-            self.task.action_lowpass_beta,
-            self.task.offset_limit_rad,
-        );
-        for k in 0..ACTION_DIM {
-            self.offset[k] = mode.next_offset(self.offset[k], clipped[k], beta, lim);
+        let (mode, lim) = (self.task.action_mode, self.task.offset_limit_rad);
+        for (offset, a) in self.offset.iter_mut().zip(action) {
+            *offset = mode.next_offset(*offset, a.clamp(-ACTION_BOUND_RAD, ACTION_BOUND_RAD), lim);
         }
         if let Err(e) = self.advance() {
             self.done = true;
@@ -540,34 +521,5 @@ mod tests {
         assert!(a.abs() <= 7f64.to_radians() + 1e-12 && b.abs() <= 7f64.to_radians() + 1e-12);
         let slope: PlatformSpec = "pitch:7".parse().unwrap();
         assert_eq!(start_angle(&random, slope, 1), 7f64.to_radians());
-    }
-
-    #[test]
-    fn inactive_joints_ignore_their_action() {
-        let task = TaskConfig {
-            active_joints: vec!["LAnklePitch".into(), "RAnklePitch".into()],
-            ..TaskConfig::default()
-        };
-        let mut env = BalanceEnv::new(
-            &SimConfig::default(),
-            &GaitConfig::default(),
-            &task,
-            PlatformSpec::FLAT,
-        )
-        .unwrap();
-        env.step(&[0.05; 10]).unwrap();
-        let expected: Vec<f64> = (0..10)
-            .map(|k| if k == 3 || k == 8 { 0.05 } else { 0.0 })
-            .collect();
-        assert_eq!(env.offset.to_vec(), expected);
-        let bad = TaskConfig {
-            active_joints: vec!["LElbow".into()],
-            ..TaskConfig::default()
-        };
-        assert!(bad
-            .validate()
-            .unwrap_err()
-            .to_string()
-            .contains("task.active_joints"));
     }
 }
