@@ -104,7 +104,7 @@ impl Config {
     }
 
     /// Loads the config file (or the embedded default), with its `base` chain resolved
-    /// ([`resolve_file`]), and applies `--set` overrides.
+    /// ([`BASE_KEY`]), and applies `--set` overrides.
     pub fn load(path: Option<&Path>, sets: &[String]) -> Result<Config, ConfigError> {
         let files = match path {
             Some(p) => resolve_file(p)?,

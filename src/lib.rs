@@ -1,20 +1,27 @@
 //! naohrl: hybrid reinforcement learning (Xi & Chen, IEEE Access 2020) for a simulated NAO
 //! biped that keeps its balance while walking on tilted and rotating platforms.
 //!
-//! Layout (each module owns one thing):
-//! - [`sim`]: the rapier world: robot, platform, servos, sensors, CoP, falls, nominal gait.
-//!   Knows nothing about learning.
-//! - [`task`]: turns the simulator into an [`rl::Env`] (state, action, reward, termination).
-//! - [`rl`]: the `Env` trait, replay buffer, exploration noise, DDPG.
-//! - [`nn`]: our own MLPs, Adam, safetensors I/O.
-//! - [`gp`]: exact and sparse GP regression on faer.
-//! - [`hgp`]: the two-layer hierarchical GP, expected cost, initial control inputs,
-//!   the model-based controller.
-//! - [`dataset`]: the collected transitions as MCAP.
-//! - [`recording`]: episode recordings as MCAP for Foxglove (frames, joints, FSRs, CoP).
-//! - [`robustness`]: the slope and oscillation grids of `eval-robustness` (Figures 11, 12).
-//! - [`commands`]: one file per subcommand, wiring the above together.
-//! - [`config`], [`artifact`], [`seeding`]: shared plumbing.
+//! The modules form layers, lowest first; a module uses only the layers below its own
+//! (`ARCHITECTURE.md`, checked by `tests/architecture.rs`):
+//! - leaves: [`seeding`] (the seed tree), [`config_error`], [`progress`], [`env`](mod@env) (the
+//!   `Env` trait learners see: reset, step, terminated apart from truncated), [`artifact`]
+//!   (atomic writes, every name in a run directory), [`stamp`] (one hashing scheme, the
+//!   steps' stamps), [`shard`] (shard specs, manifests, the checks before a merge);
+//! - libraries: [`gp`] (exact and sparse GPs on faer), [`nn`] (MLPs, Adam, safetensors
+//!   I/O), [`plot`] (every SVG figure), [`rl`] (replay, noise, DDPG, the pendulum check);
+//! - robot: [`sim`], the rapier world (robot, platform, servos, sensors, CoP, falls, the
+//!   nominal gait), which knows nothing about learning;
+//! - task: [`task`], the balance task on `sim` as an `Env` (state, action, reward,
+//!   termination) and the paper's three stages;
+//! - data: [`dataset`] (the transitions as MCAP), [`recording`] (episodes for Foxglove);
+//! - model: [`hgp`], the hierarchical GP, its fit, the action search and the model-based
+//!   controller;
+//! - control: [`control`], every controller behind one trait and the shared episode loop;
+//! - stages: [`collect`], [`pretrain`], [`train`], [`robustness`], each pipeline stage
+//!   with its config section and outputs;
+//! - [`config`] (the sections composed into one `Config`, `base` files, `--set`);
+//!   [`pipeline`] (`run`'s steps and their hashes, `report.md`); [`commands`] and [`cli`]
+//!   (arguments and a short `execute` per subcommand).
 
 pub mod artifact;
 pub mod cli;
