@@ -993,4 +993,22 @@ fn docs_config_md_documents_every_config_key() {
         missing.is_empty(),
         "docs/config.md does not document {missing:?}"
     );
+    // And every key it documents exists (a removed key leaves no row behind).
+    let known: Vec<String> = table
+        .iter()
+        .flat_map(|(section, value)| match value.as_table() {
+            Some(t) => t.keys().map(|k| format!("{section}.{k}")).collect(),
+            None => vec![section.clone()],
+        })
+        .collect();
+    let stale: Vec<&str> = reference
+        .lines()
+        .filter_map(|l| l.strip_prefix("| `")?.split('`').next())
+        .filter(|key| !key.starts_with('[')) // the sections' table
+        .filter(|key| !known.iter().any(|k| k == key))
+        .collect();
+    assert!(
+        stale.is_empty(),
+        "docs/config.md documents no such key: {stale:?}"
+    );
 }
