@@ -683,7 +683,19 @@ fn corpus() -> Vec<Case> {
             "unknown bench",
             &["bench", "foo"],
             2,
-            &["'foo'", "sim, gp, nn"],
+            &["'foo'", "sim, gp, nn, hgp, train"],
+        ),
+        case(
+            "an argument of another bench target",
+            &["bench", "gp", "--run-model"],
+            2,
+            &["'--run-model'"],
+        ),
+        case(
+            "the export of bench gp, removed",
+            &["bench", "gp", "--export-dir", "x"],
+            2,
+            &["'--export-dir'"],
         ),
         case(
             "held residual beyond the action bound",
@@ -697,7 +709,12 @@ fn corpus() -> Vec<Case> {
             2,
             &["--horizon-steps", "0"],
         ),
-        case("unknown command", &["fly"], 2, &["'fly'", "--help"]),
+        case(
+            "unknown command",
+            &["fly"],
+            2,
+            &["'fly'", "--help", "collect, fit-hgp, pretrain"],
+        ),
         case(
             "--threads 0",
             &["--threads", "0", "rollout"],
@@ -975,5 +992,23 @@ fn docs_config_md_documents_every_config_key() {
     assert!(
         missing.is_empty(),
         "docs/config.md does not document {missing:?}"
+    );
+    // And every key it documents exists (a removed key leaves no row behind).
+    let known: Vec<String> = table
+        .iter()
+        .flat_map(|(section, value)| match value.as_table() {
+            Some(t) => t.keys().map(|k| format!("{section}.{k}")).collect(),
+            None => vec![section.clone()],
+        })
+        .collect();
+    let stale: Vec<&str> = reference
+        .lines()
+        .filter_map(|l| l.strip_prefix("| `")?.split('`').next())
+        .filter(|key| !key.starts_with('[')) // the sections' table
+        .filter(|key| !known.iter().any(|k| k == key))
+        .collect();
+    assert!(
+        stale.is_empty(),
+        "docs/config.md documents no such key: {stale:?}"
     );
 }
