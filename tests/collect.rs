@@ -202,7 +202,7 @@ fn collect_with(
         .unwrap();
     pool.install(|| {
         collect_dataset(
-            &make_env,
+            |_stage| make_env(),
             plan.root_seed,
             &plan.collect,
             None,

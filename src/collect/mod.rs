@@ -26,9 +26,10 @@ pub struct CollectConfig {
     /// ±0.1 rad, drawn afresh every control step, topples the gait within about 1 s, so the
     /// data would hold only falls; ±0.03 keeps the robot walking while it explores.
     pub action_range_rad: f64,
-    /// Stage whose platform the data is collected on (`uphill`, `downhill`, `rotating`).
-    /// Default `uphill`.
-    pub stage: Stage,
+    /// Stage whose platform the data is collected on (`uphill`, `downhill`, `rotating`), or a
+    /// list of them: episode k is collected on the (k mod n)-th, so that one model sees the
+    /// platforms it will be used on. Default `uphill`.
+    pub stage: CollectStages,
     /// Control steps each random action is held before the next is drawn (≥ 1; the
     /// paper draws afresh every step: 1). The CoP's lasting answer to an ankle offset
     /// takes a few steps, and its first answer has the other sign; data of one-step
@@ -75,6 +76,57 @@ pub fn joints_of(name: &str) -> Option<Vec<usize>> {
     (pair.len() == 2).then_some(pair)
 }
 
+/// The stages of `collect.stage`: one (written as a string) or several (a list).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CollectStages(pub Vec<Stage>);
+
+impl CollectStages {
+    /// The stage of episode `episode`.
+    pub fn of_episode(&self, episode: usize) -> Stage {
+        self.0[episode % self.0.len()]
+    }
+
+    /// The names joined by `+` (`uphill+downhill`), as the dataset's metadata records them.
+    pub fn name(&self) -> String {
+        self.0.iter().map(|s| s.name()).collect::<Vec<_>>().join("+")
+    }
+}
+
+impl std::fmt::Display for CollectStages {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.name())
+    }
+}
+
+impl Serialize for CollectStages {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        match self.0.as_slice() {
+            [one] => one.serialize(serializer),
+            many => many.serialize(serializer),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for CollectStages {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum OneOrMany {
+            One(Stage),
+            Many(Vec<Stage>),
+        }
+        let stages = match OneOrMany::deserialize(deserializer).map_err(|_| {
+            serde::de::Error::custom(
+                "expected a stage (`uphill`, `downhill`, `rotating`) or a list of them",
+            )
+        })? {
+            OneOrMany::One(s) => vec![s],
+            OneOrMany::Many(v) => v,
+        };
+        Ok(CollectStages(stages))
+    }
+}
+
 /// Every joint: the paper's collection.
 fn all_joints() -> Vec<String> {
     crate::task::layout::JOINT_NAMES
@@ -90,7 +142,7 @@ impl Default for CollectConfig {
             steps_per_episode: 250,
             action_levels: 11,
             action_range_rad: 0.03,
-            stage: Stage::Uphill,
+            stage: CollectStages(vec![Stage::Uphill]),
             action_hold_steps: 1,
             residual_on_feedback: false,
             action_joints: all_joints(),
@@ -154,6 +206,20 @@ impl CollectConfig {
                     self.action_hold_steps
                 ),
             ));
+        }
+        if self.stage.0.is_empty() {
+            return Err(ConfigError::invalid(
+                "collect.stage",
+                "is an empty list: name at least one stage",
+            ));
+        }
+        for (i, stage) in self.stage.0.iter().enumerate() {
+            if self.stage.0[..i].contains(stage) {
+                return Err(ConfigError::invalid(
+                    "collect.stage",
+                    format!("lists {stage} twice"),
+                ));
+            }
         }
         if self.episodes == 0 {
             return Err(ConfigError::invalid(

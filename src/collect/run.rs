@@ -228,25 +228,34 @@ fn error_chain(error: &dyn std::error::Error) -> String {
 /// Collects `collect`'s episodes under `root_seed` with environments from `make_env` (in the current rayon pool) and writes the
 /// dataset to `path` atomically. `on_episode` is called from the workers as episodes finish
 /// (in no particular order): it is for progress only.
-/// With `baseline`, the random actions are residuals on it (`collect.residual_on_feedback`).
+/// Episode k is collected on the environment `make_env(k mod n)` makes, n the stages of
+/// `collect.stage`. With `baselines` (one per stage), the random actions are residuals on
+/// them (`collect.residual_on_feedback`).
 pub fn collect_dataset<E, F, ME>(
     make_env: F,
     root_seed: u64,
     collect: &CollectConfig,
-    baseline: Option<&FeedbackResidual>,
+    baselines: Option<&[FeedbackResidual]>,
     meta: &DatasetMeta,
     path: &Path,
     on_episode: &(dyn Fn(&EpisodeReport) + Sync),
 ) -> Result<CollectSummary, CollectError>
 where
     E: Env<Info = StepInfo> + Send,
-    F: Fn() -> Result<E, ME> + Sync,
+    F: Fn(usize) -> Result<E, ME> + Sync,
     ME: std::error::Error,
 {
     check(collect)?;
+    let slots = collect.stage.0.len();
+    if baselines.is_some_and(|b| b.len() != slots) {
+        return Err(CollectError::MakeEnv(format!(
+            "{} baselines for {slots} stages",
+            baselines.map_or(0, <[_]>::len)
+        )));
+    }
     // Bad paths fail before any simulation runs.
     let writer = DatasetWriter::create(path, meta)?;
-    let probe = make_env().map_err(|e| CollectError::MakeEnv(error_chain(&e)))?;
+    let probe = make_env(0).map_err(|e| CollectError::MakeEnv(error_chain(&e)))?;
     for (what, got, expected) in [
         ("observation", probe.observation_dim(), meta.state_dim()),
         ("action", probe.action_dim(), meta.action_dim()),
@@ -289,7 +298,7 @@ where
             .for_each_with(sender, |sender, _| {
                 // Each worker takes the next episode index until none is left, so
                 // episodes finish roughly in order and the reorder buffer stays small.
-                let mut env: Option<E> = None;
+                let mut envs: Vec<Option<E>> = (0..slots).map(|_| None).collect();
                 loop {
                     if abort.load(Ordering::Relaxed) {
                         break;
@@ -298,10 +307,11 @@ where
                     if i >= collect.episodes {
                         break;
                     }
+                    let slot = i % slots;
                     let result = run_with(
-                        &mut env,
-                        &make_env,
-                        (root_seed, collect, baseline),
+                        &mut envs[slot],
+                        || make_env(slot),
+                        (root_seed, collect, baselines.map(|b| &b[slot])),
                         &levels,
                         i as u32,
                     );
@@ -333,7 +343,7 @@ type EpisodeResult = Result<Vec<TransitionRecord>, CollectError>;
 /// Builds the worker's environment on first use, then runs episode `i` on it.
 fn run_with<E, F, ME>(
     env: &mut Option<E>,
-    make_env: &F,
+    make_env: F,
     plan: (u64, &CollectConfig, Option<&FeedbackResidual>),
     levels: &[f64],
     episode: u32,

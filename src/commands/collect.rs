@@ -28,7 +28,7 @@ pub struct Args {
 pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
     let mut config = ctx.config.clone();
     if let Some(stage) = args.stage {
-        config.collect.stage = stage;
+        config.collect.stage = crate::collect::CollectStages(vec![stage]);
     }
     if let Some(n) = args.episodes {
         config.collect.episodes = n;
@@ -38,14 +38,19 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
     }
     config.collect.validate()?;
     let c = &config.collect;
-    let platform = config.stages.platform(c.stage);
+    let platforms: Vec<_> = c.stage.0.iter().map(|&s| config.stages.platform(s)).collect();
+    let platform = platforms
+        .iter()
+        .map(|p| p.to_string())
+        .collect::<Vec<_>>()
+        .join(", ");
     crate::artifact::ensure_dir(&ctx.run_dir)?;
     let path = ctx.path(DATASET_FILE);
 
     let meta = DatasetMeta::current(
         config.seed,
-        c.stage.name(),
-        &platform.to_string(),
+        &c.stage.name(),
+        &platform,
         &config.to_toml(),
         c.action_levels,
         c.episodes,
@@ -73,18 +78,24 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
             format!("{:.0} transitions/s, {f} falls", progress.rate_per_s(t))
         });
     };
-    let make_env = || config.env_spec().make(platform);
-    let baseline = match c.residual_on_feedback {
+    let make_env = |slot: usize| config.env_spec().make(platforms[slot]);
+    let baselines = match c.residual_on_feedback {
         false => None,
-        true => {
-            let spec =
-                ResidualSpec::from_config(&config.feedback, c.stage.name()).map_err(|e| {
-                    super::UsageError::Invalid(format!(
-                        "collect.residual_on_feedback: {e}; add them or set it to false"
-                    ))
-                })?;
-            Some(FeedbackResidual::new(spec, &config.task))
-        }
+        true => Some(
+            c.stage
+                .0
+                .iter()
+                .map(|stage| {
+                    ResidualSpec::from_config(&config.feedback, stage.name())
+                        .map(|spec| FeedbackResidual::new(spec, &config.task))
+                        .map_err(|e| {
+                            super::UsageError::Invalid(format!(
+                                "collect.residual_on_feedback: {e}; add them or set it to false"
+                            ))
+                        })
+                })
+                .collect::<Result<Vec<_>, _>>()?,
+        ),
     };
     let summary = ctx
         .pool()?
@@ -93,7 +104,7 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
                 make_env,
                 config.seed,
                 c,
-                baseline.as_ref(),
+                baselines.as_deref(),
                 &meta,
                 &path,
                 &on_episode,

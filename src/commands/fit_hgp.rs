@@ -183,7 +183,7 @@ fn fit_gait_step(
     let hgp = &ctx.config.hgp;
     let groups = gait_step::action_groups(transitions);
     let offset = ctx.config.task.desired_cop_offset_m;
-    let steps = gait_step::extract_steps(transitions, &groups, |foot| {
+    let steps = gait_step::extract_steps(transitions, &groups, hgp.tilt_input, |foot| {
         crate::task::target::desired_cop_m(foot, offset)
     })
     .with_context(|| format!("reading the gait steps of {}", path.display()))?;
@@ -228,6 +228,7 @@ fn fit_gait_step(
                 hgp.representative_states * 5,
                 gait_step::Search::CoordinateDescent {
                     sweeps: hgp.search_sweeps,
+                    max_change_rad: hgp.max_offset_change_rad,
                 },
             );
             Ok((fit, table))

@@ -36,6 +36,15 @@ pub struct HgpConfig {
     /// which sees the lasting answer the one-step model misses; needs data collected with
     /// `collect.hold_per_gait_step`). Default `control-step`.
     pub planner: Planner,
+    /// Gait-step planner: the step state also holds the platform's pitch at the step's start,
+    /// as the torso's IMU senses it (a departure: the paper's state has the CoP and the
+    /// joints only). One model then serves every platform it was collected on (a list in
+    /// `collect.stage`): without it the slope is hidden, and the first step of an episode
+    /// cannot tell uphill from downhill. Default false.
+    pub tilt_input: bool,
+    /// Gait-step planner: the largest change (rad) of a group's offset from one gait step to
+    /// the next; 0: none. Keeps the plan near the walked steps the model has seen.
+    pub max_offset_change_rad: f64,
     /// Width σ_e (m) of the saturating cost c = 1 - exp(-d²/(2σ_e²)), d the CoP error.
     /// Default 0.01 m: the cost then varies across the errors that occur (0–3 cm).
     pub cost_sigma_m: f64,
@@ -128,6 +137,8 @@ impl Default for HgpConfig {
     fn default() -> Self {
         HgpConfig {
             planner: Planner::ControlStep,
+            max_offset_change_rad: 0.0,
+            tilt_input: false,
             cost_sigma_m: 0.01,
             cost_horizon_steps: 1,
             max_transitions: 20_000,
@@ -251,6 +262,12 @@ impl HgpConfig {
             if self.searched_joints[..i].contains(joint) {
                 return bad("searched_joints", &format!("\"{joint}\" is listed twice"));
             }
+        }
+        if !(self.max_offset_change_rad >= 0.0 && self.max_offset_change_rad <= 0.2) {
+            return bad(
+                "max_offset_change_rad",
+                "must lie in [0, 0.2] rad (0: no bound on the change between gait steps)",
+            );
         }
         if !(self.cost_sigma_m.is_finite() && self.cost_sigma_m > 0.0 && self.cost_sigma_m < 1.0) {
             return bad("cost_sigma_m", "must be in (0, 1) m");

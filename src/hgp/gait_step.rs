@@ -70,7 +70,7 @@ pub const MAX_EXHAUSTIVE: usize = 4096;
 pub struct GaitStep {
     /// The previous step's mean CoP error (m; zero if it had no counted step).
     pub prev_error_m: [f64; 2],
-    pub side: Foot,
+    pub context: StepContext,
     /// Offsets held in the previous step and in this one, one per action group (rad).
     pub prev_offset_rad: Vec<f64>,
     pub offset_rad: Vec<f64>,
@@ -90,19 +90,45 @@ pub fn side_sign(foot: Foot) -> f64 {
     }
 }
 
-/// The model input of a step state z and an offset: [ē_prev, side, o_prev, o].
-pub fn input_row(prev_error_m: [f64; 2], side: Foot, prev: &[f64], offset: &[f64]) -> Vec<f64> {
-    let mut x = vec![prev_error_m[0], prev_error_m[1], side_sign(side)];
+/// What a step state knows beside the previous step: its support side, and the platform's
+/// pitch at its start as the torso's IMU senses it when the model takes it
+/// (`hgp.tilt_input`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StepContext {
+    pub side: Foot,
+    pub tilt_rad: Option<f64>,
+}
+
+impl StepContext {
+    pub fn new(side: Foot, tilt_rad: Option<f64>) -> StepContext {
+        StepContext { side, tilt_rad }
+    }
+}
+
+/// The model input of a step state z and an offset: [ē_prev, side, (tilt,) o_prev, o].
+pub fn input_row(
+    prev_error_m: [f64; 2],
+    context: StepContext,
+    prev: &[f64],
+    offset: &[f64],
+) -> Vec<f64> {
+    let mut x = vec![prev_error_m[0], prev_error_m[1], side_sign(context.side)];
+    x.extend(context.tilt_rad);
     x.extend_from_slice(prev);
     x.extend_from_slice(offset);
     x
+}
+
+/// Columns of a step state before the offsets: ē_prev, side (and tilt).
+pub fn state_columns(tilt_input: bool) -> usize {
+    3 + usize::from(tilt_input)
 }
 
 impl GaitStep {
     pub fn input(&self) -> Vec<f64> {
         input_row(
             self.prev_error_m,
-            self.side,
+            self.context,
             &self.prev_offset_rad,
             &self.offset_rad,
         )
@@ -137,6 +163,7 @@ pub fn action_groups(t: &Transitions) -> Vec<Vec<usize>> {
 pub fn extract_steps(
     t: &Transitions,
     groups: &[Vec<usize>],
+    tilt_input: bool,
     desired_m: impl Fn(Foot) -> [f64; 2],
 ) -> Result<Vec<GaitStep>, HgpError> {
     if t.gait_cycle_phase.len() != t.len() || t.physical_single_support.len() != t.len() {
@@ -211,9 +238,11 @@ pub fn extract_steps(
             // closes one either); a fall is recorded ([`FALL_ERROR_M`]).
             let whole = stop < end;
             if fell || (counted >= MIN_COUNTED_STEPS && whole) {
+                // The platform's pitch where the step starts (the end of the step before).
+                let tilt = t.platform_pitch_rad[if start > i { start - 1 } else { start }];
                 steps.push(GaitStep {
                     prev_error_m: prev_error,
-                    side,
+                    context: StepContext::new(side, tilt_input.then_some(tilt)),
                     prev_offset_rad: prev_offset.clone(),
                     offset_rad: offset.clone(),
                     error_m: error,
@@ -265,6 +294,8 @@ pub struct GaitStepModel {
     /// The saturating cost's width σ_e (m); its target is zero error.
     pub cost_sigma_m: f64,
     pub grid: OffsetGrid,
+    /// The step state holds the sensed platform pitch (`hgp.tilt_input`).
+    pub tilt_input: bool,
 }
 
 /// The planner's choice for one step state.
@@ -284,7 +315,7 @@ impl GaitStepModel {
 
     /// Width of a model input row.
     pub fn input_dim(&self) -> usize {
-        3 + 2 * self.groups.len()
+        state_columns(self.tilt_input) + 2 * self.groups.len()
     }
 
     /// The ten-joint action of one offset per group.
@@ -303,7 +334,7 @@ impl GaitStepModel {
     pub fn predict(
         &self,
         prev_error_m: [f64; 2],
-        side: Foot,
+        context: StepContext,
         prev: &[f64],
         candidates: &[Vec<f64>],
     ) -> Vec<([f64; 2], [f64; 2])> {
@@ -311,7 +342,7 @@ impl GaitStepModel {
             &self.layer2,
             self.obs_noise_var,
             prev_error_m,
-            side,
+            context,
             prev,
             candidates,
         )
@@ -321,7 +352,7 @@ impl GaitStepModel {
     pub fn expected_costs(
         &self,
         prev_error_m: [f64; 2],
-        side: Foot,
+        context: StepContext,
         prev: &[f64],
         candidates: &[Vec<f64>],
     ) -> Vec<f64> {
@@ -329,20 +360,23 @@ impl GaitStepModel {
             target_m: [0.0, 0.0],
             sigma_m: self.cost_sigma_m,
         };
-        self.predict(prev_error_m, side, prev, candidates)
+        self.predict(prev_error_m, context, prev, candidates)
             .into_iter()
             .map(|(mean, var)| cost.expected_diag(mean, var))
             .collect()
     }
 
     /// The offset of least expected cost (module doc) by `search`; coordinate descent
-    /// starts at `start` (the offsets held in the step before: the incumbent) and moves one
-    /// group at a time to its best level, the others held, until a sweep gains nothing.
+    /// starts at the offsets held in the step before (the incumbent) and moves one group at
+    /// a time to its best level, the others held, until a sweep gains nothing. A bound on
+    /// the change from one step to the next keeps the plan where walked steps have been:
+    /// the model is trusted near its data, and a swing across the range in one step (which
+    /// no random step of the collection made) can fell the robot.
     /// Ties go to the earlier candidate.
     pub fn decide(
         &self,
         prev_error_m: [f64; 2],
-        side: Foot,
+        context: StepContext,
         prev: &[f64],
         search: Search,
     ) -> Decision {
@@ -374,7 +408,7 @@ impl GaitStepModel {
                             .collect()
                     })
                     .collect();
-                let costs = self.expected_costs(prev_error_m, side, prev, &candidates);
+                let costs = self.expected_costs(prev_error_m, context, prev, &candidates);
                 let (best, cost) = argmin(&costs);
                 return Decision {
                     offset_rad: candidates[best].clone(),
@@ -382,24 +416,35 @@ impl GaitStepModel {
                     evaluations: candidates.len(),
                 };
             }
-            Search::CoordinateDescent { sweeps } => sweeps,
+            Search::CoordinateDescent {
+                sweeps,
+                max_change_rad,
+            } => (sweeps, max_change_rad),
+        };
+        let (sweeps, max_change_rad) = sweeps;
+        // Half a level of slack: the start is the level nearest the step before's offset.
+        let slack = 0.5 * self.grid.range_rad / (levels - 1) as f64;
+        let allowed = |d: usize, v: f64| {
+            max_change_rad <= 0.0 || (v - prev.get(d).copied().unwrap_or(0.0)).abs() <= max_change_rad + slack
         };
         let snap = |v: f64| self.grid.value(self.grid.nearest(v));
         let mut current: Vec<f64> = prev.iter().map(|&v| snap(v)).collect();
         current.resize(g, self.grid.value(self.grid.nearest(0.0)));
-        let mut best_cost = self.expected_costs(prev_error_m, side, prev, &[current.clone()])[0];
+        let mut best_cost = self.expected_costs(prev_error_m, context, prev, &[current.clone()])[0];
         let mut evaluations = 1;
         for _sweep in 0..sweeps {
             let before = best_cost;
             for d in 0..g {
                 let candidates: Vec<Vec<f64>> = (0..levels)
-                    .map(|k| {
+                    .map(|k| self.grid.value(k))
+                    .filter(|&v| allowed(d, v))
+                    .map(|v| {
                         let mut c = current.clone();
-                        c[d] = self.grid.value(k);
+                        c[d] = v;
                         c
                     })
                     .collect();
-                let costs = self.expected_costs(prev_error_m, side, prev, &candidates);
+                let costs = self.expected_costs(prev_error_m, context, prev, &candidates);
                 evaluations += candidates.len();
                 let (k, c) = argmin(&costs);
                 if c < best_cost {
@@ -420,12 +465,13 @@ impl GaitStepModel {
 }
 
 /// How [`GaitStepModel::decide`] searches the offsets.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Search {
     /// Every level combination (at most [`MAX_EXHAUSTIVE`]).
     Exhaustive,
-    /// Coordinate descent from the step before's offsets, at most this many sweeps.
-    CoordinateDescent { sweeps: usize },
+    /// Coordinate descent from the step before's offsets, at most `sweeps` sweeps, each
+    /// group's offset within `max_change_rad` of the step before's (0: anywhere).
+    CoordinateDescent { sweeps: usize, max_change_rad: f64 },
 }
 
 /// HRL's initial control inputs from the planner: for up to `rows` steps of `steps`
@@ -451,7 +497,7 @@ pub fn action_table(
         .into_iter()
         .filter_map(|s| {
             let r = s.rows.clone().find(|&r| t.physical_single_support[r])?;
-            let d = model.decide(s.prev_error_m, s.side, &s.prev_offset_rad, search);
+            let d = model.decide(s.prev_error_m, s.context, &s.prev_offset_rad, search);
             Some(ActionTableRow {
                 state: t.next_state(r).to_vec(),
                 mean_rad: model.action(&d.offset_rad, ad),
@@ -473,7 +519,7 @@ pub fn predict_with(
     gp: &GpModel,
     obs_noise_var: [f64; 2],
     prev_error_m: [f64; 2],
-    side: Foot,
+    context: StepContext,
     prev: &[f64],
     candidates: &[Vec<f64>],
 ) -> Vec<([f64; 2], [f64; 2])> {
@@ -482,7 +528,7 @@ pub fn predict_with(
     }
     let rows: Vec<Vec<f64>> = candidates
         .iter()
-        .map(|o| input_row(prev_error_m, side, prev, o))
+        .map(|o| input_row(prev_error_m, context, prev, o))
         .collect();
     let x = rows_matrix(&rows);
     let p = gp.predict_all(x.as_ref());
@@ -596,7 +642,9 @@ pub fn fit(
 
     // Layer 2: representative step states × candidate offsets, predicted by layer 1.
     let g = groups.len();
-    let states: Vec<Vec<f64>> = train.iter().map(|s| s.input()[..3 + g].to_vec()).collect();
+    let tilt_input = steps.first().is_some_and(|s| s.context.tilt_rad.is_some());
+    let columns = state_columns(tilt_input) + g;
+    let states: Vec<Vec<f64>> = train.iter().map(|s| s.input()[..columns].to_vec()).collect();
     let mut rng2 = rng_for(seed, &[stream::FIT_HGP, 0x6753_0002]);
     let representative = kmeans_rows(&states, settings.representative_states, &mut rng2);
     let mut rows = Vec::new();
@@ -640,6 +688,7 @@ pub fn fit(
         obs_noise_var,
         cost_sigma_m: settings.cost_sigma_m,
         grid: settings.grid,
+        tilt_input,
     };
     let accuracy =
         (!holdout.is_empty()).then(|| accuracy(&model, &train, &holdout, steps, settings));
@@ -744,7 +793,7 @@ fn accuracy(
                             &model.layer2,
                             [0.0; 2],
                             e,
-                            s.side,
+                            s.context,
                             &s.prev_offset_rad,
                             std::slice::from_ref(&s.offset_rad),
                         );
@@ -777,7 +826,7 @@ fn accuracy(
         .collect();
     let targets: Vec<f64> = holdout.iter().map(|s| s.error_m[0]).collect();
     let measured_slope_m_per_rad = least_squares(&rows, &targets)
-        .map(|beta| beta[1 + 3 + g])
+        .map(|beta| beta[1 + state_columns(model.tilt_input) + g])
         .unwrap_or(f64::NAN);
     let h = 0.01;
     let mut slope_sum = 0.0;
@@ -786,7 +835,7 @@ fn accuracy(
         let mut down = s.offset_rad.clone();
         up[0] += h;
         down[0] -= h;
-        let p = model.predict(s.prev_error_m, s.side, &s.prev_offset_rad, &[up, down]);
+        let p = model.predict(s.prev_error_m, s.context, &s.prev_offset_rad, &[up, down]);
         slope_sum += (p[0].0[0] - p[1].0[0]) / (2.0 * h);
     }
     StepAccuracy {
@@ -1023,7 +1072,7 @@ mod tests {
         let held = Plant::transitions(true, 40, 2);
         let groups = action_groups(&held);
         assert_eq!(groups, vec![vec![3, 8]]);
-        let steps = extract_steps(&held, &groups, |f| desired_cop_m(f, [0.0; 2])).unwrap();
+        let steps = extract_steps(&held, &groups, false, |f| desired_cop_m(f, [0.0; 2])).unwrap();
         // 5 gait steps an episode: the weight-shift-free first one counts, the cut last not.
         assert_eq!(steps.len(), 40 * 4);
         let settings = FitSettings {
@@ -1036,7 +1085,7 @@ mod tests {
             control_steps_per_gait_step: 50,
         };
         let fit = fit(&steps, groups, &settings, 4).unwrap();
-        let d = fit.model.decide([BIAS_M, 0.0], Foot::Left, &[0.0], Search::Exhaustive);
+        let d = fit.model.decide([BIAS_M, 0.0], StepContext::new(Foot::Left, None), &[0.0], Search::Exhaustive);
         // The lasting answer: bias + K·u = 0 at u ≈ +0.067 rad.
         assert!(
             d.offset_rad[0] > 0.02,
@@ -1046,11 +1095,11 @@ mod tests {
         // with every sweep (never rises), down to the exhaustive search's from there.
         let best = fit
             .model
-            .decide([BIAS_M, 0.0], Foot::Left, &[-0.1], Search::Exhaustive);
+            .decide([BIAS_M, 0.0], StepContext::new(Foot::Left, None), &[-0.1], Search::Exhaustive);
         let costs: Vec<f64> = (0..=2)
             .map(|sweeps| {
                 fit.model
-                    .decide([BIAS_M, 0.0], Foot::Left, &[-0.1], Search::CoordinateDescent { sweeps })
+                    .decide([BIAS_M, 0.0], StepContext::new(Foot::Left, None), &[-0.1], Search::CoordinateDescent { sweeps, max_change_rad: 0.0 })
                     .expected_cost
             })
             .collect();
@@ -1082,7 +1131,7 @@ mod tests {
         use crate::hgp::gait_step_controller::GaitStepController;
         let held = Plant::transitions(true, 20, 5);
         let groups = action_groups(&held);
-        let steps = extract_steps(&held, &groups, |f| desired_cop_m(f, [0.0; 2])).unwrap();
+        let steps = extract_steps(&held, &groups, false, |f| desired_cop_m(f, [0.0; 2])).unwrap();
         let settings = FitSettings {
             model: ModelSettings::default(),
             representative_states: 5,

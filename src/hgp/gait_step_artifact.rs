@@ -2,7 +2,7 @@
 //!
 //! | file | content |
 //! |---|---|
-//! | `gait_step.safetensors` | F64 arrays, row-major: `layer1.out{k}.*`, `layer2.out{k}.*` (as in `arrays.safetensors`), `layer2.design_x` (n2 × (3 + 2g), raw), `layer2.design_y` (n2 × 2, mean CoP error in m), `layer2.design_noise` (n2 × 2, m²) |
+//! | `gait_step.safetensors` | F64 arrays, row-major: `layer1.out{k}.*`, `layer2.out{k}.*` (as in `arrays.safetensors`), `layer2.design_x` (n2 × (3 + t + 2g), raw; t = 1 with the tilt input), `layer2.design_y` (n2 × 2, mean CoP error in m), `layer2.design_noise` (n2 × 2, m²) |
 //! | `gait_step.json` | format and version, the action groups (joint names), the offset grid, the cost width, the observation noise, the `[hgp]` config used, both layers' normalisation and hyperparameters, the SHA-256 of the arrays, the fit reports and the hold-out accuracy (one gait step, open loop over 1, 2, 4, the answer to an offset) |
 //! | `action_table.csv` | as for the control-step model: per representative control state, the planner's offsets (HRL's initial control inputs) |
 //!
@@ -34,6 +34,9 @@ pub struct GaitStepJson {
     /// Joint names of each action group, in the order of the offsets.
     pub groups: Vec<Vec<String>>,
     pub grid: OffsetGrid,
+    /// The step state holds the sensed platform pitch (`hgp.tilt_input`).
+    #[serde(default)]
+    pub tilt_input: bool,
     pub cost_sigma_m: f64,
     pub obs_noise_var: [f64; 2],
     pub config: HgpConfig,
@@ -97,6 +100,7 @@ pub fn save(
             .map(|g| g.iter().map(|&j| names[j].to_string()).collect())
             .collect(),
         grid: m.grid,
+        tilt_input: m.tilt_input,
         cost_sigma_m: m.cost_sigma_m,
         obs_noise_var: m.obs_noise_var,
         config: config.clone(),
@@ -181,7 +185,7 @@ pub fn load(dir: &Path) -> Result<LoadedGaitStep, HgpError> {
     }
     let arrays = read_arrays(dir, ARRAYS, JSON_FILE, &meta.arrays_sha256)?;
     let get = |name: &str| arrays.get(name).cloned();
-    let width = 3 + 2 * groups.len();
+    let width = super::gait_step::state_columns(meta.tilt_input) + 2 * groups.len();
     let matrix = |name: &str, cols: usize| -> Result<Mat<f64>, HgpError> {
         let (shape, v) = get(name).ok_or_else(|| err(format!("missing array {name}")))?;
         if shape.len() != 2 || shape[1] != cols || v.iter().any(|x| !x.is_finite()) {
@@ -216,6 +220,7 @@ pub fn load(dir: &Path) -> Result<LoadedGaitStep, HgpError> {
         obs_noise_var: meta.obs_noise_var,
         cost_sigma_m: meta.cost_sigma_m,
         grid: meta.grid,
+        tilt_input: meta.tilt_input,
     };
     Ok(LoadedGaitStep {
         model,

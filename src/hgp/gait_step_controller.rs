@@ -17,7 +17,9 @@ use faer::Mat;
 use serde::{Deserialize, Serialize};
 
 use super::config::HgpConfig;
-use super::gait_step::{fall_error, GaitStep, GaitStepModel, Search, MIN_COUNTED_STEPS};
+use super::gait_step::{
+    fall_error, GaitStep, GaitStepModel, Search, StepContext, MIN_COUNTED_STEPS,
+};
 use super::gait_step_artifact::LoadedGaitStep;
 use super::online::{OnlinePoint, OnlinePool};
 use super::HgpError;
@@ -30,6 +32,8 @@ use crate::task::{gait_step_half, Foot, StepInfo, ACTION_DIM};
 struct StepInProgress {
     half: bool,
     side: Foot,
+    /// The platform's pitch where the step started (rad), when the model takes it.
+    tilt_rad: Option<f64>,
     prev_error_m: [f64; 2],
     prev_offset_rad: Vec<f64>,
     offset_rad: Vec<f64>,
@@ -154,7 +158,7 @@ impl GaitStepController {
                     if learning && done.counted >= MIN_COUNTED_STEPS {
                         self.add(GaitStep {
                             prev_error_m: done.prev_error_m,
-                            side: done.side,
+                            context: StepContext::new(done.side, done.tilt_rad),
                             prev_offset_rad: done.prev_offset_rad,
                             offset_rad: done.offset_rad.clone(),
                             error_m: error,
@@ -166,18 +170,21 @@ impl GaitStepController {
                 }
                 None => ([0.0; 2], vec![0.0; self.model.groups_len()]),
             };
+            let tilt_rad = self.model.tilt_input.then_some(info.platform_pitch_rad);
             let decision = self.model.decide(
                 prev_error_m,
-                info.support_foot,
+                StepContext::new(info.support_foot, tilt_rad),
                 &prev_offset_rad,
                 Search::CoordinateDescent {
                     sweeps: self.config.search_sweeps,
+                    max_change_rad: self.config.max_offset_change_rad,
                 },
             );
             self.decisions += 1;
             self.step = Some(StepInProgress {
                 half,
                 side: info.support_foot,
+                tilt_rad,
                 prev_error_m,
                 prev_offset_rad,
                 offset_rad: decision.offset_rad,
@@ -209,7 +216,7 @@ impl GaitStepController {
         self.online.insert(OnlinePoint {
             x: super::gait_step::input_row(
                 step.prev_error_m,
-                step.side,
+                StepContext::new(step.side, step.tilt_rad),
                 &step.prev_offset_rad,
                 &step.offset_rad,
             ),
