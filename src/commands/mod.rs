@@ -134,8 +134,3 @@ impl Ctx {
         Ok(path)
     }
 }
-
-/// Error for a command that is not built yet.
-pub fn not_yet(command: &str) -> anyhow::Error {
-    anyhow::anyhow!("`naohrl {command}` is not implemented yet")
-}

@@ -2,10 +2,11 @@
 //! stage → eval-robustness): its [`Step`]s, their chained config hashes, and which of them
 //! are up to date ([`crate::stamp`]). A step's hash covers the config sections it reads and
 //! its upstream step's hash, so changing a training key reruns training and what follows,
-//! never collection. Also the effective configs that shards record ([`effective`]) and the
-//! run's `report.md` ([`report`]).
+//! never collection. Also the effective configs that shards record ([`effective`]), `naohrl
+//! merge` and the stamps it writes ([`merge`]), and the run's `report.md` ([`report`]).
 
 pub mod effective;
+pub mod merge;
 pub mod report;
 
 use std::fmt;

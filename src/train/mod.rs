@@ -10,6 +10,8 @@
 //!   written; [`controllers`]: the controller each trial starts or resumes with.
 //! - [`trial`]: runs one trial episode by episode through [`crate::control::run_episode`],
 //!   checkpointing its whole state every N episodes.
+//! - [`outputs`]: the method's and the stage's files once every trial is done; [`merge`]:
+//!   the shards of a sharded job checked and merged into them.
 //! - [`record`]: the per-episode record and CoP samples, and their CSV files.
 //! - [`table`]: curves over trials and Table 1.
 //! - [`figures`]: the SVG figures.
@@ -59,6 +61,7 @@ pub mod config;
 pub mod controllers;
 pub mod figures;
 pub mod job;
+pub mod merge;
 pub mod outputs;
 pub mod record;
 pub mod table;
@@ -168,6 +171,10 @@ pub enum TrainError {
     Checkpoint { path: String, message: String },
     #[error("{path}: {message}")]
     Records { path: String, message: String },
+    /// `naohrl merge`: the unit's shards are not complete and consistent (one problem a
+    /// line).
+    #[error("{0}")]
+    Merge(String),
 }
 
 impl TrainError {
@@ -190,7 +197,8 @@ impl TrainError {
             | FeedbackGains { .. }
             | ModelBased(_)
             | Resume(_)
-            | AgentMissing { .. } => true,
+            | AgentMissing { .. }
+            | Merge(_) => true,
             Control(_)
             | Rl(_)
             | Nn(_)
