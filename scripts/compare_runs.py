@@ -2,7 +2,9 @@
 """Usage: scripts/compare_runs.py A B [EXPECTED_DIFFERENCE ...]. Compares two compare-runs.sh output trees byte for byte, except wall-clock figures:
 CSV columns named *wall*, stamps' wall_time_s, report.md's step-timing rows, JSON keys
 with 'wall' and the stdout logs (timings). Checkpoints are compared tensor by tensor
-(their metadata holds the config fingerprint and timings)."""
+(their metadata holds the config fingerprint, timings and a checksum over them). Stamps
+are compared by the files they name (the content hashes cover CSVs with wall times), and
+the run directories' lock files (a pid) are left out."""
 import os, sys, json, re, struct
 a, b = sys.argv[1], sys.argv[2]
 expect = set(sys.argv[3:])
@@ -10,7 +12,8 @@ def rel_files(root):
     out = set()
     for dp, _, fs in os.walk(root):
         for f in fs:
-            out.add(os.path.relpath(os.path.join(dp, f), root))
+            if f != '.naohrl.lock':
+                out.add(os.path.relpath(os.path.join(dp, f), root))
     return out
 fa, fb = rel_files(a), rel_files(b)
 bad = []
@@ -45,7 +48,10 @@ for r in sorted(fa & fb):
     ok = False
     if r.endswith('.csv'):
         ok = csv_norm(da.decode()) == csv_norm(db.decode())
-    elif '/stamps/' in '/' + r or r.endswith('manifest.json'):
+    elif '/stamps/' in '/' + r:
+        names = lambda o: {k: (sorted(v) if k in ('outputs', 'inputs') else v) for k, v in strip_json(o).items()}
+        ok = names(json.loads(da)) == names(json.loads(db))
+    elif r.endswith('manifest.json'):
         ok = strip_json(json.loads(da)) == strip_json(json.loads(db))
     elif r.endswith('report.md'):
         f = lambda t: [l for l in t.decode().split('\n') if not re.match(r'^\| [a-z-]+ \| [0-9.]+ \|', l)]
@@ -64,7 +70,8 @@ for r in sorted(fa & fb):
                 dt, shape, raw = t['train.records']
                 vals = struct.unpack(f'<{len(raw)//8}d', raw)
                 t['train.records'] = [v for i, v in enumerate(vals) if i % shape[1] != 10]
-        ok = ta == tb and strip_json({k: v for k, v in ma.items() if k != 'train.fingerprint'}) == strip_json({k: v for k, v in mb.items() if k != 'train.fingerprint'})
+        skip = ('train.fingerprint', 'naohrl.sha256')
+        ok = ta == tb and strip_json({k: v for k, v in ma.items() if k not in skip}) == strip_json({k: v for k, v in mb.items() if k not in skip})
         if not ok and ta == tb:
             diffk = [k for k in set(ma) | set(mb) if ma.get(k) != mb.get(k)]
             print(f"checkpoint meta differs {r}: {diffk[:5]}")

@@ -70,14 +70,17 @@ pub fn trial_checkpoint(method_dir: &Path, trial: usize) -> PathBuf {
 #[derive(Debug, thiserror::Error)]
 pub enum ArtifactError {
     #[error(
-        "cannot create or write to directory {path}: {cause} (make it writable or choose \
-         another --run-dir)"
+        "cannot create or write to directory {path}: {}",
+        explain(cause, "make it writable or choose another --run-dir")
     )]
     RunDir {
         path: PathBuf,
         cause: std::io::Error,
     },
-    #[error("cannot write {path}: {cause} (is its directory writable?)")]
+    #[error(
+        "cannot write {path}: {}",
+        explain(cause, "is its directory writable?")
+    )]
     Write {
         path: PathBuf,
         cause: std::io::Error,
@@ -87,6 +90,41 @@ pub enum ArtifactError {
         path: PathBuf,
         cause: std::io::Error,
     },
+    /// Another naohrl process writes into the run directory ([`RunDirLock`]).
+    #[error(
+        "{} is in use by {holder}: one writer at a time per run directory (wait for it to \
+         finish, or choose another --run-dir)",
+        dir.display()
+    )]
+    Locked { dir: PathBuf, holder: String },
+}
+
+impl ArtifactError {
+    /// Whether the error is the user's to fix (exit status 2) rather than a failure of the
+    /// machine (a full disk, say).
+    pub fn is_usage(&self) -> bool {
+        matches!(self, ArtifactError::Locked { .. })
+    }
+}
+
+/// An I/O error with what to do about it: a full disk is named as such (the OS's text
+/// for it varies), any other error gets `otherwise`.
+pub fn explain(cause: &std::io::Error, otherwise: &str) -> String {
+    if is_disk_full(cause) {
+        "no space left on device (free some space, or choose another --run-dir)".into()
+    } else {
+        format!("{cause} ({otherwise})")
+    }
+}
+
+/// Whether `error` is a full disk (or quota).
+pub fn is_disk_full(error: &std::io::Error) -> bool {
+    const ENOSPC: i32 = 28;
+    const EDQUOT: i32 = 122;
+    matches!(
+        error.kind(),
+        std::io::ErrorKind::StorageFull | std::io::ErrorKind::QuotaExceeded
+    ) || matches!(error.raw_os_error(), Some(ENOSPC | EDQUOT))
 }
 
 /// Creates `dir` (and parents) and checks that it is writable.
@@ -159,9 +197,176 @@ pub fn read_bytes(path: &Path) -> Result<Vec<u8>, ArtifactError> {
     })
 }
 
+/// The run directory's lock file ([`RunDirLock`]).
+pub const LOCK_FILE: &str = ".naohrl.lock";
+/// Prefixes of the temporary files a write leaves behind when its process is killed.
+const TEMPORARY_PREFIXES: [&str; 2] = [".tmp-", ".naohrl-probe"];
+
+/// How a command holds the run directory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LockMode {
+    /// The only writer (every unsharded command).
+    Exclusive,
+    /// One of several shards, which write apart (`--shard I/N`).
+    Shared,
+}
+
+/// A lock on a run directory, held until dropped: the operating system's advisory lock on
+/// [`LOCK_FILE`] (released when the process ends, however it ends, so a dead holder never
+/// blocks), with each holder's pid written in the file to be named to the next one.
+#[derive(Debug)]
+pub struct RunDirLock {
+    _file: std::fs::File,
+    /// Temporary files of killed writers removed on taking an exclusive lock.
+    pub removed_temporaries: usize,
+}
+
+impl RunDirLock {
+    /// Locks `dir` (created if needed) as `mode` for `holder` (e.g. `naohrl train`), or
+    /// fails with [`ArtifactError::Locked`] naming the pid that holds it.
+    pub fn acquire(dir: &Path, mode: LockMode, holder: &str) -> Result<RunDirLock, ArtifactError> {
+        ensure_dir(dir)?;
+        let path = dir.join(LOCK_FILE);
+        let err = |cause| ArtifactError::Write {
+            path: path.clone(),
+            cause,
+        };
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .append(true)
+            .create(true)
+            .open(&path)
+            .map_err(err)?;
+        let locked = match mode {
+            LockMode::Exclusive => file.try_lock(),
+            LockMode::Shared => file.try_lock_shared(),
+        };
+        match locked {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                return Err(ArtifactError::Locked {
+                    dir: dir.to_path_buf(),
+                    holder: holders(&path),
+                })
+            }
+            Err(std::fs::TryLockError::Error(cause)) => return Err(err(cause)),
+        }
+        let line = format!("pid {} ({holder})\n", std::process::id());
+        let mut removed_temporaries = 0;
+        if mode == LockMode::Exclusive {
+            // Alone: earlier holders' lines are stale, and so is any temporary file.
+            file.set_len(0).map_err(err)?;
+            removed_temporaries = remove_temporaries(dir);
+        }
+        file.write_all(line.as_bytes()).map_err(err)?;
+        Ok(RunDirLock {
+            _file: file,
+            removed_temporaries,
+        })
+    }
+}
+
+/// The live holders named in the lock file at `path`.
+fn holders(path: &Path) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let alive: Vec<&str> = text
+        .lines()
+        .filter(|line| {
+            let pid = line
+                .strip_prefix("pid ")
+                .and_then(|rest| rest.split_whitespace().next());
+            pid.is_some_and(process_alive)
+        })
+        .collect();
+    if alive.is_empty() {
+        "another naohrl process".into()
+    } else {
+        alive.join(", ")
+    }
+}
+
+/// Whether process `pid` runs (unknown off Linux: taken as yes).
+fn process_alive(pid: &str) -> bool {
+    let proc = Path::new("/proc");
+    !proc.is_dir() || proc.join(pid).exists()
+}
+
+/// Removes the temporary files under `dir` that killed writers left (only safe while no
+/// other process writes there); returns how many.
+pub fn remove_temporaries(dir: &Path) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let Ok(kind) = entry.file_type() else {
+            continue;
+        };
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if kind.is_dir() {
+            removed += remove_temporaries(&entry.path());
+        } else if kind.is_file()
+            && TEMPORARY_PREFIXES.iter().any(|p| name.starts_with(p))
+            && std::fs::remove_file(entry.path()).is_ok()
+        {
+            removed += 1;
+        }
+    }
+    removed
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_full_disk_is_named_and_other_errors_keep_their_hint() {
+        let full = std::io::Error::from_raw_os_error(28);
+        let e = ArtifactError::Write {
+            path: "/x/a.csv".into(),
+            cause: full,
+        };
+        let text = e.to_string();
+        assert!(
+            text.contains("/x/a.csv") && text.contains("no space left on device"),
+            "{text}"
+        );
+        assert!(!text.contains("writable"), "{text}");
+        let denied = ArtifactError::Write {
+            path: "/x/a.csv".into(),
+            cause: std::io::Error::from(std::io::ErrorKind::PermissionDenied),
+        };
+        assert!(denied.to_string().contains("is its directory writable?"));
+    }
+
+    #[test]
+    fn a_second_writer_is_refused_naming_the_first_and_a_dead_one_blocks_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        // A dead writer's line and a temporary file it left.
+        std::fs::write(dir.path().join(LOCK_FILE), "pid 4194999 (naohrl run)\n").unwrap();
+        std::fs::create_dir_all(dir.path().join("train")).unwrap();
+        std::fs::write(dir.path().join("train/.tmp-abc"), "half").unwrap();
+        let first = RunDirLock::acquire(dir.path(), LockMode::Exclusive, "naohrl run").unwrap();
+        assert_eq!(first.removed_temporaries, 1);
+        assert!(!dir.path().join("train/.tmp-abc").exists());
+        // Locks are per open file, so a second open in this process conflicts like another
+        // process would.
+        for mode in [LockMode::Exclusive, LockMode::Shared] {
+            let e = RunDirLock::acquire(dir.path(), mode, "naohrl train").unwrap_err();
+            assert!(e.is_usage());
+            let text = e.to_string();
+            assert!(text.contains("is in use by pid"), "{text}");
+            assert!(!text.contains("4194999"), "{text}");
+        }
+        drop(first);
+        let a = RunDirLock::acquire(dir.path(), LockMode::Shared, "shard 1/2").unwrap();
+        let b = RunDirLock::acquire(dir.path(), LockMode::Shared, "shard 2/2").unwrap();
+        let e = RunDirLock::acquire(dir.path(), LockMode::Exclusive, "naohrl run").unwrap_err();
+        assert!(e.to_string().contains("shard 1/2"), "{e}");
+        drop((a, b));
+        RunDirLock::acquire(dir.path(), LockMode::Exclusive, "naohrl run").unwrap();
+    }
 
     #[test]
     fn failed_write_leaves_no_file_and_keeps_the_old_one() {

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
 
+use crate::artifact::LockMode;
 use crate::commands::{self, Ctx};
 use crate::config::Config;
 
@@ -104,6 +105,10 @@ impl CommonArgs {
             run_dir,
             threads,
             json: self.json,
+            stdout_error: std::sync::Mutex::new(None),
+            lock_mode: None,
+            command: "naohrl".into(),
+            lock: std::sync::OnceLock::new(),
         })
     }
 }
@@ -127,9 +132,62 @@ pub fn one_line_usage_error(error: &clap::Error) -> String {
     format!("{line} (see --help)")
 }
 
+impl Command {
+    /// The command's name, as typed.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Command::Collect(_) => "collect",
+            Command::FitHgp(_) => "fit-hgp",
+            Command::Pretrain(_) => "pretrain",
+            Command::Train(_) => "train",
+            Command::EvalRobustness(_) => "eval-robustness",
+            Command::Run(_) => "run",
+            Command::Merge(_) => "merge",
+            Command::Rollout(_) => "rollout",
+            Command::SweepFeedback(_) => "sweep-feedback",
+            Command::Bench(_) => "bench",
+        }
+    }
+
+    /// How the command holds its run directory while it writes there: shards share it
+    /// (they write apart), every other writer holds it alone; `rollout` and `bench` write
+    /// nothing there.
+    fn lock_mode(&self) -> Option<LockMode> {
+        let shared = |shard: &Option<crate::shard::ShardSpec>| match shard {
+            Some(_) => LockMode::Shared,
+            None => LockMode::Exclusive,
+        };
+        match self {
+            Command::Collect(_)
+            | Command::FitHgp(_)
+            | Command::Pretrain(_)
+            | Command::Merge(_)
+            | Command::SweepFeedback(_) => Some(LockMode::Exclusive),
+            Command::Train(a) => Some(shared(&a.shard)),
+            Command::EvalRobustness(a) => Some(shared(&a.shard)),
+            Command::Run(a) => Some(shared(&a.shard)),
+            Command::Rollout(_) | Command::Bench(_) => None,
+        }
+    }
+
+    /// Whether the command serves the live view, which handles Ctrl-C itself.
+    fn is_live(&self) -> bool {
+        match self {
+            Command::Train(a) => a.live.is_some(),
+            Command::Rollout(a) => a.live.is_some(),
+            _ => false,
+        }
+    }
+}
+
 /// Runs the parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
-    let ctx = cli.common.context()?;
+    let mut ctx = cli.common.context()?;
+    ctx.lock_mode = cli.command.lock_mode();
+    ctx.command = format!("naohrl {}", cli.command.name());
+    if !cli.command.is_live() {
+        stop_cleanly_on_signals();
+    }
     match &cli.command {
         Command::Collect(a) => commands::collect::execute(&ctx, a),
         Command::FitHgp(a) => commands::fit_hgp::execute(&ctx, a),
@@ -141,5 +199,65 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Rollout(a) => commands::rollout::execute(&ctx, a),
         Command::SweepFeedback(a) => commands::sweep_feedback::execute(&ctx, a),
         Command::Bench(a) => commands::bench::execute(&ctx, a),
+    }?;
+    ctx.stdout_result()?;
+    Ok(())
+}
+
+/// From here on, Ctrl-C (SIGINT) and SIGTERM stop the command with one line saying what is
+/// kept (exit status 130 and 143, as a shell reports those signals). If this process holds
+/// its run directory alone ([`commands::EXCLUSIVE_RUN_DIR`]), the temporary files of the
+/// writes in progress are removed first, so that none is left behind. The handler runs on
+/// a thread of its own with a one-thread tokio runtime, as the live view's does.
+fn stop_cleanly_on_signals() {
+    #[cfg(unix)]
+    {
+        use std::task::Poll;
+        use tokio::signal::unix::{signal, SignalKind};
+        let Ok(runtime) = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+        else {
+            return;
+        };
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let spawned = std::thread::Builder::new()
+            .name("signals".into())
+            .spawn(move || {
+                runtime.block_on(async move {
+                    // Registered before reporting ready, so that no signal is missed.
+                    let handlers = (
+                        signal(SignalKind::interrupt()),
+                        signal(SignalKind::terminate()),
+                    );
+                    ready_tx.send(()).ok();
+                    let (Ok(mut interrupt), Ok(mut terminate)) = handlers else {
+                        return;
+                    };
+                    let (name, status) = std::future::poll_fn(|cx| {
+                        if interrupt.poll_recv(cx).is_ready() {
+                            Poll::Ready(("SIGINT (Ctrl-C)", 130))
+                        } else if terminate.poll_recv(cx).is_ready() {
+                            Poll::Ready(("SIGTERM", 143))
+                        } else {
+                            Poll::Pending
+                        }
+                    })
+                    .await;
+                    if let Some(dir) = commands::EXCLUSIVE_RUN_DIR.get() {
+                        crate::artifact::remove_temporaries(dir);
+                    }
+                    eprintln!(
+                        "error: interrupted by {name}: every file written so far is whole \
+                         (writes are atomic); rerun the command to finish (`naohrl run` \
+                         redoes only the steps not up to date, `naohrl train --resume` \
+                         continues from the last checkpoint)"
+                    );
+                    std::process::exit(status);
+                })
+            });
+        if spawned.is_ok() {
+            ready_rx.recv().ok();
+        }
     }
 }

@@ -93,12 +93,26 @@ impl Config {
 
     /// Parses and validates a config text; `origin` names it in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Config, ConfigError> {
-        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+        let mut config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
             origin: origin.to_string(),
             message: located_message(text, &e),
         })?;
+        config.fill_entry_defaults();
         config.validate()?;
         Ok(config)
+    }
+
+    /// The maps keyed by name keep a default per entry: a config (or `--set`) that gives
+    /// some entries gets the defaults of the others, as it does for any other key.
+    fn fill_entry_defaults(&mut self) {
+        let feedback = crate::control::feedback::FeedbackConfig::default();
+        for (name, gains) in feedback.gains {
+            self.feedback.gains.entry(name).or_insert(gains);
+        }
+        let robustness = crate::robustness::RobustnessConfig::default();
+        for (name, spec) in robustness.controller_specs {
+            self.robustness.controller_specs.entry(name).or_insert(spec);
+        }
     }
 
     /// Loads the config file (or the embedded default) and applies `--set` overrides.
@@ -136,6 +150,7 @@ impl Config {
                         message: e.message().to_string(),
                     })?;
         }
+        config.fill_entry_defaults();
         config.validate()?;
         Ok(config)
     }
@@ -237,6 +252,86 @@ impl Config {
     }
 }
 
+/// The memory a config's networks and replay buffer ask for (bytes), estimated from the
+/// config alone so that a size that cannot fit is refused before anything is allocated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MemoryNeed {
+    /// One DDPG agent's replay buffer (f32 transitions, preallocated whole).
+    pub replay_bytes: u128,
+    /// The actor with what training it keeps: target, Adam's two moments, gradient (and
+    /// the prior's copy with `ddpg.prior_l2`).
+    pub actor_bytes: u128,
+    /// The critic (both with `ddpg.twin_critics`) with its target, moments and gradient,
+    /// and a minibatch's activations.
+    pub critic_bytes: u128,
+}
+
+impl MemoryNeed {
+    /// One DDPG agent, whole.
+    pub fn agent_bytes(&self) -> u128 {
+        self.replay_bytes + self.actor_bytes + self.critic_bytes
+    }
+}
+
+/// Bytes as a short figure in decimal units (`48.0 TB`).
+pub fn human_bytes(bytes: u128) -> String {
+    let units = ["B", "kB", "MB", "GB", "TB", "PB", "EB"];
+    let mut value = bytes as f64;
+    let mut unit = 0;
+    while value >= 1000.0 && unit + 1 < units.len() {
+        value /= 1000.0;
+        unit += 1;
+    }
+    if unit == 0 {
+        format!("{bytes} B")
+    } else {
+        format!("{value:.1} {}", units[unit])
+    }
+}
+
+/// Parameters of a dense network through `sizes` (weights and biases).
+fn dense_params(sizes: &[usize]) -> u128 {
+    sizes
+        .windows(2)
+        .map(|w| w[0] as u128 * w[1] as u128 + w[1] as u128)
+        .sum()
+}
+
+impl Config {
+    /// [`MemoryNeed`] of this config's DDPG agents.
+    pub fn memory_need(&self) -> MemoryNeed {
+        const F32: u128 = 4;
+        let d = &self.ddpg;
+        let obs = self.train.learner_inputs().dim();
+        let act = crate::task::ACTION_DIM;
+        let sizes = |input: usize, hidden: &[usize], output: usize| {
+            let mut s = vec![input];
+            s.extend_from_slice(hidden);
+            s.push(output);
+            s
+        };
+        let actor = dense_params(&sizes(obs, &d.actor_hidden, act));
+        let critic = dense_params(&sizes(obs + act, &d.critic_hidden, 1));
+        // Network, target, two Adam moments, gradient.
+        let copies: u128 = 5;
+        let prior = u128::from(d.prior_l2 > 0.0);
+        let critics = if d.twin_critics { 2 } else { 1 };
+        let widest = |h: &[usize]| h.iter().copied().max().unwrap_or(0) as u128;
+        let layers = (d.actor_hidden.len() + d.critic_hidden.len()) as u128;
+        // Forward values and backward gradients of a minibatch, per layer.
+        let activations = 2
+            * d.batch_size as u128
+            * widest(&d.actor_hidden).max(widest(&d.critic_hidden))
+            * layers;
+        let per_transition = (2 * obs + act + 3) as u128;
+        MemoryNeed {
+            replay_bytes: d.replay_capacity as u128 * per_transition * F32,
+            actor_bytes: (copies + prior) * actor * F32,
+            critic_bytes: (critics * copies * critic + activations) * F32,
+        }
+    }
+}
+
 /// A TOML error on one line: line, column, the section and the offending line, then the
 /// parser's message (which names the unknown key and the keys expected, or the type
 /// expected).
@@ -327,6 +422,46 @@ mod tests {
         assert!(Config::load(None, &["seed=\"x\"".into()]).is_err());
         assert!(Config::load(None, &["seed".into()]).is_err());
         assert!(Config::load(None, &["stages.uphill=pitch:abc".into()]).is_err());
+    }
+
+    /// `--set` on one entry of a map used to drop the other entries' defaults (#28): the
+    /// rotating gains, or the model-based controller's spec.
+    #[test]
+    fn setting_one_entry_of_a_map_keeps_the_other_entries_defaults() {
+        let quick = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/quick.toml");
+        let config = Config::load(
+            Some(&quick),
+            &[
+                "feedback.gains.uphill={pitch_rad_per_m_step = 0.5, roll_rad_per_m_step = 0.1}"
+                    .into(),
+                "robustness.controller_specs.hrl=\"policy:elsewhere.safetensors\"".into(),
+            ],
+        )
+        .unwrap();
+        let defaults = crate::control::feedback::FeedbackConfig::default();
+        let uphill = config.feedback.gains("uphill").unwrap();
+        assert_eq!(uphill.pitch_rad_per_m_step, 0.5);
+        for stage in ["downhill", "rotating"] {
+            assert_eq!(
+                config.feedback.gains(stage),
+                defaults.gains(stage),
+                "{stage}"
+            );
+        }
+        let specs = &config.robustness.controller_specs;
+        assert_eq!(specs["hrl"], "policy:elsewhere.safetensors");
+        let default_specs = crate::robustness::RobustnessConfig::default().controller_specs;
+        assert_eq!(specs["model-based"], default_specs["model-based"]);
+        // And a config file that gives one entry.
+        let text = format!(
+            "{}\n[feedback.gains.uphill]\npitch_rad_per_m_step = 0.5\nroll_rad_per_m_step = 0.0\n",
+            std::fs::read_to_string(&quick).unwrap()
+        );
+        let config = Config::from_toml_str(&text, "one entry").unwrap();
+        assert_eq!(
+            config.feedback.gains("rotating"),
+            defaults.gains("rotating")
+        );
     }
 
     #[test]

@@ -1,4 +1,5 @@
-//! The `naohrl` binary: parse, dispatch, print the error chain with an exit status.
+//! The `naohrl` binary: parse, dispatch, print the error chain with an exit status (and
+//! with `--json`, the error as a JSON object on stdout).
 
 use clap::Parser;
 
@@ -14,12 +15,28 @@ fn main() {
             error.exit()
         }
         Err(error) => {
-            eprintln!("{}", naohrl::cli::one_line_usage_error(&error));
-            std::process::exit(error.exit_code());
+            let line = naohrl::cli::one_line_usage_error(&error);
+            fail(&line, error.exit_code());
         }
     };
     if let Err(error) = naohrl::cli::run(cli) {
-        eprintln!("error: {error:#}");
-        std::process::exit(naohrl::commands::exit_status(&error));
+        fail(
+            &format!("error: {error:#}"),
+            naohrl::commands::exit_status(&error),
+        );
     }
+}
+
+/// Prints the error line on stderr (and, with `--json`, as a JSON object on stdout, which
+/// is what a script reads) and exits with `status`.
+fn fail(line: &str, status: i32) -> ! {
+    eprintln!("{line}");
+    if std::env::args_os().any(|a| a == "--json") {
+        use std::io::Write;
+        let message = line.strip_prefix("error: ").unwrap_or(line);
+        let value = serde_json::json!({ "error": message, "exit_status": status });
+        // Stdout may be what failed: nothing more to say then.
+        let _ = writeln!(std::io::stdout(), "{value}");
+    }
+    std::process::exit(status);
 }

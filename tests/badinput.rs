@@ -8,7 +8,8 @@
 //! - print exactly one stderr line, `error: ...`, naming the file, key or artifact and what
 //!   to do (the case's needles), never a panic;
 //! - leave every file of the run directory as it was (same bytes, same modification time:
-//!   not even rewritten with the same content) and add none.
+//!   not even rewritten with the same content) and add none (the lock file aside, which
+//!   names the last writer).
 //!
 //! One small valid run directory (collect, fit-hgp and pretrain at tiny sizes) is built
 //! once and copied for every case.
@@ -147,7 +148,9 @@ fn copy_dir(from: &Path, to: &Path) {
     }
 }
 
-/// Every file under `dir`: its bytes and modification time.
+/// Every file under `dir`: its bytes and modification time. The run directory's lock file
+/// aside: it names each writer that takes the directory, and a command that got as far as
+/// writing (then failed to) takes it.
 fn snapshot(dir: &Path) -> BTreeMap<PathBuf, (Vec<u8>, SystemTime)> {
     let mut files = BTreeMap::new();
     let mut pending = vec![dir.to_path_buf()];
@@ -159,7 +162,7 @@ fn snapshot(dir: &Path) -> BTreeMap<PathBuf, (Vec<u8>, SystemTime)> {
             let path = entry.unwrap().path();
             if path.is_dir() {
                 pending.push(path);
-            } else {
+            } else if !path.ends_with(naohrl::artifact::LOCK_FILE) {
                 let bytes = std::fs::read(&path).unwrap();
                 let modified = std::fs::metadata(&path).unwrap().modified().unwrap();
                 files.insert(

@@ -4,6 +4,7 @@ mod architecture;
 mod badinput;
 mod cli;
 mod collect;
+mod faults;
 mod hgp;
 mod nn;
 mod recording;

@@ -281,7 +281,12 @@ fn an_interrupted_residual_run_resumed_gives_the_bits_of_an_uninterrupted_one() 
     .unwrap();
     assert!(meta[0].as_deref().unwrap().contains("pitch_rad_per_m_step"));
     // Its checkpoints are refused by a run whose learners act alone.
-    assert_resume_refused(&dir, &["train.residual_on_feedback=false"], &[]);
+    assert_resume_refused(
+        &dir,
+        &["train.residual_on_feedback=false"],
+        &[],
+        "train.residual_on_feedback = true (this run: false)",
+    );
 }
 
 /// The job the resume tests interrupt and resume.
@@ -297,14 +302,19 @@ const RESUMED_JOB: [&str; 8] = [
 ];
 
 /// Resuming `dir`'s 2-trial ddpg checkpoints with `sets` and `extra` arguments is refused
-/// as another config's.
-fn assert_resume_refused(dir: &TestDir, sets: &[&str], extra: &[&str]) {
+/// as another config's, naming the key and both values (`difference`).
+fn assert_resume_refused(dir: &TestDir, sets: &[&str], extra: &[&str], difference: &str) {
     let mut args = vec!["--resume"];
     args.extend(RESUMED_JOB);
     args.extend(extra);
     let out = train_with(dir, sets, &args);
     assert_eq!(out.status, 2, "{}", out.stderr);
-    assert!(out.stderr.contains("another config"), "{}", out.stderr);
+    assert!(
+        out.stderr.contains(&format!("written with {difference}")),
+        "{}",
+        out.stderr
+    );
+    assert!(out.stderr.contains("without --resume"), "{}", out.stderr);
 }
 
 /// Runs a 2-trial ddpg job whole and interrupted-then-resumed with `sets`, checks they
@@ -363,7 +373,20 @@ fn resumed_equals_whole(sets: &[&str]) -> TestDir {
         return parts;
     }
     // Resuming a checkpoint with another config is refused.
-    assert_resume_refused(&parts, sets, &["--seed", "9"]);
+    assert_resume_refused(&parts, sets, &["--seed", "9"], "seed = 1 (this run: 9)");
+    // So is one with another episode count (#28: it used to go on, "60/6 episodes").
+    let mut fewer = RESUMED_JOB;
+    fewer[5] = "3";
+    let mut args = vec!["--resume"];
+    args.extend(fewer);
+    let out = train_with(&parts, sets, &args);
+    assert_eq!(out.status, 2, "{}", out.stderr);
+    assert!(
+        out.stderr
+            .contains("train.episodes_downhill (or --episodes) = 4 (this run: 3)"),
+        "{}",
+        out.stderr
+    );
     parts
 }
 

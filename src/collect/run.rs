@@ -67,8 +67,29 @@ pub enum CollectError {
     },
     #[error("episode {episode}: {message}")]
     Episode { episode: u32, message: String },
+    /// Writing the dataset failed on the file system (a full disk, say).
+    #[error("cannot write dataset {}: {}", path.display(), crate::artifact::explain(cause, "is its directory writable?"))]
+    Write {
+        path: std::path::PathBuf,
+        cause: std::io::Error,
+    },
     #[error(transparent)]
     Dataset(#[from] DatasetError),
+}
+
+impl CollectError {
+    /// A dataset error with the file system's cause in plain words (mcap's own text for
+    /// one is "I/O error from writing, or reading a compression stream", without it).
+    fn plain(self) -> CollectError {
+        match self {
+            CollectError::Dataset(DatasetError::Write { path, cause })
+            | CollectError::Dataset(DatasetError::Mcap {
+                path,
+                cause: mcap::McapError::Io(cause),
+            }) => CollectError::Write { path, cause },
+            other => other,
+        }
+    }
 }
 
 /// One finished episode, as reported to the progress callback.
@@ -230,6 +251,26 @@ fn error_chain(error: &dyn std::error::Error) -> String {
 /// (in no particular order): it is for progress only.
 /// With `baseline`, the random actions are residuals on it (`collect.residual_on_feedback`).
 pub fn collect_dataset<E, F, ME>(
+    make_env: F,
+    root_seed: u64,
+    collect: &CollectConfig,
+    baseline: Option<&FeedbackResidual>,
+    meta: &DatasetMeta,
+    path: &Path,
+    on_episode: &(dyn Fn(&EpisodeReport) + Sync),
+) -> Result<CollectSummary, CollectError>
+where
+    E: Env<Info = StepInfo> + Send,
+    F: Fn() -> Result<E, ME> + Sync,
+    ME: std::error::Error,
+{
+    collect_into(
+        make_env, root_seed, collect, baseline, meta, path, on_episode,
+    )
+    .map_err(CollectError::plain)
+}
+
+fn collect_into<E, F, ME>(
     make_env: F,
     root_seed: u64,
     collect: &CollectConfig,
@@ -665,5 +706,29 @@ mod tests {
         s.episode_lengths = vec![1, 5, 10, 10, 3];
         let h = s.length_histogram(10, 2);
         assert_eq!(h, vec![(1, 5, 3), (6, 10, 2)]);
+    }
+
+    /// A full disk used to read "I/O error from writing, or reading a compression stream"
+    /// (mcap's text, without the cause), or "is its directory writable?" (#28).
+    #[test]
+    fn a_full_disk_is_named_with_the_dataset_path() {
+        let path = std::path::PathBuf::from("/runs/q/dataset.mcap");
+        for error in [
+            DatasetError::Mcap {
+                path: path.clone(),
+                cause: mcap::McapError::Io(std::io::Error::from_raw_os_error(28)),
+            },
+            DatasetError::Write {
+                path: path.clone(),
+                cause: std::io::Error::from_raw_os_error(28),
+            },
+        ] {
+            let text = CollectError::Dataset(error).plain().to_string();
+            assert_eq!(
+                text,
+                "cannot write dataset /runs/q/dataset.mcap: no space left on device (free \
+                 some space, or choose another --run-dir)"
+            );
+        }
     }
 }

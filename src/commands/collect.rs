@@ -39,6 +39,7 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
     config.collect.validate()?;
     let c = &config.collect;
     let platform = config.stages.platform(c.stage);
+    ctx.begin_writing(&ctx.run_dir)?;
     crate::artifact::ensure_dir(&ctx.run_dir)?;
     let path = ctx.path(DATASET_FILE);
 
@@ -100,6 +101,7 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
             )
         })
         .with_context(|| format!("collect on the {} platform ({platform})", c.stage))?;
+    ctx.step_written(crate::pipeline::Step::Collect)?;
     let wall_s = progress.elapsed().as_secs_f64();
     progress.finish(&format!(
         "{} transitions, {} falls",

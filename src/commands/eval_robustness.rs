@@ -143,14 +143,14 @@ impl robustness::Observer for Printer<'_> {
         let grid = &report.result.grid;
         let names = report.controllers;
         if !self.ctx.json {
-            println!(
+            self.ctx.print(format_args!(
                 "{} grid ({} cells × {} controllers × {} rounds, {:.1} s):",
                 grid.kind,
                 grid.cells.len(),
                 names.len(),
                 self.rounds,
                 report.wall_time_s
-            );
+            ));
         }
         for cell in &report.result.cells {
             self.ctx
@@ -175,6 +175,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         .map_err(usage)?;
     let (grids, course) = (&prepared.grids, prepared.plan.course_length_m);
     let dir = ctx.path(ROBUSTNESS_DIR);
+    ctx.begin_writing(&ctx.run_dir)?;
     crate::artifact::ensure_dir(&dir)?;
     ctx.log(format!(
         "eval-robustness: grids {}, controllers {}, {} rounds per cell, at most {} steps per \
@@ -203,7 +204,9 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         rounds: cfg.rounds,
         grids: Vec::new(),
     };
-    let Evaluated::Shard(shard) = robustness::evaluate(&run, &pool, &mut printer)? else {
+    let evaluated = robustness::evaluate(&run, &pool, &mut printer)?;
+    ctx.step_written(crate::pipeline::Step::EvalRobustness)?;
+    let Evaluated::Shard(shard) = evaluated else {
         let summary = json!({
             "summary": true,
             "command": "eval-robustness",

@@ -73,12 +73,21 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
             }
             .into())
         }
+        Some(p) if p.is_dir() => {
+            return Err(super::UsageError::Invalid(format!(
+                "--dataset {} is a directory, not a dataset: name the file (e.g. {})",
+                p.display(),
+                p.join(crate::artifact::DATASET_FILE).display()
+            ))
+            .into())
+        }
         Some(p) => p.clone(),
         None => ctx.require(crate::artifact::DATASET_FILE, "naohrl collect")?,
     };
     // An output directory that cannot be written fails before the fit, not after it.
     let dir = ctx.path(crate::artifact::HGP_DIR);
     crate::artifact::ensure_dir(if dir.exists() { &dir } else { &ctx.run_dir })?;
+    ctx.begin_writing(&ctx.run_dir)?;
     let start = Instant::now();
     let dataset = crate::dataset::read_dataset(&path)
         .with_context(|| format!("reading {}", path.display()))?;
@@ -127,6 +136,7 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
     }
     artifact::save(&dir, &fit, hgp, residual_actions)
         .with_context(|| format!("writing {}", dir.display()))?;
+    ctx.step_written(crate::pipeline::Step::FitHgp)?;
     let wall_s = start.elapsed().as_secs_f64();
     for acc in &fit.holdout {
         ctx.emit(&json!({ "holdout": acc }), || {

@@ -45,6 +45,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             UsageError::Invalid(format!("{} is not a run directory", run_dir.display())).into(),
         );
     }
+    ctx.begin_writing(&run_dir)?;
     let outcome = crate::pipeline::merge::merge(&run_dir).map_err(|e| match e {
         e @ (MergeError::NoShards(_) | MergeError::Refused(_)) => {
             UsageError::Invalid(e.to_string()).into()

@@ -52,6 +52,7 @@ fn normaliser(
 }
 
 pub fn execute(ctx: &Ctx, _args: &Args) -> anyhow::Result<()> {
+    super::check_memory(&ctx.config, super::Networks::Actor)?;
     let config = &ctx.config.pretrain;
     let table_path = ctx.require(ACTION_TABLE_FILE, "naohrl fit-hgp")?;
     let table = ActionTable::read_csv(&table_path, STATE_DIM, ACTION_DIM)
@@ -60,6 +61,7 @@ pub fn execute(ctx: &Ctx, _args: &Args) -> anyhow::Result<()> {
     let problem = FitProblem::new(&table, bound)
         .map_err(|e| UsageError::Invalid(format!("{}: {e}", table_path.display())))?;
     let norm = normaliser(ctx, config.normalisation, &problem.states)?;
+    ctx.begin_writing(&ctx.run_dir)?;
     crate::pretrain::ensure_output_dirs(&ctx.run_dir)?;
     let hidden = &ctx.config.ddpg.actor_hidden;
     ctx.log(format!(
@@ -98,6 +100,7 @@ pub fn execute(ctx: &Ctx, _args: &Args) -> anyhow::Result<()> {
     }
     let wall_s = started.elapsed().as_secs_f64();
     crate::pretrain::write_outputs(&ctx.run_dir, &actor, &report, config)?;
+    ctx.step_written(crate::pipeline::Step::Pretrain)?;
     let val_rmse_rad = report.best_val_mse.sqrt();
     let out_path = ctx.path(PRETRAINED_ACTOR_FILE);
     let summary = serde_json::json!({

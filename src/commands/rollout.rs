@@ -191,8 +191,48 @@ fn validate(args: &Args) -> anyhow::Result<(PlatformSpec, ControllerSpec)> {
     Ok((platform, spec))
 }
 
-/// Fails unless a file can be created in the directory of the recording `path`.
+/// The pipeline step of a run directory whose output `path` is (a recording there would
+/// overwrite it), with that directory.
+fn step_output_at(path: &Path) -> Option<(String, PathBuf)> {
+    let absolute = std::path::absolute(path).ok()?;
+    for dir in absolute.ancestors().skip(1) {
+        let stamps = dir.join(crate::artifact::STAMPS_DIR);
+        let Ok(entries) = std::fs::read_dir(&stamps) else {
+            continue;
+        };
+        let relative = absolute
+            .strip_prefix(dir)
+            .ok()?
+            .to_string_lossy()
+            .replace('\\', "/");
+        for entry in entries.flatten() {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let Some(step) = name.strip_suffix(".json") else {
+                continue;
+            };
+            if crate::stamp::read_stamp(dir, step)
+                .is_some_and(|s| s.outputs.contains_key(&relative))
+            {
+                return Some((step.to_string(), dir.to_path_buf()));
+            }
+        }
+    }
+    None
+}
+
+/// Fails unless a file can be created in the directory of the recording `path`, and
+/// `path` is no pipeline step's output (`--record <run dir>/dataset.mcap` used to
+/// overwrite the run's dataset).
 fn check_writable(path: &Path) -> anyhow::Result<()> {
+    if let Some((step, dir)) = step_output_at(path) {
+        return Err(UsageError::Invalid(format!(
+            "--record {}: that is the output of step {step} of the run in {} (a recording \
+             would overwrite it): record elsewhere",
+            path.display(),
+            dir.display()
+        ))
+        .into());
+    }
     let dir = path
         .parent()
         .filter(|d| !d.as_os_str().is_empty())

@@ -2,9 +2,10 @@
 //! train for each configured stage → eval-robustness), then `report.md`.
 //!
 //! A step is skipped when its stamp (`<run dir>/stamps/<step>.json`) records the same
-//! config hash and its outputs still exist, unless `--force`. Hashes chain: a step's hash
-//! covers the config sections it reads and its upstream step's hash, so changing a training
-//! key reruns training and what follows, never collection.
+//! config hash, the same outputs of the steps it reads, and every file it made is still as
+//! it made it (SHA-256), unless `--force`; otherwise it is redone, and the log says why.
+//! Hashes chain: a step's hash covers the config sections it reads and its upstream step's
+//! hash, so changing a training key reruns training and what follows, never collection.
 //!
 //! `--until STEP` stops after that step. `--shard I/N` ([`crate::shard`]) runs shard I's
 //! share of the steps that can be sharded, for a cluster array or background processes
@@ -19,7 +20,7 @@ use std::time::Instant;
 use anyhow::Context;
 
 use super::{Ctx, UsageError};
-use crate::pipeline::{self, report::StepTiming, PlannedStep, Step};
+use crate::pipeline::{self, report::StepTiming, PlannedStep, Stale, Step};
 
 /// Arguments of `naohrl run`.
 #[derive(Debug, Clone, Default, clap::Args)]
@@ -86,41 +87,93 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             "--force does not go with --shard: delete stamps/<step>.json to redo a step".into(),
         ));
     }
-    crate::artifact::ensure_dir(&ctx.run_dir)?;
-    crate::artifact::write_bytes_atomic(
-        &ctx.path(crate::artifact::CONFIG_FILE),
-        ctx.config.to_toml().as_bytes(),
-    )?;
     // Up to and including --until.
     let end = steps
         .iter()
         .position(|s| args.until.as_deref() == Some(s.name().as_str()))
         .map_or(steps.len(), |i| i + 1);
-    match args.shard {
-        Some(shard) => run_shard(ctx, &steps[..end], shard),
-        None => run_all(ctx, &steps[..end], args.force),
+    let steps = &steps[..end];
+    // Everything that can refuse the run does so before config.toml is written: the robot
+    // model (every step builds it), the memory the learners need and, for a shard, the
+    // shared steps.
+    ctx.make_env(crate::sim::PlatformSpec::FLAT)?;
+    let learners = ctx.config.train.methods.iter().any(|m| {
+        m.parse::<crate::train::Method>()
+            .is_ok_and(crate::train::Method::is_ddpg)
+    });
+    super::check_memory(
+        &ctx.config,
+        match learners {
+            true => super::Networks::Agents(
+                (0..ctx.config.train.trials)
+                    .filter(|&k| args.shard.is_none_or(|s| s.owns(k)))
+                    .count(),
+            ),
+            false => super::Networks::Actor,
+        },
+    )?;
+    if args.shard.is_some() {
+        shared_steps_done(ctx, steps)?;
     }
+    ctx.begin_writing(&ctx.run_dir)?;
+    crate::artifact::write_bytes_atomic(
+        &ctx.path(crate::artifact::CONFIG_FILE),
+        ctx.config.to_toml().as_bytes(),
+    )?;
+    match args.shard {
+        Some(shard) => run_shard(ctx, steps, shard),
+        None => run_all(ctx, steps, args.force),
+    }
+}
+
+/// A shard runs none of the shared steps: each must be up to date.
+fn shared_steps_done(ctx: &Ctx, steps: &[PlannedStep]) -> anyhow::Result<()> {
+    let mut done = pipeline::Digests::new();
+    for step in steps.iter().filter(|s| !s.step.is_sharded()) {
+        match step.check(&ctx.run_dir, &done) {
+            Ok(stamp) => {
+                done.insert(step.name(), stamp.digest());
+            }
+            Err(why) => {
+                return Err(usage(format!(
+                    "run --shard: step {} is not up to date ({why}); the shared steps run \
+                     once, before the shards: `naohrl run --until pretrain` with the same \
+                     config",
+                    step.name()
+                )))
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The steps in order, each skipped when up to date (unless `force`), then `report.md`.
 fn run_all(ctx: &Ctx, steps: &[PlannedStep], force: bool) -> anyhow::Result<()> {
     let mut timings: Vec<StepTiming> = Vec::new();
+    let mut done = pipeline::Digests::new();
     for step in steps {
         let name = step.name();
-        if let Some(stamp) = step.up_to_date(&ctx.run_dir).filter(|_| !force) {
-            ctx.log(format!("run: {name} is up to date, skipped"));
-            timings.push(StepTiming {
-                step: name,
-                wall_time_s: stamp.wall_time_s,
-                skipped: true,
-            });
-            continue;
+        match step.check(&ctx.run_dir, &done) {
+            Ok(stamp) if !force => {
+                ctx.log(format!("run: {name} is up to date, skipped"));
+                done.insert(name.clone(), stamp.digest());
+                timings.push(StepTiming {
+                    step: name,
+                    wall_time_s: stamp.wall_time_s,
+                    skipped: true,
+                });
+                continue;
+            }
+            Ok(_) | Err(Stale::NoStamp) => {}
+            Err(why) => ctx.log(format!("run: {name} is out of date: {why}")),
         }
         ctx.log(format!("run: {name} ..."));
         let started = Instant::now();
         run_step(ctx, step.step, &[]).with_context(|| format!("step {name} of naohrl run"))?;
         let wall_time_s = started.elapsed().as_secs_f64();
-        crate::stamp::write_stamp(&ctx.run_dir, &step.stamp(wall_time_s))?;
+        let stamp = step.stamp(&ctx.run_dir, &done, wall_time_s)?;
+        crate::stamp::write_stamp(&ctx.run_dir, &stamp)?;
+        done.insert(name.clone(), stamp.digest());
         timings.push(StepTiming {
             step: name,
             wall_time_s,
@@ -163,18 +216,15 @@ fn run_shard(
     shard: crate::shard::ShardSpec,
 ) -> anyhow::Result<()> {
     let (mut shard_ran, mut robustness_waits) = (Vec::<String>::new(), false);
+    let mut done = pipeline::Digests::new();
     for step in steps {
         let name = step.name();
-        if step.up_to_date(&ctx.run_dir).is_some() {
+        if let Some(stamp) = step.up_to_date(&ctx.run_dir, &done) {
             ctx.log(format!("run: {name} is up to date, skipped"));
+            done.insert(name, stamp.digest());
             continue;
         }
-        if !step.step.is_sharded() {
-            return Err(usage(format!(
-                "run --shard: step {name} is not up to date; the shared steps run once, before \
-                 the shards: `naohrl run --until pretrain` with the same config"
-            )));
-        }
+        // The shared steps were checked up to date before anything was written.
         if step.step == Step::EvalRobustness && !shard_ran.is_empty() {
             robustness_waits = true; // it needs the merged training outputs
             break;

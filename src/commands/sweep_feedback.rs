@@ -107,6 +107,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
         .ok_or_else(|| UsageError::Invalid("the sweep grid is empty".into()))?
         .clone();
     let dir = ctx.path("feedback_sweep");
+    ctx.begin_writing(&ctx.run_dir)?;
     crate::artifact::ensure_dir(&dir)?;
     let csv = dir.join(format!("{stage}.csv"));
     write_csv(&csv, &rows)?;

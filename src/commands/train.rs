@@ -129,7 +129,15 @@ fn job<'a>(ctx: &'a Ctx, args: &Args) -> anyhow::Result<TrainJob<'a>> {
 
 pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     let job = job(ctx, args)?;
+    if job.method.is_ddpg() {
+        let agents = (0..job.trials)
+            .filter(|&k| job.shard.is_none_or(|s| s.owns(k)))
+            .count();
+        super::check_memory(&ctx.config, super::Networks::Agents(agents))?;
+    }
     let planned = job.plan().map_err(train_error)?;
+    ctx.begin_writing(&ctx.run_dir)?;
+    planned.make_dirs()?;
     let shard_note = args.shard.map_or(String::new(), |s| {
         format!(", shard {s} ({} of the trials)", planned.plans().len())
     });
@@ -159,7 +167,7 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
             let mut v = serde_json::to_value(r).expect("record serialises");
             v["stage"] = job.stage.name().into();
             v["method"] = job.method.name().into();
-            println!("{v}");
+            ctx.print(v);
         }
     };
     let live = start_live_view(ctx, args)?;
@@ -183,13 +191,15 @@ pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     progress.finish("done");
     planned.write_trial_outputs(&outcomes)?;
     let records = JobRecords::of(&outcomes);
-    match args.shard {
+    let finished = match args.shard {
         Some(shard) => {
             let wall_time_s = started.elapsed().as_secs_f64();
             finish_shard(ctx, &job, &planned, shard, &records, wall_time_s)
         }
         None => finish(ctx, &job, &planned, &records),
-    }
+    };
+    ctx.step_written(crate::pipeline::Step::Train(job.stage))?;
+    finished
 }
 
 /// The live view `--live` asks for, with the topics it shows.

@@ -4,14 +4,62 @@
 //! Tensor names are documented where each type writes them ([`super::Mlp`]:
 //! `{prefix}layers.{i}.weight` (out × in) and `{prefix}layers.{i}.bias` (out)); scalars and
 //! layout go in the safetensors `__metadata__` string map.
+//!
+//! safetensors has no checksum of its own: every file written here carries one in its
+//! metadata ([`CHECKSUM_META`], SHA-256 over the tensors' names, dtypes, shapes and bytes
+//! and the other metadata), and a file whose content no longer matches it is refused, so
+//! a flipped bit in a policy or a checkpoint is never read as weights. Files without one
+//! (written before it) are read as they are.
 
 use std::collections::HashMap;
 use std::path::Path;
 
 use safetensors::tensor::SafeTensors;
+use sha2::{Digest, Sha256};
 
 use super::real::Real;
 use super::NnError;
+
+/// The metadata key of a file's checksum (module doc).
+pub const CHECKSUM_META: &str = "naohrl.sha256";
+
+fn dtype_name(dtype: safetensors::Dtype) -> &'static str {
+    match dtype {
+        safetensors::Dtype::F32 => "F32",
+        safetensors::Dtype::F64 => "F64",
+        _ => "other",
+    }
+}
+
+/// The checksum of `tensors` (name, dtype, shape, bytes; any order) and `metadata`
+/// (without [`CHECKSUM_META`]), as hex: every part length-prefixed, tensors by name.
+fn checksum<'b>(
+    tensors: impl Iterator<Item = (&'b str, safetensors::Dtype, &'b [usize], &'b [u8])>,
+    metadata: &HashMap<String, String>,
+) -> String {
+    let mut tensors: Vec<_> = tensors.collect();
+    tensors.sort_by_key(|t| t.0);
+    let mut hasher = Sha256::new();
+    let mut part = |bytes: &[u8]| {
+        hasher.update((bytes.len() as u64).to_le_bytes());
+        hasher.update(bytes);
+    };
+    for (name, dtype, shape, bytes) in tensors {
+        part(name.as_bytes());
+        part(dtype_name(dtype).as_bytes());
+        part(format!("{shape:?}").as_bytes());
+        part(bytes);
+    }
+    let sorted: std::collections::BTreeMap<&String, &String> = metadata
+        .iter()
+        .filter(|(k, _)| k.as_str() != CHECKSUM_META)
+        .collect();
+    for (key, value) in sorted {
+        part(key.as_bytes());
+        part(value.as_bytes());
+    }
+    crate::stamp::hex(&hasher.finalize())
+}
 
 /// Collects named tensors and metadata, then serialises them.
 #[derive(Debug, Default)]
@@ -79,7 +127,18 @@ impl TensorWriter {
             );
             offset += bytes.len();
         }
-        let metadata: std::collections::BTreeMap<&String, &String> = self.metadata.iter().collect();
+        let sum = checksum(
+            self.tensors
+                .iter()
+                .map(|(name, dtype, shape, bytes)| (name.as_str(), *dtype, &shape[..], &bytes[..])),
+            &self.metadata,
+        );
+        let mut metadata: std::collections::BTreeMap<&str, &str> = self
+            .metadata
+            .iter()
+            .map(|(k, v)| (k.as_str(), v.as_str()))
+            .collect();
+        metadata.insert(CHECKSUM_META, &sum);
         header.insert("__metadata__".into(), serde_json::json!(metadata));
         let mut header_bytes = serde_json::to_vec(&header)
             .map_err(|e| NnError::format("<in memory>", e.to_string()))?;
@@ -117,6 +176,22 @@ impl<'a> TensorReader<'a> {
         let (_, header) = SafeTensors::read_metadata(bytes).map_err(fail)?;
         let metadata = header.metadata().clone().unwrap_or_default();
         let tensors = SafeTensors::deserialize(bytes).map_err(fail)?;
+        if let Some(recorded) = metadata.get(CHECKSUM_META) {
+            let views = tensors.tensors();
+            let actual = checksum(
+                views
+                    .iter()
+                    .map(|(name, v)| (name.as_str(), v.dtype(), v.shape(), v.data())),
+                &metadata,
+            );
+            if &actual != recorded {
+                return Err(NnError::format(
+                    source,
+                    "its content does not match the checksum written with it (a flipped bit, \
+                     or a partial copy?): remake it",
+                ));
+            }
+        }
         Ok(TensorReader {
             tensors,
             metadata,

@@ -17,7 +17,7 @@
 use std::path::{Path, PathBuf};
 
 use super::report::StepTiming;
-use super::Step;
+use super::{Digests, Step};
 use crate::config::{Config, ConfigError};
 use crate::shard::{read_shard_set, ShardSet};
 use crate::task::Stage;
@@ -275,9 +275,9 @@ fn stamp_and_report(
     let config = Config::from_toml_str(&text, &config_path.display().to_string())
         .map_err(MergeError::RunConfig)?;
     let config = &config;
-    let mut stamped = Vec::new();
-    let steps = super::plan(config);
-    for step in &steps {
+    let (mut stamped, mut timings) = (Vec::new(), Vec::new());
+    let mut done = Digests::new();
+    for step in &super::plan(config) {
         let wall_time_s = match step.step {
             Step::Train(stage) => {
                 let mut total = Some(0.0);
@@ -314,22 +314,25 @@ fn stamp_and_report(
             }
             _ => None,
         };
-        let Some(wall_time_s) = wall_time_s else {
-            continue;
+        let (stamp, skipped) = match wall_time_s {
+            Some(wall_time_s) => {
+                let stamp = step.stamp(run_dir, &done, wall_time_s)?;
+                crate::stamp::write_stamp(run_dir, &stamp)?;
+                stamped.push(step.name());
+                (stamp, false)
+            }
+            None => match step.up_to_date(run_dir, &done) {
+                Some(stamp) => (stamp, true),
+                None => continue,
+            },
         };
-        crate::stamp::write_stamp(run_dir, &step.stamp(wall_time_s))?;
-        stamped.push(step.name());
+        done.insert(step.name(), stamp.digest());
+        timings.push(StepTiming {
+            step: step.name(),
+            wall_time_s: stamp.wall_time_s,
+            skipped,
+        });
     }
-    let timings: Vec<StepTiming> = steps
-        .iter()
-        .filter_map(|step| {
-            step.up_to_date(run_dir).map(|stamp| StepTiming {
-                step: step.name(),
-                wall_time_s: stamp.wall_time_s,
-                skipped: !stamped.contains(&step.name()),
-            })
-        })
-        .collect();
     super::report::write_report(run_dir, config, &timings)?;
     Ok(stamped)
 }

@@ -9,6 +9,7 @@ pub mod effective;
 pub mod merge;
 pub mod report;
 
+use std::collections::BTreeMap;
 use std::fmt;
 use std::path::Path;
 
@@ -17,6 +18,7 @@ use serde::Serialize;
 use crate::artifact;
 use crate::config::Config;
 use crate::stamp::{hash_parts, Stamp};
+
 use crate::task::Stage;
 
 /// A step of the pipeline.
@@ -53,34 +55,142 @@ impl fmt::Display for Step {
     }
 }
 
-/// A step with its config hash and the outputs that must exist for it to count as done.
+/// A step with its config hash, what it reads and what it makes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlannedStep {
     pub step: Step,
     pub config_hash: String,
-    /// Paths relative to the run directory.
+    /// Paths relative to the run directory that must exist for it to count as done.
     pub outputs: Vec<String>,
+    /// Files and directories (relative) whose every file is a result of the step: their
+    /// content hashes go into its stamp ([`crate::stamp::hash_outputs`]).
+    pub results: Vec<String>,
+    /// The earlier steps whose outputs it reads.
+    pub upstream: Vec<Step>,
 }
+
+/// Why a step is not up to date.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Stale {
+    /// Never finished here (or its stamp is of an older naohrl).
+    NoStamp,
+    /// Made with another config.
+    Config,
+    /// Made from other outputs of an upstream step.
+    Upstream(Step),
+    /// A required output is missing.
+    Missing(String),
+    /// A result file was rewritten, added or removed since the step made it.
+    Changed(String),
+}
+
+impl fmt::Display for Stale {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Stale::NoStamp => f.write_str("not done yet"),
+            Stale::Config => f.write_str("the config changed"),
+            Stale::Upstream(step) => write!(f, "{step}'s outputs changed"),
+            Stale::Missing(path) => write!(f, "{path} is missing"),
+            Stale::Changed(path) => write!(f, "{path} changed since the step made it"),
+        }
+    }
+}
+
+/// The output digest of every step found up to date so far, by name (what the next
+/// steps' stamps record as their inputs).
+pub type Digests = BTreeMap<String, String>;
 
 impl PlannedStep {
     pub fn name(&self) -> String {
         self.step.name()
     }
 
-    /// Its stamp in `run_dir` if that records this hash and the outputs still exist.
-    pub fn up_to_date(&self, run_dir: &Path) -> Option<Stamp> {
-        crate::stamp::up_to_date(run_dir, &self.name(), &self.config_hash)
+    /// The digests of its upstream steps in `done` ("" for one not up to date).
+    pub fn inputs(&self, done: &Digests) -> BTreeMap<String, String> {
+        self.upstream
+            .iter()
+            .map(|s| {
+                let name = s.name();
+                let digest = done.get(&name).cloned().unwrap_or_default();
+                (name, digest)
+            })
+            .collect()
     }
 
-    /// The stamp of this step finished in `wall_time_s`.
-    pub fn stamp(&self, wall_time_s: f64) -> Stamp {
-        Stamp {
+    /// Its stamp in `run_dir` if that records this config hash and the upstream digests of
+    /// `done`, the required outputs exist, and every result file is as the step made it.
+    pub fn check(&self, run_dir: &Path, done: &Digests) -> Result<Stamp, Stale> {
+        let stamp = crate::stamp::read_stamp(run_dir, &self.name()).ok_or(Stale::NoStamp)?;
+        if stamp.config_hash != self.config_hash {
+            return Err(Stale::Config);
+        }
+        let inputs = self.inputs(done);
+        if let Some(step) = self
+            .upstream
+            .iter()
+            .find(|s| stamp.inputs.get(&s.name()) != inputs.get(&s.name()))
+        {
+            return Err(Stale::Upstream(*step));
+        }
+        if let Some(missing) = self.outputs.iter().find(|o| !run_dir.join(o).exists()) {
+            return Err(Stale::Missing(missing.clone()));
+        }
+        let now = crate::stamp::hash_outputs(run_dir, &self.results)
+            .map_err(|e| Stale::Changed(e.to_string()))?;
+        if let Some(path) = now
+            .iter()
+            .find(|(path, hash)| stamp.outputs.get(*path) != Some(*hash))
+            .map(|(path, _)| path)
+            .or_else(|| stamp.outputs.keys().find(|p| !now.contains_key(*p)))
+        {
+            return Err(Stale::Changed(path.clone()));
+        }
+        Ok(stamp)
+    }
+
+    /// [`PlannedStep::check`], as an option.
+    pub fn up_to_date(&self, run_dir: &Path, done: &Digests) -> Option<Stamp> {
+        self.check(run_dir, done).ok()
+    }
+
+    /// The stamp of this step finished in `wall_time_s`, from its results as they are now
+    /// and the upstream digests of `done`.
+    pub fn stamp(
+        &self,
+        run_dir: &Path,
+        done: &Digests,
+        wall_time_s: f64,
+    ) -> Result<Stamp, crate::artifact::ArtifactError> {
+        Ok(Stamp {
             step: self.name(),
             config_hash: self.config_hash.clone(),
-            outputs: self.outputs.clone(),
+            inputs: self.inputs(done),
+            outputs: crate::stamp::hash_outputs(run_dir, &self.results)?,
             wall_time_s,
-        }
+        })
     }
+}
+
+/// Each step's stamp if it is up to date, in order (each judged on the digests of the
+/// steps before it).
+pub fn status(run_dir: &Path, steps: &[PlannedStep]) -> Vec<Option<Stamp>> {
+    let mut done = Digests::new();
+    steps
+        .iter()
+        .map(|step| {
+            let stamp = step.up_to_date(run_dir, &done);
+            if let Some(s) = &stamp {
+                done.insert(step.name(), s.digest());
+            }
+            stamp
+        })
+        .collect()
+}
+
+/// Removes the stamp of `step` in `run_dir`: a command is about to rewrite its outputs
+/// (so a killed or differently configured command never leaves it looking done).
+pub fn invalidate(run_dir: &Path, step: Step) -> Result<(), crate::artifact::ArtifactError> {
+    crate::stamp::remove_stamp(run_dir, &step.name())
 }
 
 fn toml_of<T: Serialize>(value: &T) -> String {
@@ -109,18 +219,28 @@ pub fn plan(config: &Config) -> Vec<PlannedStep> {
             step: Step::Collect,
             config_hash: collect_hash,
             outputs: vec![artifact::DATASET_FILE.into()],
+            results: vec![artifact::DATASET_FILE.into()],
+            upstream: vec![],
         },
         PlannedStep {
             step: Step::FitHgp,
             config_hash: fit_hash,
             outputs: vec![artifact::ACTION_TABLE_FILE.into()],
+            results: vec![artifact::HGP_DIR.into()],
+            upstream: vec![Step::Collect],
         },
         PlannedStep {
             step: Step::Pretrain,
             config_hash: pretrain_hash.clone(),
             outputs: vec![artifact::PRETRAINED_ACTOR_FILE.into()],
+            results: vec![
+                artifact::PRETRAINED_ACTOR_FILE.into(),
+                artifact::PRETRAIN_DIR.into(),
+            ],
+            upstream: vec![Step::Collect, Step::FitHgp],
         },
     ];
+    let shared = vec![Step::Collect, Step::FitHgp, Step::Pretrain];
     let mut train_hashes = Vec::new();
     for &stage in &config.run.stages {
         let hash = hash_parts(&[
@@ -139,15 +259,21 @@ pub fn plan(config: &Config) -> Vec<PlannedStep> {
                 artifact::TRAIN_DIR,
                 artifact::TABLE1_CSV
             )],
+            results: vec![format!("{}/{stage}", artifact::TRAIN_DIR)],
+            upstream: shared.clone(),
         });
     }
     if config.run.robustness {
         let mut parts = vec!["eval-robustness".to_string(), toml_of(&config.robustness)];
         parts.extend(train_hashes);
+        let mut upstream = shared;
+        upstream.extend(config.run.stages.iter().map(|&s| Step::Train(s)));
         steps.push(PlannedStep {
             step: Step::EvalRobustness,
             config_hash: hash_parts(&parts),
             outputs: vec![artifact::ROBUSTNESS_DIR.into()],
+            results: vec![artifact::ROBUSTNESS_DIR.into()],
+            upstream,
         });
     }
     steps

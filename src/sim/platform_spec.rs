@@ -136,6 +136,14 @@ fn parse_number(text: &str, what: &str) -> Result<f64, String> {
     Ok(value)
 }
 
+/// The fastest platform oscillation (Hz): 10 physics steps per period at the slowest
+/// physics rate (`sim.physics_hz` ≥ 50), so the motion is resolved rather than aliased (at
+/// 100 Hz physics, 1000 Hz samples as a platform that barely moves); the paper's go to
+/// 0.25 Hz.
+pub const MAX_FREQUENCY_HZ: f64 = 5.0;
+/// The largest tilt (degrees, exclusive): beyond it the platform is a wall.
+pub const MAX_TILT_DEG: f64 = 90.0;
+
 fn parse_sine(text: &str) -> Result<AxisMotion, String> {
     let (amplitude, frequency) = text
         .split_once('@')
@@ -144,6 +152,18 @@ fn parse_sine(text: &str) -> Result<AxisMotion, String> {
     let frequency_hz = parse_number(frequency, "frequency")?;
     if frequency_hz < 0.0 {
         return Err(format!("frequency {frequency_hz} Hz is negative"));
+    }
+    if frequency_hz > MAX_FREQUENCY_HZ {
+        return Err(format!(
+            "frequency {frequency_hz} Hz is above {MAX_FREQUENCY_HZ} Hz: the physics (at \
+             least 50 Hz) would sample it in fewer than 10 steps per period and alias it to \
+             a slower motion (the paper's platforms go to 0.25 Hz)"
+        ));
+    }
+    if amplitude_deg.abs() >= MAX_TILT_DEG {
+        return Err(format!(
+            "amplitude {amplitude_deg} degrees: the tilt must stay below {MAX_TILT_DEG} degrees"
+        ));
     }
     Ok(AxisMotion::Sine {
         amplitude_deg,
@@ -189,8 +209,8 @@ impl FromStr for PlatformSpec {
             }
             other => return Err(fail(format!("unknown kind {other:?}"))),
         }
-        if out.max_abs_deg() >= 90.0 {
-            return Err(fail("tilt must stay below 90 degrees".into()));
+        if out.max_abs_deg() >= MAX_TILT_DEG {
+            return Err(fail(format!("tilt must stay below {MAX_TILT_DEG} degrees")));
         }
         Ok(out)
     }
@@ -287,5 +307,25 @@ mod tests {
         ] {
             assert!(bad.parse::<PlatformSpec>().is_err(), "{bad:?} accepted");
         }
+    }
+
+    /// `@1e308` used to pass and fail later ("step called after the episode ended"), and
+    /// `@1000` to alias to a platform that barely moves at 100 Hz physics (#28).
+    #[test]
+    fn a_platform_too_fast_to_simulate_is_refused_with_the_reason() {
+        for bad in [
+            "sine-pitch:7@1e308",
+            "sine-pitch:7@1000",
+            "sine-both:7@0.1,5@6",
+        ] {
+            let e = bad.parse::<PlatformSpec>().unwrap_err().to_string();
+            assert!(
+                e.contains("above 5 Hz") && e.contains("alias"),
+                "{bad}: {e}"
+            );
+        }
+        let e = "sine-roll:95@0.1".parse::<PlatformSpec>().unwrap_err();
+        assert!(e.to_string().contains("below 90 degrees"), "{e}");
+        assert!("sine-pitch:7@5".parse::<PlatformSpec>().is_ok());
     }
 }

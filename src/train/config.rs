@@ -107,9 +107,22 @@ impl TrainConfig {
                 return Err(ConfigError::invalid(key, "must be at least 1"));
             }
         }
-        for m in &self.methods {
+        if self.methods.is_empty() {
+            return Err(ConfigError::invalid(
+                "train.methods",
+                "is empty: `naohrl run` would train nothing and evaluate the policies of an \
+                 earlier config; list at least one of hrl, model-based, ddpg, feedback, nominal",
+            ));
+        }
+        for (i, m) in self.methods.iter().enumerate() {
             m.parse::<Method>()
                 .map_err(|e| ConfigError::invalid("train.methods", e.to_string()))?;
+            if self.methods[..i].contains(m) {
+                return Err(ConfigError::invalid(
+                    "train.methods",
+                    format!("lists {m:?} twice (it would be trained twice): list it once"),
+                ));
+            }
         }
         LearnerInputs::new(&self.observation_extras)
             .map_err(|e| ConfigError::invalid("train.observation_extras", e))?;

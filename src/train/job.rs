@@ -101,7 +101,7 @@ impl<'a> TrainJob<'a> {
     }
 
     /// Checks everything the trials need before any work starts (inputs, a first
-    /// controller), makes the checkpoint directory and plans this job's trials.
+    /// controller) and plans this job's trials; writes nothing.
     pub fn plan(&'a self) -> Result<PlannedJob<'a>, TrainError> {
         let controllers = TrialControllers::new(self)?;
         if self.method == Method::ModelBased {
@@ -109,9 +109,8 @@ impl<'a> TrainJob<'a> {
         }
         controllers.controller(0)?; // fails early on a bad setup
         let out = self.method_dir();
-        crate::artifact::ensure_dir(&out.join(CHECKPOINT_DIR))?;
         let max_steps = self.train.step_cap();
-        let fingerprint = self.fingerprint(max_steps);
+        let fingerprint = self.fingerprint(max_steps)?;
         let plans = (0..self.trials)
             .filter(|&k| self.shard.is_none_or(|s| s.owns(k)))
             .map(|k| TrialPlan {
@@ -134,31 +133,48 @@ impl<'a> TrainJob<'a> {
         })
     }
 
-    /// A hash of everything a trial's results depend on (so `--resume` refuses a
-    /// checkpoint of another config).
-    fn fingerprint(&self, max_steps: usize) -> String {
+    /// Everything a trial's results depend on, by config key (so `--resume` refuses a
+    /// checkpoint of another config and names the key): the sections and keys it reads,
+    /// its episode count, and for `model-based` the content of `hgp/`, which it is rebuilt
+    /// from on resume.
+    fn fingerprint(&self, max_steps: usize) -> Result<Fingerprint, TrainError> {
         let t = self.train;
-        let mut text = serde_json::json!({
-            "stage": self.stage.name(), "method": self.method.name(), "seed": self.seed,
-            "platform": self.platform.to_string(), "sim": self.env.sim, "gait": self.env.gait,
-            "task": self.env.task, "ddpg": self.ddpg, "max_steps": max_steps,
-            "cop_samples": t.cop_samples_per_foot, "hrl_random_steps": t.hrl_random_steps,
-            "hrl_prefill_replay": t.hrl_prefill_replay,
-            "feedback": self.feedback, "eval_every": t.eval_every,
-            "eval_episodes": t.eval_episodes,
+        let mut keys = serde_json::json!({
+            "seed": self.seed,
+            "stage": self.stage.name(),
+            "method": self.method.name(),
+            format!("stages.{}", self.stage): self.platform.to_string(),
+            format!("train.episodes_{} (or --episodes)", self.stage): self.episodes,
+            "train.max_steps_per_episode": max_steps,
+            "train.cop_samples_per_foot": t.cop_samples_per_foot,
+            "train.hrl_random_steps": t.hrl_random_steps,
+            "train.hrl_prefill_replay": t.hrl_prefill_replay,
+            "train.hrl_offline_updates": t.hrl_offline_updates,
+            "train.eval_every": t.eval_every,
+            "train.eval_episodes": t.eval_episodes,
+            "train.observation_extras": t.learner_inputs().to_meta(),
+            "train.residual_on_feedback": t.residual_on_feedback,
+            "sim": self.env.sim, "gait": self.env.gait, "task": self.env.task,
+            "ddpg": self.ddpg, "feedback": self.feedback,
         });
-        // Only when set, so that the fingerprints of configs without extras stay as they were.
-        if !t.observation_extras.is_empty() {
-            text["observation_extras"] = t.learner_inputs().to_meta().into();
+        if self.method == Method::ModelBased {
+            let files = crate::stamp::hash_outputs(self.run_dir, &[HGP_DIR.to_string()])?;
+            keys["hgp/ (the model of `naohrl fit-hgp`)"] = crate::stamp::digest(&files).into();
         }
-        if t.residual_on_feedback {
-            text["residual_on_feedback"] = true.into();
-        }
-        if t.hrl_offline_updates > 0 {
-            text["hrl_offline_updates"] = t.hrl_offline_updates.into();
-        }
-        crate::stamp::hash_parts(&[text.to_string()])
+        let keys = keys.to_string();
+        Ok(Fingerprint {
+            hash: crate::stamp::hash_parts(std::slice::from_ref(&keys)),
+            keys,
+        })
     }
+}
+
+/// What a trial's results depend on ([`TrainJob::fingerprint`]): the keys as a JSON object
+/// and their hash. A checkpoint records both.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fingerprint {
+    pub hash: String,
+    pub keys: String,
 }
 
 /// A checked job with its trials planned.
@@ -169,6 +185,13 @@ pub struct PlannedJob<'a> {
 }
 
 impl PlannedJob<'_> {
+    /// Makes the method's checkpoint directory (so an output that cannot be written fails
+    /// before the trials run).
+    pub fn make_dirs(&self) -> Result<(), TrainError> {
+        crate::artifact::ensure_dir(&self.job.method_dir().join(CHECKPOINT_DIR))?;
+        Ok(())
+    }
+
     /// This job's trials (a shard's share of them).
     pub fn plans(&self) -> &[TrialPlan] {
         &self.plans
@@ -184,6 +207,7 @@ impl PlannedJob<'_> {
         on_episode: &(dyn Fn(&EpisodeRecord) + Sync),
         watch: Option<TrialZeroWatch<'_>>,
     ) -> Result<Vec<TrialOutcome>, TrainError> {
+        self.make_dirs()?;
         let on_episode = |r: &EpisodeRecord| {
             on_episode(r);
             progress.advance(1, || format!("trial {} episode {}", r.trial, r.episode + 1));

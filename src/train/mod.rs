@@ -73,7 +73,7 @@ use std::str::FromStr;
 use crate::task::{Stage, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
 
 pub use config::TrainConfig;
-pub use job::{JobRecords, PlannedJob, ShardConfig, TrainJob, TrialZeroWatch};
+pub use job::{Fingerprint, JobRecords, PlannedJob, ShardConfig, TrainJob, TrialZeroWatch};
 
 /// Errors of the on-line stage (the command maps the user's, [`TrainError::is_usage`], to
 /// exit status 2).

@@ -209,7 +209,7 @@ pub struct TrialPlan {
     pub checkpoint_interval: usize,
     pub checkpoint_path: PathBuf,
     /// Identifies the config; a checkpoint with another one is refused on resume.
-    pub fingerprint: String,
+    pub fingerprint: super::Fingerprint,
     /// CoP samples kept per foot and episode.
     pub cop_samples_per_foot: usize,
     /// Greedy evaluations.
@@ -472,7 +472,8 @@ pub fn write_checkpoint(
         agent.write_into(&mut w);
     }
     w.put_meta("train.format", TRIAL_CHECKPOINT_FORMAT);
-    w.put_meta("train.fingerprint", plan.fingerprint.clone());
+    w.put_meta("train.fingerprint", plan.fingerprint.hash.clone());
+    w.put_meta("train.fingerprint_keys", plan.fingerprint.keys.clone());
     w.put_meta("train.trial", plan.trial.to_string());
     w.put_meta("train.episodes_done", state.episodes_done().to_string());
     w.put_meta("train.has_agent", agent.is_some().to_string());
@@ -491,8 +492,86 @@ pub fn write_checkpoint(
     Ok(())
 }
 
-/// Reads a trial checkpoint written for `plan` (same trial and config fingerprint).
+/// What to do about a checkpoint `--resume` cannot use.
+const START_OVER: &str = "rerun without --resume to start the trial over";
+
+/// Reads a trial checkpoint written for `plan` (same trial and config fingerprint). A
+/// checkpoint of another config is refused naming the keys that differ and both values;
+/// one that does not read (truncated, corrupt) says how to go on.
 pub fn read_checkpoint(
+    path: &Path,
+    plan: &TrialPlan,
+) -> Result<(TrialState, Option<Ddpg>), TrainError> {
+    read_checkpoint_as_is(path, plan).map_err(|e| match e {
+        TrainError::Checkpoint { path, message } if !message.contains("--resume") => {
+            TrainError::Checkpoint {
+                path,
+                message: format!("{message}: delete it, or {START_OVER}"),
+            }
+        }
+        e @ TrainError::Checkpoint { .. } => e,
+        other => TrainError::Checkpoint {
+            path: path.display().to_string(),
+            message: format!(
+                "unreadable ({}): it is truncated or corrupt; delete it, or {START_OVER}",
+                strip_path(&other.to_string(), path)
+            ),
+        },
+    })
+}
+
+/// `message` without a leading `<path>: `.
+fn strip_path(message: &str, path: &Path) -> String {
+    let prefix = format!("{}: ", path.display());
+    message.strip_prefix(&prefix).unwrap_or(message).to_string()
+}
+
+/// The keys whose values differ between two fingerprints' key objects, one level into
+/// the sections: `key: the checkpoint's value, this run's value`.
+pub fn fingerprint_differences(recorded: &str, current: &str) -> Vec<(String, String, String)> {
+    fn walk(
+        prefix: &str,
+        a: &serde_json::Value,
+        b: &serde_json::Value,
+        out: &mut Vec<(String, String, String)>,
+    ) {
+        match (a, b) {
+            (serde_json::Value::Object(a), serde_json::Value::Object(b)) => {
+                let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+                keys.sort();
+                keys.dedup();
+                let null = serde_json::Value::Null;
+                for k in keys {
+                    let name = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    walk(
+                        &name,
+                        a.get(k).unwrap_or(&null),
+                        b.get(k).unwrap_or(&null),
+                        out,
+                    );
+                }
+            }
+            (a, b) if a != b => {
+                let show = |v: &serde_json::Value| match v {
+                    serde_json::Value::Null => "(not recorded)".to_string(),
+                    v => v.to_string(),
+                };
+                out.push((prefix.to_string(), show(a), show(b)));
+            }
+            _ => {}
+        }
+    }
+    let parse = |t: &str| serde_json::from_str::<serde_json::Value>(t).unwrap_or_default();
+    let mut out = Vec::new();
+    walk("", &parse(recorded), &parse(current), &mut out);
+    out
+}
+
+fn read_checkpoint_as_is(
     path: &Path,
     plan: &TrialPlan,
 ) -> Result<(TrialState, Option<Ddpg>), TrainError> {
@@ -504,14 +583,28 @@ pub fn read_checkpoint(
     let bytes = crate::artifact::read_bytes(path)?;
     let r = TensorReader::parse(&bytes, &source)?;
     if r.meta_opt("train.format") != Some(TRIAL_CHECKPOINT_FORMAT) {
-        return Err(fail("not a naohrl train checkpoint".into()));
+        return Err(fail(format!(
+            "not a naohrl train checkpoint of this version: {START_OVER}"
+        )));
     }
-    if r.meta("train.fingerprint")? != plan.fingerprint {
-        return Err(fail(
-            "written with another config, method or stage: rerun without --resume to start \
-             over"
-                .into(),
-        ));
+    if r.meta("train.fingerprint")? != plan.fingerprint.hash {
+        let differences = r
+            .meta_opt("train.fingerprint_keys")
+            .map(|recorded| fingerprint_differences(recorded, &plan.fingerprint.keys))
+            .unwrap_or_default();
+        let what = if differences.is_empty() {
+            "another config, method or stage".to_string()
+        } else {
+            differences
+                .iter()
+                .take(3)
+                .map(|(key, was, now)| format!("{key} = {was} (this run: {now})"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        return Err(fail(format!(
+            "written with {what}: resume with the checkpoint's values, or {START_OVER}"
+        )));
     }
     let trial: usize = r.meta_parse("train.trial")?;
     if trial != plan.trial {
