@@ -188,7 +188,7 @@ impl<'a> TensorReader<'a> {
                 return Err(NnError::format(
                     source,
                     "its content does not match the checksum written with it (a flipped bit, \
-                     or a partial copy?): remake it",
+                     or a partial copy?)",
                 ));
             }
         }
@@ -276,5 +276,56 @@ impl<'a> TensorReader<'a> {
         serde_json::from_str(raw).map_err(|e| {
             NnError::format(&self.source, format!("metadata {key:?} is malformed: {e}"))
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn file() -> Vec<u8> {
+        let mut w = TensorWriter::new();
+        w.put("a", &[2, 2], &[1.0f32, 2.0, 3.0, 4.0]);
+        w.put("b", &[3], &[0.5f64, -0.5, 1.5]);
+        w.put_meta("kind", "test");
+        w.to_bytes().unwrap()
+    }
+
+    /// safetensors has no checksum: a flipped bit used to be read as a weight (#28).
+    #[test]
+    fn a_flipped_bit_anywhere_is_refused_and_an_intact_file_reads() {
+        let bytes = file();
+        let r = TensorReader::parse(&bytes, "ok").unwrap();
+        assert_eq!(r.get::<f32>("a", &[2, 2]).unwrap(), [1.0, 2.0, 3.0, 4.0]);
+        assert!(r.meta(CHECKSUM_META).is_ok());
+        let header = 8 + u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+        for i in [header, bytes.len() - 1] {
+            let mut flipped = bytes.clone();
+            flipped[i] ^= 0x04;
+            let e = TensorReader::parse(&flipped, "flipped").err().unwrap();
+            assert!(e.to_string().contains("checksum"), "byte {i}: {e}");
+        }
+        // A metadata value changed in the header (same length, still valid JSON).
+        let mut changed = bytes.clone();
+        let at = bytes.windows(6).position(|w| w == b"\"test\"").unwrap();
+        changed[at + 4] = b'T';
+        let e = TensorReader::parse(&changed, "meta").err().unwrap();
+        assert!(e.to_string().contains("checksum"), "{e}");
+    }
+
+    #[test]
+    fn a_file_without_a_checksum_still_reads() {
+        let tensors = vec![(
+            "a".to_string(),
+            safetensors::tensor::TensorView::new(
+                safetensors::Dtype::F32,
+                vec![1],
+                &[0, 0, 128, 63],
+            )
+            .unwrap(),
+        )];
+        let bytes = safetensors::serialize(tensors, None).unwrap();
+        let r = TensorReader::parse(&bytes, "old").unwrap();
+        assert_eq!(r.get::<f32>("a", &[1]).unwrap(), [1.0]);
     }
 }

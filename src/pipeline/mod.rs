@@ -304,6 +304,50 @@ mod tests {
         assert!(base.iter().zip(&reseeded).all(|(a, b)| a.1 != b.1));
     }
 
+    /// A stamp used to hash the config only, so a rewritten output looked done (#28).
+    #[test]
+    fn a_step_is_up_to_date_only_with_its_config_its_inputs_and_its_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = dir.path();
+        let steps = plan(&Config::load(None, &[]).unwrap());
+        let (collect, fit) = (&steps[0], &steps[1]);
+        assert_eq!(collect.check(run, &Digests::new()), Err(Stale::NoStamp));
+        std::fs::write(run.join(artifact::DATASET_FILE), b"data").unwrap();
+        let stamp = collect.stamp(run, &Digests::new(), 1.0).unwrap();
+        crate::stamp::write_stamp(run, &stamp).unwrap();
+        assert_eq!(collect.check(run, &Digests::new()), Ok(stamp.clone()));
+        std::fs::write(run.join(artifact::DATASET_FILE), b"other").unwrap();
+        assert_eq!(
+            collect.check(run, &Digests::new()),
+            Err(Stale::Changed(artifact::DATASET_FILE.into()))
+        );
+        std::fs::write(run.join(artifact::DATASET_FILE), b"data").unwrap();
+        let mut other = collect.clone();
+        other.config_hash = "another".into();
+        assert_eq!(other.check(run, &Digests::new()), Err(Stale::Config));
+
+        // fit-hgp, made from this dataset, then the dataset remade differently.
+        std::fs::create_dir_all(run.join(artifact::HGP_DIR)).unwrap();
+        std::fs::write(run.join(artifact::ACTION_TABLE_FILE), b"table").unwrap();
+        let done: Digests = [("collect".to_string(), stamp.digest())].into();
+        crate::stamp::write_stamp(run, &fit.stamp(run, &done, 1.0).unwrap()).unwrap();
+        assert!(fit.check(run, &done).is_ok());
+        let remade: Digests = [("collect".to_string(), "new".to_string())].into();
+        assert_eq!(fit.check(run, &remade), Err(Stale::Upstream(Step::Collect)));
+        std::fs::write(run.join("hgp/model.json"), b"{}").unwrap();
+        assert_eq!(
+            fit.check(run, &done),
+            Err(Stale::Changed("hgp/model.json".into()))
+        );
+        std::fs::remove_file(run.join(artifact::ACTION_TABLE_FILE)).unwrap();
+        assert_eq!(
+            fit.check(run, &done),
+            Err(Stale::Missing(artifact::ACTION_TABLE_FILE.into()))
+        );
+        let status = status(run, &steps);
+        assert!(status[0].is_some() && status[1].is_none());
+    }
+
     #[test]
     fn step_names_are_the_stamp_names() {
         let every_stage = ["run.stages=[\"uphill\", \"downhill\", \"rotating\"]".to_string()];

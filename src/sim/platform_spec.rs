@@ -155,14 +155,16 @@ fn parse_sine(text: &str) -> Result<AxisMotion, String> {
     }
     if frequency_hz > MAX_FREQUENCY_HZ {
         return Err(format!(
-            "frequency {frequency_hz} Hz is above {MAX_FREQUENCY_HZ} Hz: the physics (at \
+            "frequency {} Hz is above {MAX_FREQUENCY_HZ} Hz: the physics (at \
              least 50 Hz) would sample it in fewer than 10 steps per period and alias it to \
-             a slower motion (the paper's platforms go to 0.25 Hz)"
+             a slower motion (the paper's platforms go to 0.25 Hz)",
+            frequency.trim()
         ));
     }
     if amplitude_deg.abs() >= MAX_TILT_DEG {
         return Err(format!(
-            "amplitude {amplitude_deg} degrees: the tilt must stay below {MAX_TILT_DEG} degrees"
+            "amplitude {} degrees: the tilt must stay below {MAX_TILT_DEG} degrees",
+            amplitude.trim()
         ));
     }
     Ok(AxisMotion::Sine {
@@ -327,5 +329,7 @@ mod tests {
         let e = "sine-roll:95@0.1".parse::<PlatformSpec>().unwrap_err();
         assert!(e.to_string().contains("below 90 degrees"), "{e}");
         assert!("sine-pitch:7@5".parse::<PlatformSpec>().is_ok());
+        let e = "sine-pitch:7@1e308".parse::<PlatformSpec>().unwrap_err();
+        assert!(e.to_string().contains("frequency 1e308 Hz"), "{e}");
     }
 }

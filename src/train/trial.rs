@@ -520,10 +520,15 @@ pub fn read_checkpoint(
     })
 }
 
-/// `message` without a leading `<path>: `.
+/// `message` without a leading `<path>: ` (or `weight file <path>: `).
 fn strip_path(message: &str, path: &Path) -> String {
-    let prefix = format!("{}: ", path.display());
-    message.strip_prefix(&prefix).unwrap_or(message).to_string()
+    let path = format!("{}: ", path.display());
+    let weights = format!("weight file {path}");
+    message
+        .strip_prefix(&weights)
+        .or_else(|| message.strip_prefix(&path))
+        .unwrap_or(message)
+        .to_string()
 }
 
 /// The keys whose values differ between two fingerprints' key objects, one level into
