@@ -5,6 +5,7 @@ mod badinput;
 mod cli;
 mod collect;
 mod config;
+mod faults;
 mod hgp;
 mod nn;
 mod recording;

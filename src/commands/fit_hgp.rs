@@ -73,12 +73,21 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
             }
             .into())
         }
+        Some(p) if p.is_dir() => {
+            return Err(super::UsageError::Invalid(format!(
+                "--dataset {} is a directory, not a dataset: name the file (e.g. {})",
+                p.display(),
+                p.join(crate::artifact::DATASET_FILE).display()
+            ))
+            .into())
+        }
         Some(p) => p.clone(),
         None => ctx.require(crate::artifact::DATASET_FILE, "naohrl collect")?,
     };
     // An output directory that cannot be written fails before the fit, not after it.
     let dir = ctx.path(crate::artifact::HGP_DIR);
     crate::artifact::ensure_dir(if dir.exists() { &dir } else { &ctx.run_dir })?;
+    ctx.begin_writing(&ctx.run_dir)?;
     let start = Instant::now();
     let dataset = crate::dataset::read_dataset(&path)
         .with_context(|| format!("reading {}", path.display()))?;
@@ -132,6 +141,7 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
         .with_context(|| format!("writing {}", dir.display()))?;
     crate::hgp::gait_step_artifact::remove(&dir)
         .with_context(|| format!("writing {}", dir.display()))?;
+    ctx.step_written(crate::pipeline::Step::FitHgp)?;
     let wall_s = start.elapsed().as_secs_f64();
     for acc in &fit.holdout {
         ctx.emit(&json!({ "holdout": acc }), || {
@@ -237,6 +247,7 @@ fn fit_gait_step(
     crate::hgp::gait_step_artifact::save(dir, &fit, hgp, residual_actions)
         .and_then(|()| Ok(table.write_csv(&dir.join(artifact::TABLE_FILE))?))
         .with_context(|| format!("writing {}", dir.display()))?;
+    ctx.step_written(crate::pipeline::Step::FitHgp)?;
     let wall_s = start.elapsed().as_secs_f64();
     if let Some(a) = &fit.accuracy {
         ctx.emit(&json!({ "gait_step_accuracy": a }), || {

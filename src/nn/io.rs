@@ -4,14 +4,62 @@
 //! Tensor names are documented where each type writes them ([`super::Mlp`]:
 //! `{prefix}layers.{i}.weight` (out × in) and `{prefix}layers.{i}.bias` (out)); scalars and
 //! layout go in the safetensors `__metadata__` string map.
+//!
+//! safetensors has no checksum of its own: every file written here carries one in its
+//! metadata ([`CHECKSUM_META`], SHA-256 over the tensors' names, dtypes, shapes and bytes
+//! and the other metadata), and a file whose content no longer matches it is refused, so
+//! a flipped bit in a policy or a checkpoint is never read as weights. Files without one
+//! (written before it) are read as they are.
 
 use std::collections::HashMap;
 use std::path::Path;
 
 use safetensors::tensor::SafeTensors;
+use sha2::{Digest, Sha256};
 
 use super::real::Real;
 use super::NnError;
+
+/// The metadata key of a file's checksum (module doc).
+pub const CHECKSUM_META: &str = "naohrl.sha256";
+
+fn dtype_name(dtype: safetensors::Dtype) -> &'static str {
+    match dtype {
+        safetensors::Dtype::F32 => "F32",
+        safetensors::Dtype::F64 => "F64",
+        _ => "other",
+    }
+}
+
+/// The checksum of `tensors` (name, dtype, shape, bytes; any order) and `metadata`
+/// (without [`CHECKSUM_META`]), as hex: every part length-prefixed, tensors by name.
+fn checksum<'b>(
+    tensors: impl Iterator<Item = (&'b str, safetensors::Dtype, &'b [usize], &'b [u8])>,
+    metadata: &HashMap<String, String>,
+) -> String {
+    let mut tensors: Vec<_> = tensors.collect();
+    tensors.sort_by_key(|t| t.0);
+    let mut hasher = Sha256::new();
+    let mut part = |bytes: &[u8]| {
+        hasher.update((bytes.len() as u64).to_le_bytes());
+        hasher.update(bytes);
+    };
+    for (name, dtype, shape, bytes) in tensors {
+        part(name.as_bytes());
+        part(dtype_name(dtype).as_bytes());
+        part(format!("{shape:?}").as_bytes());
+        part(bytes);
+    }
+    let sorted: std::collections::BTreeMap<&String, &String> = metadata
+        .iter()
+        .filter(|(k, _)| k.as_str() != CHECKSUM_META)
+        .collect();
+    for (key, value) in sorted {
+        part(key.as_bytes());
+        part(value.as_bytes());
+    }
+    crate::stamp::hex(&hasher.finalize())
+}
 
 /// Collects named tensors and metadata, then serialises them.
 #[derive(Debug, Default)]
@@ -79,7 +127,18 @@ impl TensorWriter {
             );
             offset += bytes.len();
         }
-        let metadata: std::collections::BTreeMap<&String, &String> = self.metadata.iter().collect();
+        let sum = checksum(
+            self.tensors
+                .iter()
+                .map(|(name, dtype, shape, bytes)| (name.as_str(), *dtype, &shape[..], &bytes[..])),
+            &self.metadata,
+        );
+        let mut metadata: std::collections::BTreeMap<&str, &str> = self
+            .metadata
+            .iter()
+            .map(|(k, v)| (k.as_str(), v.as_str()))
+            .collect();
+        metadata.insert(CHECKSUM_META, &sum);
         header.insert("__metadata__".into(), serde_json::json!(metadata));
         let mut header_bytes = serde_json::to_vec(&header)
             .map_err(|e| NnError::format("<in memory>", e.to_string()))?;
@@ -117,6 +176,22 @@ impl<'a> TensorReader<'a> {
         let (_, header) = SafeTensors::read_metadata(bytes).map_err(fail)?;
         let metadata = header.metadata().clone().unwrap_or_default();
         let tensors = SafeTensors::deserialize(bytes).map_err(fail)?;
+        if let Some(recorded) = metadata.get(CHECKSUM_META) {
+            let views = tensors.tensors();
+            let actual = checksum(
+                views
+                    .iter()
+                    .map(|(name, v)| (name.as_str(), v.dtype(), v.shape(), v.data())),
+                &metadata,
+            );
+            if &actual != recorded {
+                return Err(NnError::format(
+                    source,
+                    "its content does not match the checksum written with it (a flipped bit, \
+                     or a partial copy?)",
+                ));
+            }
+        }
         Ok(TensorReader {
             tensors,
             metadata,
@@ -201,5 +276,56 @@ impl<'a> TensorReader<'a> {
         serde_json::from_str(raw).map_err(|e| {
             NnError::format(&self.source, format!("metadata {key:?} is malformed: {e}"))
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn file() -> Vec<u8> {
+        let mut w = TensorWriter::new();
+        w.put("a", &[2, 2], &[1.0f32, 2.0, 3.0, 4.0]);
+        w.put("b", &[3], &[0.5f64, -0.5, 1.5]);
+        w.put_meta("kind", "test");
+        w.to_bytes().unwrap()
+    }
+
+    /// safetensors has no checksum: a flipped bit used to be read as a weight (#28).
+    #[test]
+    fn a_flipped_bit_anywhere_is_refused_and_an_intact_file_reads() {
+        let bytes = file();
+        let r = TensorReader::parse(&bytes, "ok").unwrap();
+        assert_eq!(r.get::<f32>("a", &[2, 2]).unwrap(), [1.0, 2.0, 3.0, 4.0]);
+        assert!(r.meta(CHECKSUM_META).is_ok());
+        let header = 8 + u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+        for i in [header, bytes.len() - 1] {
+            let mut flipped = bytes.clone();
+            flipped[i] ^= 0x04;
+            let e = TensorReader::parse(&flipped, "flipped").err().unwrap();
+            assert!(e.to_string().contains("checksum"), "byte {i}: {e}");
+        }
+        // A metadata value changed in the header (same length, still valid JSON).
+        let mut changed = bytes.clone();
+        let at = bytes.windows(6).position(|w| w == b"\"test\"").unwrap();
+        changed[at + 4] = b'T';
+        let e = TensorReader::parse(&changed, "meta").err().unwrap();
+        assert!(e.to_string().contains("checksum"), "{e}");
+    }
+
+    #[test]
+    fn a_file_without_a_checksum_still_reads() {
+        let tensors = vec![(
+            "a".to_string(),
+            safetensors::tensor::TensorView::new(
+                safetensors::Dtype::F32,
+                vec![1],
+                &[0, 0, 128, 63],
+            )
+            .unwrap(),
+        )];
+        let bytes = safetensors::serialize(tensors, None).unwrap();
+        let r = TensorReader::parse(&bytes, "old").unwrap();
+        assert_eq!(r.get::<f32>("a", &[1]).unwrap(), [1.0]);
     }
 }
