@@ -267,7 +267,7 @@ where
     ME: std::error::Error,
 {
     collect_into(
-        make_env, root_seed, collect, baseline, meta, path, on_episode,
+        make_env, root_seed, collect, baselines, meta, path, on_episode,
     )
     .map_err(CollectError::plain)
 }
@@ -276,14 +276,14 @@ fn collect_into<E, F, ME>(
     make_env: F,
     root_seed: u64,
     collect: &CollectConfig,
-    baseline: Option<&FeedbackResidual>,
+    baselines: Option<&[FeedbackResidual]>,
     meta: &DatasetMeta,
     path: &Path,
     on_episode: &(dyn Fn(&EpisodeReport) + Sync),
 ) -> Result<CollectSummary, CollectError>
 where
     E: Env<Info = StepInfo> + Send,
-    F: Fn() -> Result<E, ME> + Sync,
+    F: Fn(usize) -> Result<E, ME> + Sync,
     ME: std::error::Error,
 {
     check(collect)?;

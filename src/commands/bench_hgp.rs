@@ -415,7 +415,142 @@ fn bench_full_search(ctx: &super::Ctx, b: &Setup) -> serde_json::Value {
     full_line
 }
 
+/// The gait-step planner of the run's model (`hgp.planner = "gait-step"`): a decision by
+/// the controller's coordinate descent against the exhaustive search over every level
+/// combination, on the held-back gait steps of the run's dataset, with the pool filled as
+/// a long trial fills it; and the on-line refits, amortised over the steps between them.
+fn bench_gait_step(ctx: &super::Ctx, dir: &std::path::Path) -> anyhow::Result<()> {
+    use crate::hgp::gait_step::{self, Search, MAX_EXHAUSTIVE};
+    use crate::hgp::gait_step_controller::GaitStepController;
+    let data_path = ctx.require(crate::artifact::DATASET_FILE, "naohrl collect")?;
+    let loaded = crate::hgp::gait_step_artifact::load(dir)
+        .with_context(|| format!("loading {}", dir.display()))?;
+    let config = loaded.config.clone();
+    let data = crate::dataset::read_transitions(&data_path)
+        .with_context(|| format!("reading {}", data_path.display()))?;
+    let groups = gait_step::action_groups(&data);
+    let offset = ctx.config.task.desired_cop_offset_m;
+    let steps = gait_step::extract_steps(&data, &groups, loaded.model.tilt_input, |foot| {
+        crate::task::target::desired_cop_m(foot, offset)
+    })
+    .with_context(|| format!("reading the gait steps of {}", data_path.display()))?;
+    anyhow::ensure!(
+        steps.len() >= 2 * STATES,
+        "{}: {} gait steps, the bench needs {}",
+        data_path.display(),
+        steps.len(),
+        2 * STATES
+    );
+    let online = config.max_online_points.min(steps.len() - STATES);
+    let mut controller = GaitStepController::new(loaded);
+    let pool = one_thread_pool()?;
+    pool.install(|| -> anyhow::Result<()> {
+        for s in &steps[..online] {
+            controller.add_walked_step(s.clone())?;
+        }
+        Ok(())
+    })?;
+    let mut refit_error = None;
+    let refit_s = pool.install(|| {
+        time_per_call(|| {
+            if let Err(e) = controller.refit() {
+                refit_error = Some(e);
+            }
+        })
+    });
+    if let Some(e) = refit_error {
+        return Err(e).context("refitting the gait-step model");
+    }
+    let hyper_s = pool.install(|| -> anyhow::Result<f64> {
+        let watch = super::bench::Stopwatch::start();
+        controller.clone().refit_hyperparameters()?;
+        Ok(watch.cpu_or_wall_s())
+    })?;
+    let model = controller.model();
+    let probe = &steps[steps.len() - STATES..];
+    let decide_all = |search: Search| -> Vec<gait_step::Decision> {
+        probe
+            .iter()
+            .map(|s| model.decide(s.prev_error_m, s.context, &s.prev_offset_rad, search))
+            .collect()
+    };
+    let descent = Search::CoordinateDescent {
+        sweeps: config.search_sweeps,
+        max_change_rad: config.max_offset_change_rad,
+    };
+    let descent_s = pool.install(|| {
+        time_per_call(|| {
+            std::hint::black_box(decide_all(descent));
+        })
+    }) / STATES as f64;
+    let chosen = decide_all(descent);
+    let evaluations = chosen.iter().map(|d| d.evaluations).sum::<usize>() / STATES;
+    let combinations = model.grid.levels.pow(model.groups_len() as u32);
+    let exhaustive = (combinations <= MAX_EXHAUSTIVE).then(|| {
+        let s = pool.install(|| {
+            time_per_call(|| {
+                std::hint::black_box(decide_all(Search::Exhaustive));
+            })
+        }) / STATES as f64;
+        // The search's own quality: descent without the step bound against every combination.
+        let unbounded = decide_all(Search::CoordinateDescent {
+            sweeps: config.search_sweeps,
+            max_change_rad: 0.0,
+        });
+        let best = decide_all(Search::Exhaustive);
+        let gap = unbounded
+            .iter()
+            .zip(&best)
+            .map(|(c, b)| c.expected_cost - b.expected_cost)
+            .fold(0.0, f64::max);
+        (s, gap)
+    });
+    let amortised_s = descent_s + refit_s / config.refit_every.max(1) as f64;
+    let line = json!({
+        "bench": "hgp_gait_step", "design_points": controller.model().layer2_x.nrows(),
+        "online_points": online, "decision_ms": descent_s * 1e3,
+        "evaluations_per_decision": evaluations,
+        "exhaustive_ms": exhaustive.map(|e| e.0 * 1e3), "exhaustive_combinations": combinations,
+        "largest_cost_gap_unbounded_descent_to_exhaustive": exhaustive.map(|e| e.1),
+        "refit_ms": refit_s * 1e3, "refit_every_steps": config.refit_every,
+        "hyper_refit_ms": hyper_s * 1e3, "decision_with_refits_ms": amortised_s * 1e3,
+    });
+    ctx.emit(&line, || {
+        let mut text = format!(
+            "gait-step decision (coordinate descent, {evaluations} candidates, {} design \
+             points): {:.3} ms",
+            controller.model().layer2_x.nrows(),
+            descent_s * 1e3
+        );
+        if let Some((s, gap)) = exhaustive {
+            text.push_str(&format!(
+                "; exhaustive ({combinations} candidates) {:.3} ms: {:.1}x; largest cost gap \
+                 {gap:.4}",
+                s * 1e3,
+                s / descent_s
+            ));
+        }
+        text.push_str(&format!(
+            "\nrefit {:.2} ms every {} gait steps: {:.3} ms a decision with its share; \
+             hyperparameter refit {:.0} ms every {} episodes",
+            refit_s * 1e3,
+            config.refit_every,
+            amortised_s * 1e3,
+            hyper_s * 1e3,
+            config.refit_every_episodes
+        ));
+        text
+    });
+    Ok(())
+}
+
 pub fn execute(ctx: &super::Ctx, run_model: bool) -> anyhow::Result<()> {
+    if run_model {
+        let dir = ctx.require(crate::artifact::HGP_DIR, "naohrl fit-hgp")?;
+        if crate::hgp::gait_step_artifact::is_gait_step(&dir) {
+            return bench_gait_step(ctx, &dir);
+        }
+    }
     let bench = if run_model {
         setup_from_run(ctx)?
     } else {

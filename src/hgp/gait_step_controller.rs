@@ -156,7 +156,7 @@ impl GaitStepController {
                         [0.0; 2]
                     };
                     if learning && done.counted >= MIN_COUNTED_STEPS {
-                        self.add(GaitStep {
+                        self.add_walked_step(GaitStep {
                             prev_error_m: done.prev_error_m,
                             context: StepContext::new(done.side, done.tilt_rad),
                             prev_offset_rad: done.prev_offset_rad,
@@ -226,7 +226,8 @@ impl GaitStepController {
         self.refit()
     }
 
-    fn add(&mut self, step: GaitStep) -> Result<(), HgpError> {
+    /// Adds a walked gait step to the pool (refits on schedule), as a learning episode does.
+    pub fn add_walked_step(&mut self, step: GaitStep) -> Result<(), HgpError> {
         self.online.insert(OnlinePoint {
             x: step.input(),
             dcop: step.error_m,
