@@ -662,6 +662,7 @@ mod tests {
             [
                 "hgp.window_steps=25".into(),
                 format!("collect.action_hold_steps={k}"),
+                "collect.hold_per_gait_step=false".into(),
             ]
         };
         assert!(Config::load(None, &held("50")).is_ok());

@@ -88,7 +88,11 @@ impl CollectStages {
 
     /// The names joined by `+` (`uphill+downhill`), as the dataset's metadata records them.
     pub fn name(&self) -> String {
-        self.0.iter().map(|s| s.name()).collect::<Vec<_>>().join("+")
+        self.0
+            .iter()
+            .map(|s| s.name())
+            .collect::<Vec<_>>()
+            .join("+")
     }
 }
 

@@ -38,7 +38,12 @@ pub fn execute(ctx: &super::Ctx, args: &Args) -> anyhow::Result<()> {
     }
     config.collect.validate()?;
     let c = &config.collect;
-    let platforms: Vec<_> = c.stage.0.iter().map(|&s| config.stages.platform(s)).collect();
+    let platforms: Vec<_> = c
+        .stage
+        .0
+        .iter()
+        .map(|&s| config.stages.platform(s))
+        .collect();
     let platform = platforms
         .iter()
         .map(|p| p.to_string())

@@ -56,7 +56,10 @@ pub const FALL_ERROR_M: f64 = 0.05;
 pub fn fall_error(toward: [f64; 2]) -> [f64; 2] {
     let norm = toward[0].hypot(toward[1]);
     if norm > 0.0 && norm.is_finite() {
-        [FALL_ERROR_M * toward[0] / norm, FALL_ERROR_M * toward[1] / norm]
+        [
+            FALL_ERROR_M * toward[0] / norm,
+            FALL_ERROR_M * toward[1] / norm,
+        ]
     } else {
         [-FALL_ERROR_M, 0.0]
     }
@@ -386,13 +389,16 @@ impl GaitStepModel {
             costs
                 .iter()
                 .enumerate()
-                .fold((0, f64::INFINITY), |best, (i, &c)| {
-                    if c < best.1 {
-                        (i, c)
-                    } else {
-                        best
-                    }
-                })
+                .fold(
+                    (0, f64::INFINITY),
+                    |best, (i, &c)| {
+                        if c < best.1 {
+                            (i, c)
+                        } else {
+                            best
+                        }
+                    },
+                )
         };
         let sweeps = match search {
             Search::Exhaustive => {
@@ -425,7 +431,8 @@ impl GaitStepModel {
         // Half a level of slack: the start is the level nearest the step before's offset.
         let slack = 0.5 * self.grid.range_rad / (levels - 1) as f64;
         let allowed = |d: usize, v: f64| {
-            max_change_rad <= 0.0 || (v - prev.get(d).copied().unwrap_or(0.0)).abs() <= max_change_rad + slack
+            max_change_rad <= 0.0
+                || (v - prev.get(d).copied().unwrap_or(0.0)).abs() <= max_change_rad + slack
         };
         let snap = |v: f64| self.grid.value(self.grid.nearest(v));
         let mut current: Vec<f64> = prev.iter().map(|&v| snap(v)).collect();
@@ -644,7 +651,10 @@ pub fn fit(
     let g = groups.len();
     let tilt_input = steps.first().is_some_and(|s| s.context.tilt_rad.is_some());
     let columns = state_columns(tilt_input) + g;
-    let states: Vec<Vec<f64>> = train.iter().map(|s| s.input()[..columns].to_vec()).collect();
+    let states: Vec<Vec<f64>> = train
+        .iter()
+        .map(|s| s.input()[..columns].to_vec())
+        .collect();
     let mut rng2 = rng_for(seed, &[stream::FIT_HGP, 0x6753_0002]);
     let representative = kmeans_rows(&states, settings.representative_states, &mut rng2);
     let mut rows = Vec::new();
@@ -1085,7 +1095,12 @@ mod tests {
             control_steps_per_gait_step: 50,
         };
         let fit = fit(&steps, groups, &settings, 4).unwrap();
-        let d = fit.model.decide([BIAS_M, 0.0], StepContext::new(Foot::Left, None), &[0.0], Search::Exhaustive);
+        let d = fit.model.decide(
+            [BIAS_M, 0.0],
+            StepContext::new(Foot::Left, None),
+            &[0.0],
+            Search::Exhaustive,
+        );
         // The lasting answer: bias + K·u = 0 at u ≈ +0.067 rad.
         assert!(
             d.offset_rad[0] > 0.02,
@@ -1093,19 +1108,33 @@ mod tests {
         );
         // Coordinate descent from the other side (the step before held −0.1): its cost falls
         // with every sweep (never rises), down to the exhaustive search's from there.
-        let best = fit
-            .model
-            .decide([BIAS_M, 0.0], StepContext::new(Foot::Left, None), &[-0.1], Search::Exhaustive);
+        let best = fit.model.decide(
+            [BIAS_M, 0.0],
+            StepContext::new(Foot::Left, None),
+            &[-0.1],
+            Search::Exhaustive,
+        );
         let costs: Vec<f64> = (0..=2)
             .map(|sweeps| {
                 fit.model
-                    .decide([BIAS_M, 0.0], StepContext::new(Foot::Left, None), &[-0.1], Search::CoordinateDescent { sweeps, max_change_rad: 0.0 })
+                    .decide(
+                        [BIAS_M, 0.0],
+                        StepContext::new(Foot::Left, None),
+                        &[-0.1],
+                        Search::CoordinateDescent {
+                            sweeps,
+                            max_change_rad: 0.0,
+                        },
+                    )
                     .expected_cost
             })
             .collect();
         assert!(costs[1] < costs[0], "{costs:?}");
         assert!(costs[2] <= costs[1], "{costs:?}");
-        assert!((costs[2] - best.expected_cost).abs() < 1e-12, "{costs:?} vs {best:?}");
+        assert!(
+            (costs[2] - best.expected_cost).abs() < 1e-12,
+            "{costs:?} vs {best:?}"
+        );
         assert!(best.offset_rad[0] > 0.02, "{best:?}");
         let a = fit.accuracy.as_ref().unwrap();
         assert!(a.rmse_m[0] < a.rmse_mean_m[0], "{a:?}");

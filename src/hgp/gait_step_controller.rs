@@ -258,10 +258,12 @@ impl GaitStepController {
     pub fn refit_hyperparameters(&mut self) -> Result<(), HgpError> {
         let (x, y, noise) = self.design_data();
         let options = self.config.model_settings().fit;
-        let (layer2, _) =
-            self.model
-                .layer2
-                .refit_hyperparameters(x.as_ref(), y.as_ref(), Some(noise.as_ref()), &options)?;
+        let (layer2, _) = self.model.layer2.refit_hyperparameters(
+            x.as_ref(),
+            y.as_ref(),
+            Some(noise.as_ref()),
+            &options,
+        )?;
         self.model.layer2 = layer2;
         self.set_design(x, y, noise);
         self.since_refit = 0;

@@ -159,7 +159,9 @@ fn heat_tables(path: &Path) -> Option<String> {
 /// loop over several against "no change" and the mean, and the measured against the
 /// predicted answer of the CoP to the first action group's offset.
 fn gait_step_section(out: &mut String, run_dir: &Path) {
-    let path = run_dir.join("hgp").join(crate::hgp::gait_step_artifact::JSON_FILE);
+    let path = run_dir
+        .join("hgp")
+        .join(crate::hgp::gait_step_artifact::JSON_FILE);
     let Some(meta) = std::fs::read_to_string(&path).ok().and_then(|text| {
         serde_json::from_str::<crate::hgp::gait_step_artifact::GaitStepJson>(&text).ok()
     }) else {
