@@ -318,13 +318,14 @@ impl Controller for PolicyController {
     }
 }
 
-/// The model-based controller of `fit-hgp` (Algorithm 1) on either planner's model.
+/// The model-based controller of `fit-hgp` (Algorithm 1) on either planner's model (boxed:
+/// made once per trial, moved often).
 #[derive(Clone)]
 pub enum ModelBased {
     /// `hgp::ModelBasedController`: an action every control step.
-    ControlStep(crate::hgp::ModelBasedController),
-    /// `hgp::gait_step_controller::GaitStepController`: offsets held over each gait step.
-    GaitStep(crate::hgp::gait_step_controller::GaitStepController),
+    ControlStep(Box<crate::hgp::ModelBasedController>),
+    /// `hgp::gait_step_controller::GaitStepController`: offsets held over each gait step
+    GaitStep(Box<crate::hgp::gait_step_controller::GaitStepController>),
 }
 
 /// The model-based controller of `fit-hgp`, which adapts on-line: every transition (or
@@ -353,8 +354,8 @@ impl HgpController {
                 crate::hgp::gait_step_artifact::load(dir).map_err(|e| invalid(e.to_string()))?;
             let residual = loaded.meta.residual_actions;
             (
-                ModelBased::GaitStep(crate::hgp::gait_step_controller::GaitStepController::new(
-                    loaded,
+                ModelBased::GaitStep(Box::new(
+                    crate::hgp::gait_step_controller::GaitStepController::new(loaded),
                 )),
                 residual,
             )
@@ -362,7 +363,9 @@ impl HgpController {
             let loaded = crate::hgp::artifact::load(dir).map_err(|e| invalid(e.to_string()))?;
             let residual = loaded.meta.residual_actions;
             (
-                ModelBased::ControlStep(crate::hgp::ModelBasedController::new(loaded, seed)),
+                ModelBased::ControlStep(Box::new(crate::hgp::ModelBasedController::new(
+                    loaded, seed,
+                ))),
                 residual,
             )
         };

@@ -168,6 +168,9 @@ pub(crate) fn write_arrays(
     Ok(sha)
 }
 
+/// F64 arrays by name: (shape, row-major values).
+pub(crate) type ArraysByName = HashMap<String, (Vec<usize>, Vec<f64>)>;
+
 /// The F64 arrays of `dir/file` by name (shape, row-major values), after checking that the
 /// file is the one `meta_file` names by its hash.
 pub(crate) fn read_arrays(
@@ -175,7 +178,7 @@ pub(crate) fn read_arrays(
     file: &str,
     meta_file: &str,
     sha256: &str,
-) -> Result<HashMap<String, (Vec<usize>, Vec<f64>)>, HgpError> {
+) -> Result<ArraysByName, HgpError> {
     let err = |m: String| artifact_err(dir, m);
     let blob = crate::artifact::read_bytes(&dir.join(file))?;
     if sha256_hex(&blob) != sha256 {
