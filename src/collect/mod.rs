@@ -26,9 +26,10 @@ pub struct CollectConfig {
     /// ±0.1 rad, drawn afresh every control step, topples the gait within about 1 s, so the
     /// data would hold only falls; ±0.03 keeps the robot walking while it explores.
     pub action_range_rad: f64,
-    /// Stage whose platform the data is collected on (`uphill`, `downhill`, `rotating`).
-    /// Default `uphill`.
-    pub stage: Stage,
+    /// Stage whose platform the data is collected on (`uphill`, `downhill`, `rotating`), or a
+    /// list of them: episode k is collected on the (k mod n)-th, so that one model sees the
+    /// platforms it will be used on. Default `uphill`.
+    pub stage: CollectStages,
     /// Control steps each random action is held before the next is drawn (≥ 1; the
     /// paper draws afresh every step: 1). The CoP's lasting answer to an ankle offset
     /// takes a few steps, and its first answer has the other sign; data of one-step
@@ -42,9 +43,92 @@ pub struct CollectConfig {
     /// The joints that get random actions (`JOINT_NAMES`); the others get 0. Default all
     /// ten (the paper). Fewer joints let a larger, held residual stand out of the gait's
     /// own CoP change without felling the robot (docs/results.md, "What a held residual
-    /// does"); `fit-hgp` then searches only
-    /// the joints the data varies.
+    /// does"); `fit-hgp` then searches only the joints the data varies. A pair name
+    /// without its side (`AnklePitch`, one of [`PAIR_NAMES`]) names both legs' joint with
+    /// one draw: the same offset on both, as the `feedback` baseline applies it.
     pub action_joints: Vec<String>,
+    /// Hold each random action for a whole gait step: a new one is drawn where each step
+    /// starts (the middle of the double support in which the feet swap roles) and held
+    /// until the next. The gait-step model (`hgp.planner = "gait-step"`) learns from these
+    /// steps. Needs `action_hold_steps = 1`. Default false (the paper: a draw every step).
+    pub hold_per_gait_step: bool,
+}
+
+/// Names of the five joint pairs (both legs' joint of one name, `JOINT_NAMES` without the
+/// side letter).
+pub const PAIR_NAMES: [&str; 5] = [
+    "HipRoll",
+    "HipPitch",
+    "KneePitch",
+    "AnklePitch",
+    "AnkleRoll",
+];
+
+/// The action components an `action_joints` entry names: one joint, or a pair's two.
+pub fn joints_of(name: &str) -> Option<Vec<usize>> {
+    let names = crate::task::layout::JOINT_NAMES;
+    if let Some(i) = names.iter().position(|j| *j == name) {
+        return Some(vec![i]);
+    }
+    let pair: Vec<usize> = (0..names.len())
+        .filter(|&i| &names[i][1..] == name)
+        .collect();
+    (pair.len() == 2).then_some(pair)
+}
+
+/// The stages of `collect.stage`: one (written as a string) or several (a list).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CollectStages(pub Vec<Stage>);
+
+impl CollectStages {
+    /// The stage of episode `episode`.
+    pub fn of_episode(&self, episode: usize) -> Stage {
+        self.0[episode % self.0.len()]
+    }
+
+    /// The names joined by `+` (`uphill+downhill`), as the dataset's metadata records them.
+    pub fn name(&self) -> String {
+        self.0
+            .iter()
+            .map(|s| s.name())
+            .collect::<Vec<_>>()
+            .join("+")
+    }
+}
+
+impl std::fmt::Display for CollectStages {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.name())
+    }
+}
+
+impl Serialize for CollectStages {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        match self.0.as_slice() {
+            [one] => one.serialize(serializer),
+            many => many.serialize(serializer),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for CollectStages {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum OneOrMany {
+            One(Stage),
+            Many(Vec<Stage>),
+        }
+        let stages = match OneOrMany::deserialize(deserializer).map_err(|_| {
+            serde::de::Error::custom(
+                "expected a stage (`uphill`, `downhill`, `rotating`) or a list of them",
+            )
+        })? {
+            OneOrMany::One(s) => vec![s],
+            OneOrMany::Many(v) => v,
+        };
+        Ok(CollectStages(stages))
+    }
 }
 
 /// Every joint: the paper's collection.
@@ -62,10 +146,11 @@ impl Default for CollectConfig {
             steps_per_episode: 250,
             action_levels: 11,
             action_range_rad: 0.03,
-            stage: Stage::Uphill,
+            stage: CollectStages(vec![Stage::Uphill]),
             action_hold_steps: 1,
             residual_on_feedback: false,
             action_joints: all_joints(),
+            hold_per_gait_step: false,
         }
     }
 }
@@ -74,9 +159,18 @@ impl CollectConfig {
     /// Which action components get random values, in `JOINT_NAMES` order (unknown names are
     /// left out: [`CollectConfig::validate`] refuses them).
     pub fn varied_joints(&self) -> Vec<bool> {
-        crate::task::layout::JOINT_NAMES
+        let mut varied = vec![false; crate::task::layout::JOINT_NAMES.len()];
+        for joint in self.action_groups().into_iter().flatten() {
+            varied[joint] = true;
+        }
+        varied
+    }
+
+    /// The action components of each draw, in `action_joints` order: one joint, or a pair.
+    pub fn action_groups(&self) -> Vec<Vec<usize>> {
+        self.action_joints
             .iter()
-            .map(|j| self.action_joints.iter().any(|a| a == j))
+            .filter_map(|name| joints_of(name))
             .collect()
     }
 
@@ -88,17 +182,46 @@ impl CollectConfig {
                 format!("is empty: list at least one of {names:?}"),
             ));
         }
-        for (i, joint) in self.action_joints.iter().enumerate() {
-            if !names.contains(&joint.as_str()) {
+        let mut seen = vec![false; names.len()];
+        for joint in &self.action_joints {
+            let Some(components) = joints_of(joint) else {
                 return Err(ConfigError::invalid(
                     "collect.action_joints",
-                    format!("\"{joint}\" is not a joint: the joints are {names:?}"),
+                    format!(
+                        "\"{joint}\" is not a joint: the joints are {names:?}, the pairs (both legs) {PAIR_NAMES:?}"
+                    ),
                 ));
+            };
+            for c in components {
+                if seen[c] {
+                    return Err(ConfigError::invalid(
+                        "collect.action_joints",
+                        format!("\"{joint}\" lists {} a second time", names[c]),
+                    ));
+                }
+                seen[c] = true;
             }
-            if self.action_joints[..i].contains(joint) {
+        }
+        if self.hold_per_gait_step && self.action_hold_steps != 1 {
+            return Err(ConfigError::invalid(
+                "collect.hold_per_gait_step",
+                format!(
+                    "holds each action for a gait step, so collect.action_hold_steps must be 1 (it is {})",
+                    self.action_hold_steps
+                ),
+            ));
+        }
+        if self.stage.0.is_empty() {
+            return Err(ConfigError::invalid(
+                "collect.stage",
+                "is an empty list: name at least one stage",
+            ));
+        }
+        for (i, stage) in self.stage.0.iter().enumerate() {
+            if self.stage.0[..i].contains(stage) {
                 return Err(ConfigError::invalid(
-                    "collect.action_joints",
-                    format!("\"{joint}\" is listed twice"),
+                    "collect.stage",
+                    format!("lists {stage} twice"),
                 ));
             }
         }
