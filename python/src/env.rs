@@ -1,0 +1,403 @@
+//! The native halves of `naohrl.BalanceEnv` and `naohrl.BalanceVecEnv` (the Gymnasium
+//! classes are in Python, `naohrl/_env.py`). Observations, actions and the vector env's
+//! columns cross as little-endian f64 (bools as u8) bytes, which numpy reads without a
+//! copy; the physics runs with the GIL released, a vector env's environments on a rayon
+//! pool of its own. Every environment is independent, so results never depend on the
+//! number of threads.
+
+use std::path::PathBuf;
+
+use naohrl::env::check_action;
+use naohrl::task::layout::{action_names, state_names};
+use naohrl::task::{EpisodeEnd, Foot, StepInfo, SupportPhase, ACTION_BOUND_RAD, ACTION_DIM};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict};
+use rayon::prelude::*;
+
+use crate::core::{EnvCore, Outcome};
+use crate::setup::{ResidualArg, Setup};
+
+/// f64s as little-endian bytes.
+pub fn f64_bytes<'py>(
+    py: Python<'py>,
+    values: impl IntoIterator<Item = f64>,
+) -> Bound<'py, PyBytes> {
+    let bytes: Vec<u8> = values.into_iter().flat_map(f64::to_le_bytes).collect();
+    PyBytes::new(py, &bytes)
+}
+
+fn bool_bytes<'py>(py: Python<'py>, values: impl IntoIterator<Item = bool>) -> Bound<'py, PyBytes> {
+    let bytes: Vec<u8> = values.into_iter().map(u8::from).collect();
+    PyBytes::new(py, &bytes)
+}
+
+/// Little-endian f64 bytes back to numbers.
+pub fn read_f64s(bytes: &[u8]) -> PyResult<Vec<f64>> {
+    if !bytes.len().is_multiple_of(8) {
+        return Err(PyValueError::new_err(format!(
+            "{} bytes are not a whole number of f64s",
+            bytes.len()
+        )));
+    }
+    Ok(bytes
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().expect("chunks of 8")))
+        .collect())
+}
+
+pub fn foot_name(foot: Foot) -> &'static str {
+    match foot {
+        Foot::Left => "left",
+        Foot::Right => "right",
+    }
+}
+
+pub fn end_name(end: EpisodeEnd) -> &'static str {
+    match end {
+        EpisodeEnd::Fall => "fall",
+        EpisodeEnd::EndOfPlatform => "end-of-platform",
+        EpisodeEnd::TimeLimit => "time-limit",
+    }
+}
+
+/// The scalar info keys, f64 then bool, in the order both env kinds report them.
+const F64_KEYS: [&str; 6] = [
+    "cop_error_m",
+    "time_s",
+    "distance_m",
+    "swing_load_fraction",
+    "platform_pitch_rad",
+    "platform_roll_rad",
+];
+const BOOL_KEYS: [&str; 3] = ["physical_single_support", "gait_single_support", "fell"];
+
+fn f64_values(info: &StepInfo) -> [f64; 6] {
+    [
+        info.cop_error_m,
+        info.time_s,
+        info.distance_m,
+        info.swing_load_fraction,
+        info.platform_pitch_rad,
+        info.platform_roll_rad,
+    ]
+}
+
+fn bool_values(info: &StepInfo) -> [bool; 3] {
+    [
+        info.physical_single_support,
+        info.phase == SupportPhase::Single,
+        info.fell,
+    ]
+}
+
+/// One environment's info as a dict of Python scalars (the CoP vectors as f64 bytes).
+fn info_dict<'py>(py: Python<'py>, o: &Outcome) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (key, v) in F64_KEYS.iter().zip(f64_values(&o.info)) {
+        d.set_item(key, v)?;
+    }
+    for (key, v) in BOOL_KEYS.iter().zip(bool_values(&o.info)) {
+        d.set_item(key, v)?;
+    }
+    d.set_item("support_foot", foot_name(o.info.support_foot))?;
+    d.set_item("measured_cop_m", f64_bytes(py, o.info.measured_cop_m))?;
+    d.set_item("desired_cop_m", f64_bytes(py, o.info.desired_cop_m))?;
+    d.set_item("end", o.end.map(end_name))?;
+    Ok(d)
+}
+
+/// The vector env's info: per key, every environment's value in order (bytes).
+fn info_columns<'py>(py: Python<'py>, outcomes: &[Outcome]) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (k, key) in F64_KEYS.iter().enumerate() {
+        d.set_item(
+            key,
+            f64_bytes(py, outcomes.iter().map(|o| f64_values(&o.info)[k])),
+        )?;
+    }
+    for (k, key) in BOOL_KEYS.iter().enumerate() {
+        d.set_item(
+            key,
+            bool_bytes(py, outcomes.iter().map(|o| bool_values(&o.info)[k])),
+        )?;
+    }
+    d.set_item(
+        "support_foot_left",
+        bool_bytes(
+            py,
+            outcomes.iter().map(|o| o.info.support_foot == Foot::Left),
+        ),
+    )?;
+    d.set_item(
+        "measured_cop_m",
+        f64_bytes(py, outcomes.iter().flat_map(|o| o.info.measured_cop_m)),
+    )?;
+    d.set_item(
+        "desired_cop_m",
+        f64_bytes(py, outcomes.iter().flat_map(|o| o.info.desired_cop_m)),
+    )?;
+    Ok(d)
+}
+
+/// The environment's shape, names and bound, shared by both kinds.
+fn describe<'py>(
+    py: Python<'py>,
+    setup: &Setup,
+    observation_dim: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let mut names = state_names();
+    names.extend(setup.inputs.extra_names());
+    d.set_item("observation_dim", observation_dim)?;
+    d.set_item("action_dim", ACTION_DIM)?;
+    d.set_item("action_bound_rad", ACTION_BOUND_RAD)?;
+    d.set_item("observation_names", names)?;
+    d.set_item("action_names", action_names())?;
+    d.set_item("stage", &setup.stage)?;
+    d.set_item("platform", setup.platform.to_string())?;
+    d.set_item("control_dt_s", setup.config.sim.control_dt_s())?;
+    d.set_item(
+        "observation_extras",
+        setup
+            .inputs
+            .extras()
+            .iter()
+            .map(|e| e.name())
+            .collect::<Vec<_>>(),
+    )?;
+    d.set_item(
+        "residual_on_feedback",
+        setup.residual.map(|r| {
+            (
+                r.gains.pitch_rad_per_m_step,
+                r.gains.roll_rad_per_m_step,
+                r.max_offset_rad,
+            )
+        }),
+    )?;
+    Ok(d)
+}
+
+/// One balance environment (`naohrl.make`).
+#[pyclass(module = "naohrl._native")]
+pub struct NativeEnv {
+    core: EnvCore,
+    description: Py<PyDict>,
+}
+
+#[pymethods]
+impl NativeEnv {
+    #[new]
+    #[pyo3(signature = (stage, config, sets, residual_from_config, residual_spec, observation_extras))]
+    fn new(
+        py: Python<'_>,
+        stage: &str,
+        config: Option<PathBuf>,
+        sets: Vec<String>,
+        residual_from_config: bool,
+        residual_spec: Option<(f64, f64, f64)>,
+        observation_extras: Option<Vec<String>>,
+    ) -> PyResult<NativeEnv> {
+        let residual = ResidualArg::new(residual_from_config, residual_spec)?;
+        let setup = Setup::new(stage, config, &sets, residual, observation_extras)?;
+        let core = EnvCore::new(&setup)?;
+        let description = describe(py, &setup, core.observation_dim())?.unbind();
+        Ok(NativeEnv { core, description })
+    }
+
+    /// Shape, names, bound, stage and platform.
+    fn describe(&self, py: Python<'_>) -> Py<PyDict> {
+        self.description.clone_ref(py)
+    }
+
+    /// (observation bytes, info).
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: u64,
+    ) -> PyResult<(Bound<'py, PyBytes>, Bound<'py, PyDict>)> {
+        let core = &mut self.core;
+        let o = py.detach(|| core.reset(seed));
+        Ok((
+            f64_bytes(py, o.observation.iter().copied()),
+            info_dict(py, &o)?,
+        ))
+    }
+
+    /// (observation bytes, reward, terminated, truncated, info).
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: &[u8],
+    ) -> PyResult<(Bound<'py, PyBytes>, f64, bool, bool, Bound<'py, PyDict>)> {
+        let action = read_f64s(action)?;
+        let core = &mut self.core;
+        let o = py.detach(|| core.step(&action))?;
+        Ok((
+            f64_bytes(py, o.observation.iter().copied()),
+            o.reward,
+            o.terminated,
+            o.truncated,
+            info_dict(py, &o)?,
+        ))
+    }
+}
+
+/// n balance environments stepped together (`naohrl.make_vec`).
+#[pyclass(module = "naohrl._native")]
+pub struct NativeVecEnv {
+    cores: Vec<EnvCore>,
+    pool: rayon::ThreadPool,
+    observation_dim: usize,
+    description: Py<PyDict>,
+}
+
+/// The vector env's step or reset for Python: observations, rewards, terminated,
+/// truncated (bytes) and the info columns.
+type Batch<'py> = (
+    Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
+    Bound<'py, PyDict>,
+);
+
+impl NativeVecEnv {
+    fn batch<'py>(&self, py: Python<'py>, outcomes: &[Outcome]) -> PyResult<Batch<'py>> {
+        debug_assert!(outcomes
+            .iter()
+            .all(|o| o.observation.len() == self.observation_dim));
+        Ok((
+            f64_bytes(
+                py,
+                outcomes.iter().flat_map(|o| o.observation.iter().copied()),
+            ),
+            f64_bytes(py, outcomes.iter().map(|o| o.reward)),
+            bool_bytes(py, outcomes.iter().map(|o| o.terminated)),
+            bool_bytes(py, outcomes.iter().map(|o| o.truncated)),
+            info_columns(py, outcomes)?,
+        ))
+    }
+}
+
+#[pymethods]
+impl NativeVecEnv {
+    #[new]
+    #[pyo3(signature = (num_envs, threads, stage, config, sets, residual_from_config, residual_spec, observation_extras))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        num_envs: usize,
+        threads: Option<usize>,
+        stage: &str,
+        config: Option<PathBuf>,
+        sets: Vec<String>,
+        residual_from_config: bool,
+        residual_spec: Option<(f64, f64, f64)>,
+        observation_extras: Option<Vec<String>>,
+    ) -> PyResult<NativeVecEnv> {
+        if num_envs == 0 {
+            return Err(PyValueError::new_err("num_envs must be at least 1"));
+        }
+        let threads = match threads {
+            Some(0) => return Err(PyValueError::new_err("threads must be at least 1")),
+            Some(t) => t,
+            None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        }
+        .min(num_envs);
+        let residual = ResidualArg::new(residual_from_config, residual_spec)?;
+        let setup = Setup::new(stage, config, &sets, residual, observation_extras)?;
+        let cores = py.detach(|| {
+            (0..num_envs)
+                .map(|_| EnvCore::new(&setup))
+                .collect::<PyResult<Vec<_>>>()
+        })?;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("naohrl-vec-{i}"))
+            .build()
+            .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        let observation_dim = cores[0].observation_dim();
+        let description = describe(py, &setup, observation_dim)?;
+        description.set_item("threads", threads)?;
+        Ok(NativeVecEnv {
+            cores,
+            pool,
+            observation_dim,
+            description: description.unbind(),
+        })
+    }
+
+    fn describe(&self, py: Python<'_>) -> Py<PyDict> {
+        self.description.clone_ref(py)
+    }
+
+    /// Resets every environment, environment i with `seeds[i]`.
+    fn reset<'py>(&mut self, py: Python<'py>, seeds: Vec<u64>) -> PyResult<Batch<'py>> {
+        if seeds.len() != self.cores.len() {
+            return Err(PyValueError::new_err(format!(
+                "{} seeds for {} environments",
+                seeds.len(),
+                self.cores.len()
+            )));
+        }
+        let (pool, cores) = (&self.pool, &mut self.cores);
+        let outcomes: Vec<Outcome> = py.detach(|| {
+            pool.install(|| {
+                cores
+                    .par_iter_mut()
+                    .zip(seeds)
+                    .map(|(core, seed)| core.reset(seed))
+                    .collect()
+            })
+        });
+        self.batch(py, &outcomes)
+    }
+
+    /// Steps environment i with its row of `actions` (n × action_dim f64 bytes), or,
+    /// where `reset_seeds[i]` is given, resets it with that seed instead (Gymnasium's
+    /// next-step autoreset). Every action is checked before any environment moves.
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: &[u8],
+        reset_seeds: Vec<Option<u64>>,
+    ) -> PyResult<Batch<'py>> {
+        let n = self.cores.len();
+        let actions = read_f64s(actions)?;
+        if actions.len() != n * ACTION_DIM || reset_seeds.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "actions for {} environments of {ACTION_DIM} components and {} reset seeds, \
+                 the vector env has {n} environments",
+                actions.len() as f64 / ACTION_DIM as f64,
+                reset_seeds.len()
+            )));
+        }
+        for (i, (core, seed)) in self.cores.iter().zip(&reset_seeds).enumerate() {
+            if seed.is_none() {
+                if !core.started() {
+                    return Err(PyRuntimeError::new_err("call reset() before step()"));
+                }
+                check_action(&actions[i * ACTION_DIM..(i + 1) * ACTION_DIM], ACTION_DIM)
+                    .map_err(|e| PyValueError::new_err(format!("environment {i}: {e}")))?;
+            }
+        }
+        let (pool, cores) = (&self.pool, &mut self.cores);
+        let outcomes: PyResult<Vec<Outcome>> = py.detach(|| {
+            pool.install(|| {
+                cores
+                    .par_iter_mut()
+                    .zip(actions.par_chunks(ACTION_DIM))
+                    .zip(reset_seeds)
+                    .map(|((core, action), seed)| match seed {
+                        Some(seed) => Ok(core.reset(seed)),
+                        None => core.step(action),
+                    })
+                    .collect()
+            })
+        });
+        self.batch(py, &outcomes?)
+    }
+}
