@@ -175,8 +175,9 @@ class BalanceVecEnv(VectorEnv, _Described):
 
     Gymnasium's next-step autoreset: the step after an environment's episode ends resets
     it (reward 0, neither terminated nor truncated) with a seed drawn from `np_random`.
-    `reset(seed=s)` resets environment i with s + i (Gymnasium's convention), a list gives
-    each its own. Results do not depend on `threads`.
+    `reset(seed=s)` resets environment i with s + i (Gymnasium's convention) and seeds
+    `np_random` with s; a list of ints gives each environment its own and seeds `np_random`
+    with all of them (a None in it: that one is drawn). Results do not depend on `threads`.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -231,6 +232,9 @@ class BalanceVecEnv(VectorEnv, _Described):
                 raise ValueError(
                     f"{len(seeds)} seeds for {self.num_envs} environments"
                 )
+            if all(s is not None for s in seeds):
+                # Later autoresets draw from a generator these seeds fix.
+                self.np_random = np.random.default_rng([_check_seed(s) for s in seeds])
             seeds = [self._draw() if s is None else s for s in seeds]
         seeds = [_check_seed(s) for s in seeds]
         self.seeds_used = list(seeds)
