@@ -4,9 +4,10 @@ nominal gait and the feedback baseline.
 The learner acts as the project's learners do in configs/default.toml: a residual on the
 feedback baseline (`residual_on_feedback=True`), its action bounded to ±0.02 rad
 (`ddpg.action_bound_rad`: a wrong critic cannot tip the robot over) and 10 s training
-episodes (`train.max_steps_per_episode = 500`). Evaluation runs whole episodes, greedy, on
-seeds no training episode used, and reports the project's metric: the mean CoP error over
-physical single-support steps (m) and the falls.
+episodes (`train.max_steps_per_episode = 500`). Evaluation is greedy, on seeds no training
+episode used, over 10 s episodes (as the project's evaluations) and over whole walks; it
+reports the project's metric: the mean CoP error over physical single-support steps (m)
+and the falls.
 
     pip install ./python stable-baselines3
     python python/examples/sb3_td3.py --timesteps 20000 --threads 1
@@ -88,29 +89,41 @@ def main() -> None:
         return RESIDUAL_BOUND_RAD * np.clip(action.astype(np.float64), -1.0, 1.0)
 
     seeds = [EVAL_SEED_BASE + i for i in range(args.eval_episodes)]
+    # The project's evaluations are as long as its training episodes; whole walks (~33 s,
+    # to the platform's end) show whether a policy learnt on 10 s holds for longer.
+    lengths = {"10 s": TRAIN_EPISODE_STEPS, "whole": None}
     start_s = time.perf_counter()
-    rows = {
-        "nominal": naohrl.evaluate("nominal", "uphill", seeds, threads=args.threads),
-        "feedback": naohrl.evaluate("feedback:uphill", "uphill", seeds, threads=args.threads),
-        "sb3-td3": naohrl.evaluate(td3, "uphill", seeds, residual_on_feedback=True),
-    }
+    results = {}
+    for length, max_steps in lengths.items():
+        common = {"max_steps": max_steps}
+        results[length] = {
+            "nominal": naohrl.evaluate("nominal", "uphill", seeds, threads=args.threads, **common),
+            "feedback": naohrl.evaluate(
+                "feedback:uphill", "uphill", seeds, threads=args.threads, **common
+            ),
+            "sb3-td3": naohrl.evaluate(td3, "uphill", seeds, residual_on_feedback=True, **common),
+        }
     eval_s = time.perf_counter() - start_s
 
     print(f"TD3, {args.timesteps} steps (seed {args.seed}): trained in {train_s:.0f} s, "
           f"evaluated on {len(seeds)} seeds in {eval_s:.0f} s")
-    print(f"{'controller':<10} {'mean SS CoP error (m)':>22} {'falls':>6} {'distance (m)':>13}")
-    for name, e in rows.items():
-        err = "n/a" if e.mean_ss_cop_error_m is None else f"{e.mean_ss_cop_error_m:.4f}"
-        print(f"{name:<10} {err:>22} {e.falls:>6} {e.mean_distance_m:>13.2f}")
+    print(f"{'episodes':<8} {'controller':<10} {'mean SS CoP error (m)':>22} {'falls':>6} "
+          f"{'distance (m)':>13}")
+    for length, rows in results.items():
+        for name, e in rows.items():
+            err = "n/a" if e.mean_ss_cop_error_m is None else f"{e.mean_ss_cop_error_m:.4f}"
+            print(f"{length:<8} {name:<10} {err:>22} {e.falls:>6} {e.mean_distance_m:>13.2f}")
     print(json.dumps({
         "timesteps": args.timesteps,
         "seed": args.seed,
         "train_s": train_s,
         "eval_seeds": seeds,
-        "results": {k: {"mean_ss_cop_error_m": e.mean_ss_cop_error_m, "falls": e.falls}
-                    for k, e in rows.items()},
+        "results": {
+            length: {k: {"mean_ss_cop_error_m": e.mean_ss_cop_error_m, "falls": e.falls}
+                     for k, e in rows.items()}
+            for length, rows in results.items()
+        },
     }))
-
 
 if __name__ == "__main__":
     main()
