@@ -214,6 +214,8 @@ class BalanceVecEnv(VectorEnv, _Described):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
+        self._all = np.ones(self.num_envs, dtype=np.bool_)
+        self._all.flags.writeable = False
         self.seeds_used: list[Optional[int]] = [None] * self.num_envs
 
     def _draw(self) -> int:
@@ -277,7 +279,8 @@ class BalanceVecEnv(VectorEnv, _Described):
                 info[key] = np.frombuffer(value, dtype=np.bool_).copy()
             else:
                 info[key] = _vector(value)
-        # Gymnasium's vector infos: every key with its mask of the environments that have it.
+        # Gymnasium's vector infos: every key with its mask of the environments that have
+        # it. Every environment has every key, so all share one read-only mask.
         for key in list(info):
-            info["_" + key] = np.ones(n, dtype=np.bool_)
+            info["_" + key] = self._all
         return info

@@ -13,7 +13,6 @@ use naohrl::task::{EpisodeEnd, Foot, StepInfo, SupportPhase, ACTION_BOUND_RAD, A
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
-use rayon::prelude::*;
 
 use crate::core::{EnvCore, Outcome};
 use crate::setup::{ResidualArg, Setup};
@@ -250,8 +249,50 @@ impl NativeEnv {
 pub struct NativeVecEnv {
     cores: Vec<EnvCore>,
     pool: rayon::ThreadPool,
+    threads: usize,
     observation_dim: usize,
     description: Py<PyDict>,
+}
+
+/// `f` on every environment with its item, in `threads` groups of consecutive
+/// environments: the calling thread runs the first group itself and the pool the others.
+/// A step then wakes `threads - 1` workers instead of handing all of it to the pool and
+/// waiting (with one thread, the pool is never woken): the hand-over costs tens of
+/// microseconds against a step of about 200.
+fn for_each_core<I: Send, T: Send>(
+    pool: &rayon::ThreadPool,
+    threads: usize,
+    cores: &mut [EnvCore],
+    items: Vec<I>,
+    f: impl Fn(&mut EnvCore, I) -> T + Sync,
+) -> Vec<T> {
+    debug_assert_eq!(cores.len(), items.len());
+    let group = cores.len().div_ceil(threads.max(1)).max(1);
+    let mut items: Vec<Option<I>> = items.into_iter().map(Some).collect();
+    let mut results: Vec<Option<T>> = (0..cores.len()).map(|_| None).collect();
+    let f = &f;
+    let run = move |cores: &mut [EnvCore], items: &mut [Option<I>], out: &mut [Option<T>]| {
+        for ((core, item), out) in cores.iter_mut().zip(items).zip(out) {
+            *out = item.take().map(|item| f(core, item));
+        }
+    };
+    pool.in_place_scope(|scope| {
+        let mut groups = cores
+            .chunks_mut(group)
+            .zip(items.chunks_mut(group))
+            .zip(results.chunks_mut(group));
+        let first = groups.next();
+        for ((cores, items), out) in groups {
+            scope.spawn(move |_| run(cores, items, out));
+        }
+        if let Some(((cores, items), out)) = first {
+            run(cores, items, out);
+        }
+    });
+    results
+        .into_iter()
+        .map(|r| r.expect("every environment ran"))
+        .collect()
 }
 
 /// The vector env's step or reset for Python: observations, rewards, terminated,
@@ -314,8 +355,9 @@ impl NativeVecEnv {
                 .map(|_| EnvCore::new(&setup))
                 .collect::<PyResult<Vec<_>>>()
         })?;
+        // The calling thread steps the first group itself (`for_each_core`).
         let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
+            .num_threads((threads - 1).max(1))
             .thread_name(|i| format!("naohrl-vec-{i}"))
             .build()
             .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
@@ -325,6 +367,7 @@ impl NativeVecEnv {
         Ok(NativeVecEnv {
             cores,
             pool,
+            threads,
             observation_dim,
             description: description.unbind(),
         })
@@ -343,16 +386,9 @@ impl NativeVecEnv {
                 self.cores.len()
             )));
         }
-        let (pool, cores) = (&self.pool, &mut self.cores);
-        let outcomes: Vec<Outcome> = py.detach(|| {
-            pool.install(|| {
-                cores
-                    .par_iter_mut()
-                    .zip(seeds)
-                    .map(|(core, seed)| core.reset(seed))
-                    .collect()
-            })
-        });
+        let (pool, threads, cores) = (&self.pool, self.threads, &mut self.cores);
+        let outcomes: Vec<Outcome> =
+            py.detach(|| for_each_core(pool, threads, cores, seeds, |core, seed| core.reset(seed)));
         self.batch(py, &outcomes)
     }
 
@@ -384,19 +420,21 @@ impl NativeVecEnv {
                     .map_err(|e| PyValueError::new_err(format!("environment {i}: {e}")))?;
             }
         }
-        let (pool, cores) = (&self.pool, &mut self.cores);
+        let (pool, threads, cores) = (&self.pool, self.threads, &mut self.cores);
+        let work: Vec<_> = actions.chunks_exact(ACTION_DIM).zip(reset_seeds).collect();
         let outcomes: PyResult<Vec<Outcome>> = py.detach(|| {
-            pool.install(|| {
-                cores
-                    .par_iter_mut()
-                    .zip(actions.par_chunks(ACTION_DIM))
-                    .zip(reset_seeds)
-                    .map(|((core, action), seed)| match seed {
-                        Some(seed) => Ok(core.reset(seed)),
-                        None => core.step(action),
-                    })
-                    .collect()
-            })
+            for_each_core(
+                pool,
+                threads,
+                cores,
+                work,
+                |core, (action, seed)| match seed {
+                    Some(seed) => Ok(core.reset(seed)),
+                    None => core.step(action),
+                },
+            )
+            .into_iter()
+            .collect()
         });
         self.batch(py, &outcomes?)
     }
