@@ -7,8 +7,9 @@ with `naohrl bench sim` itself, and prints the ratios:
 
 - make / bench sim: control steps per second from Python over Rust's (wall, and per CPU
   second, which a machine shared with other work disturbs less);
-- make_vec(2) / make: environment steps per second of two environments in Rust threads
-  over one environment's (wall; it needs two free cores to reach 2).
+- make_vec(2) / make: environment steps per second of two environments in two Rust
+  threads over one environment's (wall; it needs two free cores to reach 2), and of the
+  same two on one thread (what batching alone gives, with no second core).
 
 Each figure is the median over `--repeats` rounds. Usage (from the repository root, with
 the package installed and `cargo build --release` done):
@@ -56,9 +57,9 @@ def time_single(platform: str, steps: int) -> tuple[float, float]:
     return steps / wall, steps / cpu
 
 
-def time_vec(platform: str, steps: int, n: int) -> float:
+def time_vec(platform: str, steps: int, n: int, threads: int) -> float:
     """Environment steps per wall second of make_vec(n) (next-step autoreset)."""
-    vec = naohrl.make_vec(n, platform, threads=n)
+    vec = naohrl.make_vec(n, platform, threads=threads)
     zero = np.zeros(vec.action_space.shape)
     vec.reset(seed=0)
     wall0 = time.perf_counter()
@@ -80,7 +81,7 @@ def main() -> int:
         return 2
 
     rounds: dict[str, dict[str, list[float]]] = {
-        pl: {"rust": [], "rust_cpu": [], "py": [], "py_cpu": [], "vec2": []} for pl in PLATFORMS
+        pl: {"rust": [], "rust_cpu": [], "py": [], "py_cpu": [], "vec2": [], "vec2_1t": []} for pl in PLATFORMS
     }
     with tempfile.TemporaryDirectory() as run_dir:
         for r in range(args.repeats):
@@ -92,13 +93,14 @@ def main() -> int:
                 py, py_cpu = time_single(pl, args.steps)
                 rounds[pl]["py"].append(py)
                 rounds[pl]["py_cpu"].append(py_cpu)
-                rounds[pl]["vec2"].append(time_vec(pl, args.steps, 2))
+                rounds[pl]["vec2"].append(time_vec(pl, args.steps, 2, threads=2))
+                rounds[pl]["vec2_1t"].append(time_vec(pl, args.steps, 2, threads=1))
             print(f"round {r + 1}/{args.repeats} done", file=sys.stderr)
 
     figures = {}
     print(f"{args.steps} control steps per timing, medians of {args.repeats} rounds")
     print(f"{'platform':<20} {'bench sim':>10} {'make':>8} {'ratio':>6} {'CPU ratio':>9} "
-          f"{'make_vec(2)':>11} {'vs make':>7}")
+          f"{'make_vec(2)':>11} {'vs make':>7} {'1 thread':>8} {'vs make':>7}")
     for pl in PLATFORMS:
         m = {k: statistics.median(v) for k, v in rounds[pl].items()}
         f = {
@@ -108,11 +110,14 @@ def main() -> int:
             "make_over_bench_sim_cpu": m["py_cpu"] / m["rust_cpu"],
             "make_vec2_env_steps_per_s": m["vec2"],
             "make_vec2_over_make": m["vec2"] / m["py"],
+            "make_vec2_1thread_env_steps_per_s": m["vec2_1t"],
+            "make_vec2_1thread_over_make": m["vec2_1t"] / m["py"],
         }
         figures[pl] = f
         print(
             f"{pl:<20} {m['rust']:>10.0f} {m['py']:>8.0f} {f['make_over_bench_sim']:>6.2f} "
-            f"{f['make_over_bench_sim_cpu']:>9.2f} {m['vec2']:>11.0f} {f['make_vec2_over_make']:>7.2f}"
+            f"{f['make_over_bench_sim_cpu']:>9.2f} {m['vec2']:>11.0f} {f['make_vec2_over_make']:>7.2f} "
+            f"{m['vec2_1t']:>8.0f} {f['make_vec2_1thread_over_make']:>7.2f}"
         )
     if args.json:
         print(json.dumps({"steps": args.steps, "repeats": args.repeats, "figures": figures}))

@@ -17,8 +17,8 @@ from . import _native
 F64 = np.dtype("<f8")
 # Seeds drawn for unseeded resets stay below 2**63 (any u64 is a valid seed).
 _SEED_LIMIT = 2**63
-# The vector env's info columns of bools (u8 bytes); the others are f64.
-_BOOL_INFO = frozenset(("physical_single_support", "gait_single_support", "fell"))
+# The vector env's support foot by "is the left" (0, 1).
+_FEET = np.array(["right", "left"])
 
 
 def _residual_args(residual_on_feedback: Any) -> tuple[bool, Optional[tuple]]:
@@ -208,6 +208,8 @@ class BalanceVecEnv(VectorEnv, _Described):
         d = self._native.describe()
         self._describe(d)
         self.threads: int = d["threads"]
+        self._info_f64_keys: list[str] = list(d["info_f64_keys"])
+        self._info_bool_keys: list[str] = list(d["info_bool_keys"])
         self.num_envs = int(num_envs)
         self.single_observation_space = self._single_observation_space
         self.single_action_space = self._single_action_space
@@ -265,20 +267,17 @@ class BalanceVecEnv(VectorEnv, _Described):
     def _observations(self, b: bytes) -> np.ndarray:
         return _vector(b).reshape(self.num_envs, -1)
 
-    def _infos(self, columns: dict) -> dict:
-        n = self.num_envs
-        info: dict[str, Any] = {}
-        for key, value in columns.items():
-            if key in ("measured_cop_m", "desired_cop_m"):
-                info[key] = _vector(value).reshape(n, 2)
-            elif key == "support_foot_left":
-                left = np.frombuffer(value, dtype=np.bool_)
-                info["support_foot"] = np.where(left, "left", "right")
-                continue
-            elif key in _BOOL_INFO:
-                info[key] = np.frombuffer(value, dtype=np.bool_).copy()
-            else:
-                info[key] = _vector(value)
+    def _infos(self, blocks: tuple) -> dict:
+        f64_block, bool_block = blocks
+        n, nf = self.num_envs, len(self._info_f64_keys)
+        f = np.frombuffer(f64_block, dtype=F64).copy()
+        b = np.frombuffer(bool_block, dtype=np.bool_).copy().reshape(-1, n)
+        scalars = f[: nf * n].reshape(nf, n)
+        info: dict[str, Any] = dict(zip(self._info_f64_keys, scalars))
+        info.update(zip(self._info_bool_keys, b))
+        cops = f[nf * n :].reshape(2, n, 2)
+        info["measured_cop_m"], info["desired_cop_m"] = cops[0], cops[1]
+        info["support_foot"] = _FEET[b[-1].view(np.uint8)]
         # Gymnasium's vector infos: every key with its mask of the environments that have
         # it. Every environment has every key, so all share one read-only mask.
         for key in list(info):

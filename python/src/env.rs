@@ -106,37 +106,24 @@ fn info_dict<'py>(py: Python<'py>, o: &Outcome) -> PyResult<Bound<'py, PyDict>> 
     Ok(d)
 }
 
-/// The vector env's info: per key, every environment's value in order (bytes).
-fn info_columns<'py>(py: Python<'py>, outcomes: &[Outcome]) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    for (k, key) in F64_KEYS.iter().enumerate() {
-        d.set_item(
-            key,
-            f64_bytes(py, outcomes.iter().map(|o| f64_values(&o.info)[k])),
-        )?;
-    }
-    for (k, key) in BOOL_KEYS.iter().enumerate() {
-        d.set_item(
-            key,
-            bool_bytes(py, outcomes.iter().map(|o| bool_values(&o.info)[k])),
-        )?;
-    }
-    d.set_item(
-        "support_foot_left",
-        bool_bytes(
-            py,
-            outcomes.iter().map(|o| o.info.support_foot == Foot::Left),
-        ),
-    )?;
-    d.set_item(
-        "measured_cop_m",
-        f64_bytes(py, outcomes.iter().flat_map(|o| o.info.measured_cop_m)),
-    )?;
-    d.set_item(
-        "desired_cop_m",
-        f64_bytes(py, outcomes.iter().flat_map(|o| o.info.desired_cop_m)),
-    )?;
-    Ok(d)
+/// The vector env's info as two blocks, so that Python reads each with one copy: f64s
+/// (`F64_KEYS` in order, each every environment's value, then the measured and the desired
+/// CoP, (x, y) per environment) and bools as u8 (`BOOL_KEYS`, then "the support foot is
+/// the left").
+fn info_blocks<'py>(
+    py: Python<'py>,
+    outcomes: &[Outcome],
+) -> (Bound<'py, PyBytes>, Bound<'py, PyBytes>) {
+    let scalars =
+        (0..F64_KEYS.len()).flat_map(|k| outcomes.iter().map(move |o| f64_values(&o.info)[k]));
+    let cops = outcomes
+        .iter()
+        .flat_map(|o| o.info.measured_cop_m)
+        .chain(outcomes.iter().flat_map(|o| o.info.desired_cop_m));
+    let bools = (0..BOOL_KEYS.len())
+        .flat_map(|k| outcomes.iter().map(move |o| bool_values(&o.info)[k]))
+        .chain(outcomes.iter().map(|o| o.info.support_foot == Foot::Left));
+    (f64_bytes(py, scalars.chain(cops)), bool_bytes(py, bools))
 }
 
 /// The environment's shape, names and bound, shared by both kinds.
@@ -296,13 +283,13 @@ fn for_each_core<I: Send, T: Send>(
 }
 
 /// The vector env's step or reset for Python: observations, rewards, terminated,
-/// truncated (bytes) and the info columns.
+/// truncated (bytes) and the info blocks (`info_blocks`).
 type Batch<'py> = (
     Bound<'py, PyBytes>,
     Bound<'py, PyBytes>,
     Bound<'py, PyBytes>,
     Bound<'py, PyBytes>,
-    Bound<'py, PyDict>,
+    (Bound<'py, PyBytes>, Bound<'py, PyBytes>),
 );
 
 impl NativeVecEnv {
@@ -318,7 +305,7 @@ impl NativeVecEnv {
             f64_bytes(py, outcomes.iter().map(|o| o.reward)),
             bool_bytes(py, outcomes.iter().map(|o| o.terminated)),
             bool_bytes(py, outcomes.iter().map(|o| o.truncated)),
-            info_columns(py, outcomes)?,
+            info_blocks(py, outcomes),
         ))
     }
 }
@@ -364,6 +351,8 @@ impl NativeVecEnv {
         let observation_dim = cores[0].observation_dim();
         let description = describe(py, &setup, observation_dim)?;
         description.set_item("threads", threads)?;
+        description.set_item("info_f64_keys", F64_KEYS)?;
+        description.set_item("info_bool_keys", BOOL_KEYS)?;
         Ok(NativeVecEnv {
             cores,
             pool,
