@@ -9,7 +9,9 @@ with `naohrl bench sim` itself, and prints the ratios:
   second, which a machine shared with other work disturbs less);
 - make_vec(2) / make: environment steps per second of two environments in two Rust
   threads over one environment's (wall; it needs two free cores to reach 2), and of the
-  same two on one thread (what batching alone gives, with no second core).
+  same two on one thread (what batching alone gives, with no second core); per CPU
+  second of all threads, make_vec(2) / make shows what handing work to a second thread
+  costs (1: nothing, so two free cores would give close to 2).
 
 Each figure is the median over `--repeats` rounds. Usage (from the repository root, with
 the package installed and `cargo build --release` done):
@@ -57,15 +59,17 @@ def time_single(platform: str, steps: int) -> tuple[float, float]:
     return steps / wall, steps / cpu
 
 
-def time_vec(platform: str, steps: int, n: int, threads: int) -> float:
-    """Environment steps per wall second of make_vec(n) (next-step autoreset)."""
+def time_vec(platform: str, steps: int, n: int, threads: int) -> tuple[float, float]:
+    """(environment steps per wall second, per CPU second of all threads) of make_vec(n)
+    (next-step autoreset)."""
     vec = naohrl.make_vec(n, platform, threads=threads)
     zero = np.zeros(vec.action_space.shape)
     vec.reset(seed=0)
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     for _ in range(steps):
         vec.step(zero)
-    return n * steps / (time.perf_counter() - wall0)
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    return n * steps / wall, n * steps / cpu
 
 
 def main() -> int:
@@ -81,7 +85,7 @@ def main() -> int:
         return 2
 
     rounds: dict[str, dict[str, list[float]]] = {
-        pl: {"rust": [], "rust_cpu": [], "py": [], "py_cpu": [], "vec2": [], "vec2_1t": []} for pl in PLATFORMS
+        pl: {"rust": [], "rust_cpu": [], "py": [], "py_cpu": [], "vec2": [], "vec2_cpu": [], "vec2_1t": []} for pl in PLATFORMS
     }
     with tempfile.TemporaryDirectory() as run_dir:
         for r in range(args.repeats):
@@ -93,14 +97,16 @@ def main() -> int:
                 py, py_cpu = time_single(pl, args.steps)
                 rounds[pl]["py"].append(py)
                 rounds[pl]["py_cpu"].append(py_cpu)
-                rounds[pl]["vec2"].append(time_vec(pl, args.steps, 2, threads=2))
-                rounds[pl]["vec2_1t"].append(time_vec(pl, args.steps, 2, threads=1))
+                vec2, vec2_cpu = time_vec(pl, args.steps, 2, threads=2)
+                rounds[pl]["vec2"].append(vec2)
+                rounds[pl]["vec2_cpu"].append(vec2_cpu)
+                rounds[pl]["vec2_1t"].append(time_vec(pl, args.steps, 2, threads=1)[0])
             print(f"round {r + 1}/{args.repeats} done", file=sys.stderr)
 
     figures = {}
     print(f"{args.steps} control steps per timing, medians of {args.repeats} rounds")
     print(f"{'platform':<20} {'bench sim':>10} {'make':>8} {'ratio':>6} {'CPU ratio':>9} "
-          f"{'make_vec(2)':>11} {'vs make':>7} {'1 thread':>8} {'vs make':>7}")
+          f"{'make_vec(2)':>11} {'vs make':>7} {'CPU':>5} {'1 thread':>8} {'vs make':>7}")
     for pl in PLATFORMS:
         m = {k: statistics.median(v) for k, v in rounds[pl].items()}
         f = {
@@ -110,6 +116,8 @@ def main() -> int:
             "make_over_bench_sim_cpu": m["py_cpu"] / m["rust_cpu"],
             "make_vec2_env_steps_per_s": m["vec2"],
             "make_vec2_over_make": m["vec2"] / m["py"],
+            # Below 1: CPU time spent on handing work over (what two free cores lose).
+            "make_vec2_over_make_cpu": m["vec2_cpu"] / m["py_cpu"],
             "make_vec2_1thread_env_steps_per_s": m["vec2_1t"],
             "make_vec2_1thread_over_make": m["vec2_1t"] / m["py"],
         }
@@ -117,6 +125,7 @@ def main() -> int:
         print(
             f"{pl:<20} {m['rust']:>10.0f} {m['py']:>8.0f} {f['make_over_bench_sim']:>6.2f} "
             f"{f['make_over_bench_sim_cpu']:>9.2f} {m['vec2']:>11.0f} {f['make_vec2_over_make']:>7.2f} "
+            f"{f['make_vec2_over_make_cpu']:>5.2f} "
             f"{m['vec2_1t']:>8.0f} {f['make_vec2_1thread_over_make']:>7.2f}"
         )
     if args.json:
