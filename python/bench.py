@@ -76,7 +76,9 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=3000, help="control steps per timing (bench sim's)")
     p.add_argument("--repeats", type=int, default=3, help="rounds; medians are reported")
-    p.add_argument("--bin", type=Path, default=None, help="the naohrl binary (default: target/release/naohrl)")
+    p.add_argument(
+        "--bin", type=Path, default=None, help="the naohrl binary (default: target/release/naohrl)"
+    )
     p.add_argument("--json", action="store_true", help="print the figures as one JSON line too")
     args = p.parse_args()
     binary = args.bin or rust_cli.find_binary()
@@ -85,7 +87,16 @@ def main() -> int:
         return 2
 
     rounds: dict[str, dict[str, list[float]]] = {
-        pl: {"rust": [], "rust_cpu": [], "py": [], "py_cpu": [], "vec2": [], "vec2_cpu": [], "vec2_1t": []} for pl in PLATFORMS
+        pl: {
+            "rust": [],
+            "rust_cpu": [],
+            "py": [],
+            "py_cpu": [],
+            "vec2": [],
+            "vec2_cpu": [],
+            "vec2_1t": [],
+        }
+        for pl in PLATFORMS
     }
     with tempfile.TemporaryDirectory() as run_dir:
         for r in range(args.repeats):
@@ -105,8 +116,10 @@ def main() -> int:
 
     figures = {}
     print(f"{args.steps} control steps per timing, medians of {args.repeats} rounds")
-    print(f"{'platform':<20} {'bench sim':>10} {'make':>8} {'ratio':>6} {'CPU ratio':>9} "
-          f"{'make_vec(2)':>11} {'vs make':>7} {'CPU':>5} {'1 thread':>8} {'vs make':>7}")
+    print(
+        f"{'platform':<20} {'bench sim':>10} {'make':>8} {'ratio':>6} {'CPU ratio':>9} "
+        f"{'make_vec(2)':>11} {'vs make':>7} {'CPU':>5} {'1 thread':>8} {'vs make':>7}"
+    )
     for pl in PLATFORMS:
         m = {k: statistics.median(v) for k, v in rounds[pl].items()}
         f = {

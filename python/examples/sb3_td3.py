@@ -105,25 +105,36 @@ def main() -> None:
         }
     eval_s = time.perf_counter() - start_s
 
-    print(f"TD3, {args.timesteps} steps (seed {args.seed}): trained in {train_s:.0f} s, "
-          f"evaluated on {len(seeds)} seeds in {eval_s:.0f} s")
-    print(f"{'episodes':<8} {'controller':<10} {'mean SS CoP error (m)':>22} {'falls':>6} "
-          f"{'distance (m)':>13}")
+    print(
+        f"TD3, {args.timesteps} steps (seed {args.seed}): trained in {train_s:.0f} s, "
+        f"evaluated on {len(seeds)} seeds in {eval_s:.0f} s"
+    )
+    print(
+        f"{'episodes':<8} {'controller':<10} {'mean SS CoP error (m)':>22} {'falls':>6} "
+        f"{'distance (m)':>13}"
+    )
     for length, rows in results.items():
         for name, e in rows.items():
             err = "n/a" if e.mean_ss_cop_error_m is None else f"{e.mean_ss_cop_error_m:.4f}"
             print(f"{length:<8} {name:<10} {err:>22} {e.falls:>6} {e.mean_distance_m:>13.2f}")
-    print(json.dumps({
-        "timesteps": args.timesteps,
-        "seed": args.seed,
-        "train_s": train_s,
-        "eval_seeds": seeds,
-        "results": {
-            length: {k: {"mean_ss_cop_error_m": e.mean_ss_cop_error_m, "falls": e.falls}
-                     for k, e in rows.items()}
-            for length, rows in results.items()
-        },
-    }))
+    print(
+        json.dumps(
+            {
+                "timesteps": args.timesteps,
+                "seed": args.seed,
+                "train_s": train_s,
+                "eval_seeds": seeds,
+                "results": {
+                    length: {
+                        k: {"mean_ss_cop_error_m": e.mean_ss_cop_error_m, "falls": e.falls}
+                        for k, e in rows.items()
+                    }
+                    for length, rows in results.items()
+                },
+            }
+        )
+    )
+
 
 if __name__ == "__main__":
     main()

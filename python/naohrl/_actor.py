@@ -33,11 +33,15 @@ class Actor:
         self.action_bound_rad: float = d["action_bound_rad"]
         self.observation_extras: list[str] = list(d["observation_extras"])
         r = d["residual_on_feedback"]
-        self.residual_on_feedback: Optional[dict] = None if r is None else {
-            "pitch_rad_per_m_step": r[0],
-            "roll_rad_per_m_step": r[1],
-            "max_offset_rad": r[2],
-        }
+        self.residual_on_feedback: Optional[dict] = (
+            None
+            if r is None
+            else {
+                "pitch_rad_per_m_step": r[0],
+                "roll_rad_per_m_step": r[1],
+                "max_offset_rad": r[2],
+            }
+        )
 
     @classmethod
     def load(cls, path: Union[str, os.PathLike]) -> "Actor":

@@ -104,11 +104,15 @@ class _Described:
         self.control_dt_s: float = d["control_dt_s"]
         self.observation_extras: list[str] = list(d["observation_extras"])
         r = d["residual_on_feedback"]
-        self.residual_on_feedback: Optional[dict] = None if r is None else {
-            "pitch_rad_per_m_step": r[0],
-            "roll_rad_per_m_step": r[1],
-            "max_offset_rad": r[2],
-        }
+        self.residual_on_feedback: Optional[dict] = (
+            None
+            if r is None
+            else {
+                "pitch_rad_per_m_step": r[0],
+                "roll_rad_per_m_step": r[1],
+                "max_offset_rad": r[2],
+            }
+        )
         self._single_observation_space = gym.spaces.Box(
             -np.inf, np.inf, (d["observation_dim"],), dtype=np.float64
         )
@@ -192,7 +196,11 @@ class BalanceVecEnv(VectorEnv, _Described):
         observation_extras: Optional[Sequence[str]] = None,
         threads: Optional[int] = None,
     ):
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        if (
+            isinstance(num_envs, bool)
+            or not isinstance(num_envs, (int, np.integer))
+            or num_envs < 1
+        ):
             raise ValueError(f"num_envs must be a positive int, not {num_envs!r}")
         from_config, spec = _residual_args(residual_on_feedback)
         self._native = _native.NativeVecEnv(
@@ -233,9 +241,7 @@ class BalanceVecEnv(VectorEnv, _Described):
         else:
             seeds = list(seed)
             if len(seeds) != self.num_envs:
-                raise ValueError(
-                    f"{len(seeds)} seeds for {self.num_envs} environments"
-                )
+                raise ValueError(f"{len(seeds)} seeds for {self.num_envs} environments")
             if all(s is not None for s in seeds):
                 # Later autoresets draw from a generator these seeds fix.
                 self.np_random = np.random.default_rng([_check_seed(s) for s in seeds])

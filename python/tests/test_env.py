@@ -153,7 +153,7 @@ def test_extras_follow_the_state_and_a_residual_env_adds_the_baseline():
         ({"sets": ["task.max_episode_s=-1"]}, ValueError, "max_episode_s"),
         ({"config": "/nonexistent.toml"}, FileNotFoundError, "nonexistent"),
         ({"observation_extras": ["phase"]}, ValueError, "unknown observation extra"),
-        ({"stage": "flat", "residual_on_feedback": True}, ValueError, "no gains named \"flat\""),
+        ({"stage": "flat", "residual_on_feedback": True}, ValueError, 'no gains named "flat"'),
         ({"residual_on_feedback": "yes"}, TypeError, "residual_on_feedback"),
     ],
 )

@@ -74,7 +74,7 @@ def test_an_ended_episode_is_reset_at_the_next_step_with_a_seed_from_np_random()
 
 def test_a_bad_action_names_its_environment_and_moves_none():
     vec = naohrl.make_vec(2, "flat")
-    obs, _ = vec.reset(seed=1)
+    vec.reset(seed=1)
     bad = np.zeros((2, 10))
     bad[1, 4] = np.nan
     with pytest.raises(ValueError, match="environment 1: action component 4 is NaN"):
