@@ -186,6 +186,16 @@ impl Config {
                 }
             }
         }
+        if self.feedback.max_offset_rad > self.task.offset_limit_rad {
+            return Err(ConfigError::invalid(
+                "feedback.max_offset_rad",
+                format!(
+                    "{} rad is beyond task.offset_limit_rad = {} rad, the largest offset the \
+                     environment holds: raise both together",
+                    self.feedback.max_offset_rad, self.task.offset_limit_rad
+                ),
+            ));
+        }
         let constant = &self.pretrain.constant_action_rad;
         let bound = self.ddpg.action_bound_rad;
         if !constant.is_empty()

@@ -328,6 +328,133 @@ pub fn band_plot_with_faint(
     })
 }
 
+/// Published values with their interval, drawn beside measured curves (a paper's figure).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reference {
+    pub name: String,
+    /// (x, y, low, high); low = high = y where the source gives no interval.
+    pub points: Vec<[f64; 4]>,
+}
+
+/// Lines with markers, each with a shaded band (`band_label` names what the band is, e.g.
+/// "95% interval"; `None`: no bands, only the lines), and reference points drawn as black
+/// diamonds with error bars.
+pub fn interval_plot(
+    path: &Path,
+    axes: &Axes,
+    series: &[BandSeries],
+    band_label: Option<&str>,
+    references: &[Reference],
+) -> Result<(), PlotError> {
+    if series.is_empty() || series.iter().any(|s| s.x.is_empty()) {
+        return Err(bad(axes, "no data to plot"));
+    }
+    for s in series {
+        for (what, v) in [("y", &s.y), ("low", &s.low), ("high", &s.high)] {
+            if v.len() != s.x.len() {
+                return Err(bad(
+                    axes,
+                    format!(
+                        "series {:?}: {what} has {} values, x has {}",
+                        s.name,
+                        v.len(),
+                        s.x.len()
+                    ),
+                ));
+            }
+        }
+        for (what, v) in [("x", &s.x), ("y", &s.y), ("low", &s.low), ("high", &s.high)] {
+            check_finite(axes, &format!("series {:?} {what}", s.name), v)?;
+        }
+    }
+    for r in references {
+        check_finite(
+            axes,
+            &format!("reference {:?}", r.name),
+            r.points.iter().flatten(),
+        )?;
+    }
+    let x = padded_extent(
+        series.iter().flat_map(|s| &s.x).chain(
+            references
+                .iter()
+                .flat_map(|r| r.points.iter().map(|p| &p[0])),
+        ),
+    );
+    let y = padded_extent(
+        series
+            .iter()
+            .flat_map(|s| s.y.iter().chain(&s.low).chain(&s.high))
+            .chain(
+                references
+                    .iter()
+                    .flat_map(|r| r.points.iter().flat_map(|p| &p[1..])),
+            ),
+    );
+    render(path, axes, SIZE, |root| {
+        let mut chart = chart(&root, axes, x, y)?;
+        for (i, s) in series.iter().enumerate() {
+            let c = colour(i);
+            let band: Vec<(f64, f64)> =
+                s.x.iter()
+                    .zip(&s.high)
+                    .map(|(&x, &y)| (x, y))
+                    .chain(s.x.iter().zip(&s.low).rev().map(|(&x, &y)| (x, y)))
+                    .collect();
+            if band_label.is_some() {
+                chart
+                    .draw_series(std::iter::once(Polygon::new(band, c.mix(0.15).filled())))
+                    .map_err(e2s)?;
+            }
+            let label = match band_label {
+                Some(what) => format!("{} (band: {what})", s.name),
+                None => s.name.clone(),
+            };
+            let points: Vec<(f64, f64)> = s.x.iter().zip(&s.y).map(|(&x, &y)| (x, y)).collect();
+            chart
+                .draw_series(LineSeries::new(points.iter().copied(), c.stroke_width(2)))
+                .map_err(e2s)?
+                .label(label)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                });
+            chart
+                .draw_series(points.iter().map(|&p| Circle::new(p, 3, c.filled())))
+                .map_err(e2s)?;
+        }
+        for r in references {
+            chart
+                .draw_series(r.points.iter().map(|p| {
+                    PathElement::new(vec![(p[0], p[2]), (p[0], p[3])], BLACK.stroke_width(2))
+                }))
+                .map_err(e2s)?;
+            // Caps of 10 pixels at both ends of each interval.
+            chart
+                .draw_series(r.points.iter().flat_map(|p| {
+                    [p[2], p[3]].map(|y| {
+                        EmptyElement::at((p[0], y))
+                            + PathElement::new(vec![(-5, 0), (5, 0)], BLACK.stroke_width(2))
+                    })
+                }))
+                .map_err(e2s)?;
+            chart
+                .draw_series(r.points.iter().map(|p| {
+                    EmptyElement::at((p[0], p[1]))
+                        + Polygon::new(vec![(0, -6), (6, 0), (0, 6), (-6, 0)], BLACK.filled())
+                }))
+                .map_err(e2s)?
+                .label(r.name.clone())
+                .legend(|(x, y)| {
+                    Polygon::new(
+                        vec![(x + 10, y - 6), (x + 16, y), (x + 10, y + 6), (x + 4, y)],
+                        BLACK.filled(),
+                    )
+                });
+        }
+        legend(&mut chart, axes.legend)
+    })
+}
+
 /// Lines with markers against a numeric x axis.
 pub fn line_plot(path: &Path, axes: &Axes, series: &[Curve]) -> Result<(), PlotError> {
     if series.is_empty() || series.iter().any(|s| s.x.is_empty()) {

@@ -953,11 +953,17 @@ fn restore_permissions(dir: &Path) {
 }
 
 /// Every key of the config (the embedded default, serialised whole) appears in the
-/// README's configuration reference as `section.key`.
+/// README's configuration reference, or in a reference under `docs/`, as `section.key`.
 #[test]
 fn the_readme_documents_every_config_key() {
-    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md"))
-        .expect("README.md");
+    let root = env!("CARGO_MANIFEST_DIR");
+    let mut readme = std::fs::read_to_string(format!("{root}/README.md")).expect("README.md");
+    for entry in std::fs::read_dir(format!("{root}/docs")).expect("docs/") {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "md") {
+            readme.push_str(&std::fs::read_to_string(&path).unwrap());
+        }
+    }
     let config = naohrl::config::Config::embedded_default();
     let table: toml::Table = toml::from_str(&config.to_toml()).unwrap();
     let mut missing = Vec::new();

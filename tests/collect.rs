@@ -92,6 +92,7 @@ impl Env for FakeEnv {
             gait_cycle_phase: 0.0,
             offset_rad: [0.0; 10],
             cop_error_sum_m: [0.0; 2],
+            sensed_tilt_rad: [0.0; 2],
         }
     }
     fn step(&mut self, action: &[f64]) -> Result<Step<StepInfo>, EnvError> {
@@ -147,6 +148,7 @@ impl Env for FakeEnv {
                 gait_cycle_phase: 0.0,
                 offset_rad: [0.0; 10],
                 cop_error_sum_m: [0.0; 2],
+                sensed_tilt_rad: [0.0; 2],
             },
         })
     }

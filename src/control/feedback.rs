@@ -50,7 +50,8 @@ pub struct FeedbackConfig {
     /// uses the stage's name (defaults: every stage 0.02 rad/(m·step) pitch, 0 roll; the
     /// shipped configs set the values `naohrl sweep-feedback` chose).
     pub gains: BTreeMap<String, FeedbackGains>,
-    /// Clamp of each integrated offset (rad, ≤ 0.1, the action bound; default 0.1).
+    /// Clamp of each integrated offset (rad, default 0.1, the paper's action bound; at most
+    /// `task.offset_limit_rad`, which a larger value needs raised with it: a departure).
     pub max_offset_rad: f64,
     /// `naohrl sweep-feedback`: pitch gains tried (rad/(m·step)).
     pub sweep_pitch_rad_per_m_step: Vec<f64>,
@@ -91,13 +92,11 @@ impl FeedbackConfig {
                 ));
             }
         }
-        if !(self.max_offset_rad > 0.0 && self.max_offset_rad <= ACTION_BOUND_RAD) {
+        let most = crate::task::config::MAX_OFFSET_LIMIT_RAD;
+        if !(self.max_offset_rad > 0.0 && self.max_offset_rad <= most) {
             return Err(ConfigError::invalid(
                 "feedback.max_offset_rad",
-                format!(
-                    "{} must be in (0, {ACTION_BOUND_RAD}] rad",
-                    self.max_offset_rad
-                ),
+                format!("{} must be in (0, {most}] rad", self.max_offset_rad),
             ));
         }
         for (key, v) in [
@@ -149,10 +148,13 @@ pub struct FeedbackController {
 }
 
 impl FeedbackController {
+    /// The baseline with the paper's ±0.1 rad clamp (at most `task.offset_limit_rad`).
     pub fn new(name: &str, gains: FeedbackGains, task: &TaskConfig) -> FeedbackController {
         Self::with_limit(name, gains, ACTION_BOUND_RAD, task)
     }
 
+    /// The baseline with its integrated offsets clamped to ±`max_offset_rad`, never beyond
+    /// what the environment holds (`task.offset_limit_rad`).
     pub fn with_limit(
         name: &str,
         gains: FeedbackGains,
@@ -162,7 +164,7 @@ impl FeedbackController {
         FeedbackController {
             name: format!("feedback:{name}"),
             gains,
-            max_offset_rad: max_offset_rad.min(ACTION_BOUND_RAD),
+            max_offset_rad: max_offset_rad.min(task.offset_limit_rad),
             mode: task.action_mode,
             beta: task.action_lowpass_beta,
             offset: [0.0; 2],

@@ -14,6 +14,11 @@
 //! - `cop-error-sum` (2): Σ of the CoP error over the physical single-support steps since
 //!   reset, the memory the `feedback` baseline integrates: with it, the actor can
 //!   represent that controller (a gain times the sum) and improve on it.
+//! - `platform-tilt` (2): the platform's pitch and roll as the robot senses them (rad, with
+//!   `task.tilt_noise_rad` of noise; `StepInfo::sensed_tilt_rad`): the inertial unit on
+//!   the real NAO, with the leg encoders, gives the support foot's attitude. The paper's
+//!   state does not say which slope the robot stands on; trained on one slope, a policy
+//!   then cannot tell another from it.
 //!
 //! The same [`LearnerInputs`] is applied when DDPG acts and learns, when its actor is
 //! evaluated and when an actor file is rolled out (the file records its extras), so the
@@ -35,15 +40,17 @@ pub enum ObservationExtra {
     SwingLoad,
     Offset,
     CopErrorSum,
+    PlatformTilt,
 }
 
 impl ObservationExtra {
-    pub const ALL: [ObservationExtra; 5] = [
+    pub const ALL: [ObservationExtra; 6] = [
         ObservationExtra::GaitPhase,
         ObservationExtra::SupportFoot,
         ObservationExtra::SwingLoad,
         ObservationExtra::Offset,
         ObservationExtra::CopErrorSum,
+        ObservationExtra::PlatformTilt,
     ];
 
     pub fn name(self) -> &'static str {
@@ -53,13 +60,16 @@ impl ObservationExtra {
             ObservationExtra::SwingLoad => "swing-load",
             ObservationExtra::Offset => "offset",
             ObservationExtra::CopErrorSum => "cop-error-sum",
+            ObservationExtra::PlatformTilt => "platform-tilt",
         }
     }
 
     /// Components this group adds.
     pub fn dim(self) -> usize {
         match self {
-            ObservationExtra::GaitPhase | ObservationExtra::CopErrorSum => 2,
+            ObservationExtra::GaitPhase
+            | ObservationExtra::CopErrorSum
+            | ObservationExtra::PlatformTilt => 2,
             ObservationExtra::SupportFoot | ObservationExtra::SwingLoad => 1,
             ObservationExtra::Offset => ACTION_DIM,
         }
@@ -78,6 +88,9 @@ impl ObservationExtra {
             ObservationExtra::CopErrorSum => {
                 vec!["cop_error_sum_x_m".into(), "cop_error_sum_y_m".into()]
             }
+            ObservationExtra::PlatformTilt => {
+                vec!["sensed_pitch_rad".into(), "sensed_roll_rad".into()]
+            }
         }
     }
 
@@ -93,6 +106,8 @@ impl ObservationExtra {
             // 0.3 m: the sum at which the uphill feedback gain (0.32 rad per m·step) reaches
             // its 0.1 rad clamp.
             ObservationExtra::CopErrorSum => (0.0, 0.3),
+            // 0.2 rad: about the steepest slope (12°) the gait walks on with ±0.1 rad.
+            ObservationExtra::PlatformTilt => (0.0, 0.2),
         }
     }
 
@@ -110,6 +125,7 @@ impl ObservationExtra {
             ObservationExtra::SwingLoad => out.push(info.swing_load_fraction),
             ObservationExtra::Offset => out.extend_from_slice(&info.offset_rad),
             ObservationExtra::CopErrorSum => out.extend_from_slice(&info.cop_error_sum_m),
+            ObservationExtra::PlatformTilt => out.extend_from_slice(&info.sensed_tilt_rad),
         }
     }
 }
@@ -285,6 +301,25 @@ mod tests {
             ["cop_error_sum_x_m", "cop_error_sum_y_m"]
         );
         assert_eq!(inputs.extra_scale(), (vec![0.0; 2], vec![0.3; 2]));
+    }
+
+    #[test]
+    fn the_platform_tilt_follows_the_state_as_the_environment_senses_it() {
+        let info = StepInfo {
+            sensed_tilt_rad: [0.12, -0.01],
+            ..StepInfo::standing(Foot::Left)
+        };
+        let state: Vec<f64> = (0..STATE_DIM).map(|i| i as f64).collect();
+        let inputs = LearnerInputs::new(&[ObservationExtra::PlatformTilt]).unwrap();
+        assert_eq!(inputs.input(&state, &info)[STATE_DIM..], [0.12, -0.01]);
+        assert_eq!(
+            inputs.extra_names(),
+            ["sensed_pitch_rad", "sensed_roll_rad"]
+        );
+        assert_eq!(
+            LearnerInputs::from_meta(Some("platform-tilt")).unwrap(),
+            inputs
+        );
     }
 
     #[test]

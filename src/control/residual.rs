@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use super::feedback::{FeedbackConfig, FeedbackController, FeedbackGains};
 use super::{ControlError, Controller};
 use crate::task::config::TaskConfig;
-use crate::task::{StepInfo, ACTION_BOUND_RAD};
+use crate::task::StepInfo;
 
 /// The metadata key of an actor file trained as a residual (JSON of [`ResidualSpec`]).
 pub const RESIDUAL_META: &str = "residual_on_feedback";
@@ -73,6 +73,8 @@ impl ResidualSpec {
 pub struct FeedbackResidual {
     spec: ResidualSpec,
     base: FeedbackController,
+    /// `task.action_clip_rad()`: what the environment clips the sum to anyway.
+    clip_rad: f64,
 }
 
 impl FeedbackResidual {
@@ -80,6 +82,7 @@ impl FeedbackResidual {
         FeedbackResidual {
             spec,
             base: FeedbackController::with_limit("residual", spec.gains, spec.max_offset_rad, task),
+            clip_rad: task.action_clip_rad(),
         }
     }
 
@@ -92,7 +95,9 @@ impl FeedbackResidual {
         self.base.begin_episode();
     }
 
-    /// The baseline's action for this instant plus `residual`, clamped to the action bound.
+    /// The baseline's action for this instant plus `residual`, clamped to the environment's
+    /// action clip (`task.action_clip_rad()`: the paper's ±0.1 rad unless
+    /// `task.offset_limit_rad` is raised).
     pub fn compose(
         &mut self,
         observation: &[f64],
@@ -103,7 +108,7 @@ impl FeedbackResidual {
         Ok(base
             .iter()
             .zip(residual)
-            .map(|(b, r)| (b + r).clamp(-ACTION_BOUND_RAD, ACTION_BOUND_RAD))
+            .map(|(b, r)| (b + r).clamp(-self.clip_rad, self.clip_rad))
             .collect())
     }
 }
@@ -112,6 +117,7 @@ impl FeedbackResidual {
 mod tests {
     use super::*;
     use crate::control::feedback::{ANKLE_PITCH, ANKLE_ROLL};
+    use crate::task::ACTION_BOUND_RAD;
     use crate::task::{Foot, SupportPhase};
 
     fn info(error_x_m: f64) -> StepInfo {

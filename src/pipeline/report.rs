@@ -107,6 +107,65 @@ fn grid_table(path: &Path, cell_columns: &[&str]) -> Option<String> {
     Some(out)
 }
 
+/// The cells of a grid where a controller is less robust than the gait (its 95% interval
+/// lies wholly below the nominal gait's success rate in that cell), and the falls of any
+/// controller on flat ground (a slope grid's 0° cell): the issue's "never less robust
+/// than the gait" criterion, written out so that no reader has to find them in a table.
+fn shortfalls(path: &Path, cell_columns: &[&str]) -> Option<String> {
+    let (header, rows) = read_csv(path)?;
+    let at = |name: &str| column(&header, name);
+    let (controller, rate, high, falls, rounds) = (
+        at("controller")?,
+        at("success_rate")?,
+        at("ci_high")?,
+        at("falls")?,
+        at("rounds")?,
+    );
+    let cell_idx: Vec<usize> = cell_columns.iter().map(|c| at(c)).collect::<Option<_>>()?;
+    let cell = |r: &Vec<String>| cell_idx.iter().map(|&i| r[i].clone()).collect::<Vec<_>>();
+    let num = |r: &Vec<String>, i: usize| r[i].parse::<f64>().ok();
+    let mut below = Vec::new();
+    let mut flat_falls = Vec::new();
+    for r in rows.iter().filter(|r| r[controller] != "nominal") {
+        let gait = rows
+            .iter()
+            .find(|g| g[controller] == "nominal" && cell(g) == cell(r))
+            .and_then(|g| num(g, rate));
+        if let (Some(gait), Some(ci_high), Some(own)) = (gait, num(r, high), num(r, rate)) {
+            if ci_high < gait - 1e-12 {
+                below.push(format!(
+                    "{} at {} ({own:.2}, interval up to {ci_high:.2}, against the gait's {gait:.2})",
+                    r[controller],
+                    cell_label(&cell(r))
+                ));
+            }
+        }
+    }
+    for r in &rows {
+        let flat = cell_columns.len() == 1 && num(r, cell_idx[0]) == Some(0.0);
+        if flat && num(r, falls).is_some_and(|f| f > 0.0) {
+            flat_falls.push(format!(
+                "{} ({} of {} rounds)",
+                r[controller], r[falls], r[rounds]
+            ));
+        }
+    }
+    let mut out = String::new();
+    if below.is_empty() {
+        out.push_str("No controller is less robust than the gait in any cell (95% interval).\n");
+    } else {
+        let _ = writeln!(
+            out,
+            "**Less robust than the gait** (95% interval below the gait's rate): {}.",
+            below.join("; ")
+        );
+    }
+    if !flat_falls.is_empty() {
+        let _ = writeln!(out, "**Falls on flat ground:** {}.", flat_falls.join(", "));
+    }
+    Some(out)
+}
+
 /// A magnitude × frequency grid as one Markdown table per controller (rows: magnitude,
 /// columns: frequency), the layout of the paper's Figure 12; one row per controller with a
 /// column per cell would be 70 columns wide.
@@ -278,6 +337,9 @@ pub fn write_report(
                 continue;
             };
             let _ = writeln!(out, "### {grid}\n\n{table}\n{paper} CSV: [`robustness/{grid}.csv`](robustness/{grid}.csv).\n");
+            if let Some(text) = shortfalls(&csv, cells) {
+                let _ = writeln!(out, "{text}");
+            }
             image(&mut out, run_dir, &format!("robustness/{grid}_success_rate.svg"), "success rate");
             image(&mut out, run_dir, &format!("robustness/{grid}_max_distance.svg"), "maximal distance");
         }
@@ -288,6 +350,44 @@ pub fn write_report(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn shortfalls_name_the_cells_below_the_gait_and_the_falls_on_flat_ground() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("uphill.csv");
+        std::fs::write(
+            &path,
+            "controller,angle_deg,platform,rounds,success_rate,ci_low,ci_high,falls\n\
+             nominal,0,\"pitch:0\",20,1,1,1,0\n\
+             nominal,6,\"pitch:6\",20,1,1,1,0\n\
+             hrl,0,\"pitch:0\",20,0.99,0.97,1,1\n\
+             hrl,6,\"pitch:6\",20,0.93,0.91,0.95,18\n\
+             ddpg,6,\"pitch:6\",20,1,1,1,0\n",
+        )
+        .unwrap();
+        let text = shortfalls(&path, &["angle_deg"]).unwrap();
+        assert!(
+            text.contains("hrl at 6° (0.93, interval up to 0.95, against the gait's 1.00)"),
+            "{text}"
+        );
+        assert!(!text.contains("ddpg at"), "{text}");
+        // hrl at 0°: its interval reaches the gait's rate, so no shortfall, but a fall.
+        assert!(!text.contains("hrl at 0°"), "{text}");
+        assert!(
+            text.contains("Falls on flat ground:** hrl (1 of 20 rounds)"),
+            "{text}"
+        );
+        std::fs::write(
+            &path,
+            "controller,angle_deg,platform,rounds,success_rate,ci_low,ci_high,falls\n\
+             nominal,0,\"pitch:0\",20,1,1,1,0\n\
+             hrl,0,\"pitch:0\",20,1,1,1,0\n",
+        )
+        .unwrap();
+        let text = shortfalls(&path, &["angle_deg"]).unwrap();
+        assert!(text.starts_with("No controller is less robust"), "{text}");
+        assert!(!text.contains("Falls"), "{text}");
+    }
 
     #[test]
     fn grid_table_puts_each_controllers_rate_under_its_cell() {

@@ -27,8 +27,8 @@ pub struct RobustnessConfig {
     pub controller_specs: BTreeMap<String, String>,
     /// Rounds per cell (the paper: 100; default 100). Every round has its own seed.
     pub rounds: usize,
-    /// Control steps after which a round is cut (default 2500 = 50 s at 50 Hz; the
-    /// environment's own time limit `task.max_episode_s` also applies).
+    /// Control steps after which a round is cut (default 2500 = 50 s at 50 Hz). It alone
+    /// limits a round: the training episodes' `task.max_episode_s` does not apply.
     pub max_steps_per_round: usize,
     /// Static uphill angles (degrees, the paper's: 0, 4, 6, 10, 12, 15, 17, 20, 22.5, 25, 28).
     pub uphill_angles_deg: Vec<f64>,

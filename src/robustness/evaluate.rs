@@ -108,6 +108,23 @@ pub struct GridReport<'a> {
     pub wall_time_s: f64,
 }
 
+/// The `[task]` a round runs with. The paper's rounds start every oscillation at phase 0
+/// (angle 0, rising) on exactly the cell's platform, whatever the training episodes do
+/// (`task.platform_phase`, `task.platform_spread_deg`), and go on until the robot falls
+/// or reaches the end: only `robustness.max_steps_per_round` cuts a round, not the
+/// training episodes' `task.max_episode_s` (at 40 s it cut rounds of a slow, upright
+/// walk on 4° uphill and 10° downhill short of the end: the walk takes 33–40 s on flat).
+pub fn round_task(env: EnvSpec<'_>, plan: &RunPlan) -> TaskConfig {
+    let dt_s = env.sim.control_dt_s();
+    TaskConfig {
+        platform_phase: PlatformPhase::Zero,
+        platform_spread_deg: 0.0,
+        // One control period beyond the step cap, so that the cap ends the round.
+        max_episode_s: (plan.max_steps_per_round + 1) as f64 * dt_s,
+        ..env.task.clone()
+    }
+}
+
 /// A run: its checked inputs, where it writes, and the share it runs.
 pub struct Evaluation<'a> {
     pub prepared: &'a Prepared,
@@ -148,12 +165,7 @@ pub fn evaluate(
         plan,
         controllers,
     } = run.prepared;
-    // The paper's rounds start every oscillation at phase 0 (angle 0, rising), whatever
-    // the training episodes do.
-    let task = TaskConfig {
-        platform_phase: PlatformPhase::Zero,
-        ..run.env.task.clone()
-    };
+    let task = round_task(run.env, plan);
     let env = EnvSpec {
         task: &task,
         ..run.env

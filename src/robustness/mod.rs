@@ -7,6 +7,7 @@
 //!   the course length the success rate divides by;
 //! - [`stats`]: success rate, its 95% Student-t interval, maximal and mean distance;
 //! - [`output`]: CSVs and SVG plots;
+//! - [`paper`]: the values the paper's text gives for its HRL, drawn beside ours;
 //! - [`controllers`]: the configured controllers, resolved and loaded per grid;
 //! - [`evaluate`]: the stage itself, checked inputs first, then every grid (or a shard's
 //!   share of the rounds, [`rounds`]);
@@ -21,6 +22,7 @@ pub mod evaluate;
 pub mod grid;
 pub mod merge;
 pub mod output;
+pub mod paper;
 pub mod rounds;
 pub mod runner;
 pub mod stats;

@@ -6,8 +6,9 @@
 //!   the course length L (m) the success rate divides by;
 //! - `<grid>_rounds.csv`: one row per round: seed, steps, how it ended, the signed
 //!   distance the env measured (`walked_m`) and the credited distance (`distance_m`);
-//! - slope grids (Figure 11): `<grid>_success_rate.svg` and `<grid>_max_distance.svg`
-//!   against the angle, one line per controller;
+//! - slope grids (Figure 11): `<grid>_success_rate.svg` (with each controller's 95%
+//!   interval as a band) and `<grid>_max_distance.svg` against the angle, one line per
+//!   controller, the values the paper's text gives for its HRL beside them ([`paper`]);
 //! - oscillation grids (Figure 12): `<grid>_<controller>_success_rate.svg`, a heat map of
 //!   the success rate over magnitude (x) × frequency (y).
 //!
@@ -17,9 +18,10 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use crate::plot::{self, Axes, Curve, HeatMap, LegendCorner};
+use crate::plot::{self, Axes, BandSeries, HeatMap, LegendCorner, Reference};
 
 use super::grid::CellParams;
+use super::paper::{self, PaperValue};
 use super::runner::GridResult;
 use super::RobustnessError;
 
@@ -130,18 +132,42 @@ pub fn write_plots(
             CellParams::Slope { angle_deg } => angle_deg,
             CellParams::Oscillation { magnitude_deg, .. } => magnitude_deg,
         };
-        let curves = |value: &dyn Fn(&super::stats::CellSummary) -> f64| -> Vec<Curve> {
+        type Value<'v> = &'v dyn Fn(&super::stats::CellSummary) -> [f64; 3];
+        let series = |value: Value<'_>| -> Vec<BandSeries> {
             (0..controller_names.len())
-                .map(|ci| Curve {
-                    name: controller_names[ci].clone(),
-                    x: per_controller(ci).map(|c| angle(&c.cell.params)).collect(),
-                    y: per_controller(ci).map(|c| value(&c.summary)).collect(),
+                .map(|ci| {
+                    let v: Vec<[f64; 3]> = per_controller(ci).map(|c| value(&c.summary)).collect();
+                    BandSeries {
+                        name: controller_names[ci].clone(),
+                        x: per_controller(ci).map(|c| angle(&c.cell.params)).collect(),
+                        y: v.iter().map(|v| v[1]).collect(),
+                        low: v.iter().map(|v| v[0]).collect(),
+                        high: v.iter().map(|v| v[2]).collect(),
+                    }
                 })
                 .collect()
         };
+        let kind = result.grid.kind;
+        let reference = |value: &dyn Fn(&CellParams) -> Option<PaperValue>| -> Vec<Reference> {
+            let points: Vec<[f64; 4]> = result
+                .grid
+                .cells
+                .iter()
+                .filter_map(|c| {
+                    value(&c.params).map(|v| [angle(&c.params), v.value, v.low, v.high])
+                })
+                .collect();
+            if points.is_empty() {
+                return Vec::new();
+            }
+            vec![Reference {
+                name: "the paper's HRL (values its text gives)".into(),
+                points,
+            }]
+        };
         let rounds = result.cells.first().map_or(0, |c| c.summary.rounds);
         let success = dir.join(format!("{name}_success_rate.svg"));
-        plot::line_plot(
+        plot::interval_plot(
             &success,
             &Axes::new(
                 &format!("Success rate, {name} ({rounds} rounds per angle)"),
@@ -149,11 +175,13 @@ pub fn write_plots(
                 "success rate (mean distance / course length)",
             )
             .with_legend(LegendCorner::LowerLeft),
-            &curves(&|s| s.success_rate),
+            &series(&|s| [s.ci_low, s.success_rate, s.ci_high]),
+            Some("95% interval"),
+            &reference(&|c| paper::success_rate(kind, c)),
         )?;
         paths.push(success);
         let distance = dir.join(format!("{name}_max_distance.svg"));
-        plot::line_plot(
+        plot::interval_plot(
             &distance,
             &Axes::new(
                 &format!("Maximal walking distance, {name} ({rounds} rounds per angle)"),
@@ -161,7 +189,9 @@ pub fn write_plots(
                 "maximal walking distance (m)",
             )
             .with_legend(LegendCorner::LowerLeft),
-            &curves(&|s| s.max_distance_m),
+            &series(&|s| [s.max_distance_m; 3]),
+            None,
+            &reference(&|c| paper::max_distance_m(kind, c)),
         )?;
         paths.push(distance);
     } else {

@@ -10,8 +10,9 @@
 //! - the round ends in a fall: the distance walked from the start to the fall;
 //! - the robot reaches the platform's end (its front toe within `task.end_margin_m` of the
 //!   front edge, the environment's own rule): the full course length L;
-//! - the time limit (`task.max_episode_s`) or the step cap
-//!   (`robustness.max_steps_per_round`) cuts the round: the distance walked so far.
+//! - the step cap (`robustness.max_steps_per_round`; the training episodes' time limit
+//!   does not apply, [`super::evaluate::round_task`]) cuts the round: the distance walked
+//!   so far.
 //!
 //! The credited distance is clamped to [0, L] (a robot that slides backwards has walked 0).
 //! The reset starts the robot at a random position x₀ ∈ [start_x_min_m, start_x_max_m]
@@ -60,7 +61,7 @@ pub fn course_length_m(sim: &SimConfig, gait: &GaitConfig, task: &TaskConfig) ->
 pub enum RoundEnd {
     Fall,
     EndOfPlatform,
-    /// The time limit or the step cap.
+    /// The step cap.
     Limit,
 }
 
@@ -304,5 +305,100 @@ pub fn grid_result(
         course_length_m: plan.course_length_m,
         cells,
         rounds,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::LoadedController;
+    use crate::robustness::{GridKind, RobustnessConfig};
+    use crate::task::EnvSpec;
+
+    /// Two uphill cells, two rounds, 60 control steps a round, with the gait alone.
+    fn setup() -> (Grid, Vec<ControllerEntry>, RunPlan) {
+        let cfg = RobustnessConfig {
+            uphill_angles_deg: vec![0.0, 10.0],
+            ..RobustnessConfig::default()
+        };
+        let grid = Grid::build(GridKind::Uphill, &cfg).unwrap();
+        let loaded = LoadedController::Nominal;
+        let controllers = vec![ControllerEntry {
+            name: "nominal".into(),
+            make: Box::new(move || Ok(loaded.instantiate())),
+        }];
+        let plan = RunPlan {
+            root_seed: 5,
+            rounds: 2,
+            max_steps_per_round: 60,
+            course_length_m: 1.645,
+            end_margin_m: 0.02,
+        };
+        (grid, controllers, plan)
+    }
+
+    fn rounds(
+        threads: usize,
+        task: &TaskConfig,
+        wanted: &(dyn Fn(usize) -> bool + Sync),
+    ) -> Vec<RoundResult> {
+        let (grid, controllers, plan) = setup();
+        let (sim, gait) = (SimConfig::default(), GaitConfig::default());
+        let env = EnvSpec {
+            sim: &sim,
+            gait: &gait,
+            task,
+        };
+        let make_env = || env.make(grid.cells[0].platform).map_err(|e| e.to_string());
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| run_grid_jobs(&grid, &controllers, &plan, &make_env, &|| {}, wanted))
+            .unwrap()
+    }
+
+    #[test]
+    fn a_round_is_determined_by_its_seed_whatever_the_threads_or_the_other_rounds() {
+        let (grid, _, plan) = setup();
+        let task = crate::robustness::evaluate::round_task(
+            EnvSpec {
+                sim: &SimConfig::default(),
+                gait: &GaitConfig::default(),
+                task: &TaskConfig::default(),
+            },
+            &plan,
+        );
+        let one = rounds(1, &task, &|_| true);
+        let two = rounds(2, &task, &|_| true);
+        assert_eq!(one, two, "one thread against two");
+        // Job 3 (cell 1, round 1) alone, on a fresh environment: the same round.
+        let alone = rounds(1, &task, &|j| j == 3);
+        assert_eq!(alone, vec![one[3].clone()]);
+        assert_eq!(one[3].seed, round_seed(plan.root_seed, &grid, 1, 1));
+        // Every round has its own seed and its own walk.
+        assert_ne!(one[0].seed, one[1].seed);
+        assert_ne!(one[0].walked_m, one[1].walked_m);
+    }
+
+    #[test]
+    fn only_the_step_cap_ends_a_round_not_the_training_time_limit() {
+        let (_, _, plan) = setup();
+        // Training episodes of 0.5 s (25 control steps) against rounds of 60 steps.
+        let short = TaskConfig {
+            max_episode_s: 0.5,
+            ..TaskConfig::default()
+        };
+        let task = crate::robustness::evaluate::round_task(
+            EnvSpec {
+                sim: &SimConfig::default(),
+                gait: &GaitConfig::default(),
+                task: &short,
+            },
+            &plan,
+        );
+        for r in rounds(1, &task, &|_| true) {
+            assert_eq!((r.steps, r.end), (60, RoundEnd::Limit), "{r:?}");
+        }
     }
 }

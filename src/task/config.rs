@@ -65,14 +65,24 @@ pub enum PlatformPhase {
     Random,
 }
 
+/// The largest `task.offset_limit_rad` accepted (rad): about 46°, more than any slope of
+/// the paper's grids asks the ankles to lean.
+pub const MAX_OFFSET_LIMIT_RAD: f64 = 0.8;
+
 /// `[task]`.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct TaskConfig {
     /// How actions combine with the gait (default "per-step"; see [`ActionMode`]).
     pub action_mode: ActionMode,
-    /// Clamp of the accumulated or low-pass offset per joint (rad, default 0.3;
-    /// `accumulated` and `low-pass` only).
+    /// The largest offset from the gait per joint (rad, default 0.1, the paper's action
+    /// bound), in every mode: `per-step` clips each action (which is the offset) to it,
+    /// `accumulated` and `low-pass` clip each action to ±0.1 and the offset they build to
+    /// it. Above 0.1 a departure from the paper: to stand on a slope the ankles must lean
+    /// about as far as the slope, and ±0.1 rad (5.7°) is what limits the slopes walked
+    /// (`docs/results-robustness.md`). A learner's own action stays within ±0.1
+    /// (`ddpg.action_bound_rad`); the `feedback` baseline's offset may reach this limit
+    /// (`feedback.max_offset_rad`).
     pub offset_limit_rad: f64,
     /// β of the `low-pass` mode: o ← (1 − β)·o + a (in (0, 1], default 0.2: a constant
     /// action holds 5× itself, the offset's time constant is 5 control steps = 0.1 s).
@@ -113,6 +123,20 @@ pub struct TaskConfig {
     /// Where a sinusoidal platform starts its cycle at reset (default "zero"; see
     /// [`PlatformPhase`]).
     pub platform_phase: PlatformPhase,
+    /// Spread (degrees, default 0) of the platform around the stage's, drawn afresh at
+    /// every reset from the episode's seed: a static pitch θ becomes θ + u, a sinusoid's
+    /// amplitude A becomes max(0, A + u), u uniform in [−spread, +spread]. A departure from
+    /// the paper (training on one slope only): a learner then sees the states of the
+    /// neighbouring slopes the robustness grids try it on. It applies to every episode
+    /// of the task, training and greedy evaluations alike (both draw from their own seeds,
+    /// shared by every method); robustness rounds and `sweep-feedback`'s platforms are
+    /// exact (they set it to 0).
+    pub platform_spread_deg: f64,
+    /// Standard deviation (rad, default 0.0087 ≈ 0.5°) of the noise on the sensed platform
+    /// tilt (`StepInfo::sensed_tilt_rad`, the `platform-tilt` observation extra): the
+    /// support foot's attitude as the robot's inertial unit and leg encoders would give
+    /// it, the platform's true pitch and roll plus fresh Gaussian noise at every step.
+    pub tilt_noise_rad: f64,
     /// Joints the action moves (names from `task::layout::JOINT_NAMES`; default all ten,
     /// the paper's action space). The action stays 10-d; the components of the other
     /// joints are ignored (their offset is 0). A narrower set is a departure from the
@@ -124,7 +148,7 @@ impl Default for TaskConfig {
     fn default() -> Self {
         TaskConfig {
             action_mode: ActionMode::PerStep,
-            offset_limit_rad: 0.3,
+            offset_limit_rad: crate::task::layout::ACTION_BOUND_RAD,
             action_lowpass_beta: 0.2,
             max_episode_s: 40.0,
             end_margin_m: 0.02,
@@ -137,6 +161,8 @@ impl Default for TaskConfig {
             desired_cop_offset_m: [0.0, 0.0],
             single_support_max_swing_load: 0.02,
             platform_phase: PlatformPhase::Zero,
+            platform_spread_deg: 0.0,
+            tilt_noise_rad: 0.0087,
             active_joints: crate::task::layout::JOINT_NAMES
                 .iter()
                 .map(|j| j.to_string())
@@ -149,6 +175,15 @@ impl TaskConfig {
     /// Per joint (`JOINT_NAMES` order): whether the action moves it.
     pub fn active_mask(&self) -> [bool; crate::task::layout::ACTION_DIM] {
         crate::task::layout::JOINT_NAMES.map(|j| self.active_joints.iter().any(|a| a == j))
+    }
+
+    /// The bound each action component is clipped to (rad): the offset limit in `per-step`
+    /// (the action is the offset), the paper's ±0.1 otherwise (the action is a change).
+    pub fn action_clip_rad(&self) -> f64 {
+        match self.action_mode {
+            ActionMode::PerStep => self.offset_limit_rad,
+            ActionMode::Accumulated | ActionMode::LowPass => crate::task::layout::ACTION_BOUND_RAD,
+        }
     }
 
     pub fn validate(&self) -> Result<(), ConfigError> {
@@ -166,6 +201,23 @@ impl TaskConfig {
             }
         };
         check("task.offset_limit_rad", self.offset_limit_rad, true)?;
+        if self.offset_limit_rad > MAX_OFFSET_LIMIT_RAD {
+            return Err(ConfigError::invalid(
+                "task.offset_limit_rad",
+                format!(
+                    "{} rad is beyond {MAX_OFFSET_LIMIT_RAD} rad (the paper's bound is 0.1)",
+                    self.offset_limit_rad
+                ),
+            ));
+        }
+        check("task.platform_spread_deg", self.platform_spread_deg, false)?;
+        if self.platform_spread_deg > 30.0 {
+            return Err(ConfigError::invalid(
+                "task.platform_spread_deg",
+                format!("{}° must be at most 30°", self.platform_spread_deg),
+            ));
+        }
+        check("task.tilt_noise_rad", self.tilt_noise_rad, false)?;
         if !(self.action_lowpass_beta > 0.0 && self.action_lowpass_beta <= 1.0) {
             return Err(ConfigError::invalid(
                 "task.action_lowpass_beta",

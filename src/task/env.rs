@@ -5,14 +5,20 @@
 //! - Observation (12): measured CoP x, y (m) in the support foot's ankle frame (noisy
 //!   FSRs, equations (1)–(4); held at its last value while no foot is loaded), then the
 //!   ten noisy encoder angles in `JOINT_NAMES` order.
-//! - Action (10): Δq, clipped to ±0.1 rad, combined with the gait per
+//! - Action (10): Δq, clipped to ±0.1 rad (`per-step`: to ±`task.offset_limit_rad`, the
+//!   paper's 0.1 by default), combined with the gait per
 //!   [`ActionMode`](crate::task::config::ActionMode).
 //! - Reward: [`crate::task::reward`] (fall, physical single support, other steps).
 //! - `terminated` on a fall; `truncated` at the platform's end or the time limit.
 //! - Desired CoP and physical single support: [`crate::task::target`]. The ankle frame's
 //!   origin is the ankle; the desired point is near the sensor centre, (0.020, ±0.0044) m.
 //! - A sinusoidal platform starts its cycle at phase 0 or at a phase drawn from the
-//!   episode's seed (`task.platform_phase`).
+//!   episode's seed (`task.platform_phase`); the platform's pitch (a sinusoid's
+//!   amplitude) may be spread around the configured one per episode
+//!   (`task.platform_spread_deg`, drawn from the episode's seed).
+//! - The sensed platform tilt (`StepInfo::sensed_tilt_rad`): the platform's pitch and roll
+//!   plus Gaussian noise (`task.tilt_noise_rad`) from a stream of its own, so that turning
+//!   it on changes no other reading.
 
 use crate::config_error::ConfigError;
 use crate::env::check_action;
@@ -57,6 +63,8 @@ pub enum EpisodeEnd {
 const STREAM_START: u64 = 0;
 const STREAM_NOISE: u64 = 1;
 const STREAM_PLATFORM_PHASE: u64 = 2;
+const STREAM_PLATFORM_SPREAD: u64 = 3;
+const STREAM_TILT_NOISE: u64 = 4;
 
 /// NAO walking its nominal gait on the platform, corrected by the action.
 pub struct BalanceEnv {
@@ -65,8 +73,14 @@ pub struct BalanceEnv {
     model: RobotModel,
     gait: NominalGait,
     platform: PlatformSpec,
+    /// This episode's platform: `platform` with the spread's draw (`task.platform_spread_deg`).
+    episode_platform: PlatformSpec,
     world: World,
     sensors: Sensors,
+    /// The sensed tilt's noise (`task.tilt_noise_rad`), reseeded at every reset.
+    tilt_rng: crate::seeding::Rng,
+    /// `task.action_clip_rad()` (resolved once: `step` is the hot path).
+    action_clip_rad: f64,
     substeps: usize,
     offset: [f64; ACTION_DIM],
     /// `task.active_joints` as a mask (resolved once: `step` is the hot path).
@@ -82,6 +96,34 @@ pub struct BalanceEnv {
     fall: Option<FallReason>,
     end: Option<EpisodeEnd>,
     done: bool,
+}
+
+/// `platform` with a pitch spread of ±`spread_deg` drawn from `rng` (`task.platform_spread_deg`):
+/// a static pitch moves by the draw, a sinusoid's amplitude does (never below 0). No draw
+/// is made when the spread is 0, so the platform is then exactly `platform`.
+pub fn spread_platform(
+    platform: PlatformSpec,
+    spread_deg: f64,
+    rng: &mut crate::seeding::Rng,
+) -> PlatformSpec {
+    use crate::sim::platform_spec::AxisMotion;
+    if spread_deg <= 0.0 {
+        return platform;
+    }
+    let u = rng.random_range(-spread_deg..=spread_deg);
+    let pitch = match platform.pitch {
+        AxisMotion::Static { angle_deg } => AxisMotion::Static {
+            angle_deg: angle_deg + u,
+        },
+        AxisMotion::Sine {
+            amplitude_deg,
+            frequency_hz,
+        } => AxisMotion::Sine {
+            amplitude_deg: (amplitude_deg + u).max(0.0),
+            frequency_hz,
+        },
+    };
+    PlatformSpec { pitch, ..platform }
 }
 
 fn other(foot: Foot) -> Foot {
@@ -127,8 +169,11 @@ impl BalanceEnv {
             model,
             gait,
             platform,
+            episode_platform: platform,
             world,
             sensors: Sensors::new(rng_for(0, &[STREAM_NOISE]), 0.0, 0.0),
+            tilt_rng: rng_for(0, &[STREAM_TILT_NOISE]),
+            action_clip_rad: task.action_clip_rad(),
             substeps: sim.substeps(),
             offset: [0.0; ACTION_DIM],
             active_joints: task.active_mask(),
@@ -154,6 +199,12 @@ impl BalanceEnv {
 
     pub fn platform(&self) -> PlatformSpec {
         self.platform
+    }
+
+    /// The platform of the current episode: [`BalanceEnv::platform`] with this episode's
+    /// draw of `task.platform_spread_deg` (the same when the spread is 0).
+    pub fn episode_platform(&self) -> PlatformSpec {
+        self.episode_platform
     }
 
     /// The simulated world (for recordings and diagnostics).
@@ -254,6 +305,13 @@ impl BalanceEnv {
         ];
         self.fall = self.world.fall();
         let (pitch, roll) = self.world.platform_angles_rad();
+        let sigma = self.task.tilt_noise_rad;
+        let mut noisy = |v: f64| {
+            let n: f64 =
+                rand_distr::Distribution::sample(&rand_distr::StandardNormal, &mut self.tilt_rng);
+            v + sigma * n
+        };
+        let sensed_tilt_rad = [noisy(pitch), noisy(roll)];
         let physical_single_support = is_physical_single_support(
             self.gait_now.phase,
             support,
@@ -280,6 +338,7 @@ impl BalanceEnv {
             gait_cycle_phase: self.gait.cycle_phase(self.world.time_s()),
             offset_rad: self.offset,
             cop_error_sum_m: self.cop_error_sum,
+            sensed_tilt_rad,
         };
     }
 
@@ -289,7 +348,10 @@ impl BalanceEnv {
 
     /// The platform clock at reset for an episode seeded `seed` (s).
     fn platform_t0_s(&self, seed: u64) -> f64 {
-        match (self.task.platform_phase, self.platform.longest_period_s()) {
+        match (
+            self.task.platform_phase,
+            self.episode_platform.longest_period_s(),
+        ) {
             (PlatformPhase::Random, Some(period)) => {
                 rng_for(seed, &[STREAM_PLATFORM_PHASE]).random_range(0.0..period)
             }
@@ -313,9 +375,10 @@ impl Env for BalanceEnv {
         ACTION_BOUND_RAD
     }
 
-    /// New episode: platform at its initial pose, robot standing at a start position drawn
-    /// from `seed` (uniform in [sim.start_x_min_m, sim.start_x_max_m]), sensor noise from
-    /// `seed`. Returns the observation after one control period of standing.
+    /// New episode: platform at its initial pose (its spread's draw from `seed`), robot
+    /// standing at a start position drawn from `seed` (uniform in [sim.start_x_min_m,
+    /// sim.start_x_max_m]), sensor noise from `seed`. Returns the observation after one
+    /// control period of standing.
     fn reset(&mut self, seed: u64) -> Vec<f64> {
         let mut start_rng = rng_for(seed, &[STREAM_START]);
         let start_x = if self.sim.start_x_max_m > self.sim.start_x_min_m {
@@ -328,6 +391,12 @@ impl Env for BalanceEnv {
             self.sim.fsr_noise_n,
             self.sim.encoder_noise_rad,
         );
+        self.tilt_rng = rng_for(seed, &[STREAM_TILT_NOISE]);
+        self.episode_platform = spread_platform(
+            self.platform,
+            self.task.platform_spread_deg,
+            &mut rng_for(seed, &[STREAM_PLATFORM_SPREAD]),
+        );
         self.offset = [0.0; ACTION_DIM];
         self.cop_error_sum = [0.0; 2];
         self.gait_now = self
@@ -337,7 +406,7 @@ impl Env for BalanceEnv {
         self.world = World::new_at_platform_time(
             &self.model,
             &self.sim,
-            self.platform,
+            self.episode_platform,
             start_x,
             &self.gait_now.q,
             self.platform_t0_s(seed),
@@ -370,17 +439,11 @@ impl Env for BalanceEnv {
         if self.done {
             return Err(EnvError::EpisodeOver);
         }
-        let active = self.active_joints;
+        let (active, clip) = (self.active_joints, self.action_clip_rad);
         let clipped: Vec<f64> = action
             .iter()
             .zip(active)
-            .map(|(a, on)| {
-                if on {
-                    a.clamp(-ACTION_BOUND_RAD, ACTION_BOUND_RAD)
-                } else {
-                    0.0
-                }
-            })
+            .map(|(a, on)| if on { a.clamp(-clip, clip) } else { 0.0 })
             .collect();
         let (mode, beta, lim) = (
             self.task.action_mode,
@@ -421,6 +484,7 @@ impl Env for BalanceEnv {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::platform_spec::AxisMotion;
 
     fn assert_send<T: Send>() {}
 
@@ -540,6 +604,146 @@ mod tests {
         assert!(a.abs() <= 7f64.to_radians() + 1e-12 && b.abs() <= 7f64.to_radians() + 1e-12);
         let slope: PlatformSpec = "pitch:7".parse().unwrap();
         assert_eq!(start_angle(&random, slope, 1), 7f64.to_radians());
+    }
+
+    #[test]
+    fn the_sampled_slopes_lie_in_the_spread_and_come_from_the_seed() {
+        let spread = TaskConfig {
+            platform_spread_deg: 3.0,
+            ..TaskConfig::default()
+        };
+        let make = |task: &TaskConfig, spec: &str| {
+            BalanceEnv::new(
+                &SimConfig::default(),
+                &GaitConfig::default(),
+                task,
+                spec.parse().unwrap(),
+            )
+            .unwrap()
+        };
+        let mut env = make(&spread, "pitch:7");
+        let mut angles = Vec::new();
+        for seed in 0..40 {
+            env.reset(seed);
+            let angle = match env.episode_platform().pitch {
+                AxisMotion::Static { angle_deg } => angle_deg,
+                other => panic!("{other:?}"),
+            };
+            assert!((4.0..=10.0).contains(&angle), "seed {seed}: {angle}°");
+            // The world stands on the drawn slope; the configured platform is unchanged.
+            let pitch = env.world().commanded_platform_angles_rad().0.to_degrees();
+            assert!((pitch - angle).abs() < 1e-9, "{pitch} vs {angle}");
+            assert_eq!(env.platform(), PlatformSpec::static_pitch_deg(7.0));
+            angles.push(angle);
+        }
+        let (lo, hi) = angles
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(l, h), &a| (l.min(a), h.max(a)));
+        assert!(
+            lo < 5.0 && hi > 9.0,
+            "the draws cover the range: {lo}..{hi}"
+        );
+        env.reset(7);
+        let again = env.episode_platform();
+        env.reset(7);
+        assert_eq!(
+            env.episode_platform(),
+            again,
+            "the same seed, the same slope"
+        );
+        // A sinusoid's amplitude is spread, never below 0; no spread, no change.
+        let mut sine = make(
+            &TaskConfig {
+                platform_spread_deg: 5.0,
+                ..TaskConfig::default()
+            },
+            "sine-pitch:2@0.1",
+        );
+        for seed in 0..20 {
+            sine.reset(seed);
+            match sine.episode_platform().pitch {
+                AxisMotion::Sine {
+                    amplitude_deg,
+                    frequency_hz,
+                } => {
+                    assert!((0.0..=7.0).contains(&amplitude_deg), "{amplitude_deg}");
+                    assert_eq!(frequency_hz, 0.1);
+                }
+                other => panic!("{other:?}"),
+            }
+        }
+        let mut exact = make(&TaskConfig::default(), "pitch:7");
+        exact.reset(3);
+        assert_eq!(
+            exact.episode_platform(),
+            PlatformSpec::static_pitch_deg(7.0)
+        );
+    }
+
+    #[test]
+    fn the_sensed_tilt_is_the_platforms_plus_the_configured_noise() {
+        let run = |task: &TaskConfig| {
+            let mut env = BalanceEnv::new(
+                &SimConfig::default(),
+                &GaitConfig::default(),
+                task,
+                "sine-both:6@0.5,3@0.25".parse().unwrap(),
+            )
+            .unwrap();
+            env.reset(11);
+            (0..400)
+                .map(|_| env.step(&[0.0; ACTION_DIM]).unwrap())
+                .collect::<Vec<_>>()
+        };
+        let exact = run(&TaskConfig {
+            tilt_noise_rad: 0.0,
+            ..TaskConfig::default()
+        });
+        for s in &exact {
+            assert_eq!(
+                s.info.sensed_tilt_rad,
+                [s.info.platform_pitch_rad, s.info.platform_roll_rad]
+            );
+        }
+        let sigma = 0.01;
+        let noisy = run(&TaskConfig {
+            tilt_noise_rad: sigma,
+            ..TaskConfig::default()
+        });
+        let mut errors = Vec::new();
+        for (a, b) in exact.iter().zip(&noisy) {
+            // The noise has a stream of its own: every other reading is unchanged.
+            assert_eq!(a.observation, b.observation);
+            assert_eq!(a.info.platform_pitch_rad, b.info.platform_pitch_rad);
+            errors.push(b.info.sensed_tilt_rad[0] - b.info.platform_pitch_rad);
+            errors.push(b.info.sensed_tilt_rad[1] - b.info.platform_roll_rad);
+        }
+        let n = errors.len() as f64;
+        let mean = errors.iter().sum::<f64>() / n;
+        let std = (errors.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        // 800 draws: the sample mean within 4 standard errors of 0, the deviation within 10%.
+        assert!(mean.abs() < 4.0 * sigma / n.sqrt(), "mean {mean}");
+        assert!((std / sigma - 1.0).abs() < 0.1, "std {std}");
+    }
+
+    #[test]
+    fn per_step_actions_are_clipped_to_the_offset_limit() {
+        let mut env = BalanceEnv::new(
+            &SimConfig::default(),
+            &GaitConfig::default(),
+            &TaskConfig {
+                offset_limit_rad: 0.3,
+                ..TaskConfig::default()
+            },
+            PlatformSpec::FLAT,
+        )
+        .unwrap();
+        let mut a = [0.0; ACTION_DIM];
+        a[3] = 0.25;
+        a[8] = -5.0;
+        env.step(&a).unwrap();
+        assert_eq!((env.offset[3], env.offset[8]), (0.25, -0.3));
+        assert_eq!(env.step(&a).unwrap().info.offset_rad[3], 0.25);
     }
 
     #[test]

@@ -64,6 +64,10 @@ pub struct StepInfo {
     /// this one included (m): what the `feedback` baseline's integrator holds, before gains.
     #[serde(default)]
     pub cop_error_sum_m: [f64; 2],
+    /// The platform's (pitch, roll) as the robot senses it (rad): the true angles plus
+    /// Gaussian noise of `task.tilt_noise_rad` (`task::env`).
+    #[serde(default)]
+    pub sensed_tilt_rad: [f64; 2],
 }
 
 impl StepInfo {
@@ -85,6 +89,7 @@ impl StepInfo {
             gait_cycle_phase: 0.0,
             offset_rad: [0.0; ACTION_DIM],
             cop_error_sum_m: [0.0; 2],
+            sensed_tilt_rad: [0.0; 2],
         }
     }
 }

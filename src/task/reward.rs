@@ -60,6 +60,7 @@ mod tests {
             gait_cycle_phase: 0.0,
             offset_rad: [0.0; 10],
             cop_error_sum_m: [0.0; 2],
+            sensed_tilt_rad: [0.0; 2],
         }
     }
 

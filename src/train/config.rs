@@ -59,8 +59,8 @@ pub struct TrainConfig {
     /// Default 4.
     pub eval_episodes: usize,
     /// Inputs the DDPG learners (`hrl`, `ddpg`) see beyond the paper's 12-d state, in
-    /// order: any of "gait-phase", "support-foot", "swing-load", "offset", "cop-error-sum"
-    /// (`control::inputs`). A departure from the paper (default none). `hrl`'s pretrained
+    /// order: any of "gait-phase", "support-foot", "swing-load", "offset", "cop-error-sum",
+    /// "platform-tilt" (`control::inputs`). A departure from the paper (default none). `hrl`'s pretrained
     /// actor gets zero weights on them, so it starts as pretrained.
     pub observation_extras: Vec<ObservationExtra>,
     /// The DDPG learners (`hrl`, `ddpg`) act as residuals on the stage's `feedback`
