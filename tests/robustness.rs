@@ -282,3 +282,63 @@ fn bad_inputs_exit_2_with_a_clear_message() {
     assert!(out.stderr.contains("naohrl fit-hgp"), "{}", out.stderr);
     assert!(!t.join("run/robustness").exists());
 }
+
+/// `sweep-feedback` tries every gain set on every platform of `feedback.sweep_slopes_deg`
+/// and picks the set with the fewest falls over all of them, then the lowest error.
+#[test]
+fn the_feedback_sweep_picks_the_gains_that_hold_across_its_slopes() {
+    let t = TestDir::new();
+    let out = t.naohrl(&[
+        "sweep-feedback",
+        "--stage",
+        "uphill",
+        "--run-dir",
+        "run",
+        "--set",
+        "feedback.sweep_pitch_rad_per_m_step=[0.0, 0.08]",
+        "--set",
+        "feedback.sweep_roll_rad_per_m_step=[0]",
+        "--set",
+        "feedback.sweep_pitch_per_tilt=[0, 1]",
+        "--set",
+        "feedback.sweep_slopes_deg=[-7, 8]",
+        "--set",
+        "feedback.sweep_episodes=2",
+        "--set",
+        "feedback.sweep_max_steps=60",
+        "--json",
+    ]);
+    assert_eq!(out.status, 0, "{}", out.stderr);
+    let (h, rows) = read_csv(&t.join("run/feedback_sweep/uphill.csv"));
+    // 4 sets × 2 platforms (7 − 7 = 0°, 7 + 8 = 15°), then one row per set over both.
+    assert_eq!(rows.len(), 4 * 2 + 4);
+    let platforms: Vec<&str> = rows.iter().map(|r| r[h["platform"]].as_str()).collect();
+    assert_eq!(&platforms[..2], ["flat", "pitch:15"]);
+    assert!(platforms[8..].iter().all(|p| *p == "all"));
+    for (k, all) in rows[8..].iter().enumerate() {
+        let per: Vec<&Vec<String>> = rows[2 * k..2 * k + 2].iter().collect();
+        let falls: f64 = per.iter().map(|r| num(r, &h, "falls")).sum();
+        assert_eq!(num(all, &h, "falls"), falls);
+        assert_eq!(num(all, &h, "episodes"), 4.0);
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(out.stdout.lines().last().unwrap()).unwrap();
+    let best = &summary["best"];
+    let fewest = rows[8..]
+        .iter()
+        .map(|r| num(r, &h, "falls"))
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(best["falls"].as_f64().unwrap(), fewest);
+    let error = |r: &Vec<String>| {
+        r[h["mean_ss_cop_error_m"]]
+            .parse::<f64>()
+            .unwrap_or(f64::INFINITY)
+    };
+    let lowest = rows[8..]
+        .iter()
+        .filter(|r| num(r, &h, "falls") == fewest)
+        .map(error)
+        .fold(f64::INFINITY, f64::min);
+    let best_error = best["error_m"].as_f64().unwrap_or(f64::INFINITY);
+    assert_eq!(best_error, lowest, "{best}");
+}

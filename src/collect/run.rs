@@ -573,6 +573,7 @@ mod tests {
             gains: FeedbackGains {
                 pitch_rad_per_m_step: 1.0,
                 roll_rad_per_m_step: 0.0,
+                pitch_per_tilt: 0.0,
             },
             max_offset_rad: 0.1,
         };

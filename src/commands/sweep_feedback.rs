@@ -1,12 +1,14 @@
 //! naohrl sweep-feedback: chooses the `feedback` baseline's gains for a stage from a small
-//! grid (`feedback.sweep_pitch_rad_per_m_step` × `feedback.sweep_roll_rad_per_m_step`),
-//! each pair run for `feedback.sweep_episodes` greedy episodes on `train`'s evaluation
-//! seeds (episode i: trial i's first evaluation episode). The best pair is the lowest
-//! mean physical single-support CoP error among the pairs with no fall (the lowest
-//! error overall if every pair fell).
+//! grid (`feedback.sweep_pitch_rad_per_m_step` × `feedback.sweep_roll_rad_per_m_step` ×
+//! `feedback.sweep_pitch_per_tilt`), each set run for `feedback.sweep_episodes` greedy
+//! episodes on `train`'s evaluation seeds (episode i: trial i's first evaluation episode)
+//! on every platform of `feedback.sweep_slopes_deg` (offsets from the stage's pitch), each
+//! episode at most `feedback.sweep_max_steps` control steps (0: `train`'s step cap). The
+//! best set is the one with the fewest falls over all platforms, then the lowest mean
+//! physical single-support CoP error over all its episodes.
 //!
-//! Writes `<run dir>/feedback_sweep/<stage>.csv` (one row per pair) and prints the table
-//! and the `[feedback.gains.<stage>]` lines to put in the config.
+//! Writes `<run dir>/feedback_sweep/<stage>.csv` (one row per gain set and platform) and
+//! prints the table and the `[feedback.gains.<stage>]` lines to put in the config.
 
 use std::io::Write;
 use std::path::Path;
@@ -16,7 +18,10 @@ use rayon::prelude::*;
 use super::{Ctx, UsageError};
 use crate::control::feedback::{FeedbackController, FeedbackGains};
 use crate::control::EpisodeStats;
-use crate::task::Stage;
+use crate::sim::PlatformSpec;
+use crate::task::config::TaskConfig;
+use crate::task::env::shifted_platform;
+use crate::task::{EnvSpec, Stage};
 use crate::train::trial::{eval_seeds, greedy_episodes};
 
 #[derive(Debug, Clone, clap::Args)]
@@ -26,11 +31,13 @@ pub struct Args {
     pub stage: Stage,
 }
 
-/// One gain pair's result.
+/// One gain set's result on one platform (`platform` "all": over every platform).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct SweepRow {
     pub pitch_rad_per_m_step: f64,
     pub roll_rad_per_m_step: f64,
+    pub pitch_per_tilt: f64,
+    pub platform: String,
     /// Mean over episodes of the physical single-support error (m).
     pub error_m: Option<f64>,
     pub clock_error_m: Option<f64>,
@@ -40,8 +47,8 @@ pub struct SweepRow {
 }
 
 impl SweepRow {
-    /// The row of `gains` from its episodes.
-    fn new(gains: FeedbackGains, episodes: &[EpisodeStats]) -> SweepRow {
+    /// The row of `gains` on `platform` from its episodes.
+    fn new(gains: FeedbackGains, platform: String, episodes: &[EpisodeStats]) -> SweepRow {
         let (mut errors, mut clock, mut falls, mut distance) = (Vec::new(), Vec::new(), 0, 0.0);
         for s in episodes {
             errors.extend(s.mean_ss_cop_error_m);
@@ -53,6 +60,8 @@ impl SweepRow {
         SweepRow {
             pitch_rad_per_m_step: gains.pitch_rad_per_m_step,
             roll_rad_per_m_step: gains.roll_rad_per_m_step,
+            pitch_per_tilt: gains.pitch_per_tilt,
+            platform,
             error_m: mean(&errors),
             clock_error_m: mean(&clock),
             falls,
@@ -65,74 +74,113 @@ impl SweepRow {
 pub fn execute(ctx: &Ctx, args: &Args) -> anyhow::Result<()> {
     let c = &ctx.config;
     let stage = args.stage;
-    let platform = c.stages.platform(stage);
     let f = &c.feedback;
-    let max_steps = c.train.step_cap();
-    ctx.make_env(platform)?;
+    let max_steps = match f.sweep_max_steps {
+        0 => c.train.step_cap(),
+        n => n,
+    };
+    let platforms: Vec<PlatformSpec> = f
+        .sweep_slopes_deg
+        .iter()
+        .map(|&d| shifted_platform(c.stages.platform(stage), d))
+        .collect();
+    for &p in &platforms {
+        ctx.make_env(p)?;
+    }
     let seeds: Vec<u64> = (0..f.sweep_episodes)
         .map(|i| eval_seeds(c.seed, stage, i, 1)[0])
         .collect();
-    let pairs: Vec<(f64, f64)> = f
+    let sets: Vec<FeedbackGains> = f
         .sweep_pitch_rad_per_m_step
         .iter()
         .flat_map(|&p| f.sweep_roll_rad_per_m_step.iter().map(move |&r| (p, r)))
+        .flat_map(|(p, r)| {
+            f.sweep_pitch_per_tilt.iter().map(move |&k| FeedbackGains {
+                pitch_rad_per_m_step: p,
+                roll_rad_per_m_step: r,
+                pitch_per_tilt: k,
+            })
+        })
         .collect();
     ctx.log(format!(
-        "sweep-feedback: {stage} ({platform}), {} gain pairs × {} episodes, step cap {}",
-        pairs.len(),
+        "sweep-feedback: {stage}, {} gain sets × {} platforms ({}) × {} episodes, step cap {max_steps}",
+        sets.len(),
+        platforms.len(),
+        platforms.iter().map(|p| p.to_string()).collect::<Vec<_>>().join(", "),
         seeds.len(),
-        c.train.max_steps_per_episode
     ));
-    let run_pair = |&(pitch, roll): &(f64, f64)| -> anyhow::Result<SweepRow> {
-        let gains = FeedbackGains {
-            pitch_rad_per_m_step: pitch,
-            roll_rad_per_m_step: roll,
-        };
-        let mut env = ctx.make_env(platform)?;
-        let controller = FeedbackController::with_limit("sweep", gains, f.max_offset_rad, &c.task);
-        let stats = greedy_episodes(&mut env, &controller, &seeds, max_steps)?;
-        Ok(SweepRow::new(gains, &stats))
+    // The platforms are exact: a sweep compares gains on the slopes it names.
+    let task = TaskConfig {
+        platform_spread_deg: 0.0,
+        ..c.task.clone()
     };
-    let rows = ctx
+    let env_spec = EnvSpec {
+        task: &task,
+        ..c.env_spec()
+    };
+    let jobs: Vec<(usize, usize)> = (0..sets.len())
+        .flat_map(|g| (0..platforms.len()).map(move |p| (g, p)))
+        .collect();
+    let run_job = |&(g, p): &(usize, usize)| -> anyhow::Result<Vec<EpisodeStats>> {
+        let mut env = env_spec.make(platforms[p])?;
+        let controller = FeedbackController::with_limit("sweep", sets[g], f.max_offset_rad, &task);
+        Ok(greedy_episodes(&mut env, &controller, &seeds, max_steps)?)
+    };
+    let episodes = ctx
         .pool()?
-        .install(|| pairs.par_iter().map(run_pair).collect::<Vec<_>>())
+        .install(|| jobs.par_iter().map(run_job).collect::<Vec<_>>())
         .into_iter()
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let score = |r: &SweepRow| r.error_m.unwrap_or(f64::INFINITY);
-    let best = rows
+    let mut rows = Vec::new();
+    let mut totals = Vec::new();
+    for (g, gains) in sets.iter().enumerate() {
+        let mut all = Vec::new();
+        for (p, platform) in platforms.iter().enumerate() {
+            let stats = &episodes[g * platforms.len() + p];
+            rows.push(SweepRow::new(*gains, platform.to_string(), stats));
+            all.extend(stats.iter().cloned());
+        }
+        totals.push(SweepRow::new(*gains, "all".into(), &all));
+    }
+    let score = |r: &SweepRow| (r.falls, r.error_m.unwrap_or(f64::INFINITY));
+    let best = totals
         .iter()
-        .filter(|r| r.falls == 0)
-        .min_by(|a, b| score(a).total_cmp(&score(b)))
-        .or_else(|| rows.iter().min_by(|a, b| score(a).total_cmp(&score(b))))
+        .min_by(|a, b| {
+            let (sa, sb) = (score(a), score(b));
+            sa.0.cmp(&sb.0).then(sa.1.total_cmp(&sb.1))
+        })
         .ok_or_else(|| UsageError::Invalid("the sweep grid is empty".into()))?
         .clone();
     let dir = ctx.path("feedback_sweep");
     crate::artifact::ensure_dir(&dir)?;
     let csv = dir.join(format!("{stage}.csv"));
+    rows.extend(totals.iter().cloned());
     write_csv(&csv, &rows)?;
     let summary = serde_json::json!({
         "summary": true, "stage": stage.name(), "rows": rows, "best": best,
         "output": csv.display().to_string(),
     });
-    ctx.emit(&summary, || table_text(stage, &rows, &best, &csv));
+    ctx.emit(&summary, || table_text(stage, &totals, &best, &csv));
     Ok(())
 }
 
-/// `<stage>.csv`: one row per gain pair.
+/// `<stage>.csv`: one row per gain set and platform, then one per gain set over all.
 fn write_csv(csv: &Path, rows: &[SweepRow]) -> anyhow::Result<()> {
     let opt = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
     crate::artifact::write_atomic(csv, |w| {
         writeln!(
             w,
-            "pitch_rad_per_m_step,roll_rad_per_m_step,mean_ss_cop_error_m,\
-         mean_clock_ss_cop_error_m,falls,episodes,mean_distance_m"
+            "pitch_rad_per_m_step,roll_rad_per_m_step,pitch_per_tilt,platform,\
+             mean_ss_cop_error_m,mean_clock_ss_cop_error_m,falls,episodes,mean_distance_m"
         )?;
         for r in rows {
             writeln!(
                 w,
-                "{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{}",
                 r.pitch_rad_per_m_step,
                 r.roll_rad_per_m_step,
+                r.pitch_per_tilt,
+                r.platform,
                 opt(r.error_m),
                 opt(r.clock_error_m),
                 r.falls,
@@ -149,14 +197,15 @@ fn write_csv(csv: &Path, rows: &[SweepRow]) -> anyhow::Result<()> {
 fn table_text(stage: Stage, rows: &[SweepRow], best: &SweepRow, csv: &Path) -> String {
     let cm = |v: Option<f64>| v.map_or("–".into(), |v| format!("{:.2}", v * 100.0));
     let mut text = String::from(
-        "| pitch gain | roll gain | error (cm) | gait-clock error (cm) | falls |\n\
-         |---|---|---|---|---|\n",
+        "| pitch gain | roll gain | tilt lean | error (cm) | gait-clock error (cm) | falls |\n\
+         |---|---|---|---|---|---|\n",
     );
     for r in rows {
         text.push_str(&format!(
-            "| {} | {} | {} | {} | {}/{} |\n",
+            "| {} | {} | {} | {} | {} | {}/{} |\n",
             r.pitch_rad_per_m_step,
             r.roll_rad_per_m_step,
+            r.pitch_per_tilt,
             cm(r.error_m),
             cm(r.clock_error_m),
             r.falls,
@@ -164,9 +213,10 @@ fn table_text(stage: Stage, rows: &[SweepRow], best: &SweepRow, csv: &Path) -> S
         ));
     }
     text.push_str(&format!(
-        "\nbest: [feedback.gains.{stage}]\npitch_rad_per_m_step = {}\nroll_rad_per_m_step = {}\n(table in {})",
+        "\nbest: [feedback.gains.{stage}]\npitch_rad_per_m_step = {}\nroll_rad_per_m_step = {}\npitch_per_tilt = {}\n(table over every platform; per platform in {})",
         best.pitch_rad_per_m_step,
         best.roll_rad_per_m_step,
+        best.pitch_per_tilt,
         csv.display()
     ));
     text

@@ -191,6 +191,7 @@ mod tests {
             gains: FeedbackGains {
                 pitch_rad_per_m_step: 0.32,
                 roll_rad_per_m_step: -0.04,
+                pitch_per_tilt: 0.0,
             },
             max_offset_rad: ACTION_BOUND_RAD,
         };

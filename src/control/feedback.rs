@@ -8,7 +8,9 @@
 //! o_pitch ← clamp(o_pitch + k_pitch·e_x),  o_roll ← clamp(o_roll + k_roll·e_y),
 //!
 //! applied to both ankle pitches and both ankle rolls; other steps hold the offsets (there
-//! the CoP moves between the feet by design). The offsets start at 0 in every episode and
+//! the CoP moves between the feet by design). A lean from the sensed platform pitch,
+//! −k_tilt·pitch, is added to the ankle pitches at every step (`pitch_per_tilt`, default 0),
+//! the sum clamped like the offsets. The offsets start at 0 in every episode and
 //! are clamped to ±`feedback.max_offset_rad` (anti-windup). The action is whatever moves
 //! the environment's offset to the integrated one under `task.action_mode`
 //! ([`ActionMode::action_for`]): the offset itself per step, its change when accumulated,
@@ -39,6 +41,14 @@ pub struct FeedbackGains {
     pub pitch_rad_per_m_step: f64,
     /// Ankle-roll offset added per control step per metre of CoP y error (rad/(m·step)).
     pub roll_rad_per_m_step: f64,
+    /// Ankle-pitch lean per radian of the sensed platform pitch (rad/rad, default 0: the
+    /// integral baseline alone): −k·pitch is added to both ankle pitches at every step,
+    /// from the first one on, so that the robot leans into a slope before its integrator
+    /// has wound up (it integrates in single support only, and a steep slope topples the
+    /// robot during the first double support). A departure from the paper (its robot has
+    /// no such baseline): it reads the inertial tilt (`task.tilt_noise_rad`).
+    #[serde(default)]
+    pub pitch_per_tilt: f64,
 }
 
 /// `[feedback]`: the baseline's gains by name (one per stage by default) and the sweep
@@ -60,6 +70,18 @@ pub struct FeedbackConfig {
     /// `naohrl sweep-feedback`: greedy episodes per gain pair (the evaluation seeds of
     /// `train`, trial 0, 1, …; default 6).
     pub sweep_episodes: usize,
+    /// `naohrl sweep-feedback`: tilt leans tried (`pitch_per_tilt`, rad/rad; default [0]).
+    pub sweep_pitch_per_tilt: Vec<f64>,
+    /// `naohrl sweep-feedback`: the platforms every gain set is tried on, as offsets
+    /// (degrees) of the stage's steepness (a static slope made steeper by the offset in its
+    /// own direction, or a sinusoid's amplitude; `task::env::shifted_platform`). Default
+    /// [0]: the stage's platform alone. Gains that hold across the robustness grid's slopes
+    /// need the slopes around the stage's: [-7, -3, 0, 3, 5, 8] on the 7° stages gives
+    /// 0, 4, 7, 10, 12, 15° (downhill: the same, falling).
+    pub sweep_slopes_deg: Vec<f64>,
+    /// `naohrl sweep-feedback`: control steps per episode (default 0: `train`'s step cap).
+    /// The heading drifts over a whole walk (30–40 s), which 10 s episodes do not see.
+    pub sweep_max_steps: usize,
 }
 
 impl Default for FeedbackConfig {
@@ -67,6 +89,7 @@ impl Default for FeedbackConfig {
         let gains = FeedbackGains {
             pitch_rad_per_m_step: 0.02,
             roll_rad_per_m_step: 0.0,
+            pitch_per_tilt: 0.0,
         };
         FeedbackConfig {
             gains: ["uphill", "downhill", "rotating"]
@@ -77,6 +100,9 @@ impl Default for FeedbackConfig {
             sweep_pitch_rad_per_m_step: vec![0.0, 0.01, 0.02, 0.04, 0.08, 0.16, 0.32],
             sweep_roll_rad_per_m_step: vec![-0.04, 0.0, 0.04],
             sweep_episodes: 6,
+            sweep_pitch_per_tilt: vec![0.0],
+            sweep_slopes_deg: vec![0.0],
+            sweep_max_steps: 0,
         }
     }
 }
@@ -89,6 +115,12 @@ impl FeedbackConfig {
                 return Err(ConfigError::invalid(
                     format!("feedback.gains.{name}"),
                     "gains must be finite, within ±10 rad/(m·step)",
+                ));
+            }
+            if !(g.pitch_per_tilt.is_finite() && (0.0..=2.0).contains(&g.pitch_per_tilt)) {
+                return Err(ConfigError::invalid(
+                    format!("feedback.gains.{name}.pitch_per_tilt"),
+                    format!("{} must be in [0, 2] rad/rad", g.pitch_per_tilt),
                 ));
             }
         }
@@ -115,6 +147,28 @@ impl FeedbackConfig {
                     "needs at least one finite gain within ±10 rad/(m·step)",
                 ));
             }
+        }
+        if self.sweep_pitch_per_tilt.is_empty()
+            || !self
+                .sweep_pitch_per_tilt
+                .iter()
+                .all(|&k| k.is_finite() && (0.0..=2.0).contains(&k))
+        {
+            return Err(ConfigError::invalid(
+                "feedback.sweep_pitch_per_tilt",
+                "needs at least one lean, each in [0, 2] rad/rad",
+            ));
+        }
+        if self.sweep_slopes_deg.is_empty()
+            || !self
+                .sweep_slopes_deg
+                .iter()
+                .all(|&d| d.is_finite() && d.abs() <= 30.0)
+        {
+            return Err(ConfigError::invalid(
+                "feedback.sweep_slopes_deg",
+                "needs at least one slope offset, each within ±30°",
+            ));
         }
         if self.sweep_episodes == 0 {
             return Err(ConfigError::invalid(
@@ -200,13 +254,14 @@ impl Controller for FeedbackController {
             self.offset[1] =
                 (self.offset[1] + self.gains.roll_rad_per_m_step * e[1]).clamp(-lim, lim);
         }
+        let lim = self.max_offset_rad;
+        let lean = -self.gains.pitch_per_tilt * info.sensed_tilt_rad[0];
+        let held = [(self.offset[0] + lean).clamp(-lim, lim), self.offset[1]];
         let out = [
-            self.mode
-                .action_for(self.applied[0], self.offset[0], self.beta),
-            self.mode
-                .action_for(self.applied[1], self.offset[1], self.beta),
+            self.mode.action_for(self.applied[0], held[0], self.beta),
+            self.mode.action_for(self.applied[1], held[1], self.beta),
         ];
-        self.applied = self.offset;
+        self.applied = held;
         let mut action = vec![0.0; ACTION_DIM];
         for k in ANKLE_PITCH {
             action[k] = out[0];
@@ -243,6 +298,7 @@ mod tests {
         let gains = FeedbackGains {
             pitch_rad_per_m_step: 0.5,
             roll_rad_per_m_step: -1.0,
+            pitch_per_tilt: 0.0,
         };
         let mut c = FeedbackController::new("test", gains, &TaskConfig::default());
         let a = c.act(&[0.0; 12], &info([-0.02, 0.01], true)).unwrap();
@@ -264,10 +320,50 @@ mod tests {
     }
 
     #[test]
+    fn the_tilt_lean_is_added_from_the_first_step_and_clamped_with_the_integral() {
+        let gains = FeedbackGains {
+            pitch_rad_per_m_step: 0.5,
+            roll_rad_per_m_step: 0.0,
+            pitch_per_tilt: 0.8,
+        };
+        let mut c = FeedbackController::new("test", gains, &TaskConfig::default());
+        // Standing (not counted): no integration, the lean alone; uphill leans forward.
+        let standing = StepInfo {
+            sensed_tilt_rad: [0.1, 0.0],
+            ..info([0.0, 0.0], false)
+        };
+        let a = c.act(&[0.0; 12], &standing).unwrap();
+        assert!((a[3] + 0.08).abs() < 1e-15 && a[3] == a[8], "{a:?}");
+        // Counted: the integral (0.5 × −0.02 = −0.01) plus the lean; the integrator holds
+        // the integral alone.
+        let counted = StepInfo {
+            sensed_tilt_rad: [0.1, 0.0],
+            ..info([-0.02, 0.0], true)
+        };
+        let b = c.act(&[0.0; 12], &counted).unwrap();
+        assert!((b[3] + 0.09).abs() < 1e-15, "{b:?}");
+        assert!((c.offsets_rad()[0] + 0.01).abs() < 1e-15);
+        // A steep slope: the sum is clamped to the offset limit.
+        let steep = StepInfo {
+            sensed_tilt_rad: [0.5, 0.0],
+            ..info([0.0, 0.0], false)
+        };
+        assert_eq!(c.act(&[0.0; 12], &steep).unwrap()[3], -ACTION_BOUND_RAD);
+        // Without the gain the baseline ignores the tilt.
+        let plain = FeedbackGains {
+            pitch_per_tilt: 0.0,
+            ..gains
+        };
+        let mut d = FeedbackController::new("plain", plain, &TaskConfig::default());
+        assert_eq!(d.act(&[0.0; 12], &steep).unwrap()[3], 0.0);
+    }
+
+    #[test]
     fn in_every_action_mode_the_environment_holds_the_same_offset() {
         let gains = FeedbackGains {
             pitch_rad_per_m_step: 0.3,
             roll_rad_per_m_step: 0.2,
+            pitch_per_tilt: 0.0,
         };
         let mut per_step = FeedbackController::new("a", gains, &TaskConfig::default());
         for mode in [ActionMode::Accumulated, ActionMode::LowPass] {

@@ -99,21 +99,32 @@ pub struct BalanceEnv {
 }
 
 /// `platform` with a pitch spread of ±`spread_deg` drawn from `rng` (`task.platform_spread_deg`):
-/// a static pitch moves by the draw, a sinusoid's amplitude does (never below 0). No draw
-/// is made when the spread is 0, so the platform is then exactly `platform`.
+/// [`shifted_platform`] by a uniform draw in [−spread, +spread]. No draw is made when the
+/// spread is 0, so the platform is then exactly `platform`.
 pub fn spread_platform(
     platform: PlatformSpec,
     spread_deg: f64,
     rng: &mut crate::seeding::Rng,
 ) -> PlatformSpec {
-    use crate::sim::platform_spec::AxisMotion;
     if spread_deg <= 0.0 {
         return platform;
     }
-    let u = rng.random_range(-spread_deg..=spread_deg);
+    shifted_platform(platform, rng.random_range(-spread_deg..=spread_deg))
+}
+
+/// `platform` made steeper by `offset_deg` (less steep when negative): a static pitch θ
+/// becomes sign(θ)·(|θ| + offset) (an uphill slope stays uphill, a downhill one downhill;
+/// flat counts as uphill), a sinusoid's amplitude A becomes max(0, A + offset).
+pub fn shifted_platform(platform: PlatformSpec, offset_deg: f64) -> PlatformSpec {
+    use crate::sim::platform_spec::AxisMotion;
+    let u = offset_deg;
     let pitch = match platform.pitch {
         AxisMotion::Static { angle_deg } => AxisMotion::Static {
-            angle_deg: angle_deg + u,
+            angle_deg: if angle_deg < 0.0 {
+                angle_deg - u
+            } else {
+                angle_deg + u
+            },
         },
         AxisMotion::Sine {
             amplitude_deg,
