@@ -20,6 +20,19 @@
 //!   state does not say which slope the robot stands on; trained on one slope, a policy
 //!   then cannot tell another from it.
 //!
+//! - `support-frame` (0): not an input but a frame. The learner sees the state in the
+//!   support foot's frame and acts in it: the support leg's five joints first, the swing
+//!   leg's second, with the roll joints, the CoP's y and the platform's roll mirrored
+//!   (negated) while the right foot supports ([`mirror_joints`]); its action is mirrored
+//!   back to the joints ([`LearnerInputs::to_joints`]). A policy then does on the right
+//!   foot what it does on the left, so it has no left–right asymmetry to steer the gait
+//!   with: 0.01 rad held on one hip, knee or ankle pitch turns the walk by 0.6–0.75 rad and
+//!   off the 1 m platform's side (`docs/results-robustness.md`), and the learners' residuals
+//!   did that. The gait phase is then the phase within the step (0.5 added on the right
+//!   foot), `support-foot` is always +1; not with `cop-error-sum` (a sum over both feet's
+//!   frames has no mirror). `hrl`'s pretrained actor, fitted in the joints' frame, is its
+//!   start as it is (the action table it was fitted to is symmetric but for noise).
+//!
 //! The same [`LearnerInputs`] is applied when DDPG acts and learns, when its actor is
 //! evaluated and when an actor file is rolled out (the file records its extras), so the
 //! inputs a policy was trained on are the inputs it is run on.
@@ -41,16 +54,18 @@ pub enum ObservationExtra {
     Offset,
     CopErrorSum,
     PlatformTilt,
+    SupportFrame,
 }
 
 impl ObservationExtra {
-    pub const ALL: [ObservationExtra; 6] = [
+    pub const ALL: [ObservationExtra; 7] = [
         ObservationExtra::GaitPhase,
         ObservationExtra::SupportFoot,
         ObservationExtra::SwingLoad,
         ObservationExtra::Offset,
         ObservationExtra::CopErrorSum,
         ObservationExtra::PlatformTilt,
+        ObservationExtra::SupportFrame,
     ];
 
     pub fn name(self) -> &'static str {
@@ -61,6 +76,7 @@ impl ObservationExtra {
             ObservationExtra::Offset => "offset",
             ObservationExtra::CopErrorSum => "cop-error-sum",
             ObservationExtra::PlatformTilt => "platform-tilt",
+            ObservationExtra::SupportFrame => "support-frame",
         }
     }
 
@@ -72,6 +88,7 @@ impl ObservationExtra {
             | ObservationExtra::PlatformTilt => 2,
             ObservationExtra::SupportFoot | ObservationExtra::SwingLoad => 1,
             ObservationExtra::Offset => ACTION_DIM,
+            ObservationExtra::SupportFrame => 0,
         }
     }
 
@@ -91,6 +108,7 @@ impl ObservationExtra {
             ObservationExtra::PlatformTilt => {
                 vec!["sensed_pitch_rad".into(), "sensed_roll_rad".into()]
             }
+            ObservationExtra::SupportFrame => Vec::new(),
         }
     }
 
@@ -108,24 +126,36 @@ impl ObservationExtra {
             ObservationExtra::CopErrorSum => (0.0, 0.3),
             // 0.2 rad: about the steepest slope (12°) the gait walks on with ±0.1 rad.
             ObservationExtra::PlatformTilt => (0.0, 0.2),
+            ObservationExtra::SupportFrame => (0.0, 1.0),
         }
     }
 
-    fn push(self, info: &StepInfo, out: &mut Vec<f64>) {
+    /// Appends this group's components; `mirrored`: in the right support foot's mirrored
+    /// frame (`support-frame`).
+    fn push(self, info: &StepInfo, mirrored: bool, out: &mut Vec<f64>) {
         match self {
             ObservationExtra::GaitPhase => {
-                let angle = std::f64::consts::TAU * info.gait_cycle_phase;
+                let phase = info.gait_cycle_phase + if mirrored { 0.5 } else { 0.0 };
+                let angle = std::f64::consts::TAU * phase;
                 out.push(angle.sin());
                 out.push(angle.cos());
             }
             ObservationExtra::SupportFoot => out.push(match info.support_foot {
+                _ if mirrored => 1.0,
                 Foot::Left => 1.0,
                 Foot::Right => -1.0,
             }),
             ObservationExtra::SwingLoad => out.push(info.swing_load_fraction),
+            ObservationExtra::Offset if mirrored => {
+                out.extend_from_slice(&mirror_joints(&info.offset_rad))
+            }
             ObservationExtra::Offset => out.extend_from_slice(&info.offset_rad),
             ObservationExtra::CopErrorSum => out.extend_from_slice(&info.cop_error_sum_m),
+            ObservationExtra::PlatformTilt if mirrored => {
+                out.extend_from_slice(&[info.sensed_tilt_rad[0], -info.sensed_tilt_rad[1]])
+            }
             ObservationExtra::PlatformTilt => out.extend_from_slice(&info.sensed_tilt_rad),
+            ObservationExtra::SupportFrame => {}
         }
     }
 }
@@ -152,6 +182,22 @@ impl FromStr for ObservationExtra {
     }
 }
 
+/// The sagittal mirror of ten joint values (`JOINT_NAMES` order, left leg then right):
+/// the legs swapped and the roll joints (hip and ankle roll) negated. It is its own
+/// inverse.
+pub fn mirror_joints(q: &[f64; ACTION_DIM]) -> [f64; ACTION_DIM] {
+    const ROLL: [bool; 5] = [true, false, false, false, true];
+    std::array::from_fn(|k| {
+        let (leg, joint) = (k / 5, k % 5);
+        let v = q[(1 - leg) * 5 + joint];
+        if ROLL[joint] {
+            -v
+        } else {
+            v
+        }
+    })
+}
+
 /// The inputs of a learner: the state, then its extras in the configured order.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct LearnerInputs {
@@ -165,6 +211,15 @@ impl LearnerInputs {
             if extras[..i].contains(e) {
                 return Err(format!("observation extra {e} is listed twice"));
             }
+        }
+        if extras.contains(&ObservationExtra::SupportFrame)
+            && extras.contains(&ObservationExtra::CopErrorSum)
+        {
+            return Err(
+                "support-frame and cop-error-sum do not combine (a sum over both feet's \
+                 frames has no mirror)"
+                    .into(),
+            );
         }
         Ok(LearnerInputs {
             extras: extras.to_vec(),
@@ -214,14 +269,39 @@ impl LearnerInputs {
         (mean, std)
     }
 
+    /// Whether the learner sees and acts in the support foot's frame (`support-frame`)
+    /// and the right foot supports now.
+    fn mirrored(&self, info: &StepInfo) -> bool {
+        info.support_foot == Foot::Right && self.extras.contains(&ObservationExtra::SupportFrame)
+    }
+
     /// The learner's input at the instant of `observation` and `info`.
     pub fn input(&self, observation: &[f64], info: &StepInfo) -> Vec<f64> {
         let mut out = Vec::with_capacity(observation.len() + self.extra_dim());
-        out.extend_from_slice(observation);
+        let mirrored = self.mirrored(info);
+        if mirrored && observation.len() == STATE_DIM {
+            let q: [f64; ACTION_DIM] = std::array::from_fn(|k| observation[2 + k]);
+            out.push(observation[0]);
+            out.push(-observation[1]);
+            out.extend_from_slice(&mirror_joints(&q));
+        } else {
+            out.extend_from_slice(observation);
+        }
         for e in &self.extras {
-            e.push(info, &mut out);
+            e.push(info, mirrored, &mut out);
         }
         out
+    }
+
+    /// The joints' action (`JOINT_NAMES` order) of the learner's output `action` at the
+    /// instant of `info`: the output itself, or its mirror while the right foot supports
+    /// under `support-frame`.
+    pub fn to_joints(&self, action: Vec<f64>, info: &StepInfo) -> Vec<f64> {
+        if !self.mirrored(info) || action.len() != ACTION_DIM {
+            return action;
+        }
+        let a: [f64; ACTION_DIM] = std::array::from_fn(|k| action[k]);
+        mirror_joints(&a).to_vec()
     }
 
     /// The `observation_extras` metadata of an actor file ("" for the state alone).
@@ -319,6 +399,65 @@ mod tests {
         assert_eq!(
             LearnerInputs::from_meta(Some("platform-tilt")).unwrap(),
             inputs
+        );
+    }
+
+    #[test]
+    fn the_support_frame_mirrors_the_right_foots_state_and_action_only() {
+        let frame = LearnerInputs::new(&[
+            ObservationExtra::SupportFrame,
+            ObservationExtra::Offset,
+            ObservationExtra::PlatformTilt,
+            ObservationExtra::GaitPhase,
+        ])
+        .unwrap();
+        assert_eq!(frame.dim(), STATE_DIM + 10 + 2 + 2);
+        let state: Vec<f64> = (0..STATE_DIM).map(|i| 0.01 * (i + 1) as f64).collect();
+        let offset = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0];
+        let info = |foot| StepInfo {
+            offset_rad: offset,
+            sensed_tilt_rad: [0.05, 0.02],
+            gait_cycle_phase: 0.6,
+            ..StepInfo::standing(foot)
+        };
+        // Left support: the state and the extras as they are.
+        let left = frame.input(&state, &info(Foot::Left));
+        assert_eq!(&left[..STATE_DIM], &state[..]);
+        assert_eq!(&left[STATE_DIM..STATE_DIM + 10], &offset[..]);
+        // Right support: CoP y negated, legs swapped, rolls (hip 0/5, ankle 4/9) negated.
+        let right = frame.input(&state, &info(Foot::Right));
+        let s = &state;
+        let expected = [
+            s[0], -s[1], -s[7], s[8], s[9], s[10], -s[11], -s[2], s[3], s[4], s[5], -s[6],
+        ];
+        for (got, want) in right[..STATE_DIM].iter().zip(expected) {
+            assert!((got - want).abs() < 1e-15, "{right:?}");
+        }
+        assert_eq!(
+            &right[STATE_DIM..STATE_DIM + 10],
+            &[-0.6, 0.7, 0.8, 0.9, -1.0, -0.1, 0.2, 0.3, 0.4, -0.5]
+        );
+        assert_eq!(&right[STATE_DIM + 10..STATE_DIM + 12], &[0.05, -0.02]);
+        // The phase within the step: 0.6 of the cycle on the right foot is 0.1 on the left.
+        let angle = std::f64::consts::TAU * 1.1;
+        assert!((right[STATE_DIM + 12] - angle.sin()).abs() < 1e-12);
+        // The action goes back through the same mirror, and the mirror is an involution.
+        let action: Vec<f64> = offset.to_vec();
+        assert_eq!(frame.to_joints(action.clone(), &info(Foot::Left)), action);
+        let back = frame.to_joints(action.clone(), &info(Foot::Right));
+        assert_eq!(back, mirror_joints(&offset).to_vec());
+        assert_eq!(mirror_joints(&mirror_joints(&offset)), offset);
+        // Without the frame nothing is mirrored; with the CoP sum it is refused.
+        let plain = LearnerInputs::new(&[ObservationExtra::Offset]).unwrap();
+        assert_eq!(plain.to_joints(action.clone(), &info(Foot::Right)), action);
+        assert!(LearnerInputs::new(&[
+            ObservationExtra::SupportFrame,
+            ObservationExtra::CopErrorSum
+        ])
+        .is_err());
+        assert_eq!(
+            LearnerInputs::from_meta(Some(&frame.to_meta())).unwrap(),
+            frame
         );
     }
 

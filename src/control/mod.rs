@@ -305,6 +305,7 @@ impl Controller for PolicyController {
             name: self.name.clone(),
             message: e.to_string(),
         })?;
+        let action = self.inputs.to_joints(action, info);
         match &mut self.residual {
             Some(r) => r.compose(observation, info, &action),
             None => Ok(action),

@@ -93,9 +93,12 @@ impl Controller for DdpgController {
             name: self.name.clone(),
             message: e.to_string(),
         })?;
+        // The agent's own action (stored for learning) is in its frame; the joints get it
+        // mirrored back under `support-frame` (`control::inputs`).
+        let joints = self.inputs.to_joints(action.clone(), info);
         let applied = match &mut self.residual {
-            Some(r) => r.compose(observation, info, &action)?,
-            None => action.clone(),
+            Some(r) => r.compose(observation, info, &joints)?,
+            None => joints,
         };
         self.last_input = Some((input, action));
         Ok(applied)
