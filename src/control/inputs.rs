@@ -31,7 +31,7 @@
 //!   did that. The gait phase is then the phase within the step (0.5 added on the right
 //!   foot), `support-foot` is always +1; not with `cop-error-sum` (a sum over both feet's
 //!   frames has no mirror). `hrl`'s pretrained actor, fitted in the joints' frame, is its
-//!   start as it is (the action table it was fitted to is symmetric but for noise).
+//!   start as it is (it is not refitted in the support frame).
 //!
 //! The same [`LearnerInputs`] is applied when DDPG acts and learns, when its actor is
 //! evaluated and when an actor file is rolled out (the file records its extras), so the
