@@ -2,13 +2,14 @@
 //! types, out-of-range values, bad `--set`s, missing and corrupt artifacts, mismatched
 //! dimensions, unknown names and unwritable outputs. Each case must
 //!
-//! - exit with the status of DESIGN.md 8b: 2 for bad usage, bad config and input artifacts
-//!   that are missing, corrupt or of the wrong shape (the fix is the user's: remake them);
-//!   1 for failures to write;
+//! - exit with the status of docs/design.md section 9: 2 for bad usage, bad config and
+//!   input artifacts that are missing, corrupt or of the wrong shape (the fix is the
+//!   user's: remake them); 1 for failures to write;
 //! - print exactly one stderr line, `error: ...`, naming the file, key or artifact and what
 //!   to do (the case's needles), never a panic;
 //! - leave every file of the run directory as it was (same bytes, same modification time:
-//!   not even rewritten with the same content) and add none.
+//!   not even rewritten with the same content) and add none (the lock file aside, which
+//!   names the last writer).
 //!
 //! One small valid run directory (collect, fit-hgp and pretrain at tiny sizes) is built
 //! once and copied for every case.
@@ -147,7 +148,9 @@ fn copy_dir(from: &Path, to: &Path) {
     }
 }
 
-/// Every file under `dir`: its bytes and modification time.
+/// Every file under `dir`: its bytes and modification time. The run directory's lock file
+/// aside: it names each writer that takes the directory, and a command that got as far as
+/// writing (then failed to) takes it.
 fn snapshot(dir: &Path) -> BTreeMap<PathBuf, (Vec<u8>, SystemTime)> {
     let mut files = BTreeMap::new();
     let mut pending = vec![dir.to_path_buf()];
@@ -159,7 +162,7 @@ fn snapshot(dir: &Path) -> BTreeMap<PathBuf, (Vec<u8>, SystemTime)> {
             let path = entry.unwrap().path();
             if path.is_dir() {
                 pending.push(path);
-            } else {
+            } else if !path.ends_with(naohrl::artifact::LOCK_FILE) {
                 let bytes = std::fs::read(&path).unwrap();
                 let modified = std::fs::metadata(&path).unwrap().modified().unwrap();
                 files.insert(
@@ -683,7 +686,19 @@ fn corpus() -> Vec<Case> {
             "unknown bench",
             &["bench", "foo"],
             2,
-            &["'foo'", "sim, gp, nn"],
+            &["'foo'", "sim, gp, nn, hgp, train"],
+        ),
+        case(
+            "an argument of another bench target",
+            &["bench", "gp", "--run-model"],
+            2,
+            &["'--run-model'"],
+        ),
+        case(
+            "the export of bench gp, removed",
+            &["bench", "gp", "--export-dir", "x"],
+            2,
+            &["'--export-dir'"],
         ),
         case(
             "held residual beyond the action bound",
@@ -697,7 +712,12 @@ fn corpus() -> Vec<Case> {
             2,
             &["--horizon-steps", "0"],
         ),
-        case("unknown command", &["fly"], 2, &["'fly'", "--help"]),
+        case(
+            "unknown command",
+            &["fly"],
+            2,
+            &["'fly'", "--help", "collect, fit-hgp, pretrain"],
+        ),
         case(
             "--threads 0",
             &["--threads", "0", "rollout"],
@@ -953,17 +973,11 @@ fn restore_permissions(dir: &Path) {
 }
 
 /// Every key of the config (the embedded default, serialised whole) appears in the
-/// README's configuration reference, or in a reference under `docs/`, as `section.key`.
+/// configuration reference, `docs/config.md`, as `section.key`.
 #[test]
-fn the_readme_documents_every_config_key() {
-    let root = env!("CARGO_MANIFEST_DIR");
-    let mut readme = std::fs::read_to_string(format!("{root}/README.md")).expect("README.md");
-    for entry in std::fs::read_dir(format!("{root}/docs")).expect("docs/") {
-        let path = entry.unwrap().path();
-        if path.extension().is_some_and(|e| e == "md") {
-            readme.push_str(&std::fs::read_to_string(&path).unwrap());
-        }
-    }
+fn docs_config_md_documents_every_config_key() {
+    let reference = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/config.md"))
+        .expect("docs/config.md");
     let config = naohrl::config::Config::embedded_default();
     let table: toml::Table = toml::from_str(&config.to_toml()).unwrap();
     let mut missing = Vec::new();
@@ -973,13 +987,31 @@ fn the_readme_documents_every_config_key() {
             None => vec![section.clone()],
         };
         for key in keys {
-            if !readme.contains(&format!("`{key}`")) {
+            if !reference.contains(&format!("`{key}`")) {
                 missing.push(key);
             }
         }
     }
     assert!(
         missing.is_empty(),
-        "README.md does not document {missing:?}"
+        "docs/config.md does not document {missing:?}"
+    );
+    // And every key it documents exists (a removed key leaves no row behind).
+    let known: Vec<String> = table
+        .iter()
+        .flat_map(|(section, value)| match value.as_table() {
+            Some(t) => t.keys().map(|k| format!("{section}.{k}")).collect(),
+            None => vec![section.clone()],
+        })
+        .collect();
+    let stale: Vec<&str> = reference
+        .lines()
+        .filter_map(|l| l.strip_prefix("| `")?.split('`').next())
+        .filter(|key| !key.starts_with('[')) // the sections' table
+        .filter(|key| !known.iter().any(|k| k == key))
+        .collect();
+    assert!(
+        stale.is_empty(),
+        "docs/config.md documents no such key: {stale:?}"
     );
 }

@@ -4,6 +4,8 @@ mod architecture;
 mod badinput;
 mod cli;
 mod collect;
+mod config;
+mod faults;
 mod hgp;
 mod nn;
 mod recording;

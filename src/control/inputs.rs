@@ -7,9 +7,9 @@
 //! - `support-foot` (1): +1 on the left foot, −1 on the right.
 //! - `swing-load` (1): the swing foot's share of the FSR load, which tells physical single
 //!   support (the steps the reward counts) from double support.
-//! - `offset` (10): the offset the action holds on each joint. In the `low-pass` and
-//!   `accumulated` action modes the offset is state the policy builds up; without it the
-//!   policy cannot see how far it has already leaned.
+//! - `offset` (10): the offset the action holds on each joint. In the `accumulated`
+//!   action mode the offset is state the policy builds up; without it the policy cannot
+//!   see how far it has already leaned.
 //!
 //! - `cop-error-sum` (2): Σ of the CoP error over the physical single-support steps since
 //!   reset, the memory the `feedback` baseline integrates: with it, the actor can
@@ -27,7 +27,7 @@
 //!   back to the joints ([`LearnerInputs::to_joints`]). A policy then does on the right
 //!   foot what it does on the left, so it has no left–right asymmetry to steer the gait
 //!   with: 0.01 rad held on one hip, knee or ankle pitch turns the walk by 0.6–0.75 rad and
-//!   off the 1 m platform's side (`docs/results-robustness.md`), and the learners' residuals
+//!   off the 1 m platform's side (docs/results.md, "Robustness (Figures 11–12)"), and the learners' residuals
 //!   did that. The gait phase is then the phase within the step (0.5 added on the right
 //!   foot), `support-foot` is always +1; not with `cop-error-sum` (a sum over both feet's
 //!   frames has no mirror). `hrl`'s pretrained actor, fitted in the joints' frame, is its

@@ -17,36 +17,28 @@ use crate::config_error::ConfigError;
 /// - `accumulated`: target(t) = gait(t) + Σ_{k≤t} a_k, the sum clamped to
 ///   ±`offset_limit_rad`. Unbounded persistence with small actions, at the cost of drift
 ///   under exploration and a transition that depends on the hidden sum.
-/// - `low-pass`: target(t) = gait(t) + o_t with o_t = (1 − β)·o_{t−1} + a_t, clamped to
-///   ±`offset_limit_rad` (β = `action_lowpass_beta`). A constant action a holds the
-///   offset a/β, so a small action bound reaches a lean a slope needs; white exploration
-///   noise is averaged over about 1/β steps instead of shaking the joints every step; and
-///   the offset decays back to the gait when the actions stop. β = 1 is `per-step`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ActionMode {
     PerStep,
     Accumulated,
-    LowPass,
 }
 
 impl ActionMode {
     /// The offset after applying `action` (already clipped) to `offset`.
-    pub fn next_offset(self, offset: f64, action: f64, beta: f64, limit: f64) -> f64 {
+    pub fn next_offset(self, offset: f64, action: f64, limit: f64) -> f64 {
         match self {
             ActionMode::PerStep => action,
             ActionMode::Accumulated => (offset + action).clamp(-limit, limit),
-            ActionMode::LowPass => ((1.0 - beta) * offset + action).clamp(-limit, limit),
         }
     }
 
     /// The action that moves `offset` to `desired` (a controller that plans offsets, like
     /// the feedback baseline, acts through this).
-    pub fn action_for(self, offset: f64, desired: f64, beta: f64) -> f64 {
+    pub fn action_for(self, offset: f64, desired: f64) -> f64 {
         match self {
             ActionMode::PerStep => desired,
             ActionMode::Accumulated => desired - offset,
-            ActionMode::LowPass => desired - (1.0 - beta) * offset,
         }
     }
 }
@@ -76,17 +68,13 @@ pub struct TaskConfig {
     /// How actions combine with the gait (default "per-step"; see [`ActionMode`]).
     pub action_mode: ActionMode,
     /// The largest offset from the gait per joint (rad, default 0.1, the paper's action
-    /// bound), in every mode: `per-step` clips each action (which is the offset) to it,
-    /// `accumulated` and `low-pass` clip each action to ±0.1 and the offset they build to
-    /// it. Above 0.1 a departure from the paper: to stand on a slope the ankles must lean
+    /// bound), in both modes: `per-step` clips each action (which is the offset) to it,
+    /// `accumulated` clips each action to ±0.1 and the sum it builds to it. Above 0.1 a departure from the paper: to stand on a slope the ankles must lean
     /// about as far as the slope, and ±0.1 rad (5.7°) is what limits the slopes walked
-    /// (`docs/results-robustness.md`). A learner's own action stays within ±0.1
+    /// (docs/results.md, "Robustness (Figures 11–12)"). A learner's own action stays within ±0.1
     /// (`ddpg.action_bound_rad`); the `feedback` baseline's offset may reach this limit
     /// (`feedback.max_offset_rad`).
     pub offset_limit_rad: f64,
-    /// β of the `low-pass` mode: o ← (1 − β)·o + a (in (0, 1], default 0.2: a constant
-    /// action holds 5× itself, the offset's time constant is 5 control steps = 0.1 s).
-    pub action_lowpass_beta: f64,
     /// Episode time limit (s, default 40): reaching it truncates the episode.
     pub max_episode_s: f64,
     /// The episode is truncated when the front toe comes this close to the platform's
@@ -97,7 +85,8 @@ pub struct TaskConfig {
     /// Bonus added to the shaped term inside the stable region around the desired CoP
     /// (default +10, the paper's; ≥ 0, so that the reward never pays less closer to the
     /// target; `task::reward`). The shipped configs use 0: measured, the +10 spikes make
-    /// DDPG's actor drift into falls (README).
+    /// DDPG's actor drift into falls (docs/results.md, "Findings from before the
+    /// measurement change").
     pub stable_reward: f64,
     /// Radius of the stable region (m, default 0.005).
     pub stable_radius_m: f64,
@@ -118,7 +107,7 @@ pub struct TaskConfig {
     /// reward) when the swing foot carries less than this share of the summed FSR load
     /// (default 0.02). An unloaded foot reads about 0.3% of the robot's weight in FSR
     /// noise (σ = 0.1 N per sensor, clamped at 0); 2% (about 1 N) is above that noise and
-    /// below any real contact (README: the measured distribution).
+    /// below any real contact (docs/results.md, "The physical single-support threshold").
     pub single_support_max_swing_load: f64,
     /// Where a sinusoidal platform starts its cycle at reset (default "zero"; see
     /// [`PlatformPhase`]).
@@ -137,11 +126,6 @@ pub struct TaskConfig {
     /// support foot's attitude as the robot's inertial unit and leg encoders would give
     /// it, the platform's true pitch and roll plus fresh Gaussian noise at every step.
     pub tilt_noise_rad: f64,
-    /// Joints the action moves (names from `task::layout::JOINT_NAMES`; default all ten,
-    /// the paper's action space). The action stays 10-d; the components of the other
-    /// joints are ignored (their offset is 0). A narrower set is a departure from the
-    /// paper: the feedback baseline moves the four ankle joints only.
-    pub active_joints: Vec<String>,
 }
 
 impl Default for TaskConfig {
@@ -149,7 +133,6 @@ impl Default for TaskConfig {
         TaskConfig {
             action_mode: ActionMode::PerStep,
             offset_limit_rad: crate::task::layout::ACTION_BOUND_RAD,
-            action_lowpass_beta: 0.2,
             max_episode_s: 40.0,
             end_margin_m: 0.02,
             fall_reward: -10.0,
@@ -163,26 +146,17 @@ impl Default for TaskConfig {
             platform_phase: PlatformPhase::Zero,
             platform_spread_deg: 0.0,
             tilt_noise_rad: 0.0087,
-            active_joints: crate::task::layout::JOINT_NAMES
-                .iter()
-                .map(|j| j.to_string())
-                .collect(),
         }
     }
 }
 
 impl TaskConfig {
-    /// Per joint (`JOINT_NAMES` order): whether the action moves it.
-    pub fn active_mask(&self) -> [bool; crate::task::layout::ACTION_DIM] {
-        crate::task::layout::JOINT_NAMES.map(|j| self.active_joints.iter().any(|a| a == j))
-    }
-
     /// The bound each action component is clipped to (rad): the offset limit in `per-step`
     /// (the action is the offset), the paper's ±0.1 otherwise (the action is a change).
     pub fn action_clip_rad(&self) -> f64 {
         match self.action_mode {
             ActionMode::PerStep => self.offset_limit_rad,
-            ActionMode::Accumulated | ActionMode::LowPass => crate::task::layout::ACTION_BOUND_RAD,
+            ActionMode::Accumulated => crate::task::layout::ACTION_BOUND_RAD,
         }
     }
 
@@ -218,12 +192,6 @@ impl TaskConfig {
             ));
         }
         check("task.tilt_noise_rad", self.tilt_noise_rad, false)?;
-        if !(self.action_lowpass_beta > 0.0 && self.action_lowpass_beta <= 1.0) {
-            return Err(ConfigError::invalid(
-                "task.action_lowpass_beta",
-                format!("{} must be in (0, 1]", self.action_lowpass_beta),
-            ));
-        }
         check("task.max_episode_s", self.max_episode_s, true)?;
         check("task.end_margin_m", self.end_margin_m, false)?;
         check("task.stable_radius_m", self.stable_radius_m, false)?;
@@ -244,23 +212,6 @@ impl TaskConfig {
             return Err(ConfigError::invalid(
                 "task.single_support_max_swing_load",
                 format!("{share} must be a share of the load in (0, 0.5]"),
-            ));
-        }
-        for joint in &self.active_joints {
-            if !crate::task::layout::JOINT_NAMES.contains(&joint.as_str()) {
-                return Err(ConfigError::invalid(
-                    "task.active_joints",
-                    format!(
-                        "{joint:?} is not a joint: expected some of {}",
-                        crate::task::layout::JOINT_NAMES.join(", ")
-                    ),
-                ));
-            }
-        }
-        if self.active_joints.is_empty() {
-            return Err(ConfigError::invalid(
-                "task.active_joints",
-                "needs at least one joint",
             ));
         }
         if !self
@@ -290,32 +241,17 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_low_pass_offset_has_the_first_order_step_response() {
-        // A unit step of action: o_t = (1 − (1 − β)^t) / β, settling at 1/β.
-        let beta = 0.2;
-        let mut o = 0.0;
-        for t in 1..=60 {
-            o = ActionMode::LowPass.next_offset(o, 0.01, beta, 1.0);
-            let expected = 0.01 * (1.0 - (1.0f64 - beta).powi(t)) / beta;
-            assert!((o - expected).abs() < 1e-15, "step {t}: {o} vs {expected}");
+    fn action_for_inverts_next_offset_in_every_mode() {
+        for mode in [ActionMode::PerStep, ActionMode::Accumulated] {
+            for (offset, desired) in [(0.04, 0.05), (-0.02, 0.1), (0.29, -0.3)] {
+                let a = mode.action_for(offset, desired);
+                assert!(
+                    (mode.next_offset(offset, a, 0.3) - desired).abs() < 1e-15,
+                    "{mode:?}"
+                );
+            }
         }
-        assert!((o - 0.05).abs() < 1e-7);
-        // Clamped at the limit; decays by (1 − β) per step once the action stops.
-        let high = ActionMode::LowPass.next_offset(0.29, 0.1, beta, 0.3);
-        assert_eq!(high, 0.3);
-        assert!((ActionMode::LowPass.next_offset(0.1, 0.0, beta, 0.3) - 0.08).abs() < 1e-15);
-        // β = 1 is per-step; action_for inverts next_offset in every mode.
-        assert_eq!(ActionMode::LowPass.next_offset(0.07, 0.02, 1.0, 0.3), 0.02);
-        for mode in [
-            ActionMode::PerStep,
-            ActionMode::Accumulated,
-            ActionMode::LowPass,
-        ] {
-            let a = mode.action_for(0.04, 0.05, beta);
-            assert!(
-                (mode.next_offset(0.04, a, beta, 0.3) - 0.05).abs() < 1e-15,
-                "{mode:?}"
-            );
-        }
+        // Accumulated offsets stop at the limit.
+        assert_eq!(ActionMode::Accumulated.next_offset(0.29, 0.1, 0.3), 0.3);
     }
 }

@@ -1,4 +1,4 @@
-//! The balance environment (DESIGN.md section 2): NAO walking its nominal gait on the
+//! The balance environment (docs/design.md section 2): NAO walking its nominal gait on the
 //! platform, corrected by the action. One `step` is one control period (physics substeps
 //! at `sim.physics_hz`, the gait's targets re-evaluated at every substep).
 //!
@@ -83,8 +83,6 @@ pub struct BalanceEnv {
     action_clip_rad: f64,
     substeps: usize,
     offset: [f64; ACTION_DIM],
-    /// `task.active_joints` as a mask (resolved once: `step` is the hot path).
-    active_joints: [bool; ACTION_DIM],
     observation: [f64; STATE_DIM],
     measured_cop: [f64; 2],
     /// Σ (measured − desired CoP) over the physical single-support steps since reset (m).
@@ -170,7 +168,7 @@ impl BalanceEnv {
         sim.validate()?;
         gait.validate()?;
         task.validate()?;
-        let model = RobotModel::load(&sim.urdf)?;
+        let model = RobotModel::nao()?;
         let gait = NominalGait::new(gait)?;
         let first = gait.sample(0.0)?;
         let world = World::new(&model, sim, platform, sim.start_x_min_m, &first.q)?;
@@ -187,7 +185,6 @@ impl BalanceEnv {
             action_clip_rad: task.action_clip_rad(),
             substeps: sim.substeps(),
             offset: [0.0; ACTION_DIM],
-            active_joints: task.active_mask(),
             observation: [0.0; STATE_DIM],
             measured_cop: [0.0; 2],
             cop_error_sum: [0.0; 2],
@@ -450,19 +447,13 @@ impl Env for BalanceEnv {
         if self.done {
             return Err(EnvError::EpisodeOver);
         }
-        let (active, clip) = (self.active_joints, self.action_clip_rad);
-        let clipped: Vec<f64> = action
-            .iter()
-            .zip(active)
-            .map(|(a, on)| if on { a.clamp(-clip, clip) } else { 0.0 })
-            .collect();
-        let (mode, beta, lim) = (
+        let (mode, lim, clip) = (
             self.task.action_mode,
-            self.task.action_lowpass_beta,
             self.task.offset_limit_rad,
+            self.action_clip_rad,
         );
-        for k in 0..ACTION_DIM {
-            self.offset[k] = mode.next_offset(self.offset[k], clipped[k], beta, lim);
+        for (offset, a) in self.offset.iter_mut().zip(action) {
+            *offset = mode.next_offset(*offset, a.clamp(-clip, clip), lim);
         }
         if let Err(e) = self.advance() {
             self.done = true;
@@ -755,34 +746,5 @@ mod tests {
         env.step(&a).unwrap();
         assert_eq!((env.offset[3], env.offset[8]), (0.25, -0.3));
         assert_eq!(env.step(&a).unwrap().info.offset_rad[3], 0.25);
-    }
-
-    #[test]
-    fn inactive_joints_ignore_their_action() {
-        let task = TaskConfig {
-            active_joints: vec!["LAnklePitch".into(), "RAnklePitch".into()],
-            ..TaskConfig::default()
-        };
-        let mut env = BalanceEnv::new(
-            &SimConfig::default(),
-            &GaitConfig::default(),
-            &task,
-            PlatformSpec::FLAT,
-        )
-        .unwrap();
-        env.step(&[0.05; 10]).unwrap();
-        let expected: Vec<f64> = (0..10)
-            .map(|k| if k == 3 || k == 8 { 0.05 } else { 0.0 })
-            .collect();
-        assert_eq!(env.offset.to_vec(), expected);
-        let bad = TaskConfig {
-            active_joints: vec!["LElbow".into()],
-            ..TaskConfig::default()
-        };
-        assert!(bad
-            .validate()
-            .unwrap_err()
-            .to_string()
-            .contains("task.active_joints"));
     }
 }

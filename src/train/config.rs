@@ -24,7 +24,7 @@ pub struct TrainConfig {
     /// Control steps after which an episode is cut (truncated, not terminal); 0 = no cap
     /// beyond `task.max_episode_s`. Default 0.
     pub max_steps_per_episode: usize,
-    /// Methods `naohrl run` trains, in order (hrl, model-based, ddpg, nominal).
+    /// Methods `naohrl run` trains, in order (hrl, model-based, ddpg, feedback, nominal).
     pub methods: Vec<String>,
     /// `ddpg.random_steps` for `hrl`: uniform random actions would throw away what the
     /// pretrained actor knows, so by default it explores with its noise from the start.
@@ -107,9 +107,22 @@ impl TrainConfig {
                 return Err(ConfigError::invalid(key, "must be at least 1"));
             }
         }
-        for m in &self.methods {
+        if self.methods.is_empty() {
+            return Err(ConfigError::invalid(
+                "train.methods",
+                "is empty: `naohrl run` would train nothing and evaluate the policies of an \
+                 earlier config; list at least one of hrl, model-based, ddpg, feedback, nominal",
+            ));
+        }
+        for (i, m) in self.methods.iter().enumerate() {
             m.parse::<Method>()
                 .map_err(|e| ConfigError::invalid("train.methods", e.to_string()))?;
+            if self.methods[..i].contains(m) {
+                return Err(ConfigError::invalid(
+                    "train.methods",
+                    format!("lists {m:?} twice (it would be trained twice): list it once"),
+                ));
+            }
         }
         LearnerInputs::new(&self.observation_extras)
             .map_err(|e| ConfigError::invalid("train.observation_extras", e))?;
