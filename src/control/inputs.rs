@@ -26,12 +26,13 @@
 //!   (negated) while the right foot supports ([`mirror_joints`]); its action is mirrored
 //!   back to the joints ([`LearnerInputs::to_joints`]). A policy then does on the right
 //!   foot what it does on the left, so it has no left–right asymmetry to steer the gait
-//!   with: 0.01 rad held on one hip, knee or ankle pitch turns the walk by 0.6–0.75 rad and
-//!   off the 1 m platform's side (docs/results.md, "Robustness (Figures 11–12)"), and the learners' residuals
-//!   did that. The gait phase is then the phase within the step (0.5 added on the right
-//!   foot), `support-foot` is always +1; not with `cop-error-sum` (a sum over both feet's
-//!   frames has no mirror). `hrl`'s pretrained actor, fitted in the joints' frame, is its
-//!   start as it is (it is not refitted in the support frame).
+//!   with: 0.01 rad held on one hip, knee or ankle pitch turns the walk by 0.3–0.7 rad and
+//!   4 of 9 walks off the 1 m platform's side (docs/results.md, "Robustness (Figures
+//!   11–12)"), and the learners' residuals did that. The gait phase is then the phase
+//!   within the step (0.5 added on the right foot), `support-foot` is always +1; not with
+//!   `cop-error-sum` (a sum over both feet's frames has no mirror). `hrl`'s pretrained
+//!   actor, fitted in the joints' frame, is its start as it is (it is not refitted in the
+//!   support frame).
 //!
 //! The same [`LearnerInputs`] is applied when DDPG acts and learns, when its actor is
 //! evaluated and when an actor file is rolled out (the file records its extras), so the
