@@ -307,6 +307,7 @@ impl Controller for PolicyController {
             name: self.name.clone(),
             message: e.to_string(),
         })?;
+        let action = self.inputs.to_joints(action, info);
         match &mut self.residual {
             Some(r) => r.compose(observation, info, &action),
             None => Ok(action),
@@ -716,6 +717,7 @@ mod tests {
             gains: feedback::FeedbackGains {
                 pitch_rad_per_m_step: 1.0,
                 roll_rad_per_m_step: 0.0,
+                pitch_per_tilt: 0.0,
             },
             max_offset_rad: 0.1,
         };

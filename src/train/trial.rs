@@ -93,9 +93,12 @@ impl Controller for DdpgController {
             name: self.name.clone(),
             message: e.to_string(),
         })?;
+        // The agent's own action (stored for learning) is in its frame; the joints get it
+        // mirrored back under `support-frame` (`control::inputs`).
+        let joints = self.inputs.to_joints(action.clone(), info);
         let applied = match &mut self.residual {
-            Some(r) => r.compose(observation, info, &action)?,
-            None => action.clone(),
+            Some(r) => r.compose(observation, info, &joints)?,
+            None => joints,
         };
         self.last_input = Some((input, action));
         Ok(applied)
@@ -768,6 +771,7 @@ mod tests {
             gains: FeedbackGains {
                 pitch_rad_per_m_step: 2.0,
                 roll_rad_per_m_step: 0.0,
+                pitch_per_tilt: 0.0,
             },
             max_offset_rad: 0.1,
         };
