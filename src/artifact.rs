@@ -37,6 +37,9 @@ pub const LEARNING_CURVE_SVG: &str = "learning_curve.svg";
 pub const COP_FIRST_LAST_CSV: &str = "cop_first_last.csv";
 pub const COP_FIRST_LAST_SVG: &str = "cop_first_last.svg";
 pub const POLICY_FILE: &str = "policy.safetensors";
+/// The model-based controller's state after trial 0 (its on-line data and layer 2), what
+/// `policy.safetensors` is to the DDPG methods.
+pub const MODEL_STATE_FILE: &str = "model_state.json";
 pub const CHECKPOINT_DIR: &str = "checkpoint";
 /// Inside `train/<stage>/` (besides the stage's `learning_curve.svg`).
 pub const TABLE1_CSV: &str = "table1.csv";
@@ -53,6 +56,11 @@ pub fn train_stage_dir(run_dir: &Path, stage: &str) -> PathBuf {
 /// `train/<stage>/<method>/`.
 pub fn train_method_dir(run_dir: &Path, stage: &str, method: &str) -> PathBuf {
     train_stage_dir(run_dir, stage).join(method)
+}
+
+/// Trial `trial`'s model-based controller state in `train/<stage>/model-based/`.
+pub fn trial_model_state_file(trial: usize) -> String {
+    format!("model_state_trial{trial}.json")
 }
 
 /// Trial `trial`'s policy in a method's directory.

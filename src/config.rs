@@ -501,6 +501,15 @@ impl Config {
     }
 }
 
+/// Keys of levers that lost and were removed (docs/results.md, its introduction).
+const REMOVED_LEVERS: [&str; 5] = [
+    crate::hgp::config::REMOVED_KEYS[0],
+    crate::hgp::config::REMOVED_KEYS[1],
+    crate::hgp::config::REMOVED_KEYS[2],
+    "hrl_prefill_replay",
+    "hrl_offline_updates",
+];
+
 /// A TOML error on one line: line, column, the section and the offending line, then the
 /// parser's message (which names the unknown key and the keys expected, or the type
 /// expected).
@@ -531,6 +540,15 @@ fn located_message(text: &str, error: &toml::de::Error) -> String {
              `task.desired_cop_offset_m`, shared by the reward, the metric and the model-based \
              cost)",
         );
+    }
+    if let Some(key) = REMOVED_LEVERS
+        .iter()
+        .find(|k| message.contains(&format!("unknown field `{k}`")))
+    {
+        message.push_str(&format!(
+            " (removed: `{key}` was a lever that lost, docs/results.md; delete the line, or \
+             run the build of commit ee3d504 to reproduce its rows)"
+        ));
     }
     format!("line {line_no}, column {column}{section} (`{line}`): {message}")
 }
@@ -717,6 +735,18 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("bogus_key"), "{err}");
+    }
+
+    #[test]
+    fn a_removed_lever_is_named_as_removed_with_the_build_that_has_it() {
+        let text = "name = \"x\"\nseed = 1\n[hgp]\nwindow_risk = 3.0\n";
+        let err = Config::from_toml_str(text, "old.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("window_risk") && err.contains("removed") && err.contains("ee3d504"),
+            "{err}"
+        );
     }
 }
 

@@ -782,7 +782,10 @@ fn the_model_based_controller_refuses_a_model_of_residual_actions() {
     let (fb, task) = (FeedbackConfig::default(), TaskConfig::default());
     let dir = tempfile::tempdir().unwrap();
     let hgp_dir = dir.path().join("hgp");
-    let spec = ControllerSpec::Hgp(hgp_dir.clone());
+    let spec = ControllerSpec::Hgp {
+        dir: hgp_dir.clone(),
+        state: None,
+    };
     artifact::save(&hgp_dir, linear_fit(), &small_config(), true).unwrap();
     assert!(artifact::load(&hgp_dir).unwrap().meta.residual_actions);
     let err = LoadedController::load(&spec, 1, &fb, &task)

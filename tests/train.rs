@@ -750,4 +750,34 @@ fn an_interrupted_gait_step_model_based_run_resumed_gives_the_bits_of_an_uninter
         std::fs::read(a.join("evaluations.csv")).unwrap(),
         std::fs::read(b.join("evaluations.csv")).unwrap()
     );
+    // What the trial learnt is kept for robustness and rollouts (model_state.json), the
+    // same after a resume, and a controller loaded with it starts in that state.
+    let state = std::fs::read(a.join("model_state.json")).unwrap();
+    assert_eq!(state, std::fs::read(b.join("model_state.json")).unwrap());
+    assert_eq!(
+        state,
+        std::fs::read(a.join("model_state_trial0.json")).unwrap()
+    );
+    use naohrl::control::{feedback::FeedbackConfig, ControllerSpec, LoadedController};
+    let (fb, task) = (
+        FeedbackConfig::default(),
+        naohrl::task::config::TaskConfig::default(),
+    );
+    let load = |state: Option<std::path::PathBuf>| {
+        let spec = ControllerSpec::Hgp {
+            dir: whole.join("run/hgp"),
+            state,
+        };
+        let c = LoadedController::load(&spec, 1, &fb, &task)
+            .unwrap()
+            .instantiate();
+        c.checkpoint_state().unwrap()
+    };
+    let stored: serde_json::Value = serde_json::from_slice(&state).unwrap();
+    assert_eq!(load(Some(a.join("model_state.json"))), stored);
+    assert_ne!(
+        load(None),
+        stored,
+        "the trained state is not the untrained model's"
+    );
 }

@@ -131,7 +131,7 @@ fn load_controller(
 ) -> anyhow::Result<LoadedController> {
     LoadedController::load(spec, seed, &ctx.config.feedback, &ctx.config.task).map_err(|e| {
         let make_with = match spec {
-            ControllerSpec::Hgp(_) => "naohrl fit-hgp",
+            ControllerSpec::Hgp { .. } => "naohrl fit-hgp",
             ControllerSpec::Feedback(_) => "[feedback.gains.NAME] in the config",
             _ => "naohrl pretrain` or `naohrl train",
         };

@@ -11,7 +11,6 @@
 //! over the gait clock's single-support steps (beside it), with the number of steps each
 //! counts.
 
-pub mod effect;
 pub mod feedback;
 pub mod inputs;
 pub mod residual;
@@ -47,7 +46,12 @@ pub enum ControlError {
 pub enum ControllerSpec {
     Nominal,
     Policy(PathBuf),
-    Hgp(PathBuf),
+    /// The model of `fit-hgp` in `dir`; with `state`, in the state a model-based training
+    /// trial left it (`model_state.json`): `hgp:DIR` or `hgp:DIR@STATE`.
+    Hgp {
+        dir: PathBuf,
+        state: Option<PathBuf>,
+    },
     /// The feedback baseline with the gains `[feedback.gains.NAME]`.
     Feedback(String),
 }
@@ -62,7 +66,19 @@ impl FromStr for ControllerSpec {
         }
         match s.split_once(':') {
             Some(("policy", path)) if !path.is_empty() => Ok(ControllerSpec::Policy(path.into())),
-            Some(("hgp", dir)) if !dir.is_empty() => Ok(ControllerSpec::Hgp(dir.into())),
+            Some(("hgp", rest)) if !rest.is_empty() => match rest.split_once('@') {
+                Some((dir, state)) if !dir.is_empty() && !state.is_empty() => {
+                    Ok(ControllerSpec::Hgp {
+                        dir: dir.into(),
+                        state: Some(state.into()),
+                    })
+                }
+                Some(_) => Err(ControlError::Spec(s.to_string())),
+                None => Ok(ControllerSpec::Hgp {
+                    dir: rest.into(),
+                    state: None,
+                }),
+            },
             Some(("feedback", gains)) if !gains.trim().is_empty() => {
                 Ok(ControllerSpec::Feedback(gains.trim().to_string()))
             }
@@ -76,7 +92,11 @@ impl std::fmt::Display for ControllerSpec {
         match self {
             ControllerSpec::Nominal => write!(f, "nominal"),
             ControllerSpec::Policy(p) => write!(f, "policy:{}", p.display()),
-            ControllerSpec::Hgp(p) => write!(f, "hgp:{}", p.display()),
+            ControllerSpec::Hgp { dir, state: None } => write!(f, "hgp:{}", dir.display()),
+            ControllerSpec::Hgp {
+                dir,
+                state: Some(state),
+            } => write!(f, "hgp:{}@{}", dir.display(), state.display()),
             ControllerSpec::Feedback(g) => write!(f, "feedback:{g}"),
         }
     }
@@ -208,15 +228,17 @@ impl LoadedController {
                     PolicyController::load(path, STATE_DIM, ACTION_DIM, ACTION_BOUND_RAD, task)?;
                 Ok(LoadedController::Policy(Box::new(policy)))
             }
-            ControllerSpec::Hgp(dir) => {
+            ControllerSpec::Hgp { dir, state } => {
                 if !dir.join(crate::hgp::artifact::MODEL_FILE).exists()
                     && !crate::hgp::gait_step_artifact::is_gait_step(dir)
                 {
                     return Err(ControllerLoadError::Missing { path: dir.clone() });
                 }
-                Ok(LoadedController::Hgp(Box::new(HgpController::load(
-                    dir, seed,
-                )?)))
+                let mut controller = HgpController::load(dir, seed)?;
+                if let Some(path) = state {
+                    controller.restore_trained(path)?;
+                }
+                Ok(LoadedController::Hgp(Box::new(controller)))
             }
         }
     }
@@ -342,6 +364,29 @@ pub struct HgpController {
 }
 
 impl HgpController {
+    /// Puts the controller in the state a model-based training trial left it in (the
+    /// trial's `model_state.json`, written from [`Controller::checkpoint_state`]): what it
+    /// learnt on line, without which it is the untrained model.
+    pub fn restore_trained(&mut self, path: &std::path::Path) -> Result<(), ControllerLoadError> {
+        if !path.exists() {
+            return Err(ControllerLoadError::Missing {
+                path: path.to_path_buf(),
+            });
+        }
+        let name = format!("{}@{}", self.name, path.display());
+        let invalid = |message: String| ControllerLoadError::Invalid {
+            name: name.clone(),
+            message,
+        };
+        let bytes = std::fs::read(path).map_err(|e| invalid(e.to_string()))?;
+        let state: serde_json::Value = serde_json::from_slice(&bytes)
+            .map_err(|e| invalid(format!("not a model state (JSON: {e})")))?;
+        self.restore_state(&state)
+            .map_err(|e| invalid(format!("{e} (of another model? rerun the train step)")))?;
+        self.name = name;
+        Ok(())
+    }
+
     /// Loads an `hgp/` artifact (either planner's); `seed` names the control-step
     /// controller's random stream.
     pub fn load(dir: &std::path::Path, seed: u64) -> Result<Self, ControllerLoadError> {
@@ -624,6 +669,7 @@ mod tests {
             "nominal",
             "policy:runs/a.safetensors",
             "hgp:runs/x/hgp",
+            "hgp:hgp@train/uphill/model-based/model_state.json",
             "feedback:uphill",
         ] {
             assert_eq!(s.parse::<ControllerSpec>().unwrap().to_string(), s);
@@ -632,6 +678,8 @@ mod tests {
             "",
             "policy:",
             "hgp",
+            "hgp:@state.json",
+            "hgp:hgp@",
             "random",
             "policy",
             "feedback",
@@ -657,7 +705,15 @@ mod tests {
         }
         let dir = tmp.path().join("hgp");
         std::fs::create_dir(&dir).unwrap(); // a directory without its model file
-        match LoadedController::load(&ControllerSpec::Hgp(dir.clone()), 1, &fb, &task) {
+        match LoadedController::load(
+            &ControllerSpec::Hgp {
+                dir: dir.clone(),
+                state: None,
+            },
+            1,
+            &fb,
+            &task,
+        ) {
             Err(ControllerLoadError::Missing { path }) => assert_eq!(path, dir),
             other => panic!("missing hgp model: {:?}", other.err()),
         }

@@ -213,8 +213,11 @@ pub(crate) fn artifact_err(dir: &Path, message: String) -> HgpError {
 pub fn load(dir: &Path) -> Result<LoadedHgp, HgpError> {
     let err = |m: String| artifact_err(dir, m);
     let json = crate::artifact::read_bytes(&dir.join(MODEL_FILE))?;
-    let meta: ModelJson =
+    let mut value: serde_json::Value =
         serde_json::from_slice(&json).map_err(|e| err(format!("{MODEL_FILE}: {e}")))?;
+    super::config::strip_removed_keys(&mut value);
+    let meta: ModelJson =
+        serde_json::from_value(value).map_err(|e| err(format!("{MODEL_FILE}: {e}")))?;
     if meta.format != FORMAT || meta.version != VERSION {
         return Err(err(format!(
             "format {} v{} (expected {FORMAT} v{VERSION})",

@@ -9,12 +9,17 @@ use crate::config_error::ConfigError;
 /// Largest `hgp.cost_horizon_steps` (1 s at the 50 Hz control rate, the gait's step).
 pub const MAX_COST_HORIZON_STEPS: usize = 50;
 
-/// The form of the window model (`hgp.window_model`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum WindowModel {
-    Joint,
-    Additive,
+/// Keys of levers that lost and were removed; an artifact written before (its `config`
+/// records every key) still reads: they had no effect at their defaults.
+pub const REMOVED_KEYS: [&str; 3] = ["fit_generic_start", "window_risk", "window_model"];
+
+/// `json`'s `config` object without [`REMOVED_KEYS`].
+pub fn strip_removed_keys(json: &mut serde_json::Value) {
+    if let Some(config) = json.get_mut("config").and_then(|c| c.as_object_mut()) {
+        for key in REMOVED_KEYS {
+            config.remove(key);
+        }
+    }
 }
 
 /// What the model-based controller plans with (`hgp.planner`).
@@ -68,25 +73,12 @@ pub struct HgpConfig {
     pub inducing_points: usize,
     /// L-BFGS iterations per hyperparameter fit. Default 60.
     pub max_iters: u64,
-    /// Fit every hyperparameter set from two starts (the data's heuristic and a generic
-    /// one) and keep the likelier (`gp::FitOptions::generic_start`): from the heuristic
-    /// alone layer 1 can stop with no skill on the CoP. Doubles fit-hgp's time. Default
-    /// false (one start).
-    pub fit_generic_start: bool,
     /// Make the action table from the held windows (`hgp::window`, a departure): a GP of
     /// the mean reward over each `window_steps`-step window of one held random action,
     /// on the state at its start and the action, and each representative state's best
     /// predicted action. 0 (the default): the table from the hierarchical model's expected
     /// cost, the paper's. Needs data collected with `collect.action_hold_steps` equal to it.
     pub window_steps: usize,
-    /// The window table's caution κ: it minimises −μ + κ·σ of the predicted window reward
-    /// (σ the latent standard deviation), so an action the data does not support is not
-    /// chosen for a guessed gain. Default 1.
-    pub window_risk: f64,
-    /// The window model's form: `joint` (one GP of state and action) or `additive` (a GP
-    /// of the state, then a GP of the action on what the state leaves: every state gets
-    /// the same best action). Default `joint`.
-    pub window_model: WindowModel,
     /// Representative states M (k-means over the visited states). Default 40.
     pub representative_states: usize,
     /// Candidate actions per representative state for layer 2 (random discrete actions,
@@ -146,10 +138,7 @@ impl Default for HgpConfig {
             max_exact_points: 2000,
             inducing_points: 500,
             max_iters: 60,
-            fit_generic_start: false,
             window_steps: 0,
-            window_risk: 1.0,
-            window_model: WindowModel::Joint,
             representative_states: 40,
             candidate_actions: 24,
             action_levels: 11,
@@ -242,9 +231,6 @@ impl HgpConfig {
 
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |key: &str, msg: &str| Err(ConfigError::invalid(format!("hgp.{key}"), msg));
-        if !(self.window_risk.is_finite() && self.window_risk >= 0.0) {
-            return bad("window_risk", "must be finite and non-negative");
-        }
         if self.window_steps > 250 {
             return bad(
                 "window_steps",
@@ -341,7 +327,6 @@ impl HgpConfig {
             inducing_points: self.inducing_points,
             fit: crate::gp::FitOptions {
                 max_iters: self.max_iters,
-                generic_start: self.fit_generic_start,
                 ..Default::default()
             },
         }
@@ -351,6 +336,20 @@ impl HgpConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_artifact_config_with_a_removed_key_reads_and_an_unknown_one_does_not() {
+        let mut json = serde_json::json!({ "config": HgpConfig::default() });
+        json["config"]["window_risk"] = serde_json::json!(1.0);
+        let raw: Result<HgpConfig, _> = serde_json::from_value(json["config"].clone());
+        assert!(raw.is_err(), "the removed key is unknown to the config");
+        strip_removed_keys(&mut json);
+        let read: HgpConfig = serde_json::from_value(json["config"].clone()).unwrap();
+        assert_eq!(read.window_steps, HgpConfig::default().window_steps);
+        json["config"]["bogus"] = serde_json::json!(1);
+        strip_removed_keys(&mut json);
+        assert!(serde_json::from_value::<HgpConfig>(json["config"].clone()).is_err());
+    }
 
     #[test]
     fn the_searched_joints_resolve_to_those_the_data_varies() {

@@ -150,8 +150,11 @@ pub fn remove(dir: &Path) -> Result<(), HgpError> {
 pub fn load(dir: &Path) -> Result<LoadedGaitStep, HgpError> {
     let err = |m: String| artifact_err(dir, m);
     let json = crate::artifact::read_bytes(&dir.join(JSON_FILE))?;
-    let meta: GaitStepJson =
+    let mut value: serde_json::Value =
         serde_json::from_slice(&json).map_err(|e| err(format!("{JSON_FILE}: {e}")))?;
+    super::config::strip_removed_keys(&mut value);
+    let meta: GaitStepJson =
+        serde_json::from_value(value).map_err(|e| err(format!("{JSON_FILE}: {e}")))?;
     if meta.format != FORMAT || meta.version != VERSION {
         return Err(err(format!(
             "format {} v{} (expected {FORMAT} v{VERSION})",

@@ -8,7 +8,6 @@
 //! - [`online`]: the controller's capped, diversity-preserving on-line data.
 //! - [`batch`]: the fast evaluation of a batch of candidate actions at one state.
 //! - [`action_table`]: the action table CSV (read by `pretrain`).
-//! - [`skill`]: which inputs predict the next CoP change (`naohrl bench cop-skill`).
 
 pub mod action_table;
 pub mod artifact;
@@ -24,7 +23,6 @@ pub mod level_tables;
 pub mod model;
 pub mod online;
 pub mod search;
-pub mod skill;
 pub mod window;
 
 pub use batch::StateEvaluator;

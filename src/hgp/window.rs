@@ -16,7 +16,7 @@ use rand::seq::SliceRandom;
 use rayon::prelude::*;
 
 use super::action_table::ActionTable;
-use super::config::{HgpConfig, WindowModel};
+use super::config::HgpConfig;
 use super::search::{search_action, SearchSettings};
 use super::HgpError;
 use crate::dataset::Transitions;
@@ -76,14 +76,14 @@ fn rows_of(rows: &[Vec<f64>]) -> Mat<f64> {
     Mat::from_fn(rows.len(), rows[0].len(), |a, b| rows[a][b])
 }
 
-/// The fitted window model: one GP of (state, action), or a GP of the state and one of the
-/// action on its residual.
+/// The window table's caution κ: it minimises −μ + κ·σ of the predicted window reward (σ
+/// the latent standard deviation), so an action the data does not support is not chosen
+/// for a guessed gain.
+const WINDOW_RISK: f64 = 1.0;
+
+/// The fitted window model: one GP of (state, action).
 struct WindowGp {
-    form: WindowModel,
-    /// Joint: (state, action); additive: the state's.
-    first: GpModel,
-    /// Additive: the action's.
-    action: Option<GpModel>,
+    gp: GpModel,
     lml: f64,
 }
 
@@ -92,76 +92,31 @@ impl WindowGp {
         t: &Transitions,
         train: &[usize],
         k: usize,
-        form: WindowModel,
         settings: &ModelSettings,
         rng: &mut crate::seeding::Rng,
     ) -> Result<WindowGp, HgpError> {
         let y = Mat::from_fn(train.len(), 1, |a, _| window_reward(t, train[a], k));
-        let states: Vec<Vec<f64>> = train.iter().map(|&i| t.state(i).to_vec()).collect();
-        let actions: Vec<Vec<f64>> = train.iter().map(|&i| t.action(i).to_vec()).collect();
-        match form {
-            WindowModel::Joint => {
-                let x: Vec<Vec<f64>> = states
-                    .iter()
-                    .zip(&actions)
-                    .map(|(s, a)| s.iter().chain(a).copied().collect())
-                    .collect();
-                let (first, r) =
-                    GpModel::fit(rows_of(&x).as_ref(), y.as_ref(), None, settings, rng)?;
-                Ok(WindowGp {
-                    form,
-                    first,
-                    action: None,
-                    lml: r[0].lml,
-                })
-            }
-            WindowModel::Additive => {
-                let xs = rows_of(&states);
-                let (first, r1) = GpModel::fit(xs.as_ref(), y.as_ref(), None, settings, rng)?;
-                let f = &first.predict_mean(xs.as_ref(), &[0])[0];
-                let residual = Mat::from_fn(train.len(), 1, |a, _| y[(a, 0)] - f[a]);
-                let (action, r2) = GpModel::fit(
-                    rows_of(&actions).as_ref(),
-                    residual.as_ref(),
-                    None,
-                    settings,
-                    rng,
-                )?;
-                Ok(WindowGp {
-                    form,
-                    first,
-                    action: Some(action),
-                    lml: r1[0].lml + r2[0].lml,
-                })
-            }
-        }
+        let x: Vec<Vec<f64>> = train
+            .iter()
+            .map(|&i| t.state(i).iter().chain(t.action(i)).copied().collect())
+            .collect();
+        let (gp, r) = GpModel::fit(rows_of(&x).as_ref(), y.as_ref(), None, settings, rng)?;
+        Ok(WindowGp { gp, lml: r[0].lml })
     }
 
     /// Mean and latent variance of the window reward from `state` for each action row.
     fn predict(&self, state: &[f64], actions: &Mat<f64>) -> Vec<(f64, f64)> {
         let n = actions.nrows();
         let sd = state.len();
-        match (self.form, &self.action) {
-            (WindowModel::Additive, Some(g)) => {
-                let s = Mat::from_fn(1, sd, |_, b| state[b]);
-                let f = &self.first.predict(s.as_ref(), &[0])[0];
-                let p = &g.predict(actions.as_ref(), &[0])[0];
-                (0..n)
-                    .map(|i| (f.mean[0] + p.mean[i], f.var[0] + p.var[i]))
-                    .collect()
+        let x = Mat::from_fn(n, sd + actions.ncols(), |a, b| {
+            if b < sd {
+                state[b]
+            } else {
+                actions[(a, b - sd)]
             }
-            _ => {
-                let x = Mat::from_fn(n, sd + actions.ncols(), |a, b| {
-                    if b < sd {
-                        state[b]
-                    } else {
-                        actions[(a, b - sd)]
-                    }
-                });
-                let p = &self.first.predict(x.as_ref(), &[0])[0];
-                p.mean.iter().zip(&p.var).map(|(&m, &v)| (m, v)).collect()
-            }
-        }
+        });
+        let p = &self.gp.predict(x.as_ref(), &[0])[0];
+        p.mean.iter().zip(&p.var).map(|(&m, &v)| (m, v)).collect()
     }
 }
 
@@ -193,7 +148,7 @@ pub fn window_table(
         ..config.model_settings()
     };
     let mut rng = rng_for(seed, &[stream::FIT_HGP, 7]);
-    let model = WindowGp::fit(t, train, k, config.window_model, &settings, &mut rng)?;
+    let model = WindowGp::fit(t, train, k, &settings, &mut rng)?;
     let train_mean =
         train.iter().map(|&i| window_reward(t, i, k)).sum::<f64>() / train.len() as f64;
     let (holdout_rmse, holdout_rmse_mean_only) = if hold.is_empty() {
@@ -236,7 +191,7 @@ pub fn window_table(
                     model
                         .predict(s, &acts.to_owned())
                         .iter()
-                        .map(|(m, v)| -m + config.window_risk * v.max(0.0).sqrt())
+                        .map(|(m, v)| -m + WINDOW_RISK * v.max(0.0).sqrt())
                         .collect()
                 },
                 ad,
@@ -312,22 +267,16 @@ mod tests {
             ..Default::default()
         };
         let reps = vec![vec![0.005, 0.0]];
-        for form in [WindowModel::Joint, WindowModel::Additive] {
-            let config = HgpConfig {
-                window_model: form,
-                ..config.clone()
-            };
-            let (table, report, _) = window_table(&t, &reps, &[Foot::Left], &config, 1).unwrap();
-            let best = &table.rows[0].mean_rad;
-            assert!(
-                (best[0] - 0.02).abs() < 0.011 && best[1].abs() < 0.011,
-                "{form:?}: {best:?}"
-            );
-            assert!(
-                report.holdout_rmse < 0.5 * report.holdout_rmse_mean_only,
-                "{form:?}: {report:?}"
-            );
-        }
+        let (table, report, _) = window_table(&t, &reps, &[Foot::Left], &config, 1).unwrap();
+        let best = &table.rows[0].mean_rad;
+        assert!(
+            (best[0] - 0.02).abs() < 0.011 && best[1].abs() < 0.011,
+            "{best:?}"
+        );
+        assert!(
+            report.holdout_rmse < 0.5 * report.holdout_rmse_mean_only,
+            "{report:?}"
+        );
         // Too few windows: an error naming the key.
         let short = HgpConfig {
             window_steps: 50,

@@ -194,8 +194,8 @@ pub struct PretrainConfig {
     pub validation_fraction: f64,
     /// A residual (rad, one per joint) the pretrained actor outputs in every state: after
     /// the fit its output layer is replaced (`Actor::with_constant_output`). Empty (the
-    /// default): the fitted actor. A diagnostic prior, e.g. the constant `naohrl bench
-    /// held-effect --hold-steps 0` finds best; each entry strictly inside
+    /// default): the fitted actor. A diagnostic prior, e.g. the constant the held-effect
+    /// probe found best (docs/results.md); each entry strictly inside
     /// ±`ddpg.action_bound_rad`.
     pub constant_action_rad: Vec<f64>,
     /// The pretrained actor outputs the action table's mean μ_A over its rows in every

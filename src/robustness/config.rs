@@ -22,7 +22,8 @@ pub struct RobustnessConfig {
     /// Controller spec per name, `{stage}` replaced by the grid's training stage, relative
     /// paths from the run directory (defaults: `hrl` and `ddpg` =
     /// `policy:train/{stage}/<name>/policy.safetensors`, `model-based` =
-    /// `hgp:hgp`, the `fit-hgp` model, which adapts on-line afresh in every round;
+    /// `hgp:hgp@train/{stage}/model-based/model_state.json`, the `fit-hgp` model in the
+    /// state training trial 0 left it, adapting on line from there in every round;
     /// `feedback` = `feedback:{stage}`, the baseline with the stage's gains).
     pub controller_specs: BTreeMap<String, String>,
     /// Rounds per cell (the paper: 100; default 100). Every round has its own seed.
@@ -59,7 +60,10 @@ impl Default for RobustnessConfig {
         let specs = [
             ("hrl", "policy:train/{stage}/hrl/policy.safetensors"),
             ("ddpg", "policy:train/{stage}/ddpg/policy.safetensors"),
-            ("model-based", "hgp:hgp"),
+            (
+                "model-based",
+                "hgp:hgp@train/{stage}/model-based/model_state.json",
+            ),
             ("feedback", "feedback:{stage}"),
         ];
         RobustnessConfig {

@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::control::feedback::FeedbackConfig;
-use crate::control::{ControllerSpec, LoadedController};
+use crate::control::{ControllerLoadError, ControllerSpec, LoadedController};
 use crate::seeding::{derive_seed, stream};
 use crate::task::config::TaskConfig;
 use crate::task::Stage;
@@ -70,7 +70,10 @@ fn resolve(
     };
     let (spec, make_with) = match spec {
         ControllerSpec::Nominal => (ControllerSpec::Nominal, make_with),
-        ControllerSpec::Hgp(dir) => (ControllerSpec::Hgp(absolute(&dir)), "naohrl fit-hgp".into()),
+        ControllerSpec::Hgp { dir, state } => {
+            let (dir, state) = (absolute(&dir), state.as_ref().map(absolute));
+            (ControllerSpec::Hgp { dir, state }, "naohrl fit-hgp".into())
+        }
         ControllerSpec::Policy(path) => (ControllerSpec::Policy(absolute(&path)), make_with),
         ControllerSpec::Feedback(gains) => (
             ControllerSpec::Feedback(gains),
@@ -78,8 +81,21 @@ fn resolve(
         ),
     };
     let seed = derive_seed(sources.seed, &[stream::ROBUSTNESS]);
-    let loaded = LoadedController::load(&spec, seed, sources.feedback, sources.task)
-        .map_err(|error| RobustnessError::Load { error, make_with })?;
+    let trained_state = match &spec {
+        ControllerSpec::Hgp { state, .. } => state.clone(),
+        _ => None,
+    };
+    let loaded =
+        LoadedController::load(&spec, seed, sources.feedback, sources.task).map_err(|error| {
+            // The model's state after training is made by the train step, not fit-hgp.
+            let make_with = match &error {
+                ControllerLoadError::Missing { path } if Some(path) == trained_state.as_ref() => {
+                    format!("naohrl train --stage {stage} --method model-based")
+                }
+                _ => make_with,
+            };
+            RobustnessError::Load { error, make_with }
+        })?;
     Ok(entry(name, loaded))
 }
 

@@ -30,17 +30,6 @@ pub struct TrainConfig {
     /// pretrained actor knows, so by default it explores with its noise from the start.
     /// Default 0.
     pub hrl_random_steps: usize,
-    /// `hrl` starts with the collected dataset (`dataset.mcap`, whose rewards the
-    /// environment computed with this `[task]`) in its replay buffer, so that its critic
-    /// warms up (`ddpg.actor_delay_updates`) on what is known before the actor moves.
-    /// Default false (the paper's HRL starts with an empty buffer).
-    pub hrl_prefill_replay: bool,
-    /// Updates `hrl` makes on the prefilled buffer before its first episode (off-line,
-    /// counted as updates, not environment steps: the first `ddpg.actor_delay_updates` move
-    /// the critic alone), so that it starts from what the dataset teaches. Needs
-    /// `train.hrl_prefill_replay`. Default 0 (the paper's HRL starts from the pretrained
-    /// actor alone).
-    pub hrl_offline_updates: usize,
     /// CoP samples kept per foot for the first and last episode (the paper shows 100).
     /// Default 100.
     pub cop_samples_per_foot: usize,
@@ -80,8 +69,6 @@ impl Default for TrainConfig {
             max_steps_per_episode: 0,
             methods: Method::ALL.iter().map(|m| m.name().to_string()).collect(),
             hrl_random_steps: 0,
-            hrl_prefill_replay: false,
-            hrl_offline_updates: 0,
             cop_samples_per_foot: 100,
             settle_tolerance: 0.1,
             steady_state_evals: 1,
@@ -126,23 +113,6 @@ impl TrainConfig {
         }
         LearnerInputs::new(&self.observation_extras)
             .map_err(|e| ConfigError::invalid("train.observation_extras", e))?;
-        if self.hrl_prefill_replay && !self.observation_extras.is_empty() {
-            return Err(ConfigError::invalid(
-                "train.hrl_prefill_replay",
-                "the dataset holds the state alone, not train.observation_extras: \
-                 turn one of them off",
-            ));
-        }
-        if self.hrl_offline_updates > 0 && !self.hrl_prefill_replay {
-            return Err(ConfigError::invalid(
-                "train.hrl_offline_updates",
-                format!(
-                    "{} off-line updates need the collected dataset in the buffer: set \
-                     train.hrl_prefill_replay = true, or hrl_offline_updates = 0",
-                    self.hrl_offline_updates
-                ),
-            ));
-        }
         if !(self.settle_tolerance >= 0.0 && self.settle_tolerance.is_finite()) {
             return Err(ConfigError::invalid(
                 "train.settle_tolerance",
@@ -172,28 +142,5 @@ impl TrainConfig {
             Stage::Downhill => self.episodes_downhill,
             Stage::Rotating => self.episodes_rotating,
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn offline_updates_need_the_prefilled_buffer() {
-        let alone = TrainConfig {
-            hrl_offline_updates: 10,
-            ..TrainConfig::default()
-        };
-        let err = alone.validate().unwrap_err().to_string();
-        assert!(
-            err.contains("train.hrl_offline_updates") && err.contains("hrl_prefill_replay"),
-            "{err}"
-        );
-        let with_buffer = TrainConfig {
-            hrl_prefill_replay: true,
-            ..alone
-        };
-        assert!(with_buffer.validate().is_ok());
     }
 }

@@ -10,14 +10,13 @@ use super::trial::{
     read_checkpoint, DdpgController, TrialController, TrialPlan, TrialState, STREAM_AGENT,
 };
 use super::{Method, TrainError};
-use crate::artifact::{DATASET_FILE, HGP_DIR, PRETRAINED_ACTOR_FILE};
+use crate::artifact::{HGP_DIR, PRETRAINED_ACTOR_FILE};
 use crate::control::inputs::LearnerInputs;
 use crate::control::residual::{FeedbackResidual, ResidualSpec};
 use crate::control::{ControllerSpec, LoadedController};
-use crate::dataset::Transitions;
 use crate::nn::{Actor, NnError, Normalizer};
 use crate::rl::ddpg_config::DdpgConfig;
-use crate::rl::{Ddpg, RlError};
+use crate::rl::Ddpg;
 use crate::seeding::rng_for;
 use crate::task::{BalanceEnv, ACTION_BOUND_RAD, ACTION_DIM, STATE_DIM};
 
@@ -39,36 +38,6 @@ pub fn default_normalizer(
     Normalizer::new(&mean, &std)
 }
 
-/// Stores the transitions of `t` in the agent's replay buffer episode by episode, as the
-/// agent stores its own steps (`ddpg.n_step` returns within an episode, never across two),
-/// in dataset order; the buffer keeps the newest when it is smaller.
-pub fn prefill_replay(agent: &mut Ddpg, t: &Transitions) -> Result<(), RlError> {
-    for i in 0..t.len() {
-        agent.store_step(
-            t.state(i),
-            t.action(i),
-            t.rewards[i],
-            t.next_state(i),
-            t.terminated[i],
-        )?;
-        let episode_ends = t.truncated[i] || t.episode.get(i + 1) != Some(&t.episode[i]);
-        if episode_ends {
-            agent.end_episode();
-        }
-    }
-    Ok(())
-}
-
-/// `hrl`'s start from the collected data: `t` in the replay buffer ([`prefill_replay`]), then
-/// `updates` updates on it before the first episode (`train.hrl_offline_updates`).
-fn warm_up(agent: &mut Ddpg, t: &Transitions, updates: usize) -> Result<(), RlError> {
-    prefill_replay(agent, t)?;
-    for _ in 0..updates {
-        agent.update()?;
-    }
-    Ok(())
-}
-
 /// Fails with the command that makes `path` if it is missing.
 pub(super) fn require(path: PathBuf, make_with: &'static str) -> Result<PathBuf, TrainError> {
     if path.exists() {
@@ -85,8 +54,6 @@ pub struct TrialControllers<'a> {
     ddpg: DdpgConfig,
     /// `hrl`'s starting actor (with zero weights on the configured extras).
     pretrained: Option<Actor<f32>>,
-    /// `hrl`'s initial replay buffer (`train.hrl_prefill_replay`).
-    prefill: Option<Transitions>,
     /// An environment on the stage's platform: its gait targets scale a fresh agent's input.
     probe: BalanceEnv,
     /// The baseline the learners act on (`train.residual_on_feedback`).
@@ -98,33 +65,12 @@ impl<'a> TrialControllers<'a> {
     pub fn new(job: &'a TrainJob<'a>) -> Result<Self, TrainError> {
         let probe = job.env.make(job.platform)?;
         let mut ddpg = job.ddpg.clone();
-        let (pretrained, prefill) = match job.method {
+        let pretrained = match job.method {
             Method::Hrl => {
                 ddpg.random_steps = job.train.hrl_random_steps;
-                let actor = pretrained_actor(job)?;
-                let prefill = if job.train.hrl_prefill_replay {
-                    let path = require(job.run_dir.join(DATASET_FILE), "naohrl collect")?;
-                    let d = crate::dataset::read_dataset(&path).map_err(|error| {
-                        TrainError::Dataset {
-                            path: path.clone(),
-                            error,
-                        }
-                    })?;
-                    let collected_residual = d.meta.residual_actions();
-                    if collected_residual != job.train.residual_on_feedback {
-                        return Err(TrainError::PrefillActions {
-                            path,
-                            collected_residual,
-                            train_residual: job.train.residual_on_feedback,
-                        });
-                    }
-                    Some(d.transitions)
-                } else {
-                    None
-                };
-                (Some(actor), prefill)
+                Some(pretrained_actor(job)?)
             }
-            _ => (None, None),
+            _ => None,
         };
         let residual = match job.train.residual_on_feedback && job.method.is_ddpg() {
             false => None,
@@ -134,7 +80,6 @@ impl<'a> TrialControllers<'a> {
             job,
             ddpg,
             pretrained,
-            prefill,
             probe,
             residual,
         })
@@ -158,7 +103,7 @@ impl<'a> TrialControllers<'a> {
                 rng,
             ),
         };
-        let mut agent = agent.map_err(|error| match &self.pretrained {
+        agent.map_err(|error| match &self.pretrained {
             Some(_) => TrainError::HrlStart {
                 path: self.job.run_dir.join(PRETRAINED_ACTOR_FILE),
                 error,
@@ -167,12 +112,7 @@ impl<'a> TrialControllers<'a> {
                 method: self.job.method,
                 error,
             },
-        })?;
-        if let Some(t) = &self.prefill {
-            warm_up(&mut agent, t, self.job.train.hrl_offline_updates)
-                .map_err(TrainError::Prefill)?;
-        }
-        Ok(agent)
+        })
     }
 
     fn ddpg_controller(&self, agent: Ddpg) -> TrialController {
@@ -205,7 +145,10 @@ impl<'a> TrialControllers<'a> {
                 TrialController::Other(loaded.instantiate())
             }
             Method::ModelBased => {
-                let spec = ControllerSpec::Hgp(job.run_dir.join(HGP_DIR));
+                let spec = ControllerSpec::Hgp {
+                    dir: job.run_dir.join(HGP_DIR),
+                    state: None,
+                };
                 let loaded = LoadedController::load(&spec, seed, job.feedback, job.env.task)
                     .map_err(TrainError::ModelBased)?;
                 TrialController::Other(loaded.instantiate())
@@ -264,93 +207,4 @@ fn pretrained_actor(job: &TrainJob) -> Result<Actor<f32>, TrainError> {
     actor
         .with_extra_inputs(&mean, &std)
         .map_err(TrainError::ActorExtras)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::nn::Normalizer;
-    use crate::seeding::rng_for;
-    use crate::task::Foot;
-
-    /// Two collected episodes: 4 steps cut by the step limit, then 3 steps ending in a fall.
-    fn two_episodes() -> Transitions {
-        let mut t = Transitions {
-            state_dim: 1,
-            action_dim: 1,
-            ..Default::default()
-        };
-        let steps = [(0, 0, false), (0, 1, false), (0, 2, false), (0, 3, false)]
-            .into_iter()
-            .chain([(1, 0, false), (1, 1, false), (1, 2, true)]);
-        for (k, (episode, step, fell)) in steps.enumerate() {
-            t.states.push(k as f64);
-            t.actions.push(0.01 * k as f64);
-            t.next_states.push(k as f64 + 0.5);
-            t.rewards.push(10.0_f64.powi(k as i32));
-            t.terminated.push(fell);
-            t.truncated.push(episode == 0 && step == 3);
-            t.episode.push(episode);
-            t.step.push(step);
-            t.time_s.push(0.02 * step as f64);
-            t.platform_pitch_rad.push(0.0);
-            t.support_foot.push(Foot::Left);
-        }
-        t
-    }
-
-    #[test]
-    fn a_prefilled_buffer_holds_n_step_returns_within_each_episode() {
-        let config = DdpgConfig {
-            actor_hidden: vec![4],
-            critic_hidden: vec![4],
-            n_step: 3,
-            gamma: 0.5,
-            ..DdpgConfig::default()
-        };
-        let mut agent =
-            Ddpg::new(config, Normalizer::identity(1), 1, 0.1, rng_for(1, &[])).unwrap();
-        prefill_replay(&mut agent, &two_episodes()).unwrap();
-        let replay = agent.replay();
-        assert_eq!(
-            (replay.len(), agent.pending_steps(), agent.env_steps()),
-            (7, 0, 0)
-        );
-        // Slot order is storage order; step k's reward is 10^k, γ = 0.5.
-        let r = |k: i32| 10.0_f64.powi(k);
-        let expected = [
-            // (first step, reward, terminated, horizon, last next state)
-            (0, r(0) + 0.5 * r(1) + 0.25 * r(2), false, 3, 2.5),
-            (1, r(1) + 0.5 * r(2) + 0.25 * r(3), false, 3, 3.5),
-            // The cut episode's last steps end at its own last state, not the next episode's.
-            (2, r(2) + 0.5 * r(3), false, 2, 3.5),
-            (3, r(3), false, 1, 3.5),
-            // The fall's episode: every pending step is terminal.
-            (4, r(4) + 0.5 * r(5) + 0.25 * r(6), true, 3, 6.5),
-            (5, r(5) + 0.5 * r(6), true, 2, 6.5),
-            (6, r(6), true, 1, 6.5),
-        ];
-        for (slot, &(first, ret, terminated, horizon, last)) in expected.iter().enumerate() {
-            let (obs, next) = replay.observations(slot).unwrap();
-            let (reward, term, h) = replay.outcome(slot).unwrap();
-            assert_eq!(obs[0], first as f32, "slot {slot}");
-            assert_eq!(next[0], last as f32, "slot {slot}");
-            assert!(
-                (f64::from(reward) - ret).abs() < 1e-3 * ret,
-                "slot {slot}: {reward}"
-            );
-            assert_eq!((term, h), (terminated, horizon), "slot {slot}");
-        }
-        // Off-line updates run on that buffer and count no environment step.
-        let config = DdpgConfig {
-            actor_hidden: vec![4],
-            critic_hidden: vec![4],
-            batch_size: 4,
-            ..DdpgConfig::default()
-        };
-        let mut agent =
-            Ddpg::new(config, Normalizer::identity(1), 1, 0.1, rng_for(1, &[])).unwrap();
-        warm_up(&mut agent, &two_episodes(), 5).unwrap();
-        assert_eq!((agent.updates(), agent.env_steps()), (5, 0));
-    }
 }

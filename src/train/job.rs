@@ -148,8 +148,6 @@ impl<'a> TrainJob<'a> {
             "train.max_steps_per_episode": max_steps,
             "train.cop_samples_per_foot": t.cop_samples_per_foot,
             "train.hrl_random_steps": t.hrl_random_steps,
-            "train.hrl_prefill_replay": t.hrl_prefill_replay,
-            "train.hrl_offline_updates": t.hrl_offline_updates,
             "train.eval_every": t.eval_every,
             "train.eval_episodes": t.eval_episodes,
             "train.observation_extras": t.learner_inputs().to_meta(),
@@ -277,6 +275,21 @@ impl PlannedJob<'_> {
                     last,
                     job.env.task.desired_cop_offset_m,
                 )?;
+            }
+        }
+        if job.method == Method::ModelBased {
+            if let Some(state) = outcome.controller.checkpoint_state() {
+                let bytes = state.to_string().into_bytes();
+                crate::artifact::write_bytes_atomic(
+                    &out.join(crate::artifact::trial_model_state_file(trial)),
+                    &bytes,
+                )?;
+                if trial == 0 {
+                    crate::artifact::write_bytes_atomic(
+                        &out.join(crate::artifact::MODEL_STATE_FILE),
+                        &bytes,
+                    )?;
+                }
             }
         }
         if let Some(agent) = outcome.controller.agent() {

@@ -168,6 +168,10 @@ fn shared_file_problems(
         needed.push((0, crate::artifact::POLICY_FILE.into()));
         needed.extend((0..trials).map(|k| (k, crate::artifact::trial_policy_file(k))));
     }
+    if method == Method::ModelBased {
+        needed.push((0, crate::artifact::MODEL_STATE_FILE.into()));
+        needed.extend((0..trials).map(|k| (k, crate::artifact::trial_model_state_file(k))));
+    }
     needed
         .into_iter()
         .filter(|(_, file)| !dir.join(file).exists())

@@ -127,21 +127,6 @@ pub enum TrainError {
         method: Method,
         error: crate::rl::RlError,
     },
-    #[error("cannot prefill the replay buffer: {0}")]
-    Prefill(crate::rl::RlError),
-    /// The dataset's actions are not the learner's: residuals on the baseline or not.
-    #[error(
-        "{}: collected with collect.residual_on_feedback = {collected_residual}, but \
-         train.residual_on_feedback = {train_residual}: the replay would hold actions of \
-         another kind (rerun `naohrl collect` with collect.residual_on_feedback = \
-         {train_residual}, or set train.hrl_prefill_replay = false)",
-        path.display()
-    )]
-    PrefillActions {
-        path: PathBuf,
-        collected_residual: bool,
-        train_residual: bool,
-    },
     #[error("{error} (set [feedback.gains.{stage}])")]
     FeedbackGains {
         stage: Stage,
@@ -192,8 +177,6 @@ impl TrainError {
             | Dataset { .. }
             | HrlStart { .. }
             | DdpgSetup { .. }
-            | Prefill(_)
-            | PrefillActions { .. }
             | FeedbackGains { .. }
             | ModelBased(_)
             | Resume(_)

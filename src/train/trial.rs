@@ -162,7 +162,8 @@ impl TrialController {
         }
     }
 
-    fn checkpoint_state(&self) -> Option<serde_json::Value> {
+    /// The on-line state of a controller that adapts (the model-based one), as JSON.
+    pub fn checkpoint_state(&self) -> Option<serde_json::Value> {
         match self {
             TrialController::Ddpg(_) => None,
             TrialController::Other(c) => c.checkpoint_state(),
