@@ -130,10 +130,13 @@ def test_info_carries_the_cop_error_single_support_support_foot_and_falls():
 
 
 def test_extras_follow_the_state_and_a_residual_env_adds_the_baseline():
-    env = naohrl.make("uphill", observation_extras=["cop-error-sum"], residual_on_feedback=True)
+    gains = "feedback.gains.uphill={pitch_rad_per_m_step = 0.21, roll_rad_per_m_step = -0.04}"
+    env = naohrl.make(
+        "uphill", sets=(gains,), observation_extras=["cop-error-sum"], residual_on_feedback=True
+    )
     assert env.observation_space.shape == (14,)
     assert env.observation_names[-2:] == ["cop_error_sum_x_m", "cop_error_sum_y_m"]
-    assert env.residual_on_feedback["pitch_rad_per_m_step"] == 0.32  # configs/default.toml
+    assert env.residual_on_feedback["pitch_rad_per_m_step"] == 0.21  # the config's gains
     plain = naohrl.make("uphill", observation_extras=["cop-error-sum"])
     obs, _ = env.reset(seed=4)
     other, _ = plain.reset(seed=4)
