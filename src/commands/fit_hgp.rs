@@ -235,10 +235,14 @@ fn fit_gait_step(
                 transitions,
                 &steps,
                 &fit.model,
-                hgp.representative_states * 5,
-                gait_step::Search::CoordinateDescent {
-                    sweeps: hgp.search_sweeps,
-                    max_change_rad: hgp.max_offset_change_rad,
+                &gait_step::TableSettings {
+                    steps: hgp.representative_states * 5,
+                    rows_per_step: hgp.table_rows_per_step,
+                    bound_rad: ctx.config.ddpg.action_bound_rad,
+                    search: gait_step::Search::CoordinateDescent {
+                        sweeps: hgp.search_sweeps,
+                        max_change_rad: hgp.max_offset_change_rad,
+                    },
                 },
             );
             Ok((fit, table))

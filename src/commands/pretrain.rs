@@ -38,7 +38,11 @@ fn normaliser(ctx: &Ctx) -> anyhow::Result<Normalizer<f32>> {
         ))
         .into());
     }
-    Ok(crate::pretrain::normaliser(&data.states)?)
+    Ok(crate::pretrain::normaliser(
+        &data.states,
+        &data.support_foot,
+        &ctx.config.train.learner_inputs(),
+    )?)
 }
 
 pub fn execute(ctx: &Ctx, _args: &Args) -> anyhow::Result<()> {
@@ -48,7 +52,8 @@ pub fn execute(ctx: &Ctx, _args: &Args) -> anyhow::Result<()> {
     let table = ActionTable::read_csv(&table_path, STATE_DIM, ACTION_DIM)
         .map_err(|e| UsageError::Invalid(format!("{e} (remake it with `naohrl fit-hgp`)")))?;
     let bound = ctx.config.ddpg.action_bound_rad;
-    let problem = FitProblem::new(&table, bound)
+    let inputs = ctx.config.train.learner_inputs();
+    let problem = FitProblem::new(&table, bound, &inputs)
         .map_err(|e| UsageError::Invalid(format!("{}: {e}", table_path.display())))?;
     let norm = normaliser(ctx)?;
     ctx.begin_writing(&ctx.run_dir)?;
@@ -70,7 +75,7 @@ pub fn execute(ctx: &Ctx, _args: &Args) -> anyhow::Result<()> {
     let constant = if config.table_mean {
         Some((
             "pretrain.table_mean",
-            crate::pretrain::table_mean_action(&table, bound),
+            crate::pretrain::table_mean_action(&table, bound, &inputs),
         ))
     } else if !config.constant_action_rad.is_empty() {
         Some((

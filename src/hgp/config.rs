@@ -45,6 +45,12 @@ pub struct HgpConfig {
     /// Gait-step planner: the largest change (rad) of a group's offset from one gait step to
     /// the next; 0: none. Keeps the plan near the walked steps the model has seen.
     pub max_offset_change_rad: f64,
+    /// Gait-step planner: rows of HRL's action table per planned gait step, each with the
+    /// step's planned offset (the plan holds it over the step). 1 (the default): the state
+    /// after the step's first counted transition; n > 1: n of the step's control steps,
+    /// evenly spaced; 0: every control step of the step, so that the actor is fitted over
+    /// the whole step in which it is queried. At most 1000.
+    pub table_rows_per_step: usize,
     /// Width σ_e (m) of the saturating cost c = 1 - exp(-d²/(2σ_e²)), d the CoP error.
     /// Default 0.01 m: the cost then varies across the errors that occur (0–3 cm).
     pub cost_sigma_m: f64,
@@ -138,6 +144,7 @@ impl Default for HgpConfig {
         HgpConfig {
             planner: Planner::ControlStep,
             max_offset_change_rad: 0.0,
+            table_rows_per_step: 1,
             tilt_input: false,
             cost_sigma_m: 0.01,
             cost_horizon_steps: 1,
@@ -262,6 +269,9 @@ impl HgpConfig {
             if self.searched_joints[..i].contains(joint) {
                 return bad("searched_joints", &format!("\"{joint}\" is listed twice"));
             }
+        }
+        if self.table_rows_per_step > 1000 {
+            return bad("table_rows_per_step", "must be at most 1000");
         }
         if !(self.max_offset_change_rad >= 0.0 && self.max_offset_change_rad <= 0.2) {
             return bad(

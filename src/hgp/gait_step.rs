@@ -481,39 +481,83 @@ pub enum Search {
     CoordinateDescent { sweeps: usize, max_change_rad: f64 },
 }
 
-/// HRL's initial control inputs from the planner: for up to `rows` steps of `steps`
-/// (evenly spaced), the control state at the step's first counted transition and the
-/// planner's offsets for the step's state, as a ten-joint action; σ_A is half a level on the
-/// planned joints (the planner keeps one action, not a distribution).
+/// What [`action_table`] makes its rows from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TableSettings {
+    /// Gait steps planned at most (evenly spaced over the dataset's).
+    pub steps: usize,
+    /// Rows per planned step (`hgp.table_rows_per_step`): 1, the state after the step's
+    /// first counted transition; n > 1, n of the step's control steps evenly spaced, each
+    /// its state as the actor sees it before it acts; 0, every control step of the step.
+    /// Every row of a step has the step's planned offset: the plan holds it over the step.
+    pub rows_per_step: usize,
+    /// The offsets are searched within ±this (rad) and the model's range, whichever is
+    /// smaller: the actor's bound, so that every target is an output the actor can reach
+    /// (the nearest reachable offset to a plan beyond it is not the best reachable one).
+    pub bound_rad: f64,
+    pub search: Search,
+}
+
+/// HRL's initial control inputs from the planner: for up to `settings.steps` steps of
+/// `steps` (evenly spaced), control states of the step ([`TableSettings::rows_per_step`])
+/// and the planner's offsets for the step's state, as a ten-joint action; σ_A is half a
+/// level on the planned joints (the planner keeps one action, not a distribution).
 pub fn action_table(
     t: &Transitions,
     steps: &[GaitStep],
     model: &GaitStepModel,
-    rows: usize,
-    search: Search,
+    settings: &TableSettings,
 ) -> ActionTable {
     let (sd, ad) = (t.state_dim, t.action_dim);
+    let rows = settings.steps;
     let chosen: Vec<&GaitStep> = if steps.len() <= rows {
         steps.iter().collect()
     } else {
         (0..rows).map(|i| &steps[i * steps.len() / rows]).collect()
     };
+    let range = model.grid.range_rad.min(settings.bound_rad);
+    let narrowed;
+    let model = if range < model.grid.range_rad {
+        let mut m = model.clone();
+        m.grid.range_rad = range;
+        narrowed = m;
+        &narrowed
+    } else {
+        model
+    };
     let half_level = model.grid.range_rad / (model.grid.levels - 1) as f64;
     let planned = model.action(&vec![half_level; model.groups_len()], ad);
-    let table_rows = chosen
-        .into_iter()
-        .filter_map(|s| {
-            let r = s.rows.clone().find(|&r| t.physical_single_support[r])?;
-            let d = model.decide(s.prev_error_m, s.context, &s.prev_offset_rad, search);
-            Some(ActionTableRow {
-                state: t.next_state(r).to_vec(),
-                mean_rad: model.action(&d.offset_rad, ad),
-                std_rad: planned.clone(),
-                expected_cost: d.expected_cost,
-                support_foot: t.support_foot[r],
-            })
-        })
-        .collect();
+    let mut table_rows = Vec::new();
+    for s in chosen {
+        let Some(first) = s.rows.clone().find(|&r| t.physical_single_support[r]) else {
+            continue;
+        };
+        let d = model.decide(
+            s.prev_error_m,
+            s.context,
+            &s.prev_offset_rad,
+            settings.search,
+        );
+        let mean_rad = model.action(&d.offset_rad, ad);
+        let row = |state: &[f64], foot: Foot| ActionTableRow {
+            state: state.to_vec(),
+            mean_rad: mean_rad.clone(),
+            std_rad: planned.clone(),
+            expected_cost: d.expected_cost,
+            support_foot: foot,
+        };
+        let n = s.rows.len();
+        match settings.rows_per_step {
+            1 => table_rows.push(row(t.next_state(first), t.support_foot[first])),
+            k => {
+                let k = if k == 0 { n } else { k.min(n) };
+                for j in 0..k {
+                    let r = s.rows.start + j * n / k;
+                    table_rows.push(row(t.state(r), t.support_foot[r]));
+                }
+            }
+        }
+    }
     ActionTable {
         state_dim: sd,
         action_dim: ad,
@@ -1136,6 +1180,47 @@ mod tests {
             "{costs:?} vs {best:?}"
         );
         assert!(best.offset_rad[0] > 0.02, "{best:?}");
+        // HRL's table: searched within the actor's bound, the best reachable offset (the
+        // bound's edge here, where the lasting answer lies beyond it), one row per step or
+        // one per control step of the step, each with the step's plan.
+        let table = |rows_per_step| {
+            action_table(
+                &held,
+                &steps,
+                &fit.model,
+                &TableSettings {
+                    steps: 10,
+                    rows_per_step,
+                    bound_rad: 0.02,
+                    search: Search::Exhaustive,
+                },
+            )
+        };
+        let first = table(1);
+        assert_eq!(first.rows.len(), 10);
+        let behind = |t: &ActionTable| {
+            t.rows
+                .iter()
+                .filter(|r| r.state[0] - desired_cop_m(r.support_foot, [0.0; 2])[0] < -0.01)
+                .map(|r| r.mean_rad[3])
+                .collect::<Vec<_>>()
+        };
+        assert!(!behind(&first).is_empty());
+        assert!(behind(&first).iter().all(|&a| (a - 0.02).abs() < 1e-12));
+        let every = table(0);
+        assert_eq!(every.rows.len(), 10 * STEPS_PER_GAIT_STEP as usize);
+        for t in [&first, &every] {
+            assert!(t
+                .rows
+                .iter()
+                .all(|r| r.mean_rad.iter().all(|a| a.abs() <= 0.02)));
+        }
+        // Every control step of a planned step has the step's plan and its own state.
+        let n = STEPS_PER_GAIT_STEP as usize;
+        let plan = &every.rows[..n];
+        assert!(plan.iter().all(|r| r.mean_rad == plan[0].mean_rad));
+        assert_eq!(plan[0].state, held.state(steps[0].rows.start));
+        assert_eq!(table(5).rows.len(), 10 * 5);
         let a = fit.accuracy.as_ref().unwrap();
         assert!(a.rmse_m[0] < a.rmse_mean_m[0], "{a:?}");
         assert!(

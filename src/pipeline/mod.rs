@@ -208,11 +208,24 @@ pub fn plan(config: &Config) -> Vec<PlannedStep> {
         toml_of(&config.task),
         toml_of(&config.collect),
     ]);
-    let fit_hash = hash_parts(&["fit-hgp".into(), collect_hash.clone(), toml_of(&config.hgp)]);
+    // The gait-step table searches within the actor's bound; the actor is fitted with its
+    // widths and bound, in the learner's frame.
+    let fit_hash = hash_parts(&[
+        "fit-hgp".into(),
+        collect_hash.clone(),
+        toml_of(&config.hgp),
+        format!("actor bound {}", config.ddpg.action_bound_rad),
+    ]);
     let pretrain_hash = hash_parts(&[
         "pretrain".into(),
         fit_hash.clone(),
         toml_of(&config.pretrain),
+        format!(
+            "actor {:?} bound {} inputs {}",
+            config.ddpg.actor_hidden,
+            config.ddpg.action_bound_rad,
+            config.train.learner_inputs().to_meta()
+        ),
     ]);
     let mut steps = vec![
         PlannedStep {

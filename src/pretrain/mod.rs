@@ -11,10 +11,12 @@ use serde::{Deserialize, Serialize};
 
 use crate::artifact::{self, PRETRAINED_ACTOR_FILE, PRETRAIN_CURVE_CSV, PRETRAIN_CURVE_SVG};
 use crate::config_error::ConfigError;
+use crate::control::inputs::LearnerInputs;
 use crate::hgp::action_table::ActionTable;
 use crate::nn::fit::{fit_actor, FitConfig, FitReport};
 use crate::nn::{Actor, NnError, Normalizer};
 use crate::task::layout::{action_names, state_names, ACTION_DIM, STATE_DIM};
+use crate::task::{Foot, StepInfo};
 
 /// Errors of the pre-training.
 #[derive(Debug, thiserror::Error)]
@@ -30,36 +32,55 @@ pub enum PretrainError {
 }
 
 /// The actor the fit starts from and what it fits: the table's states and their μ_A,
-/// clamped to the actor's bound (beyond it, the nearest output it can reach).
+/// clamped to the actor's bound (beyond it, the nearest output it can reach), both in the
+/// frame the learner sees and acts in ([`learner_frame`]).
 pub struct FitProblem {
     pub states: Vec<f64>,
     pub targets: Vec<f64>,
     pub rows: usize,
 }
 
+/// A table row's state and action (the joints' frame, `foot` supporting) in the frame of
+/// a learner with `inputs`: under `support-frame` on the right foot both mirrored, by the
+/// same functions the learner's input and output go through
+/// ([`LearnerInputs::input`], [`LearnerInputs::to_joints`], an involution), so that the
+/// fitted actor queried as the learner queries it gives the row's action back in the
+/// joints' frame. Only the state's components are kept (the extras get zero weights at
+/// `train`).
+pub fn learner_frame(
+    inputs: &LearnerInputs,
+    state: &[f64],
+    action: &[f64],
+    foot: Foot,
+) -> (Vec<f64>, Vec<f64>) {
+    let info = StepInfo::standing(foot);
+    let mut x = inputs.input(state, &info);
+    x.truncate(state.len());
+    (x, inputs.to_joints(action.to_vec(), &info))
+}
+
 impl FitProblem {
-    pub fn new(table: &ActionTable, bound_rad: f64) -> Result<FitProblem, PretrainError> {
+    pub fn new(
+        table: &ActionTable,
+        bound_rad: f64,
+        inputs: &LearnerInputs,
+    ) -> Result<FitProblem, PretrainError> {
         if table.rows.len() < 2 {
             return Err(PretrainError::Table(format!(
                 "{} row(s): pre-training needs at least 2 (train and validation)",
                 table.rows.len()
             )));
         }
+        let mut states = Vec::with_capacity(table.rows.len() * table.state_dim);
+        let mut targets = Vec::with_capacity(table.rows.len() * table.action_dim);
+        for r in &table.rows {
+            let (x, a) = learner_frame(inputs, &r.state, &r.mean_rad, r.support_foot);
+            states.extend(x);
+            targets.extend(a.into_iter().map(|v| v.clamp(-bound_rad, bound_rad)));
+        }
         Ok(FitProblem {
-            states: table
-                .rows
-                .iter()
-                .flat_map(|r| r.state.iter().copied())
-                .collect(),
-            targets: table
-                .rows
-                .iter()
-                .flat_map(|r| {
-                    r.mean_rad
-                        .iter()
-                        .map(move |&a| a.clamp(-bound_rad, bound_rad))
-                })
-                .collect(),
+            states,
+            targets,
             rows: table.rows.len(),
         })
     }
@@ -154,14 +175,19 @@ fn plot_curve(path: &Path, report: &FitReport) -> Result<(), crate::plot::PlotEr
     )
 }
 
-/// The table's mean μ_A per joint, each clamped to 0.995 × `bound_rad` (inside the tanh's
-/// range).
-pub fn table_mean_action(table: &ActionTable, bound_rad: f64) -> Vec<f64> {
+/// The table's mean μ_A per joint in the learner's frame ([`learner_frame`]), each
+/// clamped to 0.995 × `bound_rad` (inside the tanh's range).
+pub fn table_mean_action(table: &ActionTable, bound_rad: f64, inputs: &LearnerInputs) -> Vec<f64> {
     let n = table.rows.len().max(1) as f64;
     let limit = 0.995 * bound_rad;
+    let framed: Vec<Vec<f64>> = table
+        .rows
+        .iter()
+        .map(|r| learner_frame(inputs, &r.state, &r.mean_rad, r.support_foot).1)
+        .collect();
     (0..table.action_dim)
         .map(|k| {
-            let mean = table.rows.iter().map(|r| r.mean_rad[k]).sum::<f64>() / n;
+            let mean = framed.iter().map(|a| a[k]).sum::<f64>() / n;
             mean.clamp(-limit, limit)
         })
         .collect()
@@ -172,9 +198,19 @@ pub fn table_mean_action(table: &ActionTable, bound_rad: f64) -> Vec<f64> {
 /// whose spread is smaller).
 pub const NORMALISATION: &str = "dataset";
 
-/// The state normalisation from `states` (row-major, [`STATE_DIM`] wide).
-pub fn normaliser(states: &[f64]) -> Result<Normalizer<f32>, NnError> {
-    Normalizer::fit(states, STATE_DIM)
+/// The state normalisation from `states` (row-major, [`STATE_DIM`] wide, `feet[i]`
+/// supporting in row i), each in the learner's frame ([`learner_frame`]).
+pub fn normaliser(
+    states: &[f64],
+    feet: &[Foot],
+    inputs: &LearnerInputs,
+) -> Result<Normalizer<f32>, NnError> {
+    let framed: Vec<f64> = states
+        .chunks(STATE_DIM)
+        .zip(feet)
+        .flat_map(|(s, &foot)| learner_frame(inputs, s, &[], foot).0)
+        .collect();
+    Normalizer::fit(&framed, STATE_DIM)
 }
 
 /// `[pretrain]`: the supervised fit. The actor's hidden widths are `ddpg.actor_hidden`
@@ -279,8 +315,77 @@ mod table_mean_tests {
             action_dim: 2,
             rows: vec![row(vec![-0.01, 0.03]), row(vec![-0.02, 0.03])],
         };
-        let mean = table_mean_action(&table, 0.02);
+        let mean = table_mean_action(&table, 0.02, &LearnerInputs::state_only());
         assert!((mean[0] + 0.015).abs() < 1e-15);
         assert!((mean[1] - 0.995 * 0.02).abs() < 1e-15, "{mean:?}");
+    }
+}
+
+#[cfg(test)]
+mod frame_tests {
+    use super::*;
+    use crate::control::inputs::ObservationExtra;
+    use crate::hgp::action_table::ActionTableRow;
+
+    #[test]
+    fn a_right_foot_row_is_fitted_mirrored_and_comes_back_as_its_action() {
+        let state: Vec<f64> = (0..STATE_DIM).map(|i| 0.01 * (i + 1) as f64).collect();
+        let action = vec![
+            0.001, 0.002, 0.003, 0.004, 0.005, 0.006, 0.007, 0.008, 0.009, 0.03,
+        ];
+        let row = |foot| ActionTableRow {
+            state: state.clone(),
+            mean_rad: action.clone(),
+            std_rad: vec![0.0; ACTION_DIM],
+            expected_cost: 0.0,
+            support_foot: foot,
+        };
+        let table = ActionTable {
+            state_dim: STATE_DIM,
+            action_dim: ACTION_DIM,
+            rows: vec![row(Foot::Left), row(Foot::Right)],
+        };
+        let frame = LearnerInputs::new(&[ObservationExtra::SupportFrame]).unwrap();
+        let problem = FitProblem::new(&table, 0.02, &frame).unwrap();
+        let clamped: Vec<f64> = action.iter().map(|a| a.clamp(-0.02, 0.02)).collect();
+        // The left row as it is.
+        assert_eq!(&problem.states[..STATE_DIM], &state[..]);
+        assert_eq!(&problem.targets[..ACTION_DIM], &clamped[..]);
+        // The right row: the state the learner sees on the right foot, and a target that
+        // the learner's output mirror turns back into the row's action.
+        let info = StepInfo::standing(Foot::Right);
+        assert_eq!(
+            &problem.states[STATE_DIM..],
+            &frame.input(&state, &info)[..]
+        );
+        assert_ne!(&problem.states[STATE_DIM..], &state[..]);
+        let target = problem.targets[ACTION_DIM..].to_vec();
+        assert_ne!(target, clamped);
+        assert_eq!(frame.to_joints(target, &info), clamped);
+        // In the joints' frame nothing is mirrored.
+        let plain = FitProblem::new(&table, 0.02, &LearnerInputs::state_only()).unwrap();
+        assert_eq!(&plain.states[STATE_DIM..], &state[..]);
+        assert_eq!(&plain.targets[ACTION_DIM..], &clamped[..]);
+        // The normalisation sees the states as the learner does.
+        let both: Vec<f64> = state.iter().chain(&state).copied().collect();
+        let feet = [Foot::Left, Foot::Right];
+        let framed = normaliser(&both, &feet, &frame).unwrap();
+        let fitted = Normalizer::fit(&problem.states, STATE_DIM).unwrap();
+        assert_eq!(framed, fitted);
+        // The table mean is taken in the learner's frame too.
+        let mean = table_mean_action(&table, 0.02, &frame);
+        let mirrored = mirror(&clamped);
+        for k in 0..ACTION_DIM {
+            let want = 0.5 * (clamped[k] + mirrored[k]);
+            assert!(
+                (mean[k] - want.clamp(-0.0199, 0.0199)).abs() < 1e-12,
+                "{mean:?}"
+            );
+        }
+    }
+
+    fn mirror(a: &[f64]) -> Vec<f64> {
+        let a: [f64; ACTION_DIM] = std::array::from_fn(|k| a[k]);
+        crate::control::inputs::mirror_joints(&a).to_vec()
     }
 }
