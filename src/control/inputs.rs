@@ -30,9 +30,9 @@
 //!   4 of 9 walks off the 1 m platform's side (docs/results.md, "Robustness (Figures
 //!   11–12)"), and the learners' residuals did that. The gait phase is then the phase
 //!   within the step (0.5 added on the right foot), `support-foot` is always +1; not with
-//!   `cop-error-sum` (a sum over both feet's frames has no mirror). `hrl`'s pretrained
-//!   actor, fitted in the joints' frame, is its start as it is (it is not refitted in the
-//!   support frame).
+//!   `cop-error-sum` (a sum over both feet's frames has no mirror). `pretrain` fits
+//!   `hrl`'s actor in this frame too: each action-table row on the right foot enters with
+//!   its state and action mirrored (`pretrain::learner_frame`).
 //!
 //! The same [`LearnerInputs`] is applied when DDPG acts and learns, when its actor is
 //! evaluated and when an actor file is rolled out (the file records its extras), so the

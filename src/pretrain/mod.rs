@@ -1,6 +1,8 @@
 //! The `pretrain` stage (docs/design.md section 5, equation (8) of Xi & Chen): the actor fitted
 //! to the initial control inputs, state s_i of the action table → μ_A of s_i, mean squared
-//! error, train/validation split, early stopping on the validation error. Owns
+//! error, train/validation split, early stopping on the validation error; states and
+//! actions in the frame the learner sees and acts in (`train.observation_extras`,
+//! [`learner_frame`]). Owns
 //! `[pretrain]` and its outputs: the actor (see [`crate::nn::policy`] for the names) and
 //! the loss curve (`pretrain/loss_curve.csv`: epoch, train_mse_rad2, val_mse_rad2, and its
 //! SVG).
