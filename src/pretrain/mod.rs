@@ -376,9 +376,9 @@ mod frame_tests {
         assert_eq!(framed, fitted);
         // The table mean is taken in the learner's frame too.
         let mean = table_mean_action(&table, 0.02, &frame);
-        let mirrored = mirror(&clamped);
+        let mirrored = mirror(&action);
         for k in 0..ACTION_DIM {
-            let want = 0.5 * (clamped[k] + mirrored[k]);
+            let want = 0.5 * (action[k] + mirrored[k]);
             assert!(
                 (mean[k] - want.clamp(-0.0199, 0.0199)).abs() < 1e-12,
                 "{mean:?}"
