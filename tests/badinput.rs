@@ -701,16 +701,10 @@ fn corpus() -> Vec<Case> {
             &["'--export-dir'"],
         ),
         case(
-            "held residual beyond the action bound",
-            &["bench", "held-effect", "--magnitude-rad", "0.5"],
+            "a research probe, removed from bench",
+            &["bench", "held-effect"],
             2,
-            &["--magnitude-rad 0.5", "(0, 0.1]"],
-        ),
-        case(
-            "a skill horizon of no steps",
-            &["bench", "cop-skill", "--horizon-steps", "0"],
-            2,
-            &["--horizon-steps", "0"],
+            &["'held-effect'", "sim, gp, nn, hgp, train"],
         ),
         case(
             "unknown command",
