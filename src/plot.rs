@@ -170,6 +170,32 @@ fn bad(axes: &Axes, message: impl Into<String>) -> PlotError {
     }
 }
 
+/// Every series has data, its y and band as long as its x, and only finite values.
+fn check_band_series(axes: &Axes, series: &[BandSeries]) -> Result<(), PlotError> {
+    if series.is_empty() || series.iter().any(|s| s.x.is_empty()) {
+        return Err(bad(axes, "no data to plot"));
+    }
+    for s in series {
+        for (what, v) in [("y", &s.y), ("low", &s.low), ("high", &s.high)] {
+            if v.len() != s.x.len() {
+                return Err(bad(
+                    axes,
+                    format!(
+                        "series {:?}: {what} has {} values, x has {}",
+                        s.name,
+                        v.len(),
+                        s.x.len()
+                    ),
+                ));
+            }
+        }
+        for (what, v) in [("x", &s.x), ("y", &s.y), ("low", &s.low), ("high", &s.high)] {
+            check_finite(axes, &format!("series {:?} {what}", s.name), v)?;
+        }
+    }
+    Ok(())
+}
+
 fn check_finite<'v>(
     axes: &Axes,
     what: &str,
@@ -255,27 +281,7 @@ pub fn band_plot_with_faint(
             c.x.iter().chain(&c.y),
         )?;
     }
-    if series.is_empty() || series.iter().any(|s| s.x.is_empty()) {
-        return Err(bad(axes, "no data to plot"));
-    }
-    for s in series {
-        for (what, v) in [("y", &s.y), ("low", &s.low), ("high", &s.high)] {
-            if v.len() != s.x.len() {
-                return Err(bad(
-                    axes,
-                    format!(
-                        "series {:?}: {what} has {} values, x has {}",
-                        s.name,
-                        v.len(),
-                        s.x.len()
-                    ),
-                ));
-            }
-        }
-        for (what, v) in [("x", &s.x), ("y", &s.y), ("low", &s.low), ("high", &s.high)] {
-            check_finite(axes, &format!("series {:?} {what}", s.name), v)?;
-        }
-    }
+    check_band_series(axes, series)?;
     let x = padded_extent(series.iter().flat_map(|s| &s.x));
     let y = padded_extent(
         series
@@ -346,27 +352,7 @@ pub fn interval_plot(
     band_label: Option<&str>,
     references: &[Reference],
 ) -> Result<(), PlotError> {
-    if series.is_empty() || series.iter().any(|s| s.x.is_empty()) {
-        return Err(bad(axes, "no data to plot"));
-    }
-    for s in series {
-        for (what, v) in [("y", &s.y), ("low", &s.low), ("high", &s.high)] {
-            if v.len() != s.x.len() {
-                return Err(bad(
-                    axes,
-                    format!(
-                        "series {:?}: {what} has {} values, x has {}",
-                        s.name,
-                        v.len(),
-                        s.x.len()
-                    ),
-                ));
-            }
-        }
-        for (what, v) in [("x", &s.x), ("y", &s.y), ("low", &s.low), ("high", &s.high)] {
-            check_finite(axes, &format!("series {:?} {what}", s.name), v)?;
-        }
-    }
+    check_band_series(axes, series)?;
     for r in references {
         check_finite(
             axes,
