@@ -72,6 +72,38 @@ pub enum Command {
     Bench(commands::bench::Args),
 }
 
+impl Cli {
+    /// Parses `args` (the program name first). Every `--set` counts, before the command
+    /// and after it: clap keeps only the command's occurrences of a global option, which
+    /// would drop the ones given before it without a word.
+    pub fn try_parse_args<I, T>(args: I) -> Result<Cli, clap::Error>
+    where
+        I: IntoIterator<Item = T>,
+        T: Into<std::ffi::OsString> + Clone,
+    {
+        let args: Vec<std::ffi::OsString> = args.into_iter().map(Into::into).collect();
+        let mut cli = Cli::try_parse_from(&args)?;
+        cli.common.sets = set_occurrences(&args);
+        Ok(cli)
+    }
+}
+
+/// The values of every `--set VALUE` and `--set=VALUE` in `args`, in order, up to a `--`.
+fn set_occurrences(args: &[std::ffi::OsString]) -> Vec<String> {
+    let mut sets = Vec::new();
+    let mut tokens = args.iter().skip(1).map(|a| a.to_string_lossy());
+    while let Some(token) = tokens.next() {
+        if token == "--" {
+            break;
+        } else if token == "--set" {
+            sets.extend(tokens.next().map(|v| v.into_owned()));
+        } else if let Some(value) = token.strip_prefix("--set=") {
+            sets.push(value.to_string());
+        }
+    }
+    sets
+}
+
 impl CommonArgs {
     /// Builds the validated context: config (with overrides), run directory, threads.
     pub fn context(&self) -> anyhow::Result<Ctx> {
@@ -284,5 +316,36 @@ fn stop_cleanly_on_signals() {
         if spawned.is_ok() {
             ready_rx.recv().ok();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_set_counts_before_and_after_the_command() {
+        let cli = Cli::try_parse_args([
+            "naohrl",
+            "--set",
+            "seed=3",
+            "--set=collect.episodes=2",
+            "--threads",
+            "1",
+            "collect",
+            "--set",
+            "train.trials=4",
+        ])
+        .unwrap();
+        assert_eq!(
+            cli.common.sets,
+            ["seed=3", "collect.episodes=2", "train.trials=4"]
+        );
+        assert_eq!(cli.common.threads, Some(1));
+        let config = Config::load(None, &cli.common.sets).unwrap();
+        assert_eq!(
+            (config.seed, config.collect.episodes, config.train.trials),
+            (3, 2, 4)
+        );
     }
 }

@@ -1,10 +1,8 @@
 //! The `naohrl` binary: parse, dispatch, print the error chain with an exit status (and
 //! with `--json`, the error as a JSON object on stdout).
 
-use clap::Parser;
-
 fn main() {
-    let cli = match naohrl::cli::Cli::try_parse() {
+    let cli = match naohrl::cli::Cli::try_parse_args(std::env::args_os()) {
         Ok(cli) => cli,
         // --help, --version, and the help shown when no command is given.
         Err(error)

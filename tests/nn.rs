@@ -20,6 +20,7 @@ fn write_table(t: &TestDir, states: Vec<Vec<f64>>) {
                     std_rad: vec![0.01; 10],
                     expected_cost: 0.5,
                     support_foot: naohrl::task::Foot::Left,
+                    platform_pitch_rad: None,
                 }
             })
             .collect(),

@@ -55,13 +55,14 @@ pub fn execute(ctx: &Ctx, _args: &Args) -> anyhow::Result<()> {
     let inputs = ctx.config.train.learner_inputs();
     let problem = FitProblem::new(&table, bound, &inputs)
         .map_err(|e| UsageError::Invalid(format!("{}: {e}", table_path.display())))?;
-    let norm = normaliser(ctx)?;
+    let norm = problem.normaliser(normaliser(ctx)?, &inputs)?;
     ctx.begin_writing(&ctx.run_dir)?;
     crate::pretrain::ensure_output_dirs(&ctx.run_dir)?;
     let hidden = &ctx.config.ddpg.actor_hidden;
     ctx.log(format!(
-        "pretrain: {} rows, actor {STATE_DIM}-{}-{ACTION_DIM}, normalisation from {}, lr {}, batch {}, up to {} epochs (patience {})",
+        "pretrain: {} rows, actor {}-{}-{ACTION_DIM}, normalisation from {}, lr {}, batch {}, up to {} epochs (patience {})",
         problem.rows,
+        problem.input_dim,
         hidden.iter().map(|h| h.to_string()).collect::<Vec<_>>().join("-"),
         NORMALISATION,
         config.learning_rate,
@@ -94,7 +95,7 @@ pub fn execute(ctx: &Ctx, _args: &Args) -> anyhow::Result<()> {
         ));
     }
     let wall_s = started.elapsed().as_secs_f64();
-    crate::pretrain::write_outputs(&ctx.run_dir, &actor, &report)?;
+    crate::pretrain::write_outputs(&ctx.run_dir, &actor, &report, problem.extras_meta(&inputs))?;
     ctx.step_written(crate::pipeline::Step::Pretrain)?;
     let val_rmse_rad = report.best_val_mse.sqrt();
     let out_path = ctx.path(PRETRAINED_ACTOR_FILE);

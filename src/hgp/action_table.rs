@@ -4,7 +4,8 @@
 //!
 //! CSV columns: `s0..s11` (state), `mu0..mu9` (μ_A, rad), `sigma0..sigma9` (σ_A, rad),
 //! `expected_cost`, `support_foot` (0 left, 1 right: the foot whose desired CoP the cost
-//! aimed at).
+//! aimed at), and, in tables whose rows know it, `platform_pitch_rad` (the platform's
+//! pitch at the row's state, rad: what `pretrain` fits the `platform-tilt` input on).
 
 use std::path::Path;
 
@@ -40,6 +41,9 @@ pub struct ActionTableRow {
     pub expected_cost: f64,
     /// The support foot of the predicted step (its desired CoP is the cost's target).
     pub support_foot: Foot,
+    /// The platform's pitch at the row's state (rad); `None` where the table does not
+    /// know it (the one-step planner's rows are k-means centres of states).
+    pub platform_pitch_rad: Option<f64>,
 }
 
 fn foot_code(foot: Foot) -> f64 {
@@ -50,18 +54,31 @@ fn foot_code(foot: Foot) -> f64 {
 }
 
 impl ActionTable {
+    /// Whether every row records its platform pitch (the CSV then has the column).
+    pub fn has_platform_pitch(&self) -> bool {
+        !self.rows.is_empty() && self.rows.iter().all(|r| r.platform_pitch_rad.is_some())
+    }
+
     fn header(&self) -> String {
+        self.header_with(self.has_platform_pitch())
+    }
+
+    fn header_with(&self, platform_pitch: bool) -> String {
         let mut cols: Vec<String> = (0..self.state_dim).map(|i| format!("s{i}")).collect();
         cols.extend((0..self.action_dim).map(|i| format!("mu{i}")));
         cols.extend((0..self.action_dim).map(|i| format!("sigma{i}")));
         cols.push("expected_cost".into());
         cols.push("support_foot".into());
+        if platform_pitch {
+            cols.push("platform_pitch_rad".into());
+        }
         cols.join(",")
     }
 
     /// Writes the table atomically as CSV.
     pub fn write_csv(&self, path: &Path) -> Result<(), ActionTableError> {
         use std::io::Write;
+        let pitch = self.has_platform_pitch();
         crate::artifact::write_atomic(path, |w| {
             writeln!(w, "{}", self.header())?;
             for row in &self.rows {
@@ -71,6 +88,7 @@ impl ActionTable {
                     .chain(&row.mean_rad)
                     .chain(&row.std_rad)
                     .chain([row.expected_cost, foot_code(row.support_foot)].iter())
+                    .chain(row.platform_pitch_rad.iter().filter(|_| pitch))
                     .map(|v| format!("{v:e}"))
                     .collect();
                 writeln!(w, "{}", fields.join(","))?;
@@ -98,15 +116,20 @@ impl ActionTable {
         };
         let mut lines = text.lines();
         let header = lines.next().unwrap_or("");
-        if header != table.header() {
+        let pitch = if header == table.header_with(false) {
+            false
+        } else if header == table.header_with(true) {
+            true
+        } else {
             return Err(ActionTableError::Read {
                 path: name,
                 message: format!(
                     "header does not match a {state_dim}-d state and {action_dim}-d action table"
                 ),
             });
-        }
-        let width = state_dim + 2 * action_dim + 2;
+        };
+        let base = state_dim + 2 * action_dim + 2;
+        let width = base + usize::from(pitch);
         for (i, line) in lines.enumerate() {
             let row_err = |message: String| ActionTableError::Row {
                 path: name.clone(),
@@ -130,13 +153,14 @@ impl ActionTable {
             table.rows.push(ActionTableRow {
                 state: values[..state_dim].to_vec(),
                 mean_rad: values[state_dim..state_dim + action_dim].to_vec(),
-                std_rad: values[state_dim + action_dim..width - 2].to_vec(),
-                expected_cost: values[width - 2],
-                support_foot: match values[width - 1] {
+                std_rad: values[state_dim + action_dim..base - 2].to_vec(),
+                expected_cost: values[base - 2],
+                support_foot: match values[base - 1] {
                     0.0 => Foot::Left,
                     1.0 => Foot::Right,
                     other => return Err(row_err(format!("support_foot {other} is not 0 or 1"))),
                 },
+                platform_pitch_rad: pitch.then(|| values[base]),
             });
         }
         if table.rows.is_empty() {
@@ -165,6 +189,7 @@ mod tests {
                     std_rad: vec![0.01],
                     expected_cost: 0.3,
                     support_foot: Foot::Left,
+                    platform_pitch_rad: None,
                 },
                 ActionTableRow {
                     state: vec![0.2, 1.0 / 7.0],
@@ -172,6 +197,7 @@ mod tests {
                     std_rad: vec![0.02],
                     expected_cost: 0.1,
                     support_foot: Foot::Right,
+                    platform_pitch_rad: None,
                 },
             ],
         };
@@ -180,5 +206,15 @@ mod tests {
         table.write_csv(&path).unwrap();
         assert_eq!(ActionTable::read_csv(&path, 2, 1).unwrap(), table);
         assert!(ActionTable::read_csv(&path, 3, 1).is_err());
+
+        // With the platform pitch on every row, the column is written and read back.
+        let mut pitched = table.clone();
+        pitched.rows[0].platform_pitch_rad = Some(0.122);
+        pitched.rows[1].platform_pitch_rad = Some(-1.0 / 3.0);
+        pitched.write_csv(&path).unwrap();
+        assert!(std::fs::read_to_string(&path)
+            .unwrap()
+            .starts_with("s0,s1,mu0,sigma0,expected_cost,support_foot,platform_pitch_rad\n"));
+        assert_eq!(ActionTable::read_csv(&path, 2, 1).unwrap(), pitched);
     }
 }

@@ -442,6 +442,7 @@ pub(super) fn table_from_searches(
                 std_rad: r.std_rad.clone(),
                 expected_cost: r.mean_cost,
                 support_foot: foot,
+                platform_pitch_rad: None,
             })
             .collect(),
     };

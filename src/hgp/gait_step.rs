@@ -539,21 +539,22 @@ pub fn action_table(
             settings.search,
         );
         let mean_rad = model.action(&d.offset_rad, ad);
-        let row = |state: &[f64], foot: Foot| ActionTableRow {
+        let row = |state: &[f64], r: usize| ActionTableRow {
             state: state.to_vec(),
             mean_rad: mean_rad.clone(),
             std_rad: planned.clone(),
             expected_cost: d.expected_cost,
-            support_foot: foot,
+            support_foot: t.support_foot[r],
+            platform_pitch_rad: Some(t.platform_pitch_rad[r]),
         };
         let n = s.rows.len();
         match settings.rows_per_step {
-            1 => table_rows.push(row(t.next_state(first), t.support_foot[first])),
+            1 => table_rows.push(row(t.next_state(first), first)),
             k => {
                 let k = if k == 0 { n } else { k.min(n) };
                 for j in 0..k {
                     let r = s.rows.start + j * n / k;
-                    table_rows.push(row(t.state(r), t.support_foot[r]));
+                    table_rows.push(row(t.state(r), r));
                 }
             }
         }

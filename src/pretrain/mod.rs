@@ -40,6 +40,23 @@ pub struct FitProblem {
     pub states: Vec<f64>,
     pub targets: Vec<f64>,
     pub rows: usize,
+    /// Width of a fitted input: the state's, or the learner's whole input where the table
+    /// gives every extra ([`fits_whole_input`]).
+    pub input_dim: usize,
+}
+
+/// Whether the actor is fitted on the learner's whole input: its extras are the sensed
+/// platform tilt (and the support foot's frame, no input) and every row of the table
+/// records its platform's pitch. Otherwise it is fitted on the state alone and `train`
+/// gives the extras zero weights.
+pub fn fits_whole_input(inputs: &LearnerInputs, table: &ActionTable) -> bool {
+    use crate::control::inputs::ObservationExtra as E;
+    let extras = inputs.extras();
+    extras.contains(&E::PlatformTilt)
+        && extras
+            .iter()
+            .all(|e| matches!(e, E::PlatformTilt | E::SupportFrame))
+        && table.has_platform_pitch()
 }
 
 /// A table row's state and action (the joints' frame, `foot` supporting) in the frame of
@@ -47,17 +64,28 @@ pub struct FitProblem {
 /// same functions the learner's input and output go through
 /// ([`LearnerInputs::input`], [`LearnerInputs::to_joints`], an involution), so that the
 /// fitted actor queried as the learner queries it gives the row's action back in the
-/// joints' frame. Only the state's components are kept (the extras get zero weights at
-/// `train`).
+/// joints' frame. With `platform_pitch_rad` the learner's whole input (the sensed tilt
+/// that pitch with no roll: the stages' platforms pitch); without, the state's
+/// components alone (the extras get zero weights at `train`).
 pub fn learner_frame(
     inputs: &LearnerInputs,
     state: &[f64],
     action: &[f64],
     foot: Foot,
+    platform_pitch_rad: Option<f64>,
 ) -> (Vec<f64>, Vec<f64>) {
-    let info = StepInfo::standing(foot);
-    let mut x = inputs.input(state, &info);
-    x.truncate(state.len());
+    let mut info = StepInfo::standing(foot);
+    let x = match platform_pitch_rad {
+        Some(pitch) => {
+            info.sensed_tilt_rad = [pitch, 0.0];
+            inputs.input(state, &info)
+        }
+        None => {
+            let mut x = inputs.input(state, &info);
+            x.truncate(state.len());
+            x
+        }
+    };
     (x, inputs.to_joints(action.to_vec(), &info))
 }
 
@@ -73,10 +101,13 @@ impl FitProblem {
                 table.rows.len()
             )));
         }
-        let mut states = Vec::with_capacity(table.rows.len() * table.state_dim);
+        let whole = fits_whole_input(inputs, table);
+        let input_dim = if whole { inputs.dim() } else { table.state_dim };
+        let mut states = Vec::with_capacity(table.rows.len() * input_dim);
         let mut targets = Vec::with_capacity(table.rows.len() * table.action_dim);
         for r in &table.rows {
-            let (x, a) = learner_frame(inputs, &r.state, &r.mean_rad, r.support_foot);
+            let pitch = r.platform_pitch_rad.filter(|_| whole);
+            let (x, a) = learner_frame(inputs, &r.state, &r.mean_rad, r.support_foot, pitch);
             states.extend(x);
             targets.extend(a.into_iter().map(|v| v.clamp(-bound_rad, bound_rad)));
         }
@@ -84,7 +115,39 @@ impl FitProblem {
             states,
             targets,
             rows: table.rows.len(),
+            input_dim,
         })
+    }
+
+    /// The state normalisation `state_norm`, followed by the extras' fixed scaling where
+    /// the fit takes the learner's whole input.
+    pub fn normaliser(
+        &self,
+        state_norm: Normalizer<f32>,
+        inputs: &LearnerInputs,
+    ) -> Result<Normalizer<f32>, NnError> {
+        if self.input_dim == state_norm.dim() {
+            return Ok(state_norm);
+        }
+        let (mean, std) = inputs.extra_scale();
+        let extra = Normalizer::<f32>::new(&mean, &std)?;
+        let mut norm = state_norm;
+        norm.mean.extend(extra.mean);
+        norm.std.extend(extra.std);
+        if norm.dim() != self.input_dim {
+            return Err(NnError::Dimension {
+                what: "pretrain input",
+                expected: self.input_dim,
+                got: norm.dim(),
+            });
+        }
+        Ok(norm)
+    }
+
+    /// The `observation_extras` metadata of the fitted actor: the learner's extras where
+    /// it takes the whole input, none otherwise (`train` adds them with zero weights).
+    pub fn extras_meta(&self, inputs: &LearnerInputs) -> Option<String> {
+        (self.input_dim == inputs.dim() && !inputs.is_state_only()).then(|| inputs.to_meta())
     }
 }
 
@@ -119,25 +182,28 @@ pub fn ensure_output_dirs(run_dir: &Path) -> Result<(), PretrainError> {
 }
 
 /// Writes the actor and its loss curve into `run_dir` (see [`ensure_output_dirs`]).
+/// `extras_meta`: the extras the actor takes ([`FitProblem::extras_meta`]).
 pub fn write_outputs(
     run_dir: &Path,
     actor: &Actor<f32>,
     report: &FitReport,
+    extras_meta: Option<String>,
 ) -> Result<(), PretrainError> {
     ensure_output_dirs(run_dir)?;
-    actor.save(
-        &run_dir.join(PRETRAINED_ACTOR_FILE),
-        &[
-            ("state_names", state_names().join(",")),
-            ("action_names", action_names().join(",")),
-            ("normalisation", NORMALISATION.to_string()),
-            ("pretrain.best_epoch", report.best_epoch.to_string()),
-            (
-                "pretrain.val_rmse_rad",
-                format!("{:e}", report.best_val_mse.sqrt()),
-            ),
-        ],
-    )?;
+    let mut meta = vec![
+        ("state_names", state_names().join(",")),
+        ("action_names", action_names().join(",")),
+        ("normalisation", NORMALISATION.to_string()),
+        ("pretrain.best_epoch", report.best_epoch.to_string()),
+        (
+            "pretrain.val_rmse_rad",
+            format!("{:e}", report.best_val_mse.sqrt()),
+        ),
+    ];
+    if let Some(extras) = extras_meta {
+        meta.push((crate::control::inputs::EXTRAS_META, extras));
+    }
+    actor.save(&run_dir.join(PRETRAINED_ACTOR_FILE), &meta)?;
     write_curve_csv(&run_dir.join(PRETRAIN_CURVE_CSV), report)?;
     plot_curve(&run_dir.join(PRETRAIN_CURVE_SVG), report)?;
     Ok(())
@@ -185,7 +251,7 @@ pub fn table_mean_action(table: &ActionTable, bound_rad: f64, inputs: &LearnerIn
     let framed: Vec<Vec<f64>> = table
         .rows
         .iter()
-        .map(|r| learner_frame(inputs, &r.state, &r.mean_rad, r.support_foot).1)
+        .map(|r| learner_frame(inputs, &r.state, &r.mean_rad, r.support_foot, None).1)
         .collect();
     (0..table.action_dim)
         .map(|k| {
@@ -210,7 +276,7 @@ pub fn normaliser(
     let framed: Vec<f64> = states
         .chunks(STATE_DIM)
         .zip(feet)
-        .flat_map(|(s, &foot)| learner_frame(inputs, s, &[], foot).0)
+        .flat_map(|(s, &foot)| learner_frame(inputs, s, &[], foot, None).0)
         .collect();
     Normalizer::fit(&framed, STATE_DIM)
 }
@@ -311,6 +377,7 @@ mod table_mean_tests {
             mean_rad,
             expected_cost: 0.0,
             support_foot: Foot::Left,
+            platform_pitch_rad: None,
         };
         let table = ActionTable {
             state_dim: 1,
@@ -341,6 +408,7 @@ mod frame_tests {
             std_rad: vec![0.0; ACTION_DIM],
             expected_cost: 0.0,
             support_foot: foot,
+            platform_pitch_rad: None,
         };
         let table = ActionTable {
             state_dim: STATE_DIM,
@@ -384,6 +452,61 @@ mod frame_tests {
                 "{mean:?}"
             );
         }
+    }
+
+    #[test]
+    fn with_the_sensed_tilt_a_pitched_table_is_fitted_on_the_whole_input() {
+        let state: Vec<f64> = (0..STATE_DIM).map(|i| 0.01 * (i + 1) as f64).collect();
+        let row = |foot, pitch| ActionTableRow {
+            state: state.clone(),
+            mean_rad: vec![0.01; ACTION_DIM],
+            std_rad: vec![0.0; ACTION_DIM],
+            expected_cost: 0.0,
+            support_foot: foot,
+            platform_pitch_rad: pitch,
+        };
+        let pitched = ActionTable {
+            state_dim: STATE_DIM,
+            action_dim: ACTION_DIM,
+            rows: vec![row(Foot::Left, Some(0.12)), row(Foot::Right, Some(-0.05))],
+        };
+        let tilt = LearnerInputs::new(&[
+            ObservationExtra::SupportFrame,
+            ObservationExtra::PlatformTilt,
+        ])
+        .unwrap();
+        let problem = FitProblem::new(&pitched, 0.02, &tilt).unwrap();
+        assert_eq!(problem.input_dim, STATE_DIM + 2);
+        assert_eq!(problem.states.len(), 2 * (STATE_DIM + 2));
+        // Each row ends with its pitch and no roll, as the learner senses them.
+        assert_eq!(&problem.states[STATE_DIM..STATE_DIM + 2], &[0.12, 0.0]);
+        let right = &problem.states[STATE_DIM + 2..];
+        let mut info = StepInfo::standing(Foot::Right);
+        info.sensed_tilt_rad = [-0.05, 0.0];
+        assert_eq!(right, &tilt.input(&state, &info)[..]);
+        assert_eq!(
+            problem.extras_meta(&tilt).as_deref(),
+            Some("support-frame,platform-tilt")
+        );
+        let norm = Normalizer::fit(&problem.states[..STATE_DIM], STATE_DIM).unwrap();
+        let norm = problem.normaliser(norm, &tilt).unwrap();
+        assert_eq!(norm.dim(), STATE_DIM + 2);
+        assert_eq!((norm.mean[STATE_DIM], norm.std[STATE_DIM]), (0.0, 0.2));
+
+        // A table without the pitch, or an extra the table cannot give: the state alone.
+        let mut unpitched = pitched.clone();
+        unpitched.rows[1].platform_pitch_rad = None;
+        let problem = FitProblem::new(&unpitched, 0.02, &tilt).unwrap();
+        assert_eq!(
+            (problem.input_dim, problem.extras_meta(&tilt)),
+            (STATE_DIM, None)
+        );
+        let phase =
+            LearnerInputs::new(&[ObservationExtra::PlatformTilt, ObservationExtra::GaitPhase])
+                .unwrap();
+        let problem = FitProblem::new(&pitched, 0.02, &phase).unwrap();
+        assert_eq!(problem.input_dim, STATE_DIM);
+        assert_eq!(problem.states.len(), 2 * STATE_DIM);
     }
 
     fn mirror(a: &[f64]) -> Vec<f64> {

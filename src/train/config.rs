@@ -49,8 +49,10 @@ pub struct TrainConfig {
     pub eval_episodes: usize,
     /// Inputs the DDPG learners (`hrl`, `ddpg`) see beyond the paper's 12-d state, in
     /// order: any of "gait-phase", "support-foot", "swing-load", "offset", "cop-error-sum",
-    /// "platform-tilt" (`control::inputs`). A departure from the paper (default none). `hrl`'s pretrained
-    /// actor gets zero weights on them, so it starts as pretrained.
+    /// "platform-tilt", "support-frame" (`control::inputs`). A departure from the paper
+    /// (default none). `hrl`'s pretrained actor takes them as `pretrain` fitted it
+    /// (`pretrain::fits_whole_input`), or with zero weights on them, so it starts as
+    /// pretrained.
     pub observation_extras: Vec<ObservationExtra>,
     /// The DDPG learners (`hrl`, `ddpg`) act as residuals on the stage's `feedback`
     /// baseline: the environment gets the baseline's action plus theirs

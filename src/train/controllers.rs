@@ -52,7 +52,7 @@ pub struct TrialControllers<'a> {
     job: &'a TrainJob<'a>,
     /// The job's `[ddpg]`, with `hrl`'s own `random_steps`.
     ddpg: DdpgConfig,
-    /// `hrl`'s starting actor (with zero weights on the configured extras).
+    /// `hrl`'s starting actor ([`starting_actor`]).
     pretrained: Option<Actor<f32>>,
     /// An environment on the stage's platform: its gait targets scale a fresh agent's input.
     probe: BalanceEnv,
@@ -190,21 +190,86 @@ fn residual_spec(job: &TrainJob) -> Result<ResidualSpec, TrainError> {
     })
 }
 
-/// `hrl`'s actor from `pretrain`, checked against the task and `[ddpg]`, with zero weights
-/// on the configured extras.
+/// `hrl`'s actor from `pretrain`, checked against the task and `[ddpg]`: as fitted where
+/// it takes the learner's whole input (its file names the same extras), else with zero
+/// weights on the configured extras.
 fn pretrained_actor(job: &TrainJob) -> Result<Actor<f32>, TrainError> {
     let path = require(job.run_dir.join(PRETRAINED_ACTOR_FILE), "naohrl pretrain")?;
-    let actor = Actor::load(&path, STATE_DIM, ACTION_DIM, ACTION_BOUND_RAD)
-        .map_err(|error| TrainError::PretrainedActorShape { error })?;
+    let inputs = job.train.learner_inputs();
+    let shape_error = |error| TrainError::PretrainedActorShape { error };
+    let (actor, meta) = Actor::<f32>::load_with_meta(&path, &[crate::control::inputs::EXTRAS_META])
+        .map_err(shape_error)?;
     let (got, want) = (actor.action_bound(), job.ddpg.action_bound_rad);
     if ((got - want) / want).abs() > 1e-6 {
         return Err(TrainError::PretrainedActorBound { path, got, want });
     }
-    let (mean, std) = job.train.learner_inputs().extra_scale();
-    if mean.is_empty() {
+    starting_actor(actor, meta[0].as_deref(), &inputs).map_err(|e| match e {
+        NnError::Dimension { .. } | NnError::Layout(_) => {
+            shape_error(NnError::format(&path.display().to_string(), e.to_string()))
+        }
+        e => TrainError::ActorExtras(e),
+    })
+}
+
+/// The learner's first actor from a pretrained one whose file names `extras_meta`: as it
+/// is where it takes the learner's whole input, else (fitted on the state) with zero
+/// weights on the learner's extras.
+fn starting_actor(
+    actor: Actor<f32>,
+    extras_meta: Option<&str>,
+    inputs: &LearnerInputs,
+) -> Result<Actor<f32>, NnError> {
+    let whole = !inputs.is_state_only()
+        && actor.obs_dim() == inputs.dim()
+        && extras_meta == Some(inputs.to_meta().as_str());
+    let obs_dim = if whole { inputs.dim() } else { STATE_DIM };
+    actor.check_dims(obs_dim, ACTION_DIM, ACTION_BOUND_RAD)?;
+    let (mean, std) = inputs.extra_scale();
+    if whole || mean.is_empty() {
         return Ok(actor);
     }
-    actor
-        .with_extra_inputs(&mean, &std)
-        .map_err(TrainError::ActorExtras)
+    actor.with_extra_inputs(&mean, &std)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::inputs::ObservationExtra;
+
+    fn actor(dim: usize) -> Actor<f32> {
+        let norm = Normalizer::new(&vec![0.0; dim], &vec![1.0; dim]).unwrap();
+        let mut rng = rng_for(7, &[1]);
+        Actor::new(norm, &[8], ACTION_DIM, 0.02, &mut rng).unwrap()
+    }
+
+    #[test]
+    fn a_prior_fitted_on_the_whole_input_starts_as_fitted_and_one_on_the_state_gets_zero_weights() {
+        let tilt = LearnerInputs::new(&[
+            ObservationExtra::SupportFrame,
+            ObservationExtra::PlatformTilt,
+        ])
+        .unwrap();
+        let input: Vec<f64> = (0..STATE_DIM + 2).map(|i| 0.1 * i as f64 - 0.3).collect();
+
+        let mut whole = actor(STATE_DIM + 2);
+        let want = whole.act(&input).unwrap();
+        let mut got = starting_actor(whole, Some("support-frame,platform-tilt"), &tilt).unwrap();
+        assert_eq!(got.act(&input).unwrap(), want);
+
+        // Fitted on the state: the tilt does not move its output.
+        let mut state = actor(STATE_DIM);
+        let want = state.act(&input[..STATE_DIM]).unwrap();
+        let mut got = starting_actor(state, None, &tilt).unwrap();
+        assert_eq!(got.obs_dim(), STATE_DIM + 2);
+        assert_eq!(got.act(&input).unwrap(), want);
+
+        // A whole-input actor whose file names other extras is refused.
+        let err = starting_actor(
+            actor(STATE_DIM + 2),
+            Some("platform-tilt,support-frame"),
+            &tilt,
+        )
+        .unwrap_err();
+        assert!(matches!(err, NnError::Dimension { .. }), "{err}");
+    }
 }
