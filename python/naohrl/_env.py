@@ -17,8 +17,6 @@ from . import _native
 F64 = np.dtype("<f8")
 # Seeds drawn for unseeded resets stay below 2**63 (any u64 is a valid seed).
 _SEED_LIMIT = 2**63
-# The vector env's support foot by "is the left" (0, 1).
-_FEET = np.array(["right", "left"])
 
 
 def _residual_args(residual_on_feedback: Any) -> tuple[bool, Optional[tuple]]:
@@ -218,15 +216,29 @@ class BalanceVecEnv(VectorEnv, _Described):
         self.threads: int = d["threads"]
         self._info_f64_keys: list[str] = list(d["info_f64_keys"])
         self._info_bool_keys: list[str] = list(d["info_bool_keys"])
-        self.num_envs = int(num_envs)
+        self.num_envs = n = int(num_envs)
         self.single_observation_space = self._single_observation_space
         self.single_action_space = self._single_action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
-        self._all = np.ones(self.num_envs, dtype=np.bool_)
-        self._all.flags.writeable = False
-        self.seeds_used: list[Optional[int]] = [None] * self.num_envs
+        # Where the native batch holds what (`batch` in src/env.rs).
+        dim = d["observation_dim"]
+        self._obs_end = n * dim
+        self._cops_at = self._obs_end + n * (1 + len(self._info_f64_keys))
+        self._f64_count = self._cops_at + 4 * n
+        self._foot_dtype = np.dtype(f"<U{d['foot_chars']}")
+        self._bools_at = 8 * self._f64_count + self._foot_dtype.itemsize * n
+        # Whether the last step ended an episode, and which (the next step resets them).
+        self._ended = False
+        self._autoreset = np.zeros(n, dtype=np.bool_)
+        # Gymnasium's vector infos: every key with its mask of the environments that have
+        # it. Every environment has every key, so all share one read-only mask.
+        everyone = np.ones(n, dtype=np.bool_)
+        everyone.flags.writeable = False
+        keys = self._info_f64_keys + self._info_bool_keys
+        keys += ["measured_cop_m", "desired_cop_m", "support_foot"]
+        self._masks = {"_" + k: everyone for k in keys}
+        self.seeds_used: list[Optional[int]] = [None] * n
 
     def _draw(self) -> int:
         return int(self.np_random.integers(0, _SEED_LIMIT))
@@ -248,44 +260,41 @@ class BalanceVecEnv(VectorEnv, _Described):
             seeds = [self._draw() if s is None else s for s in seeds]
         seeds = [_check_seed(s) for s in seeds]
         self.seeds_used = list(seeds)
-        obs, _, _, _, info = self._native.reset(seeds)
+        batch, _ = self._native.reset(seeds)
+        self._ended = False
         self._autoreset[:] = False
-        return self._observations(obs), self._infos(info)
+        obs, _, _, _, info = self._unpack(batch)
+        return obs, info
 
     def step(self, actions):
         actions = _action_bytes(actions, self.action_space.shape)
-        reset_seeds = [self._draw() if r else None for r in self._autoreset]
-        obs, rewards, terminated, truncated, info = self._native.step(actions, reset_seeds)
-        for i, s in enumerate(reset_seeds):
-            if s is not None:
-                self.seeds_used[i] = s
-        terminated = np.frombuffer(terminated, dtype=np.bool_).copy()
-        truncated = np.frombuffer(truncated, dtype=np.bool_).copy()
-        self._autoreset = terminated | truncated
-        return (
-            self._observations(obs),
-            _vector(rewards),
-            terminated,
-            truncated,
-            self._infos(info),
+        reset_seeds = None
+        if self._ended:
+            reset_seeds = [self._draw() if r else None for r in self._autoreset]
+        batch, self._ended = self._native.step(actions, reset_seeds)
+        if reset_seeds is not None:
+            for i, s in enumerate(reset_seeds):
+                if s is not None:
+                    self.seeds_used[i] = s
+        obs, rewards, terminated, truncated, info = self._unpack(batch)
+        if self._ended:
+            self._autoreset = terminated | truncated
+        return obs, rewards, terminated, truncated, info
+
+    def _unpack(self, batch: bytearray) -> tuple:
+        """(observations, rewards, terminated, truncated, info): writable views of the
+        native batch, which nothing else holds."""
+        n = self.num_envs
+        f = np.frombuffer(batch, dtype=F64, count=self._f64_count)
+        rows = f[self._obs_end : self._cops_at].reshape(-1, n)
+        cops = f[self._cops_at :].reshape(2, n, 2)
+        b = np.frombuffer(batch, dtype=np.bool_, offset=self._bools_at).reshape(-1, n)
+        info: dict[str, Any] = dict(zip(self._info_f64_keys, rows[1:]))
+        info.update(zip(self._info_bool_keys, b[2:]))
+        info["measured_cop_m"] = cops[0]
+        info["desired_cop_m"] = cops[1]
+        info["support_foot"] = np.frombuffer(
+            batch, dtype=self._foot_dtype, count=n, offset=8 * self._f64_count
         )
-
-    def _observations(self, b: bytes) -> np.ndarray:
-        return _vector(b).reshape(self.num_envs, -1)
-
-    def _infos(self, blocks: tuple) -> dict:
-        f64_block, bool_block = blocks
-        n, nf = self.num_envs, len(self._info_f64_keys)
-        f = np.frombuffer(f64_block, dtype=F64).copy()
-        b = np.frombuffer(bool_block, dtype=np.bool_).copy().reshape(-1, n)
-        scalars = f[: nf * n].reshape(nf, n)
-        info: dict[str, Any] = dict(zip(self._info_f64_keys, scalars))
-        info.update(zip(self._info_bool_keys, b))
-        cops = f[nf * n :].reshape(2, n, 2)
-        info["measured_cop_m"], info["desired_cop_m"] = cops[0], cops[1]
-        info["support_foot"] = _FEET[b[-1].view(np.uint8)]
-        # Gymnasium's vector infos: every key with its mask of the environments that have
-        # it. Every environment has every key, so all share one read-only mask.
-        for key in list(info):
-            info["_" + key] = self._all
-        return info
+        info.update(self._masks)
+        return f[: self._obs_end].reshape(n, -1), rows[0], b[0], b[1], info

@@ -62,10 +62,6 @@ impl EnvCore {
         })
     }
 
-    pub fn started(&self) -> bool {
-        self.started
-    }
-
     pub fn observation_dim(&self) -> usize {
         self.inputs.dim()
     }

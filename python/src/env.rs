@@ -1,9 +1,9 @@
 //! The native halves of `naohrl.BalanceEnv` and `naohrl.BalanceVecEnv` (the Gymnasium
 //! classes are in Python, `naohrl/_env.py`). Observations, actions and the vector env's
-//! columns cross as little-endian f64 (bools as u8) bytes, which numpy reads without a
-//! copy; the physics runs with the GIL released, a vector env's environments on a rayon
-//! pool of its own. Every environment is independent, so results never depend on the
-//! number of threads.
+//! outcomes cross as little-endian f64 (bools as u8) bytes, which numpy reads without a
+//! copy; the physics runs with the GIL released, a vector env's environments on worker
+//! threads of its own (`workers`). Every environment is independent, so results never
+//! depend on the number of threads.
 
 use std::path::PathBuf;
 
@@ -12,10 +12,11 @@ use naohrl::task::layout::{action_names, state_names};
 use naohrl::task::{EpisodeEnd, Foot, StepInfo, SupportPhase, ACTION_BOUND_RAD, ACTION_DIM};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyBytes, PyDict};
+use pyo3::types::{PyByteArray, PyBytes, PyDict};
 
 use crate::core::{EnvCore, Outcome};
 use crate::setup::{ResidualArg, Setup};
+use crate::workers::{Groups, Work};
 
 /// f64s as little-endian bytes.
 pub fn f64_bytes<'py>(
@@ -23,11 +24,6 @@ pub fn f64_bytes<'py>(
     values: impl IntoIterator<Item = f64>,
 ) -> Bound<'py, PyBytes> {
     let bytes: Vec<u8> = values.into_iter().flat_map(f64::to_le_bytes).collect();
-    PyBytes::new(py, &bytes)
-}
-
-fn bool_bytes<'py>(py: Python<'py>, values: impl IntoIterator<Item = bool>) -> Bound<'py, PyBytes> {
-    let bytes: Vec<u8> = values.into_iter().map(u8::from).collect();
     PyBytes::new(py, &bytes)
 }
 
@@ -104,26 +100,6 @@ fn info_dict<'py>(py: Python<'py>, o: &Outcome) -> PyResult<Bound<'py, PyDict>> 
     d.set_item("desired_cop_m", f64_bytes(py, o.info.desired_cop_m))?;
     d.set_item("end", o.end.map(end_name))?;
     Ok(d)
-}
-
-/// The vector env's info as two blocks, so that Python reads each with one copy: f64s
-/// (`F64_KEYS` in order, each every environment's value, then the measured and the desired
-/// CoP, (x, y) per environment) and bools as u8 (`BOOL_KEYS`, then "the support foot is
-/// the left").
-fn info_blocks<'py>(
-    py: Python<'py>,
-    outcomes: &[Outcome],
-) -> (Bound<'py, PyBytes>, Bound<'py, PyBytes>) {
-    let scalars =
-        (0..F64_KEYS.len()).flat_map(|k| outcomes.iter().map(move |o| f64_values(&o.info)[k]));
-    let cops = outcomes
-        .iter()
-        .flat_map(|o| o.info.measured_cop_m)
-        .chain(outcomes.iter().flat_map(|o| o.info.desired_cop_m));
-    let bools = (0..BOOL_KEYS.len())
-        .flat_map(|k| outcomes.iter().map(move |o| bool_values(&o.info)[k]))
-        .chain(outcomes.iter().map(|o| o.info.support_foot == Foot::Left));
-    (f64_bytes(py, scalars.chain(cops)), bool_bytes(py, bools))
 }
 
 /// The environment's shape, names and bound, shared by both kinds.
@@ -231,82 +207,79 @@ impl NativeEnv {
     }
 }
 
+/// Characters of the support foot's name in the batch (numpy's `<U5`, "right").
+const FOOT_CHARS: usize = 5;
+
+/// A step's or reset's outcomes as one buffer numpy reads without a copy: f64s
+/// (observations, n × dim; rewards; `F64_KEYS`, each every environment's; the measured
+/// and the desired CoP, (x, y) per environment), the support feet as UCS-4 (`<U5`), then
+/// u8 bools (terminated, truncated, `BOOL_KEYS`).
+fn batch<'py>(
+    py: Python<'py>,
+    outcomes: &[Outcome],
+    dim: usize,
+) -> PyResult<Bound<'py, PyByteArray>> {
+    let n = outcomes.len();
+    let f64s = n * (dim + 1 + F64_KEYS.len() + 4);
+    let len = 8 * f64s + 4 * FOOT_CHARS * n + (2 + BOOL_KEYS.len()) * n;
+    PyByteArray::new_with(py, len, |buf| {
+        let (floats, rest) = buf.split_at_mut(8 * f64s);
+        let (feet, bools) = rest.split_at_mut(4 * FOOT_CHARS * n);
+        let observations = outcomes.iter().flat_map(|o| {
+            debug_assert_eq!(o.observation.len(), dim);
+            o.observation.iter().copied()
+        });
+        let scalars =
+            (0..F64_KEYS.len()).flat_map(|k| outcomes.iter().map(move |o| f64_values(&o.info)[k]));
+        let values = observations
+            .chain(outcomes.iter().map(|o| o.reward))
+            .chain(scalars)
+            .chain(outcomes.iter().flat_map(|o| o.info.measured_cop_m))
+            .chain(outcomes.iter().flat_map(|o| o.info.desired_cop_m));
+        for (out, v) in floats.chunks_exact_mut(8).zip(values) {
+            out.copy_from_slice(&v.to_le_bytes());
+        }
+        for (out, o) in feet.chunks_exact_mut(4 * FOOT_CHARS).zip(outcomes) {
+            // Zero-padded, as numpy pads shorter strings.
+            for (c, ch) in out
+                .chunks_exact_mut(4)
+                .zip(foot_name(o.info.support_foot).chars())
+            {
+                c.copy_from_slice(&u32::from(ch).to_le_bytes());
+            }
+        }
+        let flags = (outcomes.iter().map(|o| o.terminated))
+            .chain(outcomes.iter().map(|o| o.truncated))
+            .chain(
+                (0..BOOL_KEYS.len())
+                    .flat_map(|k| outcomes.iter().map(move |o| bool_values(&o.info)[k])),
+            );
+        for (out, v) in bools.iter_mut().zip(flags) {
+            *out = u8::from(v);
+        }
+        Ok(())
+    })
+}
+
 /// n balance environments stepped together (`naohrl.make_vec`).
 #[pyclass(module = "naohrl._native")]
 pub struct NativeVecEnv {
-    cores: Vec<EnvCore>,
-    pool: rayon::ThreadPool,
-    threads: usize,
+    groups: Groups,
+    /// Which environments have been reset (a step before is refused).
+    started: Vec<bool>,
     observation_dim: usize,
     description: Py<PyDict>,
 }
 
-/// `f` on every environment with its item, in `threads` groups of consecutive
-/// environments: the calling thread runs the first group itself and the pool the others.
-/// A step then wakes `threads - 1` workers instead of handing all of it to the pool and
-/// waiting (with one thread, the pool is never woken): the hand-over costs tens of
-/// microseconds against a step of about 200.
-fn for_each_core<I: Send, T: Send>(
-    pool: &rayon::ThreadPool,
-    threads: usize,
-    cores: &mut [EnvCore],
-    items: Vec<I>,
-    f: impl Fn(&mut EnvCore, I) -> T + Sync,
-) -> Vec<T> {
-    debug_assert_eq!(cores.len(), items.len());
-    let group = cores.len().div_ceil(threads.max(1)).max(1);
-    let mut items: Vec<Option<I>> = items.into_iter().map(Some).collect();
-    let mut results: Vec<Option<T>> = (0..cores.len()).map(|_| None).collect();
-    let f = &f;
-    let run = move |cores: &mut [EnvCore], items: &mut [Option<I>], out: &mut [Option<T>]| {
-        for ((core, item), out) in cores.iter_mut().zip(items).zip(out) {
-            *out = item.take().map(|item| f(core, item));
-        }
-    };
-    pool.in_place_scope(|scope| {
-        let mut groups = cores
-            .chunks_mut(group)
-            .zip(items.chunks_mut(group))
-            .zip(results.chunks_mut(group));
-        let first = groups.next();
-        for ((cores, items), out) in groups {
-            scope.spawn(move |_| run(cores, items, out));
-        }
-        if let Some(((cores, items), out)) = first {
-            run(cores, items, out);
-        }
-    });
-    results
-        .into_iter()
-        .map(|r| r.expect("every environment ran"))
-        .collect()
-}
-
-/// The vector env's step or reset for Python: observations, rewards, terminated,
-/// truncated (bytes) and the info blocks (`info_blocks`).
-type Batch<'py> = (
-    Bound<'py, PyBytes>,
-    Bound<'py, PyBytes>,
-    Bound<'py, PyBytes>,
-    Bound<'py, PyBytes>,
-    (Bound<'py, PyBytes>, Bound<'py, PyBytes>),
-);
-
 impl NativeVecEnv {
-    fn batch<'py>(&self, py: Python<'py>, outcomes: &[Outcome]) -> PyResult<Batch<'py>> {
-        debug_assert!(outcomes
-            .iter()
-            .all(|o| o.observation.len() == self.observation_dim));
-        Ok((
-            f64_bytes(
-                py,
-                outcomes.iter().flat_map(|o| o.observation.iter().copied()),
-            ),
-            f64_bytes(py, outcomes.iter().map(|o| o.reward)),
-            bool_bytes(py, outcomes.iter().map(|o| o.terminated)),
-            bool_bytes(py, outcomes.iter().map(|o| o.truncated)),
-            info_blocks(py, outcomes),
-        ))
+    /// The batch, and whether an episode ended (Python then draws the next step's seeds).
+    fn answer<'py>(
+        &self,
+        py: Python<'py>,
+        outcomes: &[Outcome],
+    ) -> PyResult<(Bound<'py, PyByteArray>, bool)> {
+        let ended = outcomes.iter().any(|o| o.terminated || o.truncated);
+        Ok((batch(py, outcomes, self.observation_dim)?, ended))
     }
 }
 
@@ -342,21 +315,17 @@ impl NativeVecEnv {
                 .map(|_| EnvCore::new(&setup))
                 .collect::<PyResult<Vec<_>>>()
         })?;
-        // The calling thread steps the first group itself (`for_each_core`).
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads((threads - 1).max(1))
-            .thread_name(|i| format!("naohrl-vec-{i}"))
-            .build()
-            .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
         let observation_dim = cores[0].observation_dim();
+        let groups =
+            Groups::new(cores, threads).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
         let description = describe(py, &setup, observation_dim)?;
         description.set_item("threads", threads)?;
         description.set_item("info_f64_keys", F64_KEYS)?;
         description.set_item("info_bool_keys", BOOL_KEYS)?;
+        description.set_item("foot_chars", FOOT_CHARS)?;
         Ok(NativeVecEnv {
-            cores,
-            pool,
-            threads,
+            groups,
+            started: vec![false; num_envs],
             observation_dim,
             description: description.unbind(),
         })
@@ -366,65 +335,66 @@ impl NativeVecEnv {
         self.description.clone_ref(py)
     }
 
-    /// Resets every environment, environment i with `seeds[i]`.
-    fn reset<'py>(&mut self, py: Python<'py>, seeds: Vec<u64>) -> PyResult<Batch<'py>> {
-        if seeds.len() != self.cores.len() {
+    /// Resets every environment, environment i with `seeds[i]`: (batch, false).
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seeds: Vec<u64>,
+    ) -> PyResult<(Bound<'py, PyByteArray>, bool)> {
+        if seeds.len() != self.started.len() {
             return Err(PyValueError::new_err(format!(
                 "{} seeds for {} environments",
                 seeds.len(),
-                self.cores.len()
+                self.started.len()
             )));
         }
-        let (pool, threads, cores) = (&self.pool, self.threads, &mut self.cores);
-        let outcomes: Vec<Outcome> =
-            py.detach(|| for_each_core(pool, threads, cores, seeds, |core, seed| core.reset(seed)));
-        self.batch(py, &outcomes)
+        let groups = &mut self.groups;
+        let outcomes: PyResult<Vec<Outcome>> =
+            py.detach(|| groups.run(Work::Reset(seeds)).into_iter().collect());
+        self.started.fill(true);
+        self.answer(py, &outcomes?)
     }
 
     /// Steps environment i with its row of `actions` (n × action_dim f64 bytes), or,
     /// where `reset_seeds[i]` is given, resets it with that seed instead (Gymnasium's
-    /// next-step autoreset). Every action is checked before any environment moves.
+    /// next-step autoreset; None: no resets). Every action is checked before any
+    /// environment moves. (batch, whether an episode ended).
     fn step<'py>(
         &mut self,
         py: Python<'py>,
         actions: &[u8],
-        reset_seeds: Vec<Option<u64>>,
-    ) -> PyResult<Batch<'py>> {
-        let n = self.cores.len();
+        reset_seeds: Option<Vec<Option<u64>>>,
+    ) -> PyResult<(Bound<'py, PyByteArray>, bool)> {
+        let n = self.started.len();
         let actions = read_f64s(actions)?;
-        if actions.len() != n * ACTION_DIM || reset_seeds.len() != n {
+        let seeds = reset_seeds.unwrap_or_else(|| vec![None; n]);
+        if actions.len() != n * ACTION_DIM || seeds.len() != n {
             return Err(PyValueError::new_err(format!(
                 "actions for {} environments of {ACTION_DIM} components and {} reset seeds, \
                  the vector env has {n} environments",
                 actions.len() as f64 / ACTION_DIM as f64,
-                reset_seeds.len()
+                seeds.len()
             )));
         }
-        for (i, (core, seed)) in self.cores.iter().zip(&reset_seeds).enumerate() {
+        for (i, (action, seed)) in actions.chunks_exact(ACTION_DIM).zip(&seeds).enumerate() {
             if seed.is_none() {
-                if !core.started() {
+                if !self.started[i] {
                     return Err(PyRuntimeError::new_err("call reset() before step()"));
                 }
-                check_action(&actions[i * ACTION_DIM..(i + 1) * ACTION_DIM], ACTION_DIM)
+                check_action(action, ACTION_DIM)
                     .map_err(|e| PyValueError::new_err(format!("environment {i}: {e}")))?;
             }
         }
-        let (pool, threads, cores) = (&self.pool, self.threads, &mut self.cores);
-        let work: Vec<_> = actions.chunks_exact(ACTION_DIM).zip(reset_seeds).collect();
+        for (started, seed) in self.started.iter_mut().zip(&seeds) {
+            *started |= seed.is_some();
+        }
+        let groups = &mut self.groups;
         let outcomes: PyResult<Vec<Outcome>> = py.detach(|| {
-            for_each_core(
-                pool,
-                threads,
-                cores,
-                work,
-                |core, (action, seed)| match seed {
-                    Some(seed) => Ok(core.reset(seed)),
-                    None => core.step(action),
-                },
-            )
-            .into_iter()
-            .collect()
+            groups
+                .run(Work::Step { actions, seeds })
+                .into_iter()
+                .collect()
         });
-        self.batch(py, &outcomes?)
+        self.answer(py, &outcomes?)
     }
 }

@@ -8,6 +8,7 @@ mod core;
 mod env;
 mod evaluate;
 mod setup;
+mod workers;
 
 use pyo3::prelude::*;
 
