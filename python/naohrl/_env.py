@@ -221,13 +221,10 @@ class BalanceVecEnv(VectorEnv, _Described):
         self.single_action_space = self._single_action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        # Where the native batch holds what (`batch` in src/env.rs).
-        dim = d["observation_dim"]
-        self._obs_end = n * dim
-        self._cops_at = self._obs_end + n * (1 + len(self._info_f64_keys))
-        self._f64_count = self._cops_at + 4 * n
-        self._foot_dtype = np.dtype(f"<U{d['foot_chars']}")
-        self._bools_at = 8 * self._f64_count + self._foot_dtype.itemsize * n
+        # A native batch is one record of these fields (`batch_fields` in src/env.rs).
+        self._batch = np.dtype([(k, t, tuple(shape)) for k, t, shape in d["batch_fields"]])
+        self._info_keys = self._info_f64_keys + self._info_bool_keys
+        self._info_keys += ["measured_cop_m", "desired_cop_m", "support_foot"]
         # Whether the last step ended an episode, and which (the next step resets them).
         self._ended = False
         self._autoreset = np.zeros(n, dtype=np.bool_)
@@ -235,9 +232,7 @@ class BalanceVecEnv(VectorEnv, _Described):
         # it. Every environment has every key, so all share one read-only mask.
         everyone = np.ones(n, dtype=np.bool_)
         everyone.flags.writeable = False
-        keys = self._info_f64_keys + self._info_bool_keys
-        keys += ["measured_cop_m", "desired_cop_m", "support_foot"]
-        self._masks = {"_" + k: everyone for k in keys}
+        self._masks = {"_" + k: everyone for k in self._info_keys}
         self.seeds_used: list[Optional[int]] = [None] * n
 
     def _draw(self) -> int:
@@ -284,17 +279,7 @@ class BalanceVecEnv(VectorEnv, _Described):
     def _unpack(self, batch: bytearray) -> tuple:
         """(observations, rewards, terminated, truncated, info): writable views of the
         native batch, which nothing else holds."""
-        n = self.num_envs
-        f = np.frombuffer(batch, dtype=F64, count=self._f64_count)
-        rows = f[self._obs_end : self._cops_at].reshape(-1, n)
-        cops = f[self._cops_at :].reshape(2, n, 2)
-        b = np.frombuffer(batch, dtype=np.bool_, offset=self._bools_at).reshape(-1, n)
-        info: dict[str, Any] = dict(zip(self._info_f64_keys, rows[1:]))
-        info.update(zip(self._info_bool_keys, b[2:]))
-        info["measured_cop_m"] = cops[0]
-        info["desired_cop_m"] = cops[1]
-        info["support_foot"] = np.frombuffer(
-            batch, dtype=self._foot_dtype, count=n, offset=8 * self._f64_count
-        )
+        r = np.ndarray((), self._batch, batch)
+        info: dict[str, Any] = {k: r[k] for k in self._info_keys}
         info.update(self._masks)
-        return f[: self._obs_end].reshape(n, -1), rows[0], b[0], b[1], info
+        return r["observation"], r["reward"], r["terminated"], r["truncated"], info

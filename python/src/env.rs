@@ -16,7 +16,7 @@ use pyo3::types::{PyByteArray, PyBytes, PyDict};
 
 use crate::core::{EnvCore, Outcome};
 use crate::setup::{ResidualArg, Setup};
-use crate::workers::{Groups, Work};
+use crate::workers::{Pool, Work};
 
 /// f64s as little-endian bytes.
 pub fn f64_bytes<'py>(
@@ -210,10 +210,29 @@ impl NativeEnv {
 /// Characters of the support foot's name in the batch (numpy's `<U5`, "right").
 const FOOT_CHARS: usize = 5;
 
-/// A step's or reset's outcomes as one buffer numpy reads without a copy: f64s
-/// (observations, n × dim; rewards; `F64_KEYS`, each every environment's; the measured
-/// and the desired CoP, (x, y) per environment), the support feet as UCS-4 (`<U5`), then
-/// u8 bools (terminated, truncated, `BOOL_KEYS`).
+/// The fields of `batch`, in order: (name, numpy dtype, shape); Python reads a batch as
+/// one record of these.
+fn batch_fields(n: usize, dim: usize) -> Vec<(String, String, Vec<usize>)> {
+    let field = |name: &str, dtype: &str, shape: &[usize]| {
+        (name.to_string(), dtype.to_string(), shape.to_vec())
+    };
+    let mut fields = vec![
+        field("observation", "<f8", &[n, dim]),
+        field("reward", "<f8", &[n]),
+    ];
+    fields.extend(F64_KEYS.iter().map(|k| field(k, "<f8", &[n])));
+    fields.push(field("measured_cop_m", "<f8", &[n, 2]));
+    fields.push(field("desired_cop_m", "<f8", &[n, 2]));
+    fields.push(field("support_foot", &format!("<U{FOOT_CHARS}"), &[n]));
+    fields.push(field("terminated", "|b1", &[n]));
+    fields.push(field("truncated", "|b1", &[n]));
+    fields.extend(BOOL_KEYS.iter().map(|k| field(k, "|b1", &[n])));
+    fields
+}
+
+/// A step's or reset's outcomes as one buffer numpy reads without a copy (`batch_fields`):
+/// f64s, each key every environment's in order, the support feet as UCS-4, then bools
+/// as u8.
 fn batch<'py>(
     py: Python<'py>,
     outcomes: &[Outcome],
@@ -264,7 +283,7 @@ fn batch<'py>(
 /// n balance environments stepped together (`naohrl.make_vec`).
 #[pyclass(module = "naohrl._native")]
 pub struct NativeVecEnv {
-    groups: Groups,
+    pool: Pool,
     /// Which environments have been reset (a step before is refused).
     started: Vec<bool>,
     observation_dim: usize,
@@ -316,15 +335,14 @@ impl NativeVecEnv {
                 .collect::<PyResult<Vec<_>>>()
         })?;
         let observation_dim = cores[0].observation_dim();
-        let groups =
-            Groups::new(cores, threads).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        let pool = Pool::new(cores, threads).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
         let description = describe(py, &setup, observation_dim)?;
         description.set_item("threads", threads)?;
         description.set_item("info_f64_keys", F64_KEYS)?;
         description.set_item("info_bool_keys", BOOL_KEYS)?;
-        description.set_item("foot_chars", FOOT_CHARS)?;
+        description.set_item("batch_fields", batch_fields(num_envs, observation_dim))?;
         Ok(NativeVecEnv {
-            groups,
+            pool,
             started: vec![false; num_envs],
             observation_dim,
             description: description.unbind(),
@@ -348,9 +366,9 @@ impl NativeVecEnv {
                 self.started.len()
             )));
         }
-        let groups = &mut self.groups;
+        let pool = &self.pool;
         let outcomes: PyResult<Vec<Outcome>> =
-            py.detach(|| groups.run(Work::Reset(seeds)).into_iter().collect());
+            py.detach(|| pool.run(Work::Reset(seeds)).into_iter().collect());
         self.started.fill(true);
         self.answer(py, &outcomes?)
     }
@@ -388,10 +406,9 @@ impl NativeVecEnv {
         for (started, seed) in self.started.iter_mut().zip(&seeds) {
             *started |= seed.is_some();
         }
-        let groups = &mut self.groups;
+        let pool = &self.pool;
         let outcomes: PyResult<Vec<Outcome>> = py.detach(|| {
-            groups
-                .run(Work::Step { actions, seeds })
+            pool.run(Work::Step { actions, seeds })
                 .into_iter()
                 .collect()
         });

@@ -1,13 +1,14 @@
-//! The vector env's environments in groups of consecutive ones: the calling thread steps
-//! the first group, and each other group lives on a worker thread of its own for the
-//! vector env's life. A step hands a worker its share through a slot the worker spins on
-//! for a while before it parks, and the caller spins the same way for the answer: waking
-//! a parked thread (rayon's hand-over, a channel) costs tens of microseconds here, against
-//! a step of about 120, while the gap between two steps from Python is a few.
+//! The vector env's threads: the calling thread and `threads - 1` workers that live as
+//! long as the vector env. A step posts its work, and every thread claims environments
+//! one at a time until none is left, so the caller steps them all itself when a worker is
+//! late (asleep, or descheduled on a busy machine) instead of waiting for it. Waiting
+//! threads spin briefly, then yield, then park: waking a parked thread costs tens of
+//! microseconds here (rayon's hand-over, a channel), against a step of about 120 and a
+//! gap of a few between two steps from Python.
 
 use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex, PoisonError};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::thread::{self, JoinHandle, Thread};
 use std::time::{Duration, Instant};
 
@@ -16,11 +17,34 @@ use pyo3::PyResult;
 
 use crate::core::{EnvCore, Outcome};
 
-/// How long a waiting thread spins before it parks: longer than Python's side of a step,
-/// short enough that a caller busy elsewhere (a policy, a learner) loses little CPU.
-const SPIN: Duration = Duration::from_micros(50);
+/// Waiting: spin this long (a worker finishing at about the same time as the caller)...
+const SPIN: Duration = Duration::from_micros(3);
+/// ...then yield (letting another thread on a shared core run) up to this, then park.
+const YIELD: Duration = Duration::from_micros(50);
 
-/// What a group of environments does, for each of its environments.
+/// Waits until `done()`, spinning, then yielding, then parking (whoever makes it true
+/// unparks this thread; an unpark before the park makes it return at once).
+fn wait_until(done: impl Fn() -> bool) {
+    let start = Instant::now();
+    while !done() {
+        let waited = start.elapsed();
+        if waited < SPIN {
+            std::hint::spin_loop();
+        } else if waited < YIELD {
+            thread::yield_now();
+        } else {
+            thread::park();
+        }
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    // A panic while stepping is resumed in the caller; the environment stays usable as the
+    // panic left it, as with one thread.
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// What every environment does.
 pub enum Work {
     Reset(Vec<u64>),
     /// Environment i steps with its row of `actions`, or resets with `seeds[i]` if given.
@@ -38,175 +62,137 @@ impl Work {
         }
     }
 
-    /// The first `k` environments' work, leaving the rest in `self`.
-    fn split_off_front(&mut self, k: usize) -> Work {
+    fn run(&self, i: usize, core: &mut EnvCore) -> PyResult<Outcome> {
         match self {
-            Work::Reset(seeds) => {
-                let rest = seeds.split_off(k);
-                Work::Reset(std::mem::replace(seeds, rest))
-            }
-            Work::Step { actions, seeds } => {
-                let rest_actions = actions.split_off(k * ACTION_DIM);
-                let rest_seeds = seeds.split_off(k);
-                Work::Step {
-                    actions: std::mem::replace(actions, rest_actions),
-                    seeds: std::mem::replace(seeds, rest_seeds),
-                }
-            }
-        }
-    }
-}
-
-fn run(cores: &mut [EnvCore], work: Work) -> Vec<PyResult<Outcome>> {
-    debug_assert_eq!(cores.len(), work.len());
-    match work {
-        Work::Reset(seeds) => cores
-            .iter_mut()
-            .zip(seeds)
-            .map(|(core, seed)| Ok(core.reset(seed)))
-            .collect(),
-        Work::Step { actions, seeds } => cores
-            .iter_mut()
-            .zip(actions.chunks_exact(ACTION_DIM))
-            .zip(seeds)
-            .map(|((core, action), seed)| match seed {
+            Work::Reset(seeds) => Ok(core.reset(seeds[i])),
+            Work::Step { actions, seeds } => match seeds[i] {
                 Some(seed) => Ok(core.reset(seed)),
-                None => core.step(action),
+                None => core.step(&actions[i * ACTION_DIM..(i + 1) * ACTION_DIM]),
+            },
+        }
+    }
+}
+
+/// One step's (or reset's) work, shared by the threads that help with it.
+struct Job {
+    work: Work,
+    /// The next environment to claim.
+    next: AtomicUsize,
+    /// Environments not yet finished.
+    remaining: AtomicUsize,
+    results: Vec<Mutex<Option<thread::Result<PyResult<Outcome>>>>>,
+    caller: Thread,
+}
+
+impl Job {
+    /// Claims and runs environments until none is left.
+    fn help(&self, cores: &[Mutex<EnvCore>]) {
+        loop {
+            let i = self.next.fetch_add(1, Ordering::Relaxed);
+            if i >= cores.len() {
+                return;
+            }
+            let result = catch_unwind(AssertUnwindSafe(|| self.work.run(i, &mut lock(&cores[i]))));
+            *lock(&self.results[i]) = Some(result);
+            if self.remaining.fetch_sub(1, Ordering::AcqRel) == 1 {
+                self.caller.unpark();
+            }
+        }
+    }
+}
+
+struct Shared {
+    cores: Vec<Mutex<EnvCore>>,
+    job: Mutex<Option<Arc<Job>>>,
+    /// Bumped for every job (and to stop): what workers wait on.
+    generation: AtomicU64,
+    stop: AtomicBool,
+}
+
+pub struct Pool {
+    shared: Arc<Shared>,
+    workers: Vec<JoinHandle<()>>,
+}
+
+impl Pool {
+    /// `cores` stepped by the caller and `threads - 1` workers.
+    pub fn new(cores: Vec<EnvCore>, threads: usize) -> std::io::Result<Pool> {
+        let shared = Arc::new(Shared {
+            cores: cores.into_iter().map(Mutex::new).collect(),
+            job: Mutex::new(None),
+            generation: AtomicU64::new(0),
+            stop: AtomicBool::new(false),
+        });
+        let mut pool = Pool {
+            shared,
+            workers: Vec::new(),
+        };
+        for w in 1..threads.max(1) {
+            let shared = Arc::clone(&pool.shared);
+            // On an error, dropping `pool` stops the workers already started.
+            pool.workers.push(
+                thread::Builder::new()
+                    .name(format!("naohrl-vec-{w}"))
+                    .spawn(move || work(&shared))?,
+            );
+        }
+        Ok(pool)
+    }
+
+    /// `work` on every environment; the outcomes in environment order. A panic in any
+    /// thread is resumed here, once every environment has finished.
+    pub fn run(&self, work: Work) -> Vec<PyResult<Outcome>> {
+        let n = self.shared.cores.len();
+        debug_assert_eq!(work.len(), n);
+        let job = Arc::new(Job {
+            work,
+            next: AtomicUsize::new(0),
+            remaining: AtomicUsize::new(n),
+            results: (0..n).map(|_| Mutex::new(None)).collect(),
+            caller: thread::current(),
+        });
+        if !self.workers.is_empty() {
+            *lock(&self.shared.job) = Some(Arc::clone(&job));
+            self.shared.generation.fetch_add(1, Ordering::Release);
+            for w in &self.workers {
+                w.thread().unpark();
+            }
+        }
+        job.help(&self.shared.cores);
+        wait_until(|| job.remaining.load(Ordering::Acquire) == 0);
+        job.results
+            .iter()
+            .map(|r| match lock(r).take().expect("every environment ran") {
+                Ok(outcome) => outcome,
+                Err(panic) => resume_unwind(panic),
             })
-            .collect(),
+            .collect()
     }
 }
 
-/// One value handed from one thread to another, one at a time.
-struct Slot<T> {
-    full: AtomicBool,
-    value: Mutex<Option<T>>,
-}
-
-impl<T> Slot<T> {
-    fn new() -> Slot<T> {
-        Slot {
-            full: AtomicBool::new(false),
-            value: Mutex::new(None),
+/// A worker: helps with every job posted until told to stop.
+fn work(shared: &Shared) {
+    let mut seen = 0;
+    loop {
+        wait_until(|| shared.generation.load(Ordering::Acquire) != seen);
+        seen = shared.generation.load(Ordering::Acquire);
+        if shared.stop.load(Ordering::Acquire) {
+            return;
+        }
+        let job = lock(&shared.job).clone();
+        if let Some(job) = job {
+            job.help(&shared.cores);
         }
     }
-
-    /// Puts `value` and wakes `taker` if it parked (unpark is one atomic swap otherwise).
-    fn put(&self, value: T, taker: &Thread) {
-        *self.value.lock().unwrap_or_else(PoisonError::into_inner) = Some(value);
-        self.full.store(true, Ordering::Release);
-        taker.unpark();
-    }
-
-    /// Waits for a value: spins for `SPIN`, then parks (an unpark before the park makes it
-    /// return at once, so no wake-up is lost).
-    fn take(&self) -> T {
-        let start = Instant::now();
-        let mut spins = 0u32;
-        while !self.full.load(Ordering::Acquire) {
-            spins = spins.wrapping_add(1);
-            if !spins.is_multiple_of(64) || start.elapsed() < SPIN {
-                std::hint::spin_loop();
-            } else {
-                thread::park();
-            }
-        }
-        self.full.store(false, Ordering::Relaxed);
-        self.value
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .take()
-            .expect("a full slot holds a value")
-    }
 }
 
-type Answer = thread::Result<Vec<PyResult<Outcome>>>;
-
-struct Worker {
-    /// Work and the thread to answer; None: stop.
-    inbox: Arc<Slot<Option<(Work, Thread)>>>,
-    outbox: Arc<Slot<Answer>>,
-    len: usize,
-    thread: Thread,
-    handle: Option<JoinHandle<()>>,
-}
-
-pub struct Groups {
-    first: Vec<EnvCore>,
-    workers: Vec<Worker>,
-}
-
-impl Groups {
-    /// `cores` in `threads` groups of consecutive environments (the last ones smaller).
-    pub fn new(mut cores: Vec<EnvCore>, threads: usize) -> std::io::Result<Groups> {
-        let group = cores.len().div_ceil(threads.max(1)).max(1);
-        let mut rest = cores.split_off(group.min(cores.len()));
-        let first = cores;
-        let mut workers = Vec::new();
-        while !rest.is_empty() {
-            let tail = rest.split_off(group.min(rest.len()));
-            let mut mine = std::mem::replace(&mut rest, tail);
-            let inbox = Arc::new(Slot::<Option<(Work, Thread)>>::new());
-            let outbox = Arc::new(Slot::new());
-            let len = mine.len();
-            let (i, o) = (Arc::clone(&inbox), Arc::clone(&outbox));
-            let handle = thread::Builder::new()
-                .name(format!("naohrl-vec-{}", workers.len()))
-                .spawn(move || {
-                    while let Some((work, caller)) = i.take() {
-                        let answer = catch_unwind(AssertUnwindSafe(|| run(&mut mine, work)));
-                        o.put(answer, &caller);
-                    }
-                })?;
-            workers.push(Worker {
-                inbox,
-                outbox,
-                len,
-                thread: handle.thread().clone(),
-                handle: Some(handle),
-            });
-        }
-        Ok(Groups { first, workers })
-    }
-
-    pub fn len(&self) -> usize {
-        self.first.len() + self.workers.iter().map(|w| w.len).sum::<usize>()
-    }
-
-    /// `work` (for every environment, in order) on every group at once; the outcomes in
-    /// environment order. A panic in a worker is resumed here.
-    pub fn run(&mut self, mut work: Work) -> Vec<PyResult<Outcome>> {
-        let n = work.len();
-        debug_assert_eq!(n, self.len());
-        let mine = work.split_off_front(self.first.len());
-        let me = thread::current();
-        for w in &self.workers {
-            let theirs = work.split_off_front(w.len);
-            w.inbox.put(Some((theirs, me.clone())), &w.thread);
-        }
-        // Every answer is taken, even after a panic, so that none is left for the next run.
-        let mut answers = vec![catch_unwind(AssertUnwindSafe(|| {
-            run(&mut self.first, mine)
-        }))];
-        answers.extend(self.workers.iter().map(|w| w.outbox.take()));
-        let mut outcomes = Vec::with_capacity(n);
-        for answer in answers {
-            match answer {
-                Ok(o) => outcomes.extend(o),
-                Err(p) => resume_unwind(p),
-            }
-        }
-        outcomes
-    }
-}
-
-impl Drop for Groups {
+impl Drop for Pool {
     fn drop(&mut self) {
-        for w in &mut self.workers {
-            w.inbox.put(None, &w.thread);
-            if let Some(h) = w.handle.take() {
-                let _ = h.join();
-            }
+        self.shared.stop.store(true, Ordering::Release);
+        self.shared.generation.fetch_add(1, Ordering::Release);
+        for w in self.workers.drain(..) {
+            w.thread().unpark();
+            let _ = w.join();
         }
     }
 }

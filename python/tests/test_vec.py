@@ -97,3 +97,21 @@ def test_spaces_are_batched():
         naohrl.make_vec(0)
     with pytest.raises(ValueError, match="threads"):
         naohrl.make_vec(2, threads=0)
+
+
+def test_info_has_every_key_with_its_mask_and_results_are_the_callers():
+    vec = naohrl.make_vec(3, "flat", observation_extras=["gait-phase"])
+    batch, ended = vec._native.reset([1, 2, 3])
+    assert len(batch) == vec._batch.itemsize and not ended  # the layout both sides agree on
+    obs, info = vec.reset(seed=1)
+    first = obs.copy()
+    obs[:] = 0.0  # writable, and the next step does not depend on it
+    step = vec.step(np.zeros((3, 10)))
+    assert not np.array_equal(step[0], first) and (obs == 0.0).all()
+    _, reward, terminated, truncated, info = step
+    assert reward.shape == terminated.shape == truncated.shape == (3,)
+    assert terminated.dtype == np.bool_ and reward.dtype == np.float64
+    for key in ("cop_error_m", "fell", "support_foot", "measured_cop_m"):
+        assert len(info[key]) == 3 and info["_" + key].all()
+    assert info["measured_cop_m"].shape == (3, 2) and info["fell"].dtype == np.bool_
+    assert set(info["support_foot"]) <= {"left", "right"}
