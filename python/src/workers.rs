@@ -1,10 +1,9 @@
 //! The vector env's threads: the calling thread and `threads - 1` workers that live as
-//! long as the vector env. A step posts its work, and every thread claims environments
-//! one at a time until none is left, so the caller steps them all itself when a worker is
-//! late (asleep, or descheduled on a busy machine) instead of waiting for it. Waiting
-//! threads spin briefly, then yield, then park: waking a parked thread costs tens of
-//! microseconds here (rayon's hand-over, a channel), against a step of about 120 and a
-//! gap of a few between two steps from Python.
+//! long as the vector env (no pool hand-over or thread start per step). A step posts its
+//! work and every thread claims environments one at a time until none is left, so the
+//! caller steps a late worker's share itself (a worker parked, or descheduled on a busy
+//! machine). Waiting threads spin briefly, then yield, then park: between two steps from
+//! Python there are a few microseconds, less than a parked thread takes to come back.
 
 use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
