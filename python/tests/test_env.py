@@ -36,8 +36,14 @@ def test_gymnasiums_checker_passes_with_no_warning_but_the_unbounded_observation
         check_env(env.unwrapped)
     other = [str(w.message) for w in caught if not any(u in str(w.message) for u in UNBOUNDED)]
     assert other == []
-    assert env.unwrapped.observation_space.shape == (12,)
+    # The paper's 12-d state, then the config's extras, each named.
+    names = env.unwrapped.observation_names
+    assert env.unwrapped.observation_space.shape == (len(names),)
+    assert len(names) >= 12
     assert env.unwrapped.action_space.low.tolist() == [-0.1] * 10
+    state_only = naohrl.make("uphill", observation_extras=[])
+    assert state_only.observation_space.shape == (12,)
+    assert state_only.observation_names == names[:12]
 
 
 def test_the_same_seed_gives_the_same_trajectory_and_another_seed_another():

@@ -50,6 +50,11 @@ pub struct HgpConfig {
     /// Gait-step planner: the largest change (rad) of a group's offset from one gait step to
     /// the next; 0: none. Keeps the plan near the walked steps the model has seen.
     pub max_offset_change_rad: f64,
+    /// Gait-step planner with `tilt_input`: the model-based controller plans for the
+    /// platform pitch nearest the current one within the pitches of the offline data
+    /// (beyond them the model extrapolates); its walked steps still record the true pitch.
+    /// Default false.
+    pub plan_tilt_within_data: bool,
     /// Gait-step planner: rows of HRL's action table per planned gait step, each with the
     /// step's planned offset (the plan holds it over the step). 1 (the default): the state
     /// after the step's first counted transition; n > 1: n of the step's control steps,
@@ -136,6 +141,7 @@ impl Default for HgpConfig {
         HgpConfig {
             planner: Planner::ControlStep,
             max_offset_change_rad: 0.0,
+            plan_tilt_within_data: false,
             table_rows_per_step: 1,
             tilt_input: false,
             cost_sigma_m: 0.01,

@@ -1300,6 +1300,43 @@ mod tests {
         assert_eq!(frozen.model().layer2_x.nrows(), base);
     }
 
+    /// With `hgp.plan_tilt_within_data` a step is planned for the nearest pitch the
+    /// offline data hold; without it, for the platform's own.
+    #[test]
+    fn the_controller_plans_beyond_the_data_s_pitches_as_at_their_edge() {
+        use crate::hgp::config::HgpConfig;
+        use crate::hgp::gait_step_controller::GaitStepController;
+        let mut held = Plant::transitions(true, 6, 5);
+        for (pitch, &episode) in held.platform_pitch_rad.iter_mut().zip(&held.episode) {
+            *pitch = -0.1 + 0.1 * f64::from(episode % 3);
+        }
+        let groups = action_groups(&held);
+        let steps = extract_steps(&held, &groups, true, |f| desired_cop_m(f, [0.0; 2])).unwrap();
+        let settings = FitSettings {
+            model: ModelSettings::default(),
+            representative_states: 5,
+            candidate_actions: 4,
+            holdout_fraction: 0.0,
+            cost_sigma_m: 0.01,
+            grid: grid(),
+            control_steps_per_gait_step: 50,
+        };
+        let fit = fit(&steps, groups, &settings, 6).unwrap();
+        assert!(fit.model.tilt_input);
+        let within = GaitStepController::from_parts(
+            fit.model.clone(),
+            HgpConfig {
+                plan_tilt_within_data: true,
+                ..Default::default()
+            },
+        );
+        assert_eq!(within.planning_tilt(0.3), 0.1);
+        assert_eq!(within.planning_tilt(-0.25), -0.1);
+        assert_eq!(within.planning_tilt(0.04), 0.04);
+        let free = GaitStepController::from_parts(fit.model, HgpConfig::default());
+        assert_eq!(free.planning_tilt(0.3), 0.3);
+    }
+
     #[test]
     fn grid_values_and_nearest_levels_round_trip() {
         let g = grid();

@@ -87,6 +87,22 @@ impl GaitStepController {
         }
     }
 
+    /// The pitch a step is planned for (`hgp.plan_tilt_within_data`): `pitch_rad`, or the
+    /// nearest within the offline data's pitches.
+    pub fn planning_tilt(&self, pitch_rad: f64) -> f64 {
+        if !(self.config.plan_tilt_within_data && self.model.tilt_input) || self.base_x.nrows() == 0
+        {
+            return pitch_rad;
+        }
+        let column = super::gait_step::state_columns(false);
+        let (lo, hi) = (0..self.base_x.nrows())
+            .map(|i| self.base_x[(i, column)])
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| {
+                (lo.min(t), hi.max(t))
+            });
+        pitch_rad.clamp(lo, hi)
+    }
+
     pub fn model(&self) -> &GaitStepModel {
         &self.model
     }
@@ -173,7 +189,7 @@ impl GaitStepController {
             let tilt_rad = self.model.tilt_input.then_some(info.platform_pitch_rad);
             let decision = self.model.decide(
                 prev_error_m,
-                StepContext::new(info.support_foot, tilt_rad),
+                StepContext::new(info.support_foot, tilt_rad.map(|t| self.planning_tilt(t))),
                 &prev_offset_rad,
                 Search::CoordinateDescent {
                     sweeps: self.config.search_sweeps,
