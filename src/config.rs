@@ -192,6 +192,18 @@ impl Config {
                 }
             }
         }
+        let limits = &self.hgp.offset_limit_rad;
+        if !limits.is_empty() && limits.len() != self.collect.action_joints.len() {
+            return Err(ConfigError::invalid(
+                "hgp.offset_limit_rad",
+                format!(
+                    "{} values for {} collect.action_joints: give one per joint group, in its order \
+                     (or [] for none)",
+                    limits.len(),
+                    self.collect.action_joints.len()
+                ),
+            ));
+        }
         if self.feedback.max_offset_rad > self.task.offset_limit_rad {
             return Err(ConfigError::invalid(
                 "feedback.max_offset_rad",

@@ -354,6 +354,22 @@ fn corpus() -> Vec<Case> {
             &["hgp.representative_states", "at least 1"],
         ),
         case(
+            "hgp offset limits not one per joint group",
+            &["--set", "hgp.offset_limit_rad=[0.1]", "fit-hgp"],
+            2,
+            &[
+                "hgp.offset_limit_rad",
+                "1 values for",
+                "collect.action_joints",
+            ],
+        ),
+        case(
+            "hgp offset limit out of range",
+            &["--set", "hgp.offset_limit_rad=[0.1, -0.01]", "fit-hgp"],
+            2,
+            &["hgp.offset_limit_rad", "[0, 0.2]"],
+        ),
+        case(
             "hgp inducing points 0",
             &["--set", "hgp.inducing_points=0", "fit-hgp"],
             2,

@@ -55,6 +55,10 @@ pub struct HgpConfig {
     /// (beyond them the model extrapolates); its walked steps still record the true pitch.
     /// Default false.
     pub plan_tilt_within_data: bool,
+    /// Gait-step planner: the largest |offset| (rad, each in [0, 0.2]) the model-based
+    /// controller plans per joint group, one per `collect.action_joints` entry; empty (the
+    /// default): `action_range_rad` for every group.
+    pub offset_limit_rad: Vec<f64>,
     /// Gait-step planner: rows of HRL's action table per planned gait step, each with the
     /// step's planned offset (the plan holds it over the step). 1 (the default): the state
     /// after the step's first counted transition; n > 1: n of the step's control steps,
@@ -142,6 +146,7 @@ impl Default for HgpConfig {
             planner: Planner::ControlStep,
             max_offset_change_rad: 0.0,
             plan_tilt_within_data: false,
+            offset_limit_rad: Vec::new(),
             table_rows_per_step: 1,
             tilt_input: false,
             cost_sigma_m: 0.01,
@@ -261,6 +266,19 @@ impl HgpConfig {
             if self.searched_joints[..i].contains(joint) {
                 return bad("searched_joints", &format!("\"{joint}\" is listed twice"));
             }
+        }
+        if self
+            .offset_limit_rad
+            .iter()
+            .any(|l| !(l.is_finite() && (0.0..=0.2).contains(l)))
+        {
+            return bad(
+                "offset_limit_rad",
+                &format!(
+                    "{:?}: each limit must lie in [0, 0.2] rad",
+                    self.offset_limit_rad
+                ),
+            );
         }
         if self.table_rows_per_step > 1000 {
             return bad("table_rows_per_step", "must be at most 1000");

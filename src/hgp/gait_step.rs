@@ -299,6 +299,9 @@ pub struct GaitStepModel {
     pub grid: OffsetGrid,
     /// The step state holds the sensed platform pitch (`hgp.tilt_input`).
     pub tilt_input: bool,
+    /// Largest |offset| (rad) the coordinate descent considers per group; empty: the
+    /// grid's range for every group (`hgp.offset_limit_rad`).
+    pub group_limit_rad: Vec<f64>,
 }
 
 /// The planner's choice for one step state.
@@ -430,12 +433,29 @@ impl GaitStepModel {
         let (sweeps, max_change_rad) = sweeps;
         // Half a level of slack: the start is the level nearest the step before's offset.
         let slack = 0.5 * self.grid.range_rad / (levels - 1) as f64;
+        let within_limit = |d: usize, v: f64| {
+            self.group_limit_rad
+                .get(d)
+                .is_none_or(|&limit| v.abs() <= limit + 1e-12)
+        };
         let allowed = |d: usize, v: f64| {
-            max_change_rad <= 0.0
-                || (v - prev.get(d).copied().unwrap_or(0.0)).abs() <= max_change_rad + slack
+            within_limit(d, v)
+                && (max_change_rad <= 0.0
+                    || (v - prev.get(d).copied().unwrap_or(0.0)).abs() <= max_change_rad + slack)
         };
         let snap = |v: f64| self.grid.value(self.grid.nearest(v));
-        let mut current: Vec<f64> = prev.iter().map(|&v| snap(v)).collect();
+        let mut current: Vec<f64> = prev
+            .iter()
+            .enumerate()
+            .map(|(d, &v)| {
+                let limit = self
+                    .group_limit_rad
+                    .get(d)
+                    .copied()
+                    .unwrap_or(f64::INFINITY);
+                snap(v.clamp(-limit, limit))
+            })
+            .collect();
         current.resize(g, self.grid.value(self.grid.nearest(0.0)));
         let mut best_cost = self.expected_costs(prev_error_m, context, prev, &[current.clone()])[0];
         let mut evaluations = 1;
@@ -744,6 +764,7 @@ pub fn fit(
         cost_sigma_m: settings.cost_sigma_m,
         grid: settings.grid,
         tilt_input,
+        group_limit_rad: Vec::new(),
     };
     let accuracy =
         (!holdout.is_empty()).then(|| accuracy(&model, &train, &holdout, steps, settings));
@@ -1333,8 +1354,31 @@ mod tests {
         assert_eq!(within.planning_tilt(0.3), 0.1);
         assert_eq!(within.planning_tilt(-0.25), -0.1);
         assert_eq!(within.planning_tilt(0.04), 0.04);
-        let free = GaitStepController::from_parts(fit.model, HgpConfig::default());
+        let free = GaitStepController::from_parts(fit.model.clone(), HgpConfig::default());
         assert_eq!(free.planning_tilt(0.3), 0.3);
+
+        // `hgp.offset_limit_rad`: every candidate of the descent within the group's limit,
+        // from any start; none, the plant's lasting answer pushes to the grid's edge.
+        let search = Search::CoordinateDescent {
+            sweeps: 3,
+            max_change_rad: 0.0,
+        };
+        let context = StepContext::new(Foot::Left, Some(0.0));
+        let unlimited = fit.model.decide([BIAS_M, 0.0], context, &[0.0], search);
+        assert!(unlimited.offset_rad[0].abs() > 0.02, "{unlimited:?}");
+        let limited = GaitStepController::from_parts(
+            fit.model,
+            HgpConfig {
+                offset_limit_rad: vec![0.02],
+                ..Default::default()
+            },
+        );
+        for prev in [-0.1, 0.0, 0.1] {
+            let d = limited
+                .model()
+                .decide([BIAS_M, 0.0], context, &[prev], search);
+            assert!(d.offset_rad[0].abs() <= 0.02 + 1e-12, "{prev}: {d:?}");
+        }
     }
 
     #[test]

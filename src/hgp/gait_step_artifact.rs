@@ -224,6 +224,7 @@ pub fn load(dir: &Path) -> Result<LoadedGaitStep, HgpError> {
         cost_sigma_m: meta.cost_sigma_m,
         grid: meta.grid,
         tilt_input: meta.tilt_input,
+        group_limit_rad: Vec::new(),
     };
     Ok(LoadedGaitStep {
         model,

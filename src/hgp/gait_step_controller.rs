@@ -68,7 +68,8 @@ impl GaitStepController {
         Self::from_parts(loaded.model, loaded.config)
     }
 
-    pub fn from_parts(model: GaitStepModel, config: HgpConfig) -> GaitStepController {
+    pub fn from_parts(mut model: GaitStepModel, config: HgpConfig) -> GaitStepController {
+        model.group_limit_rad = config.offset_limit_rad.clone();
         GaitStepController {
             online: OnlinePool::new(config.max_online_points, &model.layer2.input.std),
             base_scale: model.layer2.input.std.clone(),
