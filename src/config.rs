@@ -147,38 +147,6 @@ impl Config {
     }
 
     /// Checks every section's ranges.
-    /// The `feedback` baseline's tilt lean shared by the stages of `collect.stage`
-    /// (`hgp.table_against_baseline`).
-    pub fn baseline_lean(&self) -> Result<crate::hgp::gait_step::BaselineLean, ConfigError> {
-        let key = "hgp.table_against_baseline";
-        let mut leans = Vec::new();
-        for stage in &self.collect.stage.0 {
-            let gains = self.feedback.gains(stage.name()).ok_or_else(|| {
-                ConfigError::invalid(
-                    key,
-                    format!(
-                        "needs [feedback.gains.{}] for its collect stage",
-                        stage.name()
-                    ),
-                )
-            })?;
-            leans.push(gains.pitch_per_tilt);
-        }
-        if leans.windows(2).any(|w| w[0] != w[1]) {
-            return Err(ConfigError::invalid(
-                key,
-                format!(
-                    "the collect stages' feedback leans differ ({leans:?} rad/rad): the \
-                     table's rows do not say which stage they are from"
-                ),
-            ));
-        }
-        Ok(crate::hgp::gait_step::BaselineLean {
-            pitch_per_tilt: leans.first().copied().unwrap_or(0.0),
-            max_offset_rad: self.feedback.max_offset_rad,
-        })
-    }
-
     pub fn validate(&self) -> Result<(), ConfigError> {
         if self.name.is_empty()
             || !self
@@ -223,9 +191,6 @@ impl Config {
                     ));
                 }
             }
-        }
-        if self.hgp.table_against_baseline {
-            self.baseline_lean()?;
         }
         let limits = &self.hgp.offset_limit_rad;
         if !limits.is_empty() && limits.len() != self.collect.action_joints.len() {

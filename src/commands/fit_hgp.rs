@@ -227,11 +227,6 @@ fn fit_gait_step(
         control_steps_per_gait_step,
     };
     let seed = ctx.config.seed;
-    let baseline_lean = if hgp.table_against_baseline {
-        Some(ctx.config.baseline_lean()?)
-    } else {
-        None
-    };
     let (fit, table) = ctx
         .pool()?
         .install(|| -> Result<_, crate::hgp::HgpError> {
@@ -248,7 +243,6 @@ fn fit_gait_step(
                         sweeps: hgp.search_sweeps,
                         max_change_rad: hgp.max_offset_change_rad,
                     },
-                    baseline_lean,
                 },
             );
             Ok((fit, table))

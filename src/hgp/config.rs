@@ -59,12 +59,6 @@ pub struct HgpConfig {
     /// controller plans per joint group, one per `collect.action_joints` entry; empty (the
     /// default): `action_range_rad` for every group.
     pub offset_limit_rad: Vec<f64>,
-    /// Gait-step planner: HRL's action table holds the plans (searched over the model's
-    /// range) less the `feedback` baseline's tilt lean, clamped to the actor's bound: the
-    /// residual a learner on the baseline (`train.residual_on_feedback`) adds to reach
-    /// the plan. The stages of `collect.stage` must share one `pitch_per_tilt`. Default
-    /// false: the plans themselves, searched within the actor's bound.
-    pub table_against_baseline: bool,
     /// Gait-step planner: rows of HRL's action table per planned gait step, each with the
     /// step's planned offset (the plan holds it over the step). 1 (the default): the state
     /// after the step's first counted transition; n > 1: n of the step's control steps,
@@ -153,7 +147,6 @@ impl Default for HgpConfig {
             max_offset_change_rad: 0.0,
             plan_tilt_within_data: false,
             offset_limit_rad: Vec::new(),
-            table_against_baseline: false,
             table_rows_per_step: 1,
             tilt_input: false,
             cost_sigma_m: 0.01,

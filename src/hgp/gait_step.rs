@@ -516,29 +516,7 @@ pub struct TableSettings {
     /// (the nearest reachable offset to a plan beyond it is not the best reachable one).
     pub bound_rad: f64,
     pub search: Search,
-    /// `hgp.table_against_baseline`: the rows' targets are the plans (searched over the
-    /// model's whole range) less the `feedback` baseline's tilt lean on the ankle pitches,
-    /// clamped to ±`bound_rad`: the residual that moves the baseline's offset to the plan
-    /// (its integral part, which starts at 0 in every episode, is left out).
-    pub baseline_lean: Option<BaselineLean>,
 }
-
-/// The `feedback` baseline's tilt lean: −`pitch_per_tilt`·pitch on both ankle pitches,
-/// clamped to ±`max_offset_rad`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BaselineLean {
-    pub pitch_per_tilt: f64,
-    pub max_offset_rad: f64,
-}
-
-impl BaselineLean {
-    pub fn lean_rad(&self, pitch_rad: f64) -> f64 {
-        (-self.pitch_per_tilt * pitch_rad).clamp(-self.max_offset_rad, self.max_offset_rad)
-    }
-}
-
-/// The ankle pitches of the ten-joint action (`JOINT_NAMES`), which the baseline leans.
-const ANKLE_PITCH_JOINTS: [usize; 2] = [3, 8];
 
 /// HRL's initial control inputs from the planner: for up to `settings.steps` steps of
 /// `steps` (evenly spaced), control states of the step ([`TableSettings::rows_per_step`])
@@ -557,11 +535,7 @@ pub fn action_table(
     } else {
         (0..rows).map(|i| &steps[i * steps.len() / rows]).collect()
     };
-    let range = if settings.baseline_lean.is_some() {
-        model.grid.range_rad
-    } else {
-        model.grid.range_rad.min(settings.bound_rad)
-    };
+    let range = model.grid.range_rad.min(settings.bound_rad);
     let narrowed;
     let model = if range < model.grid.range_rad {
         let mut m = model.clone();
@@ -584,22 +558,10 @@ pub fn action_table(
             &s.prev_offset_rad,
             settings.search,
         );
-        let planned_rad = model.action(&d.offset_rad, ad);
-        let target = |r: usize| match settings.baseline_lean {
-            None => planned_rad.clone(),
-            Some(lean) => {
-                let mut a = planned_rad.clone();
-                for j in ANKLE_PITCH_JOINTS.into_iter().filter(|&j| j < ad) {
-                    a[j] -= lean.lean_rad(t.platform_pitch_rad[r]);
-                }
-                a.iter()
-                    .map(|v| v.clamp(-settings.bound_rad, settings.bound_rad))
-                    .collect()
-            }
-        };
+        let mean_rad = model.action(&d.offset_rad, ad);
         let row = |state: &[f64], r: usize| ActionTableRow {
             state: state.to_vec(),
-            mean_rad: target(r),
+            mean_rad: mean_rad.clone(),
             std_rad: planned.clone(),
             expected_cost: d.expected_cost,
             support_foot: t.support_foot[r],
@@ -1253,7 +1215,6 @@ mod tests {
                     rows_per_step,
                     bound_rad: 0.02,
                     search: Search::Exhaustive,
-                    baseline_lean: None,
                 },
             )
         };
