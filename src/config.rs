@@ -514,13 +514,17 @@ impl Config {
 }
 
 /// Keys of levers that lost and were removed (docs/results.md, its introduction).
-const REMOVED_LEVERS: [&str; 5] = [
-    crate::hgp::config::REMOVED_KEYS[0],
-    crate::hgp::config::REMOVED_KEYS[1],
-    crate::hgp::config::REMOVED_KEYS[2],
-    "hrl_prefill_replay",
-    "hrl_offline_updates",
+/// Each with the build of the commit that reproduces its rows.
+const REMOVED_TRAIN_KEYS: [(&str, &str); 2] = [
+    ("hrl_prefill_replay", "ee3d504"),
+    ("hrl_offline_updates", "ee3d504"),
 ];
+
+fn removed_levers() -> impl Iterator<Item = (&'static str, &'static str)> {
+    crate::hgp::config::REMOVED_KEYS
+        .into_iter()
+        .chain(REMOVED_TRAIN_KEYS)
+}
 
 /// A TOML error on one line: line, column, the section and the offending line, then the
 /// parser's message (which names the unknown key and the keys expected, or the type
@@ -553,13 +557,12 @@ fn located_message(text: &str, error: &toml::de::Error) -> String {
              cost)",
         );
     }
-    if let Some(key) = REMOVED_LEVERS
-        .iter()
-        .find(|k| message.contains(&format!("unknown field `{k}`")))
+    if let Some((key, build)) =
+        removed_levers().find(|(k, _)| message.contains(&format!("unknown field `{k}`")))
     {
         message.push_str(&format!(
             " (removed: `{key}` was a lever that lost, docs/results.md; delete the line, or \
-             run the build of commit ee3d504 to reproduce its rows)"
+             run the build of commit {build} to reproduce its rows)"
         ));
     }
     format!("line {line_no}, column {column}{section} (`{line}`): {message}")

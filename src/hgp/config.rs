@@ -11,12 +11,18 @@ pub const MAX_COST_HORIZON_STEPS: usize = 50;
 
 /// Keys of levers that lost and were removed; an artifact written before (its `config`
 /// records every key) still reads: they had no effect at their defaults.
-pub const REMOVED_KEYS: [&str; 3] = ["fit_generic_start", "window_risk", "window_model"];
+/// Each with the build of the commit that reproduces its rows.
+pub const REMOVED_KEYS: [(&str, &str); 4] = [
+    ("fit_generic_start", "ee3d504"),
+    ("window_risk", "ee3d504"),
+    ("window_model", "ee3d504"),
+    ("table_against_baseline", "0d51d03"),
+];
 
 /// `json`'s `config` object without [`REMOVED_KEYS`].
 pub fn strip_removed_keys(json: &mut serde_json::Value) {
     if let Some(config) = json.get_mut("config").and_then(|c| c.as_object_mut()) {
-        for key in REMOVED_KEYS {
+        for (key, _) in REMOVED_KEYS {
             config.remove(key);
         }
     }
