@@ -12,6 +12,7 @@ use super::batch::{LevelTables, StateEvaluator};
 use super::config::HgpConfig;
 use super::cost::CopCost;
 use super::model::{HierarchicalGp, COP_DIMS};
+use super::sampling::kmeans_nearest;
 use super::search::{level_value, search_action, SearchResult, SearchSettings};
 use super::HgpError;
 use crate::dataset::Transitions;
@@ -176,60 +177,7 @@ fn representative_states(
                 .collect()
         })
         .collect();
-    let dist2 = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>();
-    let k = k.min(pts.len());
-    // k-means++ seeding.
-    let mut centres: Vec<Vec<f64>> = vec![pts[rng.random_range(0..pts.len())].clone()];
-    let mut d2: Vec<f64> = pts.iter().map(|p| dist2(p, &centres[0])).collect();
-    while centres.len() < k {
-        let total: f64 = d2.iter().sum();
-        if total <= 0.0 {
-            break;
-        }
-        let mut u = rng.random_range(0.0..total);
-        let mut pick = pts.len() - 1;
-        for (i, &w) in d2.iter().enumerate() {
-            if u < w {
-                pick = i;
-                break;
-            }
-            u -= w;
-        }
-        centres.push(pts[pick].clone());
-        for (i, p) in pts.iter().enumerate() {
-            d2[i] = d2[i].min(dist2(p, &centres[centres.len() - 1]));
-        }
-    }
-    let nearest = |p: &[f64], centres: &[Vec<f64>]| -> usize {
-        (0..centres.len())
-            .min_by(|&a, &b| dist2(p, &centres[a]).total_cmp(&dist2(p, &centres[b])))
-            .expect("at least one centre")
-    };
-    for _ in 0..25 {
-        let assign: Vec<usize> = pts.iter().map(|p| nearest(p, &centres)).collect();
-        let mut sums = vec![vec![0.0; sd]; centres.len()];
-        let mut counts = vec![0usize; centres.len()];
-        for (p, &c) in pts.iter().zip(&assign) {
-            counts[c] += 1;
-            for j in 0..sd {
-                sums[c][j] += p[j];
-            }
-        }
-        for c in 0..centres.len() {
-            if counts[c] > 0 {
-                centres[c] = sums[c].iter().map(|s| s / counts[c] as f64).collect();
-            }
-        }
-    }
-    let mut chosen: Vec<usize> = Vec::new();
-    for c in &centres {
-        let i = (0..pts.len())
-            .min_by(|&a, &b| dist2(&pts[a], c).total_cmp(&dist2(&pts[b], c)))
-            .expect("points");
-        if !chosen.contains(&i) {
-            chosen.push(i);
-        }
-    }
+    let chosen = kmeans_nearest(&pts, k, rng);
     chosen
         .iter()
         .map(|&i| (t.state(sample[i]).to_vec(), t.support_foot[sample[i]]))

@@ -22,6 +22,7 @@ pub mod gait_step_controller;
 pub mod level_tables;
 pub mod model;
 pub mod online;
+mod sampling;
 pub mod search;
 pub mod window;
 
