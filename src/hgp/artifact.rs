@@ -94,6 +94,52 @@ fn matrix_array(name: &str, m: &Mat<f64>) -> NamedArray {
     )
 }
 
+/// Layer 2's design arrays (x raw, CoP change, noise), in `two_layer_arrays`' order.
+const DESIGN_NAMES: [&str; 3] = ["layer2.design_x", "layer2.design_y", "layer2.design_noise"];
+
+/// The two layers and layer 2's design; both planners store them under these names, so
+/// one writer keeps their files alike.
+pub(crate) fn two_layer_arrays(layers: [&GpModel; 2], design: [&Mat<f64>; 3]) -> Vec<NamedArray> {
+    let mut arrays = layers[0].to_arrays("layer1.");
+    arrays.extend(layers[1].to_arrays("layer2."));
+    for (name, m) in DESIGN_NAMES.into_iter().zip(design) {
+        arrays.push(matrix_array(name, m));
+    }
+    arrays
+}
+
+/// The two layers stored by [`two_layer_arrays`].
+pub(crate) fn read_layers(
+    arrays: &ArraysByName,
+    layer1: &StoredModel,
+    layer2: &StoredModel,
+) -> Result<(GpModel, GpModel), HgpError> {
+    let get = |name: &str| arrays.get(name).cloned();
+    Ok((
+        GpModel::from_stored(layer1, "layer1.", &get)?,
+        GpModel::from_stored(layer2, "layer2.", &get)?,
+    ))
+}
+
+/// The array `name` as a matrix of `cols` columns, all finite.
+pub(crate) fn read_matrix(
+    dir: &Path,
+    arrays: &ArraysByName,
+    name: &str,
+    cols: usize,
+) -> Result<Mat<f64>, HgpError> {
+    let err = |m: String| artifact_err(dir, m);
+    let (shape, v) = arrays
+        .get(name)
+        .ok_or_else(|| err(format!("missing array {name}")))?;
+    if shape.len() != 2 || shape[1] != cols || v.iter().any(|x| !x.is_finite()) {
+        return Err(err(format!(
+            "array {name}: shape {shape:?}, expected [_, {cols}]"
+        )));
+    }
+    Ok(from_row_major(shape[0], shape[1], v))
+}
+
 /// Writes `dir/` (created if needed); `residual_actions`: the dataset's actions were
 /// residuals on the feedback baseline ([`ModelJson::residual_actions`]).
 pub fn save(
@@ -104,11 +150,10 @@ pub fn save(
 ) -> Result<(), HgpError> {
     crate::artifact::ensure_dir(dir)?;
     let m = &fit.model;
-    let mut arrays = m.layer1.to_arrays("layer1.");
-    arrays.extend(m.layer2.to_arrays("layer2."));
-    arrays.push(matrix_array("layer2.design_x", &m.layer2_x));
-    arrays.push(matrix_array("layer2.design_y", &m.layer2_y));
-    arrays.push(matrix_array("layer2.design_noise", &m.layer2_noise));
+    let mut arrays = two_layer_arrays(
+        [&m.layer1, &m.layer2],
+        [&m.layer2_x, &m.layer2_y, &m.layer2_noise],
+    );
     let reps = Mat::from_fn(m.representative_states.len(), m.state_dim, |i, j| {
         m.representative_states[i][j]
     });
@@ -232,19 +277,9 @@ pub fn load(dir: &Path) -> Result<LoadedHgp, HgpError> {
         )));
     }
     let arrays = read_arrays(dir, ARRAYS_FILE, MODEL_FILE, &meta.arrays_sha256)?;
-    let get = |name: &str| arrays.get(name).cloned();
-    let matrix = |name: &str, cols: usize| -> Result<Mat<f64>, HgpError> {
-        let (shape, v) = get(name).ok_or_else(|| err(format!("missing array {name}")))?;
-        if shape.len() != 2 || shape[1] != cols || v.iter().any(|x| !x.is_finite()) {
-            return Err(err(format!(
-                "array {name}: shape {shape:?}, expected [_, {cols}]"
-            )));
-        }
-        Ok(from_row_major(shape[0], shape[1], &v))
-    };
+    let matrix = |name: &str, cols: usize| read_matrix(dir, &arrays, name, cols);
     let (sd, ad) = (meta.state_dim, meta.action_dim);
-    let layer1 = GpModel::from_stored(&meta.layer1, "layer1.", &get)?;
-    let layer2 = GpModel::from_stored(&meta.layer2, "layer2.", &get)?;
+    let (layer1, layer2) = read_layers(&arrays, &meta.layer1, &meta.layer2)?;
     if layer1.input_dim() != sd + ad || layer2.input_dim() != sd + ad || layer2.output_dim() != 2 {
         return Err(err(
             "layer dimensions do not match the state and action".into()

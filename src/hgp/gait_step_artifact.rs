@@ -11,15 +11,17 @@
 
 use std::path::Path;
 
-use faer::Mat;
 use serde::{Deserialize, Serialize};
 
-use super::artifact::{artifact_err, read_arrays, write_arrays, ARRAYS_FILE, MODEL_FILE};
+use super::artifact::{
+    artifact_err, read_arrays, read_layers, read_matrix, two_layer_arrays, write_arrays,
+    ARRAYS_FILE, MODEL_FILE,
+};
 use super::config::HgpConfig;
 use super::gait_step::{GaitStepFit, GaitStepModel, OffsetGrid, StepAccuracy};
 use super::HgpError;
-use crate::gp::model::{from_row_major, to_row_major, NamedArray, StoredModel};
-use crate::gp::{FitReport, GpModel};
+use crate::gp::model::StoredModel;
+use crate::gp::FitReport;
 
 pub const FORMAT: &str = "naohrl-hgp-gait-step";
 pub const VERSION: u32 = 1;
@@ -61,14 +63,6 @@ pub struct LoadedGaitStep {
     pub meta: GaitStepJson,
 }
 
-fn matrix_array(name: &str, m: &Mat<f64>) -> NamedArray {
-    (
-        name.to_string(),
-        vec![m.nrows(), m.ncols()],
-        to_row_major(m.as_ref()),
-    )
-}
-
 /// True when `dir` holds a gait-step model.
 pub fn is_gait_step(dir: &Path) -> bool {
     dir.join(JSON_FILE).exists()
@@ -84,11 +78,10 @@ pub fn save(
 ) -> Result<(), HgpError> {
     crate::artifact::ensure_dir(dir)?;
     let m = &fit.model;
-    let mut arrays = m.layer1.to_arrays("layer1.");
-    arrays.extend(m.layer2.to_arrays("layer2."));
-    arrays.push(matrix_array("layer2.design_x", &m.layer2_x));
-    arrays.push(matrix_array("layer2.design_y", &m.layer2_y));
-    arrays.push(matrix_array("layer2.design_noise", &m.layer2_noise));
+    let arrays = two_layer_arrays(
+        [&m.layer1, &m.layer2],
+        [&m.layer2_x, &m.layer2_y, &m.layer2_noise],
+    );
     let sha = write_arrays(dir, ARRAYS, arrays)?;
     let names = crate::task::layout::JOINT_NAMES;
     let meta = GaitStepJson {
@@ -187,19 +180,9 @@ pub fn load(dir: &Path) -> Result<LoadedGaitStep, HgpError> {
         )));
     }
     let arrays = read_arrays(dir, ARRAYS, JSON_FILE, &meta.arrays_sha256)?;
-    let get = |name: &str| arrays.get(name).cloned();
     let width = super::gait_step::state_columns(meta.tilt_input) + 2 * groups.len();
-    let matrix = |name: &str, cols: usize| -> Result<Mat<f64>, HgpError> {
-        let (shape, v) = get(name).ok_or_else(|| err(format!("missing array {name}")))?;
-        if shape.len() != 2 || shape[1] != cols || v.iter().any(|x| !x.is_finite()) {
-            return Err(err(format!(
-                "array {name}: shape {shape:?}, expected [_, {cols}]"
-            )));
-        }
-        Ok(from_row_major(shape[0], shape[1], &v))
-    };
-    let layer1 = GpModel::from_stored(&meta.layer1, "layer1.", &get)?;
-    let layer2 = GpModel::from_stored(&meta.layer2, "layer2.", &get)?;
+    let matrix = |name: &str, cols: usize| read_matrix(dir, &arrays, name, cols);
+    let (layer1, layer2) = read_layers(&arrays, &meta.layer1, &meta.layer2)?;
     if layer1.input_dim() != width
         || layer2.input_dim() != width
         || layer1.output_dim() != 2
