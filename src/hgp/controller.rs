@@ -333,34 +333,8 @@ impl ModelBasedController {
 
     /// D2 ∪ D_new: the fitted design points, then the pool's transitions.
     fn design_data(&self) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
-        let nb = self.base_x.nrows();
-        let n = nb + self.online.len();
-        let width = self.base_x.ncols();
-        let online = self.online.points();
-        let x = Mat::from_fn(n, width, |i, j| {
-            if i < nb {
-                self.base_x[(i, j)]
-            } else {
-                online[i - nb].x[j]
-            }
-        });
-        let y = Mat::from_fn(n, 2, |i, c| {
-            if i < nb {
-                self.base_y[(i, c)]
-            } else {
-                online[i - nb].dcop[c]
-            }
-        });
-        let noise = Mat::from_fn(n, 2, |i, c| {
-            if i < nb {
-                self.base_noise[(i, c)]
-            } else {
-                // A measured transition scatters by the observation noise (layer 1's
-                // noise variance); layer 2's own noise term is fitted to smooth targets.
-                self.model.obs_noise_var[c]
-            }
-        });
-        (x, y, noise)
+        let base = [&self.base_x, &self.base_y, &self.base_noise];
+        self.online.design_data(base, self.model.obs_noise_var)
     }
 
     /// Everything that changed on line (module doc).

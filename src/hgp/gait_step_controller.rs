@@ -297,32 +297,8 @@ impl GaitStepController {
 
     /// D2 ∪ pool; a walked step scatters by the observation noise.
     fn design_data(&self) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
-        let nb = self.base_x.nrows();
-        let online = self.online.points();
-        let n = nb + online.len();
-        let width = self.base_x.ncols();
-        let x = Mat::from_fn(n, width, |i, j| {
-            if i < nb {
-                self.base_x[(i, j)]
-            } else {
-                online[i - nb].x[j]
-            }
-        });
-        let y = Mat::from_fn(n, 2, |i, c| {
-            if i < nb {
-                self.base_y[(i, c)]
-            } else {
-                online[i - nb].dcop[c]
-            }
-        });
-        let noise = Mat::from_fn(n, 2, |i, c| {
-            if i < nb {
-                self.base_noise[(i, c)]
-            } else {
-                self.model.obs_noise_var[c]
-            }
-        });
-        (x, y, noise)
+        let base = [&self.base_x, &self.base_y, &self.base_noise];
+        self.online.design_data(base, self.model.obs_noise_var)
     }
 
     pub fn checkpoint(&self) -> GaitStepCheckpoint {

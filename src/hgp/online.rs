@@ -15,6 +15,7 @@
 //! function of the sequence of insertions alone, and a pool rebuilt from its points
 //! ([`OnlinePool::from_points`]) is the same pool.
 
+use faer::Mat;
 use serde::{Deserialize, Serialize};
 
 /// One on-line transition for D2: input [s, a] (raw units) and its CoP change (m).
@@ -88,6 +89,42 @@ impl OnlinePool {
 
     pub fn points(&self) -> &[OnlinePoint] {
         &self.points
+    }
+
+    /// Layer 2's data D2 ∪ pool: `base` (the fitted design x, CoP change, noise), then the
+    /// pool's points. A measured point scatters by the observation noise (layer 1's noise
+    /// variance); layer 2's own noise term is fitted to smooth targets.
+    pub fn design_data(
+        &self,
+        base: [&Mat<f64>; 3],
+        obs_noise_var: [f64; 2],
+    ) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+        let [base_x, base_y, base_noise] = base;
+        let nb = base_x.nrows();
+        let n = nb + self.points.len();
+        let online = &self.points;
+        let x = Mat::from_fn(n, base_x.ncols(), |i, j| {
+            if i < nb {
+                base_x[(i, j)]
+            } else {
+                online[i - nb].x[j]
+            }
+        });
+        let y = Mat::from_fn(n, 2, |i, c| {
+            if i < nb {
+                base_y[(i, c)]
+            } else {
+                online[i - nb].dcop[c]
+            }
+        });
+        let noise = Mat::from_fn(n, 2, |i, c| {
+            if i < nb {
+                base_noise[(i, c)]
+            } else {
+                obs_noise_var[c]
+            }
+        });
+        (x, y, noise)
     }
 
     fn dist2(&self, a: &[f64], b: &[f64]) -> f64 {
