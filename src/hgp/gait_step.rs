@@ -1205,6 +1205,19 @@ mod tests {
         }
     }
 
+    /// A small fit of the plant's held steps, for the controller's tests.
+    fn small_fit_settings() -> FitSettings {
+        FitSettings {
+            model: ModelSettings::default(),
+            representative_states: 5,
+            candidate_actions: 4,
+            holdout_fraction: 0.0,
+            cost_sigma_m: 0.01,
+            grid: grid(),
+            control_steps_per_gait_step: 50,
+        }
+    }
+
     /// The controller on the plant: every gait step it walks joins the pool, which never
     /// holds more than its cap, and layer 2 is always D2 plus the pool; a frozen copy
     /// (learning off) adds nothing.
@@ -1215,16 +1228,7 @@ mod tests {
         let held = Plant::transitions(true, 20, 5);
         let groups = action_groups(&held);
         let steps = extract_steps(&held, &groups, false, |f| desired_cop_m(f, [0.0; 2])).unwrap();
-        let settings = FitSettings {
-            model: ModelSettings::default(),
-            representative_states: 5,
-            candidate_actions: 4,
-            holdout_fraction: 0.0,
-            cost_sigma_m: 0.01,
-            grid: grid(),
-            control_steps_per_gait_step: 50,
-        };
-        let fit = fit(&steps, groups, &settings, 6).unwrap();
+        let fit = fit(&steps, groups, &small_fit_settings(), 6).unwrap();
         let base = fit.model.layer2_x.nrows();
         let config = HgpConfig {
             refit_every: 1,
@@ -1275,21 +1279,17 @@ mod tests {
         use crate::hgp::config::HgpConfig;
         use crate::hgp::gait_step_controller::GaitStepController;
         let mut held = Plant::transitions(true, 6, 5);
-        for (pitch, &episode) in held.platform_pitch_rad.iter_mut().zip(&held.episode) {
-            *pitch = -0.1 + 0.1 * f64::from(episode % 3);
+        // Each episode on its own slope, which biases its CoP x error (0.2 m per rad), so
+        // that the plan depends on the pitch.
+        for i in 0..held.len() {
+            let pitch = -0.1 + 0.1 * f64::from(held.episode[i] % 3);
+            held.platform_pitch_rad[i] = pitch;
+            held.states[2 * i] += 0.2 * pitch;
+            held.next_states[2 * i] += 0.2 * pitch;
         }
         let groups = action_groups(&held);
         let steps = extract_steps(&held, &groups, true, |f| desired_cop_m(f, [0.0; 2])).unwrap();
-        let settings = FitSettings {
-            model: ModelSettings::default(),
-            representative_states: 5,
-            candidate_actions: 4,
-            holdout_fraction: 0.0,
-            cost_sigma_m: 0.01,
-            grid: grid(),
-            control_steps_per_gait_step: 50,
-        };
-        let fit = fit(&steps, groups, &settings, 6).unwrap();
+        let fit = fit(&steps, groups, &small_fit_settings(), 6).unwrap();
         assert!(fit.model.tilt_input);
         let within = GaitStepController::from_parts(
             fit.model.clone(),
@@ -1303,6 +1303,19 @@ mod tests {
         assert_eq!(within.planning_tilt(0.04), 0.04);
         let free = GaitStepController::from_parts(fit.model.clone(), HgpConfig::default());
         assert_eq!(free.planning_tilt(0.3), 0.3);
+        // The controller acts on it: its first step at 0.3 rad is its step at 0.1, which
+        // the model plans otherwise.
+        let first_action = |c: &GaitStepController, pitch: f64| {
+            let mut c = c.clone();
+            c.begin_episode(false).unwrap();
+            let info = StepInfo {
+                platform_pitch_rad: pitch,
+                ..StepInfo::standing(Foot::Left)
+            };
+            c.act(&info, false).unwrap()
+        };
+        assert_eq!(first_action(&within, 0.3), first_action(&within, 0.1));
+        assert_ne!(first_action(&free, 0.3), first_action(&free, 0.1));
 
         // `hgp.offset_limit_rad`: every candidate of the descent within the group's limit,
         // from any start; none, the plant's lasting answer pushes to the grid's edge.

@@ -52,6 +52,9 @@ pub struct GaitStepController {
     base_y: Mat<f64>,
     base_noise: Mat<f64>,
     base_scale: Vec<f64>,
+    /// The offline data's platform pitches (min, max), where a step is planned
+    /// (`hgp.plan_tilt_within_data`); `None`: the platform's own pitch.
+    planning_tilt_range_rad: Option<(f64, f64)>,
     online: OnlinePool,
     step: Option<StepInProgress>,
     since_refit: usize,
@@ -70,7 +73,18 @@ impl GaitStepController {
 
     pub fn from_parts(mut model: GaitStepModel, config: HgpConfig) -> GaitStepController {
         model.group_limit_rad = config.offset_limit_rad.clone();
+        let x = &model.layer2_x;
+        let planning_tilt_range_rad =
+            (config.plan_tilt_within_data && model.tilt_input && x.nrows() > 0).then(|| {
+                let column = super::gait_step::state_columns(false);
+                (0..x.nrows())
+                    .map(|i| x[(i, column)])
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| {
+                        (lo.min(t), hi.max(t))
+                    })
+            });
         GaitStepController {
+            planning_tilt_range_rad,
             online: OnlinePool::new(config.max_online_points, &model.layer2.input.std),
             base_scale: model.layer2.input.std.clone(),
             base_x: model.layer2_x.clone(),
@@ -91,17 +105,10 @@ impl GaitStepController {
     /// The pitch a step is planned for (`hgp.plan_tilt_within_data`): `pitch_rad`, or the
     /// nearest within the offline data's pitches.
     pub fn planning_tilt(&self, pitch_rad: f64) -> f64 {
-        if !(self.config.plan_tilt_within_data && self.model.tilt_input) || self.base_x.nrows() == 0
-        {
-            return pitch_rad;
+        match self.planning_tilt_range_rad {
+            Some((lo, hi)) => pitch_rad.clamp(lo, hi),
+            None => pitch_rad,
         }
-        let column = super::gait_step::state_columns(false);
-        let (lo, hi) = (0..self.base_x.nrows())
-            .map(|i| self.base_x[(i, column)])
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| {
-                (lo.min(t), hi.max(t))
-            });
-        pitch_rad.clamp(lo, hi)
     }
 
     pub fn model(&self) -> &GaitStepModel {

@@ -396,25 +396,32 @@ mod frame_tests {
     use crate::control::inputs::ObservationExtra;
     use crate::hgp::action_table::ActionTableRow;
 
+    /// A table of one state's rows, each (its support foot, its platform pitch).
+    fn table(state: &[f64], action: &[f64], rows: &[(Foot, Option<f64>)]) -> ActionTable {
+        ActionTable {
+            state_dim: STATE_DIM,
+            action_dim: ACTION_DIM,
+            rows: rows
+                .iter()
+                .map(|&(foot, pitch)| ActionTableRow {
+                    state: state.to_vec(),
+                    mean_rad: action.to_vec(),
+                    std_rad: vec![0.0; ACTION_DIM],
+                    expected_cost: 0.0,
+                    support_foot: foot,
+                    platform_pitch_rad: pitch,
+                })
+                .collect(),
+        }
+    }
+
     #[test]
     fn a_right_foot_row_is_fitted_mirrored_and_comes_back_as_its_action() {
         let state: Vec<f64> = (0..STATE_DIM).map(|i| 0.01 * (i + 1) as f64).collect();
         let action = vec![
             0.001, 0.002, 0.003, 0.004, 0.005, 0.006, 0.007, 0.008, 0.009, 0.03,
         ];
-        let row = |foot| ActionTableRow {
-            state: state.clone(),
-            mean_rad: action.clone(),
-            std_rad: vec![0.0; ACTION_DIM],
-            expected_cost: 0.0,
-            support_foot: foot,
-            platform_pitch_rad: None,
-        };
-        let table = ActionTable {
-            state_dim: STATE_DIM,
-            action_dim: ACTION_DIM,
-            rows: vec![row(Foot::Left), row(Foot::Right)],
-        };
+        let table = table(&state, &action, &[(Foot::Left, None), (Foot::Right, None)]);
         let frame = LearnerInputs::new(&[ObservationExtra::SupportFrame]).unwrap();
         let problem = FitProblem::new(&table, 0.02, &frame).unwrap();
         let clamped: Vec<f64> = action.iter().map(|a| a.clamp(-0.02, 0.02)).collect();
@@ -457,19 +464,11 @@ mod frame_tests {
     #[test]
     fn with_the_sensed_tilt_a_pitched_table_is_fitted_on_the_whole_input() {
         let state: Vec<f64> = (0..STATE_DIM).map(|i| 0.01 * (i + 1) as f64).collect();
-        let row = |foot, pitch| ActionTableRow {
-            state: state.clone(),
-            mean_rad: vec![0.01; ACTION_DIM],
-            std_rad: vec![0.0; ACTION_DIM],
-            expected_cost: 0.0,
-            support_foot: foot,
-            platform_pitch_rad: pitch,
-        };
-        let pitched = ActionTable {
-            state_dim: STATE_DIM,
-            action_dim: ACTION_DIM,
-            rows: vec![row(Foot::Left, Some(0.12)), row(Foot::Right, Some(-0.05))],
-        };
+        let pitched = table(
+            &state,
+            &[0.01; ACTION_DIM],
+            &[(Foot::Left, Some(0.12)), (Foot::Right, Some(-0.05))],
+        );
         let tilt = LearnerInputs::new(&[
             ObservationExtra::SupportFrame,
             ObservationExtra::PlatformTilt,
