@@ -98,12 +98,12 @@ impl naohrl::control::Controller for SwingMask {
     }
 }
 
-/// Experimental: white noise of σ (`PROBE_NOISE`) and a constant bias (`PROBE_BIAS=k:v`)
+/// Experimental: white noise of σ (`PROBE_NOISE`) and a constant bias (`PROBE_BIAS=k:v,k:v`)
 /// added to the wrapped controller's action.
 struct Perturb {
     inner: Box<dyn naohrl::control::Controller>,
     sigma: f64,
-    bias: Option<(usize, f64)>,
+    bias: Vec<(usize, f64)>,
     rng: naohrl::seeding::Rng,
 }
 
@@ -121,7 +121,7 @@ impl naohrl::control::Controller for Perturb {
                 rand_distr::Distribution::sample(&rand_distr::StandardNormal, &mut self.rng);
             *v += self.sigma * n;
         }
-        if let Some((k, b)) = self.bias {
+        for &(k, b) in &self.bias {
             a[k] += b;
         }
         Ok(a)
@@ -211,11 +211,18 @@ fn main() -> anyhow::Result<()> {
         let sigma: f64 = std::env::var("PROBE_NOISE")
             .ok()
             .map_or(0.0, |v| v.parse().unwrap());
-        let bias = std::env::var("PROBE_BIAS").ok().map(|v| {
-            let (k, b) = v.split_once(':').unwrap();
-            (k.parse::<usize>().unwrap(), b.parse::<f64>().unwrap())
-        });
-        if sigma > 0.0 || bias.is_some() {
+        let bias: Vec<(usize, f64)> = std::env::var("PROBE_BIAS")
+            .ok()
+            .map(|v| {
+                v.split(',')
+                    .map(|kv| {
+                        let (k, b) = kv.split_once(':').unwrap();
+                        (k.parse::<usize>().unwrap(), b.parse::<f64>().unwrap())
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        if sigma > 0.0 || !bias.is_empty() {
             c = Box::new(Perturb {
                 inner: c,
                 sigma,

@@ -93,6 +93,7 @@ impl Env for FakeEnv {
             offset_rad: [0.0; 10],
             cop_error_sum_m: [0.0; 2],
             sensed_tilt_rad: [0.0; 2],
+            heading_rad: 0.0,
         }
     }
     fn step(&mut self, action: &[f64]) -> Result<Step<StepInfo>, EnvError> {
@@ -149,6 +150,7 @@ impl Env for FakeEnv {
                 offset_rad: [0.0; 10],
                 cop_error_sum_m: [0.0; 2],
                 sensed_tilt_rad: [0.0; 2],
+                heading_rad: 0.0,
             },
         })
     }

@@ -57,17 +57,18 @@ pub fn end_name(end: EpisodeEnd) -> &'static str {
 }
 
 /// The scalar info keys, f64 then bool, in the order both env kinds report them.
-const F64_KEYS: [&str; 6] = [
+const F64_KEYS: [&str; 7] = [
     "cop_error_m",
     "time_s",
     "distance_m",
     "swing_load_fraction",
     "platform_pitch_rad",
     "platform_roll_rad",
+    "heading_rad",
 ];
 const BOOL_KEYS: [&str; 3] = ["physical_single_support", "gait_single_support", "fell"];
 
-fn f64_values(info: &StepInfo) -> [f64; 6] {
+fn f64_values(info: &StepInfo) -> [f64; 7] {
     [
         info.cop_error_m,
         info.time_s,
@@ -75,6 +76,7 @@ fn f64_values(info: &StepInfo) -> [f64; 6] {
         info.swing_load_fraction,
         info.platform_pitch_rad,
         info.platform_roll_rad,
+        info.heading_rad,
     ]
 }
 

@@ -422,6 +422,16 @@ impl World {
             .collect()
     }
 
+    /// The torso's heading in the platform frame (rad): the angle of its forward (x) axis,
+    /// projected on the platform's surface, from the platform's x axis; positive turns
+    /// left (toward +y). What the inertial unit's yaw gives over a walk.
+    pub fn torso_heading_rad(&self) -> f64 {
+        let platform = self.phys.bodies[self.platform_body].rotation();
+        let torso = self.phys.bodies[self.torso_body].rotation();
+        let forward = platform.inverse() * (torso * Vector::new(1.0, 0.0, 0.0));
+        (forward.y as f64).atan2(forward.x as f64)
+    }
+
     pub fn platform_pose(&self) -> Pose64 {
         pose64(self.phys.bodies[self.platform_body].position())
     }

@@ -126,6 +126,14 @@ pub struct TaskConfig {
     /// support foot's attitude as the robot's inertial unit and leg encoders would give
     /// it, the platform's true pitch and roll plus fresh Gaussian noise at every step.
     pub tilt_noise_rad: f64,
+    /// Gain (rad of ankle roll per rad of heading, default 0: off) of the gait's heading
+    /// hold: both ankle-roll targets get −gain × the torso's heading in the platform frame
+    /// (`StepInfo::heading_rad`, what the inertial unit's yaw gives), within ±0.1 rad, on
+    /// top of the action. The same roll on both ankles turns the walk (0.02 rad: about
+    /// 0.25 rad of heading over the platform), so a controller's ankle-roll offsets
+    /// steer it off the platform's side; the hold steers it back. A departure from the
+    /// paper's gait (no heading control), the same for every controller.
+    pub heading_hold_rad_per_rad: f64,
 }
 
 impl Default for TaskConfig {
@@ -146,6 +154,7 @@ impl Default for TaskConfig {
             platform_phase: PlatformPhase::Zero,
             platform_spread_deg: 0.0,
             tilt_noise_rad: 0.0087,
+            heading_hold_rad_per_rad: 0.0,
         }
     }
 }
@@ -192,6 +201,20 @@ impl TaskConfig {
             ));
         }
         check("task.tilt_noise_rad", self.tilt_noise_rad, false)?;
+        check(
+            "task.heading_hold_rad_per_rad",
+            self.heading_hold_rad_per_rad,
+            false,
+        )?;
+        if self.heading_hold_rad_per_rad > 10.0 {
+            return Err(ConfigError::invalid(
+                "task.heading_hold_rad_per_rad",
+                format!(
+                    "{} must be at most 10 rad/rad",
+                    self.heading_hold_rad_per_rad
+                ),
+            ));
+        }
         check("task.max_episode_s", self.max_episode_s, true)?;
         check("task.end_margin_m", self.end_margin_m, false)?;
         check("task.stable_radius_m", self.stable_radius_m, false)?;
@@ -253,5 +276,26 @@ mod tests {
         }
         // Accumulated offsets stop at the limit.
         assert_eq!(ActionMode::Accumulated.next_offset(0.29, 0.1, 0.3), 0.3);
+    }
+
+    #[test]
+    fn a_negative_or_non_finite_heading_gain_is_refused_by_name() {
+        for gain in [-0.1, f64::NAN, f64::INFINITY, 11.0] {
+            let err = TaskConfig {
+                heading_hold_rad_per_rad: gain,
+                ..TaskConfig::default()
+            }
+            .validate()
+            .unwrap_err();
+            assert!(
+                err.to_string().contains("task.heading_hold_rad_per_rad"),
+                "{err}"
+            );
+        }
+        let held = TaskConfig {
+            heading_hold_rad_per_rad: 0.5,
+            ..TaskConfig::default()
+        };
+        assert!(held.validate().is_ok());
     }
 }

@@ -66,6 +66,9 @@ const STREAM_PLATFORM_PHASE: u64 = 2;
 const STREAM_PLATFORM_SPREAD: u64 = 3;
 const STREAM_TILT_NOISE: u64 = 4;
 
+/// `JOINT_NAMES` indices of the left and right ankle roll (the heading hold's joints).
+const ANKLE_ROLL: [usize; 2] = [4, 9];
+
 /// NAO walking its nominal gait on the platform, corrected by the action.
 pub struct BalanceEnv {
     sim: SimConfig,
@@ -83,6 +86,13 @@ pub struct BalanceEnv {
     action_clip_rad: f64,
     substeps: usize,
     offset: [f64; ACTION_DIM],
+    /// The heading hold's ankle roll (rad, both ankles; `task.heading_hold_rad_per_rad`),
+    /// set at each gait step's start from the mean heading over the step before: the
+    /// torso yaws back and forth within a step, which a hold set at every control step
+    /// would follow (on flat ground, gain 1: the CoP error 0.0128 -> 0.0169 m).
+    heading_hold_rad: f64,
+    /// (Σ heading, control steps, gait step index) over the current gait step.
+    heading_window: (f64, usize, usize),
     observation: [f64; STATE_DIM],
     measured_cop: [f64; 2],
     /// Σ (measured − desired CoP) over the physical single-support steps since reset (m).
@@ -185,6 +195,8 @@ impl BalanceEnv {
             action_clip_rad: task.action_clip_rad(),
             substeps: sim.substeps(),
             offset: [0.0; ACTION_DIM],
+            heading_hold_rad: 0.0,
+            heading_window: (0.0, 0, 0),
             observation: [0.0; STATE_DIM],
             measured_cop: [0.0; 2],
             cop_error_sum: [0.0; 2],
@@ -265,6 +277,8 @@ impl BalanceEnv {
         for k in 0..10 {
             q[k] += self.offset[k];
         }
+        q[ANKLE_ROLL[0]] += self.heading_hold_rad;
+        q[ANKLE_ROLL[1]] += self.heading_hold_rad;
         self.model.clamp_to_limits(&mut q);
         Ok(q)
     }
@@ -320,6 +334,16 @@ impl BalanceEnv {
             v + sigma * n
         };
         let sensed_tilt_rad = [noisy(pitch), noisy(roll)];
+        let heading_rad = self.world.torso_heading_rad();
+        let (sum, count, step) = self.heading_window;
+        if self.gait_now.step_index != step && count > 0 {
+            let mean = sum / count as f64;
+            self.heading_hold_rad = (-self.task.heading_hold_rad_per_rad * mean)
+                .clamp(-ACTION_BOUND_RAD, ACTION_BOUND_RAD);
+            self.heading_window = (0.0, 0, self.gait_now.step_index);
+        }
+        self.heading_window.0 += heading_rad;
+        self.heading_window.1 += 1;
         let physical_single_support = is_physical_single_support(
             self.gait_now.phase,
             support,
@@ -347,6 +371,7 @@ impl BalanceEnv {
             offset_rad: self.offset,
             cop_error_sum_m: self.cop_error_sum,
             sensed_tilt_rad,
+            heading_rad,
         };
     }
 
@@ -406,6 +431,8 @@ impl Env for BalanceEnv {
             &mut rng_for(seed, &[STREAM_PLATFORM_SPREAD]),
         );
         self.offset = [0.0; ACTION_DIM];
+        self.heading_hold_rad = 0.0;
+        self.heading_window = (0.0, 0, 0);
         self.cop_error_sum = [0.0; 2];
         self.gait_now = self
             .gait
@@ -746,5 +773,83 @@ mod tests {
         env.step(&a).unwrap();
         assert_eq!((env.offset[3], env.offset[8]), (0.25, -0.3));
         assert_eq!(env.step(&a).unwrap().info.offset_rad[3], 0.25);
+    }
+
+    #[test]
+    fn the_heading_hold_rolls_both_ankles_against_the_last_gait_steps_mean_heading() {
+        let gain = 0.5;
+        let mut env = BalanceEnv::new(
+            &SimConfig::default(),
+            &GaitConfig::default(),
+            &TaskConfig {
+                heading_hold_rad_per_rad: gain,
+                ..TaskConfig::default()
+            },
+            PlatformSpec::FLAT,
+        )
+        .unwrap();
+        env.reset(2);
+        // A common roll on both ankles turns the walk, so the hold has something to hold.
+        let mut action = [0.0; ACTION_DIM];
+        action[ANKLE_ROLL[0]] = 0.04;
+        action[ANKLE_ROLL[1]] = 0.04;
+        let (mut sum, mut count) = (env.info().heading_rad, 1usize);
+        let mut step = env.gait_now.step_index;
+        let mut expected = 0.0;
+        let mut holds_seen = 0;
+        for _ in 0..600 {
+            let info = env.step(&action).unwrap().info;
+            if env.gait_now.step_index != step {
+                expected = (-gain * sum / count as f64).clamp(-ACTION_BOUND_RAD, ACTION_BOUND_RAD);
+                (sum, count, step) = (0.0, 0, env.gait_now.step_index);
+                holds_seen += (expected != 0.0) as usize;
+            }
+            sum += info.heading_rad;
+            count += 1;
+            assert_eq!(env.heading_hold_rad, expected);
+            // Applied on top of the gait and the action, the same on both ankles.
+            let q = env.targets_at(env.world.time_s()).unwrap();
+            let g = env.gait.sample(env.world.time_s()).unwrap().q;
+            for k in ANKLE_ROLL {
+                assert!((q[k] - g[k] - 0.04 - expected).abs() < 1e-12);
+            }
+        }
+        assert!(holds_seen > 10, "{holds_seen}");
+    }
+
+    #[test]
+    fn the_heading_hold_keeps_a_turning_walk_on_the_platform() {
+        // Both ankles rolled by 0.05 rad turn the nominal walk off the platform's side
+        // (probe: heading 1.2 rad, off at 0.97 m); held at 0.5 rad/rad it walks to the end.
+        let walk = |gain: f64| {
+            let mut env = BalanceEnv::new(
+                &SimConfig::default(),
+                &GaitConfig::default(),
+                &TaskConfig {
+                    heading_hold_rad_per_rad: gain,
+                    ..TaskConfig::default()
+                },
+                PlatformSpec::FLAT,
+            )
+            .unwrap();
+            env.reset(1);
+            let mut action = [0.0; ACTION_DIM];
+            action[ANKLE_ROLL[0]] = 0.05;
+            action[ANKLE_ROLL[1]] = 0.05;
+            let mut max_heading: f64 = 0.0;
+            loop {
+                let s = env.step(&action).unwrap();
+                max_heading = max_heading.max(s.info.heading_rad.abs());
+                if s.done() {
+                    return (env.end(), max_heading);
+                }
+            }
+        };
+        let (free_end, free_heading) = walk(0.0);
+        let (held_end, held_heading) = walk(0.5);
+        assert_eq!(free_end, Some(EpisodeEnd::Fall));
+        assert!(free_heading > 0.8, "{free_heading}");
+        assert_eq!(held_end, Some(EpisodeEnd::EndOfPlatform));
+        assert!(held_heading < 0.3, "{held_heading}");
     }
 }

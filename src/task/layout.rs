@@ -68,6 +68,10 @@ pub struct StepInfo {
     /// Gaussian noise of `task.tilt_noise_rad` (`task::env`).
     #[serde(default)]
     pub sensed_tilt_rad: [f64; 2],
+    /// The torso's heading in the platform frame (rad, positive to the left): 0 walking
+    /// straight along the platform.
+    #[serde(default)]
+    pub heading_rad: f64,
 }
 
 /// Which half of the two-step gait cycle `gait_cycle_phase` lies in: false in a
@@ -97,6 +101,7 @@ impl StepInfo {
             offset_rad: [0.0; ACTION_DIM],
             cop_error_sum_m: [0.0; 2],
             sensed_tilt_rad: [0.0; 2],
+            heading_rad: 0.0,
         }
     }
 }

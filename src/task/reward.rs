@@ -61,6 +61,7 @@ mod tests {
             offset_rad: [0.0; 10],
             cop_error_sum_m: [0.0; 2],
             sensed_tilt_rad: [0.0; 2],
+            heading_rad: 0.0,
         }
     }
 
