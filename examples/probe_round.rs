@@ -20,6 +20,7 @@ struct Trace {
     bound: f64,
     max_yaw: f64,
     last_y: f64,
+    offset_sum: [f64; 10],
 }
 
 impl StepObserver<BalanceEnv> for Trace {
@@ -37,6 +38,9 @@ impl StepObserver<BalanceEnv> for Trace {
         self.last_y = torso.translation[1];
         self.max_pitch_offset = self.max_pitch_offset.max(pitch);
         self.steps += 1;
+        for (sum, v) in self.offset_sum.iter_mut().zip(o) {
+            *sum += v;
+        }
         if pitch >= self.bound - 1e-9 {
             self.saturated_steps += 1;
         }
@@ -238,6 +242,7 @@ fn main() -> anyhow::Result<()> {
             bound,
             max_yaw: 0.0,
             last_y: 0.0,
+            offset_sum: [0.0; 10],
         };
         let stats = run_episode(&mut env, c.as_mut(), seed, 2500, &mut t)?;
         println!(
@@ -252,6 +257,14 @@ fn main() -> anyhow::Result<()> {
             t.max_yaw,
             t.last_y
         );
+        if std::env::var("PROBE_MEAN_OFFSETS").is_ok() {
+            let mean: Vec<String> = t
+                .offset_sum
+                .iter()
+                .map(|s| format!("{:+.3}", s / t.steps.max(1) as f64))
+                .collect();
+            println!("  mean offsets {}", mean.join(" "));
+        }
         if n == 0 {
             if let Some(path) = &trace {
                 let mut f = std::fs::File::create(path)?;

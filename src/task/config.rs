@@ -126,13 +126,15 @@ pub struct TaskConfig {
     /// support foot's attitude as the robot's inertial unit and leg encoders would give
     /// it, the platform's true pitch and roll plus fresh Gaussian noise at every step.
     pub tilt_noise_rad: f64,
-    /// Gain (rad of ankle roll per rad of heading, default 0: off) of the gait's heading
-    /// hold: both ankle-roll targets get −gain × the torso's heading in the platform frame
-    /// (`StepInfo::heading_rad`, what the inertial unit's yaw gives), within ±0.1 rad, on
-    /// top of the action. The same roll on both ankles turns the walk (0.02 rad: about
-    /// 0.25 rad of heading over the platform), so a controller's ankle-roll offsets
-    /// steer it off the platform's side; the hold steers it back. A departure from the
-    /// paper's gait (no heading control), the same for every controller.
+    /// Gain (rad of ankle pitch per rad of heading, default 0: off) of the gait's heading
+    /// hold: −gain × the torso's mean heading in the platform frame over the last gait step
+    /// (`StepInfo::heading_rad`, what the inertial unit's yaw gives), within ±0.1 rad, is
+    /// added to the left ankle's pitch target and taken from the right's for the next step,
+    /// on top of the action. Ankles pitched apart turn the walk the same way on every slope
+    /// (0.02 rad: off the platform's side within 25 s, flat or 6°); a common ankle roll,
+    /// which a controller's offsets hold, turns it too, with a sign that flips uphill with
+    /// the ankles leaning forward, so it cannot steer. A departure from the paper's gait
+    /// (no heading control), the same for every controller.
     pub heading_hold_rad_per_rad: f64,
 }
 

@@ -66,7 +66,9 @@ const STREAM_PLATFORM_PHASE: u64 = 2;
 const STREAM_PLATFORM_SPREAD: u64 = 3;
 const STREAM_TILT_NOISE: u64 = 4;
 
-/// `JOINT_NAMES` indices of the left and right ankle roll (the heading hold's joints).
+/// `JOINT_NAMES` indices of the left and right ankle pitch (the heading hold's joints).
+const ANKLE_PITCH: [usize; 2] = [3, 8];
+#[cfg(test)]
 const ANKLE_ROLL: [usize; 2] = [4, 9];
 
 /// NAO walking its nominal gait on the platform, corrected by the action.
@@ -86,7 +88,8 @@ pub struct BalanceEnv {
     action_clip_rad: f64,
     substeps: usize,
     offset: [f64; ACTION_DIM],
-    /// The heading hold's ankle roll (rad, both ankles; `task.heading_hold_rad_per_rad`),
+    /// The heading hold's ankle pitch (rad, + on the left ankle, − on the right;
+    /// `task.heading_hold_rad_per_rad`),
     /// set at each gait step's start from the mean heading over the step before: the
     /// torso yaws back and forth within a step, which a hold set at every control step
     /// would follow (on flat ground, gain 1: the CoP error 0.0128 -> 0.0169 m).
@@ -277,8 +280,8 @@ impl BalanceEnv {
         for k in 0..10 {
             q[k] += self.offset[k];
         }
-        q[ANKLE_ROLL[0]] += self.heading_hold_rad;
-        q[ANKLE_ROLL[1]] += self.heading_hold_rad;
+        q[ANKLE_PITCH[0]] += self.heading_hold_rad;
+        q[ANKLE_PITCH[1]] -= self.heading_hold_rad;
         self.model.clamp_to_limits(&mut q);
         Ok(q)
     }
@@ -776,7 +779,7 @@ mod tests {
     }
 
     #[test]
-    fn the_heading_hold_rolls_both_ankles_against_the_last_gait_steps_mean_heading() {
+    fn the_heading_hold_pitches_the_ankles_apart_against_the_last_gait_steps_mean_heading() {
         let gain = 0.5;
         let mut env = BalanceEnv::new(
             &SimConfig::default(),
@@ -793,6 +796,8 @@ mod tests {
         let mut action = [0.0; ACTION_DIM];
         action[ANKLE_ROLL[0]] = 0.04;
         action[ANKLE_ROLL[1]] = 0.04;
+        action[ANKLE_PITCH[0]] = -0.03;
+        action[ANKLE_PITCH[1]] = -0.03;
         let (mut sum, mut count) = (env.info().heading_rad, 1usize);
         let mut step = env.gait_now.step_index;
         let mut expected = 0.0;
@@ -807,11 +812,15 @@ mod tests {
             sum += info.heading_rad;
             count += 1;
             assert_eq!(env.heading_hold_rad, expected);
-            // Applied on top of the gait and the action, the same on both ankles.
+            // On top of the gait and the action, + on the left ankle, − on the right; the
+            // rolls carry the action alone.
             let q = env.targets_at(env.world.time_s()).unwrap();
             let g = env.gait.sample(env.world.time_s()).unwrap().q;
+            let [left, right] = ANKLE_PITCH;
+            assert!((q[left] - g[left] + 0.03 - expected).abs() < 1e-12);
+            assert!((q[right] - g[right] + 0.03 + expected).abs() < 1e-12);
             for k in ANKLE_ROLL {
-                assert!((q[k] - g[k] - 0.04 - expected).abs() < 1e-12);
+                assert!((q[k] - g[k] - 0.04).abs() < 1e-12);
             }
         }
         assert!(holds_seen > 10, "{holds_seen}");
@@ -820,7 +829,7 @@ mod tests {
     #[test]
     fn the_heading_hold_keeps_a_turning_walk_on_the_platform() {
         // Both ankles rolled by 0.05 rad turn the nominal walk off the platform's side
-        // (probe: heading 1.2 rad, off at 0.97 m); held at 0.5 rad/rad it walks to the end.
+        // (probe: heading 1.2 rad, off at 0.97 m); held at 0.2 rad/rad it walks to the end.
         let walk = |gain: f64| {
             let mut env = BalanceEnv::new(
                 &SimConfig::default(),
@@ -846,7 +855,7 @@ mod tests {
             }
         };
         let (free_end, free_heading) = walk(0.0);
-        let (held_end, held_heading) = walk(0.5);
+        let (held_end, held_heading) = walk(0.2);
         assert_eq!(free_end, Some(EpisodeEnd::Fall));
         assert!(free_heading > 0.8, "{free_heading}");
         assert_eq!(held_end, Some(EpisodeEnd::EndOfPlatform));
