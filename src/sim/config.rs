@@ -217,6 +217,31 @@ pub struct GaitConfig {
     pub hip_forward_m: f64,
     /// Standing still before the first step (s, default 0.4).
     pub start_delay_s: f64,
+    /// Slope following (rad/rad, default 0: off, the paper's gait). **A departure from the
+    /// paper**, whose nominal gait is the flat-ground walk that the learner adapts: with a
+    /// gain k > 0 the gait reads the sensed platform pitch p (the inertial unit) and turns
+    /// the upper body by θ = k·p (clamped to the steepest angle, up to ±35°, at which the legs reach the whole
+    /// cycle) from
+    /// the platform's normal toward gravity's vertical: the torso pitches by θ relative to
+    /// the platform and the hips move `hip_height_m`·sin θ along it (uphill when climbing)
+    /// and down to `hip_height_m`·cos θ, while the feet still step along the platform with
+    /// the soles flat on it. At k = 1 the torso is upright and the hips sit straight above
+    /// the support foot along gravity. Why: the paper's gait keeps the torso parallel to the
+    /// platform and the hips over the feet along its normal, so on a steep slope the centre
+    /// of mass projects far behind (uphill) or ahead (downhill) of the support foot, and
+    /// leaning by the ±0.1 rad ankle offsets cannot bring it back: nothing walked 17° or
+    /// steeper, where the paper reports 28° up and 33° down (issue #31). Accepted: [0, 1.5].
+    pub slope_follow_per_rad: f64,
+    /// With slope following: how far the hips move along the platform, as a fraction of
+    /// `hip_height_m`·sin θ (default 1: straight above the flat gait's point along
+    /// gravity; 0: the torso turns alone). Accepted: [0, 2].
+    pub slope_shift_fraction: f64,
+    /// With slope following: how much the hips come down, λ: their height above their
+    /// ground point along gravity is `hip_height_m`·(1 − λ(1 − cos θ)) (default 1:
+    /// `hip_height_m`·cos θ, which keeps the trailing leg in reach on steep uphill slopes;
+    /// 0: full height, which keeps the knees straighter and the ankles within their
+    /// dorsiflexion limit). Accepted: [0, 1].
+    pub slope_lower_fraction: f64,
 }
 
 impl Default for GaitConfig {
@@ -230,6 +255,9 @@ impl Default for GaitConfig {
             hip_height_m: 0.215,
             hip_forward_m: 0.015,
             start_delay_s: 0.4,
+            slope_follow_per_rad: 0.0,
+            slope_shift_fraction: 1.0,
+            slope_lower_fraction: 1.0,
         }
     }
 }
@@ -251,6 +279,30 @@ impl GaitConfig {
             return Err(ConfigError::invalid("gait.hip_forward_m", "must be finite"));
         }
         non_negative("gait.start_delay_s", self.start_delay_s)?;
+        if !(self.slope_follow_per_rad.is_finite()
+            && (0.0..=1.5).contains(&self.slope_follow_per_rad))
+        {
+            return Err(ConfigError::invalid(
+                "gait.slope_follow_per_rad",
+                format!("{} must be in [0, 1.5] rad/rad", self.slope_follow_per_rad),
+            ));
+        }
+        if !(self.slope_shift_fraction.is_finite()
+            && (0.0..=2.0).contains(&self.slope_shift_fraction))
+        {
+            return Err(ConfigError::invalid(
+                "gait.slope_shift_fraction",
+                format!("{} must be in [0, 2]", self.slope_shift_fraction),
+            ));
+        }
+        if !(self.slope_lower_fraction.is_finite()
+            && (0.0..=1.0).contains(&self.slope_lower_fraction))
+        {
+            return Err(ConfigError::invalid(
+                "gait.slope_lower_fraction",
+                format!("{} must be in [0, 1]", self.slope_lower_fraction),
+            ));
+        }
         if self.step_length_m > 0.1 || self.hip_height_m > 0.245 || self.sway_m > 0.08 {
             return Err(ConfigError::invalid(
                 "gait",

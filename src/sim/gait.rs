@@ -20,8 +20,13 @@
 
 use crate::sim::config::GaitConfig;
 use crate::sim::joints::{Foot, SupportPhase};
-use crate::sim::kinematics::{leg_ik, HIP_Y_M};
+use crate::sim::kinematics::{leg_ik, leg_ik_with_normal, HIP_Y_M};
 use crate::sim::SimError;
+
+/// The largest angle the upper body turns by to follow a slope (rad, 35°): the ankles'
+/// dorsiflexion limit (-1.19 rad) is near at 30° uphill with the knees bent as in the
+/// flat gait.
+pub const SLOPE_FOLLOW_MAX_RAD: f64 = 35.0 * std::f64::consts::PI / 180.0;
 
 /// The gait's output at one instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -40,6 +45,9 @@ pub struct GaitSample {
 #[derive(Debug, Clone)]
 pub struct NominalGait {
     cfg: GaitConfig,
+    /// The follow angle's range (rad, [downhill, uphill]): the steepest whole degrees up to
+    /// ±[`SLOPE_FOLLOW_MAX_RAD`] at which the whole cycle is in the legs' reach.
+    follow_range_rad: [f64; 2],
 }
 
 fn smooth(u: f64) -> f64 {
@@ -49,7 +57,10 @@ fn smooth(u: f64) -> f64 {
 impl NominalGait {
     /// Checks that the whole cycle is reachable by the legs.
     pub fn new(cfg: &GaitConfig) -> Result<NominalGait, SimError> {
-        let gait = NominalGait { cfg: cfg.clone() };
+        let mut gait = NominalGait {
+            cfg: cfg.clone(),
+            follow_range_rad: [0.0; 2],
+        };
         let t0 = cfg.start_delay_s;
         let n = 40;
         for i in 0..=(3 * n) {
@@ -57,6 +68,24 @@ impl NominalGait {
             gait.sample(t)?;
         }
         gait.sample(0.0)?;
+        if cfg.slope_follow_per_rad > 0.0 {
+            let max_deg = SLOPE_FOLLOW_MAX_RAD.to_degrees().round() as usize;
+            for (side, sign) in [(0, -1.0), (1, 1.0)] {
+                for deg in 1..=max_deg {
+                    let theta = sign * (deg as f64).to_radians();
+                    gait.follow_range_rad[side] = theta;
+                    let reachable = (0..=(3 * n)).all(|i| {
+                        let t = t0 + cfg.step_period_s * i as f64 / n as f64;
+                        gait.sample_on_slope(t, theta / cfg.slope_follow_per_rad)
+                            .is_ok()
+                    });
+                    if !reachable {
+                        gait.follow_range_rad[side] = sign * ((deg - 1) as f64).to_radians();
+                        break;
+                    }
+                }
+            }
+        }
         Ok(gait)
     }
 
@@ -135,9 +164,94 @@ impl NominalGait {
         cycles - cycles.floor()
     }
 
-    /// Joint targets and phase at time `t_s` since the episode start.
+    /// Joint targets and phase at time `t_s` since the episode start (the paper's gait:
+    /// the torso parallel to the platform).
     pub fn sample(&self, t_s: f64) -> Result<GaitSample, SimError> {
-        let (hip, left, right, phase, support, step_index) = self.positions(t_s);
+        self.sample_on_slope(t_s, 0.0)
+    }
+
+    /// The angle the upper body turns by on a platform pitched `pitch_rad`
+    /// (`gait.slope_follow_per_rad` × the pitch, clamped to the steepest angles, up to
+    /// ±[`SLOPE_FOLLOW_MAX_RAD`], at which the legs reach the whole cycle).
+    pub fn follow_range_rad(&self) -> [f64; 2] {
+        self.follow_range_rad
+    }
+
+    /// The angle the upper body turns by on a platform pitched `pitch_rad`
+    /// (`gait.slope_follow_per_rad` × the pitch, clamped to [`NominalGait::follow_range_rad`]).
+    pub fn follow_angle_rad(&self, pitch_rad: f64) -> f64 {
+        let k = self.cfg.slope_follow_per_rad;
+        if k == 0.0 || pitch_rad == 0.0 {
+            return 0.0;
+        }
+        let [lo, hi] = self.follow_range_rad;
+        (k * pitch_rad).clamp(lo, hi)
+    }
+
+    /// Hip centre (platform frame) and the torso's pitch from the platform's normal (rad,
+    /// positive forward) at `t_s` on a platform pitched `pitch_rad`: the upper body turned
+    /// by [`NominalGait::follow_angle_rad`] about the hips' ground point, so that at gain 1
+    /// the torso is upright and the hips are `hip_height_m`·cos θ straight above (along
+    /// gravity) the point the flat gait puts them over (`gait.slope_shift_fraction` scales
+    /// the move along the platform).
+    pub fn hip_on_slope(&self, t_s: f64, pitch_rad: f64) -> ([f64; 3], f64) {
+        let (hip, ..) = self.positions(t_s);
+        let theta = self.follow_angle_rad(pitch_rad);
+        if theta == 0.0 {
+            return (hip, 0.0);
+        }
+        let (s, c) = theta.sin_cos();
+        // Along gravity the hips sit `hip_height_m`·(1 − λ(1 − cos θ)) above their ground
+        // point (λ = `gait.slope_lower_fraction`): on a slope the trailing foot is lower
+        // (uphill) than on flat ground, and with the full height it leaves the legs' reach
+        // from about 20° uphill on (the longest leg over the cycle at 28° is then 0.218 m,
+        // at most 0.203 m; with cos θ, 0.196 m), but the lower the hips, the more the knees
+        // bend and the further the ankles must dorsiflex (their limit is -1.19 rad).
+        let height = hip[2] * (1.0 - self.cfg.slope_lower_fraction * (1.0 - c));
+        let shift = self.cfg.slope_shift_fraction * height * s;
+        ([hip[0] + shift, hip[1], height * c], theta)
+    }
+
+    /// Joint targets and phase at time `t_s` on a platform pitched `pitch_rad` (positive
+    /// uphill; the sensed pitch). With `gait.slope_follow_per_rad` = 0 (the default) it is
+    /// [`NominalGait::sample`] whatever the pitch. Otherwise the feet step as on flat
+    /// ground, along the platform, soles flat on it, while the torso turns by the follow
+    /// angle θ from the platform's normal toward gravity's vertical and the hips move
+    /// along the platform by `hip_height_m`·cos θ·sin θ (and down to `hip_height_m`·cos² θ): the
+    /// legs see the soles rotated by −θ in the torso frame, and the ankles keep the soles
+    /// on the platform.
+    pub fn sample_on_slope(&self, t_s: f64, pitch_rad: f64) -> Result<GaitSample, SimError> {
+        let (_, left, right, phase, support, step_index) = self.positions(t_s);
+        let (hip, theta) = self.hip_on_slope(t_s, pitch_rad);
+        if theta != 0.0 {
+            // Platform frame -> torso frame: Ry(-θ). The platform's normal in the torso
+            // frame: Ry(-θ) e_z.
+            let (s, c) = theta.sin_cos();
+            let normal = [-s, 0.0, c];
+            let leg = |sole: [f64; 3], side: f64| {
+                let d = [sole[0] - hip[0], sole[1] - hip[1], sole[2] - hip[2]];
+                leg_ik_with_normal(
+                    [
+                        c * d[0] - s * d[2],
+                        d[1] - side * HIP_Y_M,
+                        s * d[0] + c * d[2],
+                    ],
+                    normal,
+                )
+                .map_err(|e| SimError::Gait(e.to_string()))
+            };
+            let ql = leg(left, 1.0)?;
+            let qr = leg(right, -1.0)?;
+            let mut q = [0.0; 10];
+            q[..5].copy_from_slice(&ql);
+            q[5..].copy_from_slice(&qr);
+            return Ok(GaitSample {
+                q,
+                phase,
+                support,
+                step_index,
+            });
+        }
         let leg = |sole: [f64; 3], side: f64| {
             leg_ik([
                 sole[0] - hip[0],

@@ -54,6 +54,59 @@ pub fn leg_ik(sole: [f64; 3]) -> Result<LegAngles, Unreachable> {
     Ok([hip_roll, hip_pitch, knee, ankle_pitch, ankle_roll])
 }
 
+/// Joint angles that put the sole point at `sole` (relative to the hip joint, torso
+/// frame) with the sole's normal along `normal` (a unit vector in the torso frame; (0, 0,
+/// 1) is [`leg_ik`]'s sole parallel to the torso).
+///
+/// The ankle sits `SOLE_HEIGHT_M` from the sole point along the normal; hip roll, hip
+/// pitch and knee reach it as in [`leg_ik`]. The foot's rotation is Rx(hip roll) ·
+/// Ry(total pitch) · Rx(ankle roll): with the hip roll fixed by the ankle's position, the
+/// ankle pitch and roll turn the foot's z axis onto `normal` exactly (five joints cannot
+/// also hold the foot's yaw: it turns by about total pitch × sin(hip roll)).
+pub fn leg_ik_with_normal(sole: [f64; 3], normal: [f64; 3]) -> Result<LegAngles, Unreachable> {
+    let h = SOLE_HEIGHT_M;
+    let ankle = [
+        sole[0] + h * normal[0],
+        sole[1] + h * normal[1],
+        sole[2] + h * normal[2],
+    ];
+    let [hip_roll, hip_pitch, knee] = reach_ankle(ankle)?;
+    // The normal in the leg plane's frame (after hip roll): Rx(-hip roll) · normal, which
+    // Ry(total pitch) · Rx(ankle roll) must turn e_z onto: (cos r sin p, -sin r, cos r cos p).
+    let (s, c) = hip_roll.sin_cos();
+    let n = [
+        normal[0],
+        c * normal[1] + s * normal[2],
+        -s * normal[1] + c * normal[2],
+    ];
+    let ankle_roll = (-n[1]).clamp(-1.0, 1.0).asin();
+    let total_pitch = n[0].atan2(n[2]);
+    let ankle_pitch = total_pitch - (hip_pitch + knee);
+    Ok([hip_roll, hip_pitch, knee, ankle_pitch, ankle_roll])
+}
+
+/// Hip roll, hip pitch and knee that put the ankle at `ankle` (relative to the hip joint,
+/// torso frame).
+fn reach_ankle(ankle: [f64; 3]) -> Result<[f64; 3], Unreachable> {
+    let hip_roll = ankle[1].atan2(-ankle[2]);
+    let down = (ankle[1] * ankle[1] + ankle[2] * ankle[2]).sqrt();
+    let reach = (ankle[0] * ankle[0] + down * down).sqrt();
+    let max_m = THIGH_M + TIBIA_M;
+    if reach > max_m || reach < (THIGH_M - TIBIA_M).abs() {
+        return Err(Unreachable {
+            distance_m: reach,
+            max_m,
+        });
+    }
+    let (a, b) = (THIGH_M, TIBIA_M);
+    let cos_inner = ((a * a + b * b - reach * reach) / (2.0 * a * b)).clamp(-1.0, 1.0);
+    let knee = std::f64::consts::PI - cos_inner.acos();
+    let cos_hip = ((a * a + reach * reach - b * b) / (2.0 * a * reach)).clamp(-1.0, 1.0);
+    let beta = cos_hip.acos();
+    let alpha = ankle[0].atan2(down);
+    Ok([hip_roll, -(alpha + beta), knee])
+}
+
 /// Sole point relative to the hip joint (torso frame) for the given angles, and the sole's
 /// rotation as (roll, pitch) residuals: the forward kinematics `leg_ik` inverts.
 pub fn leg_fk(q: &LegAngles) -> ([f64; 3], [f64; 2]) {
@@ -128,6 +181,53 @@ mod tests {
         assert!(q.iter().all(|a| a.abs() < 1e-6), "{q:?}");
         let q = leg_ik([0.0, 0.0, -0.2]).unwrap();
         assert!(q[2] > 0.3 && q[1] < 0.0 && q[3] < 0.0, "{q:?}");
+    }
+
+    /// The foot's z axis (torso frame) for the given angles: Rx(roll) Ry(pitch) Rx(ankle roll) e_z.
+    fn foot_normal(q: &LegAngles) -> [f64; 3] {
+        let [roll, pitch, knee, ankle_pitch, ankle_roll] = *q;
+        let r = mat_mul(
+            &mat_mul(&rot_x(roll), &rot_y(pitch + knee + ankle_pitch)),
+            &rot_x(ankle_roll),
+        );
+        [r[0][2], r[1][2], r[2][2]]
+    }
+
+    #[test]
+    fn ik_with_a_normal_puts_the_sole_there_and_turns_the_foot_onto_the_normal() {
+        // Along e_z it is leg_ik.
+        for target in [
+            [0.0, 0.0, -0.225],
+            [0.03, -0.04, -0.21],
+            [-0.04, 0.05, -0.2],
+        ] {
+            let a = leg_ik(target).unwrap();
+            let b = leg_ik_with_normal(target, [0.0, 0.0, 1.0]).unwrap();
+            for k in 0..5 {
+                assert!((a[k] - b[k]).abs() < 1e-12, "{a:?} {b:?}");
+            }
+        }
+        for (target, pitch, roll) in [
+            ([0.0, 0.0, -0.2], 0.49, 0.0),
+            ([0.03, -0.04, -0.19], -0.58, 0.0),
+            ([-0.02, 0.05, -0.2], 0.3, 0.1),
+        ] {
+            // The normal tilted by pitch about y, then roll about x.
+            let n0 = [f64::sin(pitch), 0.0, f64::cos(pitch)];
+            let n = [n0[0], -f64::sin(roll) * n0[2], f64::cos(roll) * n0[2]];
+            let q = leg_ik_with_normal(target, n).unwrap();
+            let got = foot_normal(&q);
+            for k in 0..3 {
+                assert!((got[k] - n[k]).abs() < 1e-12, "{n:?} -> {got:?}");
+            }
+            let (sole, _) = leg_fk(&q);
+            for k in 0..3 {
+                assert!(
+                    (sole[k] - target[k]).abs() < 1e-12,
+                    "{target:?} -> {sole:?}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -107,6 +107,32 @@ impl World {
         q: &[f64; 10],
         platform_t0_s: f64,
     ) -> Result<World, SimError> {
+        Self::build(model, sim, spec, start_x_m, q, platform_t0_s, false)
+    }
+
+    /// As [`World::new_at_platform_time`], but the robot is placed with its left sole (not
+    /// its torso) aligned to the platform: for a pose `q` whose soles are not parallel to
+    /// the torso (the slope-following gait, `gait.slope_follow_per_rad`).
+    pub fn new_on_soles(
+        model: &RobotModel,
+        sim: &SimConfig,
+        spec: PlatformSpec,
+        start_x_m: f64,
+        q: &[f64; 10],
+        platform_t0_s: f64,
+    ) -> Result<World, SimError> {
+        Self::build(model, sim, spec, start_x_m, q, platform_t0_s, true)
+    }
+
+    fn build(
+        model: &RobotModel,
+        sim: &SimConfig,
+        spec: PlatformSpec,
+        start_x_m: f64,
+        q: &[f64; 10],
+        platform_t0_s: f64,
+        on_soles: bool,
+    ) -> Result<World, SimError> {
         let mut phys = PhysicsWorld::new();
         phys.gravity = Vector::new(0.0, 0.0, -9.81);
         let params = &mut phys.integration_parameters;
@@ -196,14 +222,15 @@ impl World {
             targets: *q,
             total_mass_kg: model.total_mass_kg,
         };
-        world.place_robot(q, start_x_m, sim.armature);
+        world.place_robot(q, start_x_m, sim.armature, on_soles);
         world.apply_servo_targets();
         Ok(world)
     }
 
     /// Sets the joint coordinates to `q`, then moves the whole robot so that both soles
-    /// rest on the platform (sole midpoint at `start_x_m` from the rear edge).
-    fn place_robot(&mut self, q: &[f64; 10], start_x_m: f64, armature: f64) {
+    /// rest on the platform (sole midpoint at `start_x_m` from the rear edge). `on_soles`:
+    /// the left sole is turned parallel to the platform (else the torso is).
+    fn place_robot(&mut self, q: &[f64; 10], start_x_m: f64, armature: f64, on_soles: bool) {
         let bodies = &mut self.phys.bodies;
         let mb = self
             .phys
@@ -225,6 +252,11 @@ impl World {
         let mid = 0.5 * (sole_point(self.foot_bodies[0]) + sole_point(self.foot_bodies[1]));
         let torso = *bodies[self.torso_body].position();
         let rotation = platform_rotation(&self.spec, self.platform_t0_s);
+        let turn = if on_soles {
+            rotation * bodies[self.foot_bodies[0]].rotation().inverse()
+        } else {
+            rotation
+        };
         let local = Vector::new(
             (start_x_m - self.platform_length_m / 2.0) as f32,
             0.0,
@@ -232,8 +264,8 @@ impl World {
         );
         let surface_point = rotation * local;
         let new_torso = Pose::from_parts(
-            surface_point + rotation * (torso.translation - mid),
-            rotation * torso.rotation,
+            surface_point + turn * (torso.translation - mid),
+            turn * torso.rotation,
         );
         bodies[self.torso_body].set_position(new_torso, true);
         mb.forward_kinematics(bodies, true);

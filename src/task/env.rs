@@ -66,6 +66,10 @@ const STREAM_PLATFORM_PHASE: u64 = 2;
 const STREAM_PLATFORM_SPREAD: u64 = 3;
 const STREAM_TILT_NOISE: u64 = 4;
 
+/// Time constant of the filter on the sensed pitch that the slope-following gait follows
+/// (s; `gait.slope_follow_per_rad`).
+const FOLLOW_FILTER_S: f64 = 0.5;
+
 /// `JOINT_NAMES` indices of the left and right ankle roll (the heading hold's joints).
 const ANKLE_ROLL: [usize; 2] = [4, 9];
 
@@ -99,6 +103,10 @@ pub struct BalanceEnv {
     cop_error_sum: [f64; 2],
     fsr: [[f64; 4]; 2],
     gait_now: GaitSample,
+    /// The platform pitch the gait follows (`gait.slope_follow_per_rad`; unused when 0): the
+    /// sensed pitch (`StepInfo::sensed_tilt_rad`) filtered over `FOLLOW_FILTER_S`, from the
+    /// platform's pitch at reset (the robot stands on the slope in the slope's pose).
+    follow_pitch_rad: f64,
     start_position_m: f64,
     info: StepInfo,
     fall: Option<FallReason>,
@@ -202,6 +210,7 @@ impl BalanceEnv {
             cop_error_sum: [0.0; 2],
             fsr: [[0.0; 4]; 2],
             gait_now: first,
+            follow_pitch_rad: 0.0,
             start_position_m: 0.0,
             info: StepInfo::standing(Foot::Left),
             fall: None,
@@ -271,7 +280,7 @@ impl BalanceEnv {
     fn targets_at(&self, t_s: f64) -> Result<[f64; 10], EnvError> {
         let g = self
             .gait
-            .sample(t_s)
+            .sample_on_slope(t_s, self.follow_pitch_rad)
             .map_err(|e| EnvError::Simulation(e.to_string()))?;
         let mut q = g.q;
         for k in 0..10 {
@@ -297,7 +306,7 @@ impl BalanceEnv {
         let t = self.world.time_s();
         self.gait_now = self
             .gait
-            .sample(t)
+            .sample_on_slope(t, self.follow_pitch_rad)
             .map_err(|e| EnvError::Simulation(e.to_string()))?;
         self.sense();
         Ok(())
@@ -334,6 +343,10 @@ impl BalanceEnv {
             v + sigma * n
         };
         let sensed_tilt_rad = [noisy(pitch), noisy(roll)];
+        // The gait follows the sensed pitch through a first-order filter: the raw reading's
+        // noise (0.5°) shakes the whole upper body at every control step.
+        let a = (self.sim.control_dt_s() / FOLLOW_FILTER_S).min(1.0);
+        self.follow_pitch_rad += a * (sensed_tilt_rad[0] - self.follow_pitch_rad);
         let heading_rad = self.world.torso_heading_rad();
         let (sum, count, step) = self.heading_window;
         if self.gait_now.step_index != step && count > 0 {
@@ -431,14 +444,27 @@ impl Env for BalanceEnv {
             &mut rng_for(seed, &[STREAM_PLATFORM_SPREAD]),
         );
         self.offset = [0.0; ACTION_DIM];
+        let follows = self.gait.config().slope_follow_per_rad > 0.0;
+        self.follow_pitch_rad = if follows {
+            self.episode_platform
+                .pitch
+                .angle_rad(self.platform_t0_s(seed))
+        } else {
+            0.0
+        };
         self.heading_hold_rad = 0.0;
         self.heading_window = (0.0, 0, 0);
         self.cop_error_sum = [0.0; 2];
         self.gait_now = self
             .gait
-            .sample(0.0)
+            .sample_on_slope(0.0, self.follow_pitch_rad)
             .expect("checked when the gait was built");
-        self.world = World::new_at_platform_time(
+        let build = if follows {
+            World::new_on_soles
+        } else {
+            World::new_at_platform_time
+        };
+        self.world = build(
             &self.model,
             &self.sim,
             self.episode_platform,
