@@ -237,10 +237,13 @@ pub struct GaitConfig {
     /// gravity; 0: the torso turns alone). Accepted: [0, 2].
     pub slope_shift_fraction: f64,
     /// With slope following: how much the hips come down, λ: their height above their
-    /// ground point along gravity is `hip_height_m`·(1 − λ(1 − cos θ)) (default 1:
-    /// `hip_height_m`·cos θ, which keeps the trailing leg in reach on steep uphill slopes;
-    /// 0: full height, which keeps the knees straighter and the ankles within their
-    /// dorsiflexion limit). Accepted: [0, 1].
+    /// ground point along gravity is `hip_height_m`·(1 − λ(1 − cos θ)) (default 0: full
+    /// height, which keeps the knees as bent as on flat ground and the ankles within their
+    /// dorsiflexion limit, -1.19 rad; 1: `hip_height_m`·cos θ, which keeps the trailing leg
+    /// in reach up to 35° uphill, but at 28° uphill bends the knees so far that the ankles
+    /// hit their limit and the robot slides off backwards, and at 33° downhill drops the
+    /// torso below `sim.fall_height_m` within 3 s; with 0 the follow angle stops where the
+    /// legs no longer reach, see `NominalGait::follow_range_rad`). Accepted: [0, 1].
     pub slope_lower_fraction: f64,
 }
 
@@ -257,7 +260,7 @@ impl Default for GaitConfig {
             start_delay_s: 0.4,
             slope_follow_per_rad: 0.0,
             slope_shift_fraction: 1.0,
-            slope_lower_fraction: 1.0,
+            slope_lower_fraction: 0.0,
         }
     }
 }

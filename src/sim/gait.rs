@@ -337,6 +337,73 @@ mod tests {
     }
 
     #[test]
+    fn following_a_slope_turns_the_torso_upright_and_puts_the_hips_over_the_support_foot() {
+        use crate::sim::kinematics::leg_fk;
+        let flat = GaitConfig::default();
+        let follow = GaitConfig {
+            slope_follow_per_rad: 1.0,
+            ..GaitConfig::default()
+        };
+        let (off, on) = (
+            NominalGait::new(&flat).unwrap(),
+            NominalGait::new(&follow).unwrap(),
+        );
+        let [lo, hi] = on.follow_range_rad();
+        assert!(
+            lo < -30f64.to_radians() && hi > 15f64.to_radians(),
+            "{lo} {hi}"
+        );
+        let mid = flat.start_delay_s + 2.5 * flat.step_period_s;
+        for t in [0.0, 0.7, mid, 3.1] {
+            // Off, or at zero pitch: the paper's gait, whatever the pitch.
+            assert_eq!(off.sample_on_slope(t, 0.3).unwrap(), off.sample(t).unwrap());
+            assert_eq!(on.sample_on_slope(t, 0.0).unwrap(), off.sample(t).unwrap());
+        }
+        for pitch in [15f64.to_radians(), -15f64.to_radians(), -30f64.to_radians()] {
+            let (hip, theta) = on.hip_on_slope(mid, pitch);
+            assert_eq!(theta, pitch);
+            let (_, left, _, phase, support, _) = on.positions(mid);
+            assert_eq!((phase, support), (SupportPhase::Single, Foot::Left));
+            // World (gravity) frame: the platform turned by Ry(-pitch). The hips sit
+            // straight above the flat gait's hip point on the platform, over the support
+            // foot's ankle plus hip_forward_m.
+            let world = |p: [f64; 3]| {
+                let (s, c) = pitch.sin_cos();
+                [c * p[0] - s * p[2], p[1], s * p[0] + c * p[2]]
+            };
+            let ground = world([left[0] + follow.hip_forward_m, 0.0, 0.0]);
+            let w = world(hip);
+            assert!((w[0] - ground[0]).abs() < 1e-12, "{w:?} {ground:?}");
+            assert!((w[2] - ground[2] - follow.hip_height_m).abs() < 1e-12);
+            // Without following, the hips are behind the foot uphill and ahead downhill.
+            let (flat_hip, _) = off.hip_on_slope(mid, pitch);
+            assert!((world(flat_hip)[0] - ground[0]) * pitch.signum() < -0.05);
+            // The legs: the support sole, seen from the torso (upright), lies at the
+            // support foot's place, flat on the platform (its normal turned by -pitch).
+            let q = on.sample_on_slope(mid, pitch).unwrap().q;
+            let (sole, _) = leg_fk(&q[..5].try_into().unwrap());
+            let d = [left[0] - hip[0], left[1] - hip[1], left[2] - hip[2]];
+            let (s, c) = pitch.sin_cos();
+            let expected = [c * d[0] - s * d[2], d[1] - HIP_Y_M, s * d[0] + c * d[2]];
+            for k in 0..3 {
+                assert!(
+                    (sole[k] - expected[k]).abs() < 1e-9,
+                    "{sole:?} {expected:?}"
+                );
+            }
+            let pitch_of_sole = q[1] + q[2] + q[3];
+            assert!(q[0].abs() > 0.01, "the sway rolls the hip: {q:?}");
+            assert!(
+                (pitch_of_sole + pitch).abs() < 0.02,
+                "sole pitch {pitch_of_sole} vs {pitch}"
+            );
+        }
+        // Beyond the legs' reach the follow angle stops at the range.
+        let (_, theta) = on.hip_on_slope(mid, 0.6);
+        assert_eq!(theta, hi);
+    }
+
+    #[test]
     fn standing_pose_is_symmetric() {
         let gait = NominalGait::new(&GaitConfig::default()).unwrap();
         let q = gait.sample(0.0).unwrap().q;
