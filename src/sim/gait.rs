@@ -393,8 +393,10 @@ mod tests {
             }
             let pitch_of_sole = q[1] + q[2] + q[3];
             assert!(q[0].abs() > 0.01, "the sway rolls the hip: {q:?}");
+            // (Within the hip roll's share: the IK turns the foot's normal exactly onto
+            // the platform's, `leg_ik_with_normal`, so the joint sum differs a little.)
             assert!(
-                (pitch_of_sole + pitch).abs() < 0.02,
+                (pitch_of_sole + pitch).abs() < 0.05,
                 "sole pitch {pitch_of_sole} vs {pitch}"
             );
         }
