@@ -220,13 +220,17 @@ pub struct GaitConfig {
     /// Slope following (rad/rad, default 0: off, the paper's gait). **A departure from the
     /// paper**, whose nominal gait is the flat-ground walk that the learner adapts: with a
     /// gain k > 0 the gait reads the sensed platform pitch p (the inertial unit) and turns
-    /// the upper body by θ = k·p (clamped to the steepest angle, up to ±35°, at which the legs reach the whole
-    /// cycle) from
-    /// the platform's normal toward gravity's vertical: the torso pitches by θ relative to
-    /// the platform and the hips move `hip_height_m`·sin θ along it (uphill when climbing)
-    /// and down to `hip_height_m`·cos θ, while the feet still step along the platform with
-    /// the soles flat on it. At k = 1 the torso is upright and the hips sit straight above
-    /// the support foot along gravity. Why: the paper's gait keeps the torso parallel to the
+    /// the upper body by θ = k·p (clamped to the steepest angle, up to ±35°, at which the
+    /// legs reach the whole cycle) from the platform's normal toward gravity's vertical: the
+    /// torso pitches by θ relative to the platform and the hips move about
+    /// `hip_height_m`·sin θ along it (uphill when climbing; `slope_shift_fraction`,
+    /// `slope_lower_fraction`), while the feet still step along the platform with the soles
+    /// flat on it. The pitch is filtered (0.5 s) in the environment, and each episode
+    /// starts standing in the slope's pose. At k = 1 the torso is upright and the hips sit
+    /// straight above the support foot along gravity. Measured (probe, 3 seeds): the
+    /// nominal gait walks every slope from 33° down to 17° up without a fall and lowers the
+    /// single-support CoP error at ±7° (3.1 → 1.6 cm up, 1.9 → 1.5 cm down); at 28° up it
+    /// still falls (with `slope_shift_fraction` = 0.6 after 0.3–0.8 m). Why: the paper's gait keeps the torso parallel to the
     /// platform and the hips over the feet along its normal, so on a steep slope the centre
     /// of mass projects far behind (uphill) or ahead (downhill) of the support foot, and
     /// leaning by the ±0.1 rad ankle offsets cannot bring it back: nothing walked 17° or
