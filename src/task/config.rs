@@ -136,6 +136,9 @@ pub struct TaskConfig {
     /// the ankles leaning forward, so it cannot steer. A departure from the paper's gait
     /// (no heading control), the same for every controller.
     pub heading_hold_rad_per_rad: f64,
+    /// Heading the hold lets pass (rad, default 0): it acts on the mean heading's excess
+    /// beyond ±this, so that a walk that wavers within it is left alone.
+    pub heading_hold_deadband_rad: f64,
 }
 
 impl Default for TaskConfig {
@@ -157,6 +160,7 @@ impl Default for TaskConfig {
             platform_spread_deg: 0.0,
             tilt_noise_rad: 0.0087,
             heading_hold_rad_per_rad: 0.0,
+            heading_hold_deadband_rad: 0.0,
         }
     }
 }
@@ -206,6 +210,11 @@ impl TaskConfig {
         check(
             "task.heading_hold_rad_per_rad",
             self.heading_hold_rad_per_rad,
+            false,
+        )?;
+        check(
+            "task.heading_hold_deadband_rad",
+            self.heading_hold_deadband_rad,
             false,
         )?;
         if self.heading_hold_rad_per_rad > 10.0 {

@@ -354,7 +354,8 @@ impl BalanceEnv {
         let (sum, count, step) = self.heading_window;
         if self.gait_now.step_index != step && count > 0 {
             let mean = sum / count as f64;
-            self.heading_hold_rad = (-self.task.heading_hold_rad_per_rad * mean)
+            let excess = (mean.abs() - self.task.heading_hold_deadband_rad).max(0.0);
+            self.heading_hold_rad = (-self.task.heading_hold_rad_per_rad * excess * mean.signum())
                 .clamp(-ACTION_BOUND_RAD, ACTION_BOUND_RAD);
             self.heading_window = (0.0, 0, self.gait_now.step_index);
         }
@@ -807,49 +808,58 @@ mod tests {
     #[test]
     fn the_heading_hold_pitches_the_ankles_apart_against_the_last_gait_steps_mean_heading() {
         let gain = 0.5;
-        let mut env = BalanceEnv::new(
-            &SimConfig::default(),
-            &GaitConfig::default(),
-            &TaskConfig {
-                heading_hold_rad_per_rad: gain,
-                ..TaskConfig::default()
-            },
-            PlatformSpec::FLAT,
-        )
-        .unwrap();
-        env.reset(2);
-        // A common roll on both ankles turns the walk, so the hold has something to hold.
-        let mut action = [0.0; ACTION_DIM];
-        action[ANKLE_ROLL[0]] = 0.04;
-        action[ANKLE_ROLL[1]] = 0.04;
-        action[ANKLE_PITCH[0]] = -0.03;
-        action[ANKLE_PITCH[1]] = -0.03;
-        let (mut sum, mut count) = (env.info().heading_rad, 1usize);
-        let mut step = env.gait_now.step_index;
-        let mut expected = 0.0;
-        let mut holds_seen = 0;
-        for _ in 0..600 {
-            let info = env.step(&action).unwrap().info;
-            if env.gait_now.step_index != step {
-                expected = (-gain * sum / count as f64).clamp(-ACTION_BOUND_RAD, ACTION_BOUND_RAD);
-                (sum, count, step) = (0.0, 0, env.gait_now.step_index);
-                holds_seen += (expected != 0.0) as usize;
+        for deadband in [0.0, 0.05] {
+            let mut env = BalanceEnv::new(
+                &SimConfig::default(),
+                &GaitConfig::default(),
+                &TaskConfig {
+                    heading_hold_rad_per_rad: gain,
+                    heading_hold_deadband_rad: deadband,
+                    ..TaskConfig::default()
+                },
+                PlatformSpec::FLAT,
+            )
+            .unwrap();
+            env.reset(2);
+            // A common roll on both ankles turns the walk, so the hold has something to hold.
+            let mut action = [0.0; ACTION_DIM];
+            action[ANKLE_ROLL[0]] = 0.04;
+            action[ANKLE_ROLL[1]] = 0.04;
+            action[ANKLE_PITCH[0]] = -0.03;
+            action[ANKLE_PITCH[1]] = -0.03;
+            let (mut sum, mut count) = (env.info().heading_rad, 1usize);
+            let mut step = env.gait_now.step_index;
+            let mut expected: f64 = 0.0;
+            let (mut held, mut let_pass) = (0, 0);
+            for _ in 0..600 {
+                let info = env.step(&action).unwrap().info;
+                if env.gait_now.step_index != step {
+                    let mean = sum / count as f64;
+                    let excess = (mean.abs() - deadband).max(0.0);
+                    expected =
+                        (-gain * excess * mean.signum()).clamp(-ACTION_BOUND_RAD, ACTION_BOUND_RAD);
+                    (sum, count, step) = (0.0, 0, env.gait_now.step_index);
+                    held += (expected != 0.0) as usize;
+                    let_pass += (expected == 0.0 && mean.abs() > 0.01) as usize;
+                }
+                sum += info.heading_rad;
+                count += 1;
+                assert!((env.heading_hold_rad - expected).abs() < 1e-15);
+                // On top of the gait and the action, + on the left ankle, − on the right;
+                // the rolls carry the action alone.
+                let q = env.targets_at(env.world.time_s()).unwrap();
+                let g = env.gait.sample(env.world.time_s()).unwrap().q;
+                let [left, right] = ANKLE_PITCH;
+                assert!((q[left] - g[left] + 0.03 - expected).abs() < 1e-12);
+                assert!((q[right] - g[right] + 0.03 + expected).abs() < 1e-12);
+                for k in ANKLE_ROLL {
+                    assert!((q[k] - g[k] - 0.04).abs() < 1e-12);
+                }
             }
-            sum += info.heading_rad;
-            count += 1;
-            assert_eq!(env.heading_hold_rad, expected);
-            // On top of the gait and the action, + on the left ankle, − on the right; the
-            // rolls carry the action alone.
-            let q = env.targets_at(env.world.time_s()).unwrap();
-            let g = env.gait.sample(env.world.time_s()).unwrap().q;
-            let [left, right] = ANKLE_PITCH;
-            assert!((q[left] - g[left] + 0.03 - expected).abs() < 1e-12);
-            assert!((q[right] - g[right] + 0.03 + expected).abs() < 1e-12);
-            for k in ANKLE_ROLL {
-                assert!((q[k] - g[k] - 0.04).abs() < 1e-12);
-            }
+            assert!(held >= 3, "{held}");
+            // Within the deadband the hold stays at 0 though the heading is not.
+            assert_eq!(let_pass > 0, deadband > 0.0, "{let_pass}");
         }
-        assert!(holds_seen > 10, "{holds_seen}");
     }
 
     #[test]
