@@ -245,6 +245,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     if !cli.command.is_live() {
         stop_cleanly_on_signals();
     }
+    if matches!(cli.command, Command::EvalRobustness(_)) && ctx.config_path.is_none() {
+        warn_if_trained_under_another_config(&ctx);
+    }
     match &cli.command {
         Command::Collect(a) => commands::collect::execute(&ctx, a),
         Command::FitHgp(a) => commands::fit_hgp::execute(&ctx, a),
@@ -259,6 +262,43 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     }?;
     ctx.stdout_result()?;
     Ok(())
+}
+
+/// Without `--config`, `eval-robustness` evaluates under the embedded default: if the run
+/// directory's `config.toml` (written by `naohrl run`) sets the robot, gait, task or baseline
+/// otherwise, its controllers would be tried on another walk than they were trained on.
+fn warn_if_trained_under_another_config(ctx: &Ctx) {
+    let path = ctx.run_dir.join("config.toml");
+    if !path.is_file() {
+        return;
+    }
+    let Ok(trained) = Config::load(Some(&path), &[]) else {
+        return;
+    };
+    let sections = |c: &Config| {
+        [
+            ("stages", serde_json::to_value(&c.stages).ok()),
+            ("sim", serde_json::to_value(&c.sim).ok()),
+            ("gait", serde_json::to_value(&c.gait).ok()),
+            ("task", serde_json::to_value(&c.task).ok()),
+            ("feedback", serde_json::to_value(&c.feedback).ok()),
+        ]
+    };
+    let differing: Vec<&str> = sections(&trained)
+        .into_iter()
+        .zip(sections(&ctx.config))
+        .filter(|((_, a), (_, b))| a != b)
+        .map(|((key, _), _)| key)
+        .collect();
+    if !differing.is_empty() {
+        eprintln!(
+            "warning: {} sets [{}] otherwise than the config in use (the embedded default, \
+             with any --set); pass --config {} to evaluate under the config the run trained with",
+            path.display(),
+            differing.join("], ["),
+            path.display()
+        );
+    }
 }
 
 /// From here on, Ctrl-C (SIGINT) and SIGTERM stop the command with one line saying what is

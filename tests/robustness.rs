@@ -342,3 +342,36 @@ fn the_feedback_sweep_picks_the_gains_that_hold_across_its_slopes() {
     let best_error = best["error_m"].as_f64().unwrap_or(f64::INFINITY);
     assert_eq!(best_error, lowest, "{best}");
 }
+
+#[test]
+fn a_run_trained_under_another_gait_is_named_when_evaluated_without_its_config() {
+    let t = TestDir::new();
+    std::fs::create_dir_all(t.join("run")).unwrap();
+    // What `naohrl run --config configs/slope-gait.toml` would have written.
+    t.write(
+        "run/config.toml",
+        "base = \"default.toml\"\nname = \"slope\"\n[gait]\nslope_follow_per_rad = 1.0\n",
+    );
+    std::fs::write(
+        t.join("run/default.toml"),
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/default.toml"))
+            .unwrap(),
+    )
+    .unwrap();
+    let out = tiny(&t, "run", &["--controller", "nominal"]);
+    assert_eq!(out.status, 0, "{}", out.stderr);
+    assert!(
+        out.stderr.contains("warning: ") && out.stderr.contains("[gait]"),
+        "{}",
+        out.stderr
+    );
+    assert!(out.stderr.contains("--config"), "{}", out.stderr);
+    // Under the config it was trained with, nothing to say.
+    let same = tiny(
+        &t,
+        "run",
+        &["--controller", "nominal", "--config", "run/config.toml"],
+    );
+    assert_eq!(same.status, 0, "{}", same.stderr);
+    assert!(!same.stderr.contains("warning: "), "{}", same.stderr);
+}
