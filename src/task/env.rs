@@ -19,6 +19,9 @@
 //! - The sensed platform tilt (`StepInfo::sensed_tilt_rad`): the platform's pitch and roll
 //!   plus Gaussian noise (`task.tilt_noise_rad`) from a stream of its own, so that turning
 //!   it on changes no other reading.
+//! - The heading hold (`task.heading_hold_rad_per_rad`, off by default): the ankle pitches
+//!   pitched apart against the torso's mean heading over the last gait step, which turns
+//!   the walk back on every slope (docs/results.md, "The gait holds its heading").
 
 use crate::config_error::ConfigError;
 use crate::env::check_action;
