@@ -170,9 +170,9 @@ impl NominalGait {
         self.sample_on_slope(t_s, 0.0)
     }
 
-    /// The angle the upper body turns by on a platform pitched `pitch_rad`
-    /// (`gait.slope_follow_per_rad` × the pitch, clamped to the steepest angles, up to
-    /// ±[`SLOPE_FOLLOW_MAX_RAD`], at which the legs reach the whole cycle).
+    /// The follow angle's range (rad, [downhill, uphill]): the steepest whole degrees, up to
+    /// ±[`SLOPE_FOLLOW_MAX_RAD`], at which the legs reach the whole cycle ([0, 0] when the
+    /// gait does not follow).
     pub fn follow_range_rad(&self) -> [f64; 2] {
         self.follow_range_rad
     }
@@ -217,9 +217,8 @@ impl NominalGait {
     /// [`NominalGait::sample`] whatever the pitch. Otherwise the feet step as on flat
     /// ground, along the platform, soles flat on it, while the torso turns by the follow
     /// angle θ from the platform's normal toward gravity's vertical and the hips move
-    /// along the platform by `hip_height_m`·cos θ·sin θ (and down to `hip_height_m`·cos² θ): the
-    /// legs see the soles rotated by −θ in the torso frame, and the ankles keep the soles
-    /// on the platform.
+    /// along the platform ([`NominalGait::hip_on_slope`]): the legs see the soles rotated by
+    /// −θ in the torso frame, and the ankles keep the soles on the platform.
     pub fn sample_on_slope(&self, t_s: f64, pitch_rad: f64) -> Result<GaitSample, SimError> {
         let (_, left, right, phase, support, step_index) = self.positions(t_s);
         let (hip, theta) = self.hip_on_slope(t_s, pitch_rad);
