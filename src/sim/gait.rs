@@ -196,6 +196,11 @@ impl NominalGait {
     /// the move along the platform).
     pub fn hip_on_slope(&self, t_s: f64, pitch_rad: f64) -> ([f64; 3], f64) {
         let (hip, ..) = self.positions(t_s);
+        self.turn_hip(hip, pitch_rad)
+    }
+
+    /// [`NominalGait::hip_on_slope`] from the flat gait's hip centre `hip`.
+    fn turn_hip(&self, hip: [f64; 3], pitch_rad: f64) -> ([f64; 3], f64) {
         let theta = self.follow_angle_rad(pitch_rad);
         if theta == 0.0 {
             return (hip, 0.0);
@@ -220,14 +225,18 @@ impl NominalGait {
     /// along the platform ([`NominalGait::hip_on_slope`]): the legs see the soles rotated by
     /// −θ in the torso frame, and the ankles keep the soles on the platform.
     pub fn sample_on_slope(&self, t_s: f64, pitch_rad: f64) -> Result<GaitSample, SimError> {
-        let (_, left, right, phase, support, step_index) = self.positions(t_s);
-        let (hip, theta) = self.hip_on_slope(t_s, pitch_rad);
-        if theta != 0.0 {
-            // Platform frame -> torso frame: Ry(-θ). The platform's normal in the torso
-            // frame: Ry(-θ) e_z.
-            let (s, c) = theta.sin_cos();
-            let normal = [-s, 0.0, c];
-            let leg = |sole: [f64; 3], side: f64| {
+        let (flat_hip, left, right, phase, support, step_index) = self.positions(t_s);
+        let (hip, theta) = self.turn_hip(flat_hip, pitch_rad);
+        // Platform frame -> torso frame: Ry(-θ); the platform's normal there: Ry(-θ) e_z.
+        let (s, c) = theta.sin_cos();
+        let leg = |sole: [f64; 3], side: f64| {
+            if theta == 0.0 {
+                leg_ik([
+                    sole[0] - hip[0],
+                    sole[1] - (hip[1] + side * HIP_Y_M),
+                    sole[2] - hip[2],
+                ])
+            } else {
                 let d = [sole[0] - hip[0], sole[1] - hip[1], sole[2] - hip[2]];
                 leg_ik_with_normal(
                     [
@@ -235,28 +244,9 @@ impl NominalGait {
                         d[1] - side * HIP_Y_M,
                         s * d[0] + c * d[2],
                     ],
-                    normal,
+                    [-s, 0.0, c],
                 )
-                .map_err(|e| SimError::Gait(e.to_string()))
-            };
-            let ql = leg(left, 1.0)?;
-            let qr = leg(right, -1.0)?;
-            let mut q = [0.0; 10];
-            q[..5].copy_from_slice(&ql);
-            q[5..].copy_from_slice(&qr);
-            return Ok(GaitSample {
-                q,
-                phase,
-                support,
-                step_index,
-            });
-        }
-        let leg = |sole: [f64; 3], side: f64| {
-            leg_ik([
-                sole[0] - hip[0],
-                sole[1] - (hip[1] + side * HIP_Y_M),
-                sole[2] - hip[2],
-            ])
+            }
             .map_err(|e| SimError::Gait(e.to_string()))
         };
         let ql = leg(left, 1.0)?;

@@ -29,26 +29,7 @@ pub struct Unreachable {
 /// Hip roll tilts the leg plane toward the foot; the knee comes from the law of cosines;
 /// ankle pitch and roll cancel the hip's so the sole stays parallel to the torso.
 pub fn leg_ik(sole: [f64; 3]) -> Result<LegAngles, Unreachable> {
-    let ankle = [sole[0], sole[1], sole[2] + SOLE_HEIGHT_M];
-    let hip_roll = ankle[1].atan2(-ankle[2]);
-    // Distance below the hip inside the rolled leg plane.
-    let down = (ankle[1] * ankle[1] + ankle[2] * ankle[2]).sqrt();
-    let reach = (ankle[0] * ankle[0] + down * down).sqrt();
-    let max_m = THIGH_M + TIBIA_M;
-    if reach > max_m || reach < (THIGH_M - TIBIA_M).abs() {
-        return Err(Unreachable {
-            distance_m: reach,
-            max_m,
-        });
-    }
-    let (a, b) = (THIGH_M, TIBIA_M);
-    let cos_inner = ((a * a + b * b - reach * reach) / (2.0 * a * b)).clamp(-1.0, 1.0);
-    let knee = std::f64::consts::PI - cos_inner.acos();
-    // Angle at the hip between the thigh and the hip-ankle line.
-    let cos_hip = ((a * a + reach * reach - b * b) / (2.0 * a * reach)).clamp(-1.0, 1.0);
-    let beta = cos_hip.acos();
-    let alpha = ankle[0].atan2(down);
-    let hip_pitch = -(alpha + beta);
+    let [hip_roll, hip_pitch, knee] = reach_ankle([sole[0], sole[1], sole[2] + SOLE_HEIGHT_M])?;
     let ankle_pitch = -(hip_pitch + knee);
     let ankle_roll = -hip_roll;
     Ok([hip_roll, hip_pitch, knee, ankle_pitch, ankle_roll])
@@ -89,6 +70,7 @@ pub fn leg_ik_with_normal(sole: [f64; 3], normal: [f64; 3]) -> Result<LegAngles,
 /// torso frame).
 fn reach_ankle(ankle: [f64; 3]) -> Result<[f64; 3], Unreachable> {
     let hip_roll = ankle[1].atan2(-ankle[2]);
+    // Distance below the hip inside the rolled leg plane.
     let down = (ankle[1] * ankle[1] + ankle[2] * ankle[2]).sqrt();
     let reach = (ankle[0] * ankle[0] + down * down).sqrt();
     let max_m = THIGH_M + TIBIA_M;
@@ -101,6 +83,7 @@ fn reach_ankle(ankle: [f64; 3]) -> Result<[f64; 3], Unreachable> {
     let (a, b) = (THIGH_M, TIBIA_M);
     let cos_inner = ((a * a + b * b - reach * reach) / (2.0 * a * b)).clamp(-1.0, 1.0);
     let knee = std::f64::consts::PI - cos_inner.acos();
+    // Angle at the hip between the thigh and the hip-ankle line.
     let cos_hip = ((a * a + reach * reach - b * b) / (2.0 * a * reach)).clamp(-1.0, 1.0);
     let beta = cos_hip.acos();
     let alpha = ankle[0].atan2(down);

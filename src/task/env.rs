@@ -808,21 +808,27 @@ mod tests {
         assert_eq!(env.step(&a).unwrap().info.offset_rad[3], 0.25);
     }
 
+    /// The environment on flat ground with the heading hold at `gain` and `deadband_rad`.
+    fn held_on_flat(gain: f64, deadband_rad: f64) -> BalanceEnv {
+        let task = TaskConfig {
+            heading_hold_rad_per_rad: gain,
+            heading_hold_deadband_rad: deadband_rad,
+            ..TaskConfig::default()
+        };
+        BalanceEnv::new(
+            &SimConfig::default(),
+            &GaitConfig::default(),
+            &task,
+            PlatformSpec::FLAT,
+        )
+        .unwrap()
+    }
+
     #[test]
     fn the_heading_hold_pitches_the_ankles_apart_against_the_last_gait_steps_mean_heading() {
         let gain = 0.5;
         for deadband in [0.0, 0.05] {
-            let mut env = BalanceEnv::new(
-                &SimConfig::default(),
-                &GaitConfig::default(),
-                &TaskConfig {
-                    heading_hold_rad_per_rad: gain,
-                    heading_hold_deadband_rad: deadband,
-                    ..TaskConfig::default()
-                },
-                PlatformSpec::FLAT,
-            )
-            .unwrap();
+            let mut env = held_on_flat(gain, deadband);
             env.reset(2);
             // A common roll on both ankles turns the walk, so the hold has something to hold.
             let mut action = [0.0; ACTION_DIM];
@@ -870,16 +876,7 @@ mod tests {
         // Both ankles rolled by 0.05 rad turn the nominal walk off the platform's side
         // (probe: heading 1.2 rad, off at 0.97 m); held at 0.2 rad/rad it walks to the end.
         let walk = |gain: f64| {
-            let mut env = BalanceEnv::new(
-                &SimConfig::default(),
-                &GaitConfig::default(),
-                &TaskConfig {
-                    heading_hold_rad_per_rad: gain,
-                    ..TaskConfig::default()
-                },
-                PlatformSpec::FLAT,
-            )
-            .unwrap();
+            let mut env = held_on_flat(gain, 0.0);
             env.reset(1);
             let mut action = [0.0; ACTION_DIM];
             action[ANKLE_ROLL[0]] = 0.05;
